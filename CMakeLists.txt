@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.22)
+project(burdencal VERSION 0.1.0 LANGUAGES CXX)
+
+# burdencal: lab media -> measured DEM parameters (see README.md, ../shared/DESIGN.md).
+# One library target per folder; the dependency graph below is one-way:
+#   io <- imaging <- datasets <- cli, tests
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(BURDENCAL_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+if(BURDENCAL_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d)
+find_package(Ceres REQUIRED)
+find_package(NLopt REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS CXX)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(Catch2 2 REQUIRED)
+
+add_compile_options(-Wall -Wextra)
+
+add_subdirectory(io)
+add_subdirectory(imaging)
+add_subdirectory(datasets)
+add_subdirectory(cli)
+add_subdirectory(bench)
+
+include(CTest)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()
