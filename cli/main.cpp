@@ -1,15 +1,304 @@
+// burdencal: the command-line front end. Thin: parses options, calls the libraries, writes
+// JSON/CSV/HDF5 atomically, and turns every InputError into one line on stderr and exit 2.
+// The commands and JSON keys are a contract (README.md, docs/cli.md): add, never rename.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <iostream>
-#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "burdencal/datasets/lab.h"
+#include "burdencal/imaging/drop.h"
+#include "burdencal/imaging/fit.h"
+#include "burdencal/imaging/heap.h"
+#include "burdencal/imaging/roll.h"
+#include "burdencal/imaging/tilt.h"
 #include "burdencal/imaging/tracker.h"
+#include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
-int main(int, char** argv) {
+#include "burdencal/io/h5_table.h"
+
+using nlohmann::json;
+namespace im = burdencal::imaging;
+namespace io = burdencal::io;
+using burdencal::InputError;
+
+namespace {
+
+struct Common {
+  std::string media;
+  double fps = 0;
+  double mm_per_px = 0;
+  std::string json_out, csv_out, h5_out;
+  std::string segment = "auto";
+  std::vector<int> roi;
+  double max_area_px = 0, min_area_px = 10;
+};
+
+void RequirePositive(double v, const char* flag, const std::string& file) {
+  if (!(v > 0) || !std::isfinite(v))
+    throw InputError(file, fmt::format("{} must be a positive number (got {})", flag, v));
+}
+
+im::TrackOptions TrackOptionsFrom(const Common& c) {
+  im::TrackOptions o;
+  if (c.segment == "background") o.segmentation = im::TrackOptions::Segmentation::kBackground;
+  else if (c.segment == "threshold") o.segmentation = im::TrackOptions::Segmentation::kThreshold;
+  else if (c.segment != "auto")
+    throw InputError(c.media, "--segment must be auto, background or threshold");
+  if (!c.roi.empty()) {
+    if (c.roi.size() != 4) throw InputError(c.media, "--roi takes x,y,width,height");
+    o.roi_x = c.roi[0], o.roi_y = c.roi[1], o.roi_w = c.roi[2], o.roi_h = c.roi[3];
+  }
+  o.max_area_px = c.max_area_px;
+  o.min_area_px = c.min_area_px;
+  return o;
+}
+
+void AddTrackOptions(CLI::App* cmd, Common& c) {
+  cmd->add_option("--segment", c.segment, "auto | background | threshold")->capture_default_str();
+  cmd->add_option("--roi", c.roi, "region of interest x,y,width,height (px)")->delimiter(',');
+  cmd->add_option("--min-area-px", c.min_area_px, "smallest particle blob (px)")->capture_default_str();
+  cmd->add_option("--max-area-px", c.max_area_px, "largest particle blob (px), 0 = none")->capture_default_str();
+  cmd->add_option("--h5", c.h5_out, "also write the tracked centres to this HDF5 file");
+}
+
+void Emit(const json& j, const std::string& out) {
+  if (out.empty()) std::cout << j.dump(2) << "\n";
+  else io::WriteJsonAtomic(out, j);
+}
+
+void WriteTrackH5(const im::Track& t, const std::string& path, const std::string& source,
+                  double mm_per_px) {
+  io::H5Table tab;
+  tab.group = "track";
+  tab.attributes = {{"source", source}, {"segmentation", t.segmentation}};
+  std::vector<double> f, ts, found, x, y, r;
+  for (const auto& p : t.points) {
+    f.push_back(p.frame), ts.push_back(p.t_s), found.push_back(p.found);
+    x.push_back(p.found ? p.x_px : NAN), y.push_back(p.found ? p.y_px : NAN);
+    r.push_back(p.found ? p.radius_px : NAN);
+  }
+  tab.columns = {{"frame", "1", f}, {"t_s", "s", ts}, {"found", "1", found},
+                 {"x_px", "px", x}, {"y_px", "px", y}, {"radius_px", "px", r}};
+  if (mm_per_px > 0) tab.attributes["mm_per_px"] = fmt::format("{}", mm_per_px);
+  io::WriteH5Tables(path, {tab});
+}
+
+json TrackJson(const im::Track& t, const Common& c) {
+  json frames = json::array();
+  for (const auto& p : t.points) {
+    json f = {{"frame", p.frame}, {"t_s", p.t_s}, {"found", p.found}};
+    if (p.found) {
+      f["x_px"] = p.x_px, f["y_px"] = p.y_px, f["radius_px"] = p.radius_px;
+      f["touches_border"] = p.touches_border;
+      if (c.mm_per_px > 0) f["x_mm"] = p.x_px * c.mm_per_px, f["y_mm"] = p.y_px * c.mm_per_px;
+    }
+    frames.push_back(f);
+  }
+  json j = {{"source", c.media}, {"fps", c.fps}, {"segmentation", t.segmentation},
+            {"frames_total", t.points.size()}, {"frames_found", t.found_count()},
+            {"frames", frames}};
+  if (c.mm_per_px > 0) j["mm_per_px"] = c.mm_per_px;
+  if (t.found_count() >= 4) {
+    const im::PathSummary s = im::SummarizePath(t);
+    json path = {{"n_used", s.n_used},
+                 {"direction_deg", s.direction_deg},
+                 {"perpendicular_rms_px", s.perpendicular_rms_px},
+                 {"speed_px_s", s.speed_px_s},
+                 {"speed_px_s_u", s.speed_u_px_s},
+                 {"linear_rms_px", s.linear_rms_px},
+                 {"accel_px_s2", s.accel_px_s2},
+                 {"accel_px_s2_u", s.accel_u_px_s2}};
+    if (c.mm_per_px > 0) {
+      const double k = c.mm_per_px / 1000.0;
+      path["speed_mps"] = s.speed_px_s * k;
+      path["speed_mps_u"] = s.speed_u_px_s * k;
+      path["accel_mps2"] = s.accel_px_s2 * k;
+      path["accel_mps2_u"] = s.accel_u_px_s2 * k;
+    }
+    j["path"] = path;
+  }
+  return j;
+}
+
+std::string TrackCsv(const im::Track& t, const Common& c) {
+  std::ostringstream os;
+  os << "frame,t_s,found,x_px,y_px,radius_px" << (c.mm_per_px > 0 ? ",x_mm,y_mm" : "") << "\n";
+  for (const auto& p : t.points) {
+    os << fmt::format("{},{:.9g},{},", p.frame, p.t_s, p.found ? 1 : 0);
+    if (p.found) {
+      os << fmt::format("{:.6f},{:.6f},{:.4f}", p.x_px, p.y_px, p.radius_px);
+      if (c.mm_per_px > 0) os << fmt::format(",{:.6f},{:.6f}", p.x_px * c.mm_per_px, p.y_px * c.mm_per_px);
+    } else {
+      os << ",," << (c.mm_per_px > 0 ? ",," : "");
+    }
+    os << "\n";
+  }
+  return os.str();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"burdencal: lab media -> measured DEM parameters (restitution, friction, angle of repose)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "burdencal 0.1.0");
+
+  // --- track ---
+  Common tr;
+  auto* track = app.add_subcommand("track", "track the particle centre in every frame");
+  track->add_option("MEDIA", tr.media, "video file, frame directory or Photron .cihx")->required();
+  track->add_option("--fps", tr.fps, "frame rate (overrides the container's)")->required();
+  track->add_option("--mm-per-px", tr.mm_per_px, "image scale");
+  track->add_option("--json", tr.json_out, "write JSON here (default stdout)");
+  track->add_option("--csv", tr.csv_out, "write CSV here instead of JSON");
+  AddTrackOptions(track, tr);
+
+  // --- measure ---
+  auto* measure = app.add_subcommand("measure", "measure COR, rolling/static friction or angle of repose");
+  measure->require_subcommand(1);
+  Common dr;
+  double drop_diam_mm = 0, drop_height_m = 0;
+  bool drop_drag = false;
+  auto* mdrop = measure->add_subcommand("drop", "coefficient of restitution from a drop-bounce video");
+  mdrop->add_option("MEDIA", dr.media)->required();
+  mdrop->add_option("--fps", dr.fps)->required();
+  mdrop->add_option("--mm-per-px", dr.mm_per_px)->required();
+  mdrop->add_option("--diameter-mm", drop_diam_mm, "particle diameter (reported, checks the track)");
+  mdrop->add_option("--height-m", drop_height_m, "drop height, for the first impact's height ratio");
+  mdrop->add_flag("--drag", drop_drag, "fit a quadratic air-drag term");
+  mdrop->add_option("--json", dr.json_out);
+  AddTrackOptions(mdrop, dr);
+
+  Common ro;
+  double roll_diam_mm = 0, roll_slope = 0, roll_inertia = 0.4;
+  auto* mroll = measure->add_subcommand("roll", "rolling friction from a rolling-slope video");
+  mroll->add_option("MEDIA", ro.media)->required();
+  mroll->add_option("--fps", ro.fps)->required();
+  mroll->add_option("--mm-per-px", ro.mm_per_px)->required();
+  mroll->add_option("--diameter-mm", roll_diam_mm)->required();
+  mroll->add_option("--slope-deg", roll_slope, "slope angle (default: measured from the video)");
+  mroll->add_option("--inertia-factor", roll_inertia, "I/(m r^2): 0.4 solid sphere")->capture_default_str();
+  mroll->add_option("--json", ro.json_out);
+  AddTrackOptions(mroll, ro);
+
+  Common ti;
+  auto* mtilt = measure->add_subcommand("tilt", "static friction from a tilting-plane video");
+  mtilt->add_option("MEDIA", ti.media)->required();
+  mtilt->add_option("--fps", ti.fps)->required();
+  mtilt->add_option("--json", ti.json_out);
+
+  Common he;
+  double square_mm = 0;
+  auto* mheap = measure->add_subcommand("heap", "angle of repose and profile from a heap photo");
+  mheap->add_option("IMAGE", he.media)->required();
+  mheap->add_option("--mm-per-px", he.mm_per_px, "image scale (or use a checkerboard)");
+  mheap->add_option("--checker-square-mm", square_mm, "scale from a checkerboard of this square size");
+  mheap->add_option("--json", he.json_out);
+
+  // --- synth ---
+  auto* synth = app.add_subcommand("synth", "render an experiment with known truth (virtual lab)");
+  std::string synth_exp, synth_truth, synth_out;
+  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap")->required()
+      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap"}));
+  synth->add_option("--truth", synth_truth, "truth specification (JSON)")->required();
+  synth->add_option("--out", synth_out, "output directory")->required();
+
   try {
-    burdencal::imaging::TrackOptions o;
-    if (argv[3]) { o.roi_x = atoi(argv[3]); o.roi_y = atoi(argv[4]); o.roi_w = atoi(argv[5]); o.roi_h = atoi(argv[6]); o.max_area_px = atof(argv[7]); if (argv[8]) o.segmentation = burdencal::imaging::TrackOptions::Segmentation::kBackground;}
-    auto fr = burdencal::imaging::ReadAllFrames(argv[1]);
-    cv::imwrite("/tmp/f0.png", fr[0]*255);
-    auto t = burdencal::imaging::TrackParticle(argv[1], std::stod(argv[2]), o);
-    std::cout << t.segmentation << " sigma " << t.noise_sigma << "\n";
-    for (auto& p : t.points) std::cout << p.frame << " " << p.found << " " << p.x_px << " " << p.y_px << " " << p.radius_px << "\n";
-  } catch (const std::exception& e) { std::cerr << e.what() << "\n"; return 1; }
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+
+  try {
+    if (*track) {
+      RequirePositive(tr.fps, "--fps", tr.media);
+      if (track->count("--mm-per-px")) RequirePositive(tr.mm_per_px, "--mm-per-px", tr.media);
+      const im::Track t = im::TrackParticle(tr.media, tr.fps, TrackOptionsFrom(tr));
+      if (!tr.h5_out.empty()) WriteTrackH5(t, tr.h5_out, tr.media, tr.mm_per_px);
+      if (!tr.csv_out.empty()) io::WriteFileAtomic(tr.csv_out, TrackCsv(t, tr));
+      if (!tr.json_out.empty() || tr.csv_out.empty()) Emit(TrackJson(t, tr), tr.json_out);
+    } else if (*mdrop) {
+      RequirePositive(dr.fps, "--fps", dr.media);
+      RequirePositive(dr.mm_per_px, "--mm-per-px", dr.media);
+      const im::Track t = im::TrackParticle(dr.media, dr.fps, TrackOptionsFrom(dr));
+      if (!dr.h5_out.empty()) WriteTrackH5(t, dr.h5_out, dr.media, dr.mm_per_px);
+      im::DropOptions o;
+      o.mm_per_px = dr.mm_per_px;
+      o.fit_drag = drop_drag;
+      o.drop_height_m = drop_height_m;
+      const im::DropSummary s = im::MeasureDrop(t, o, dr.media);
+      json impacts = json::array();
+      for (const auto& i : s.impacts) {
+        json ji = {{"t_s", i.t_s}, {"v_in_mps", i.v_in_mps}, {"v_out_mps", i.v_out_mps},
+                   {"cor", i.cor}, {"cor_u", i.cor_u}};
+        ji["cor_height_ratio"] = i.cor_height_ratio ? json(*i.cor_height_ratio) : json(nullptr);
+        impacts.push_back(ji);
+      }
+      double d_px = 0;
+      int n = 0;
+      for (const auto& p : t.points)
+        if (p.found) d_px += 2 * p.radius_px, ++n;
+      json j = {{"source", dr.media}, {"fps", dr.fps}, {"mm_per_px", dr.mm_per_px},
+                {"cor", s.impacts[0].cor}, {"cor_u", s.impacts[0].cor_u},
+                {"impacts", impacts}, {"accel_mps2", s.accel_mps2}, {"accel_mps2_u", s.accel_u_mps2},
+                {"drag_per_m", s.drag_per_m}, {"residual_rms_px", s.residual_rms_px},
+                {"arcs", s.arcs}, {"frames_used", s.frames_used},
+                {"diameter_tracked_mm", d_px / n * dr.mm_per_px},
+                {"segmentation", t.segmentation}};
+      if (drop_diam_mm > 0) j["diameter_mm"] = drop_diam_mm;
+      Emit(j, dr.json_out);
+    } else if (*mroll) {
+      RequirePositive(ro.fps, "--fps", ro.media);
+      RequirePositive(ro.mm_per_px, "--mm-per-px", ro.media);
+      RequirePositive(roll_diam_mm, "--diameter-mm", ro.media);
+      im::RollOptions o;
+      o.mm_per_px = ro.mm_per_px;
+      o.diameter_mm = roll_diam_mm;
+      o.inertia_factor = roll_inertia;
+      if (mroll->count("--slope-deg")) {
+        if (!(roll_slope > 0 && roll_slope < 90))
+          throw InputError(ro.media, fmt::format("--slope-deg must be in (0, 90) (got {})", roll_slope));
+        o.slope_deg = roll_slope;
+      }
+      const im::Track t = im::TrackParticle(ro.media, ro.fps, TrackOptionsFrom(ro));
+      if (!ro.h5_out.empty()) WriteTrackH5(t, ro.h5_out, ro.media, ro.mm_per_px);
+      const im::RollSummary s = im::MeasureRoll(t, o, ro.media);
+      Emit(s.ToJson(), ro.json_out);
+    } else if (*mtilt) {
+      RequirePositive(ti.fps, "--fps", ti.media);
+      const im::TiltSummary s = im::MeasureTilt(ti.media, ti.fps, {});
+      Emit(s.ToJson(), ti.json_out);
+    } else if (*mheap) {
+      im::HeapOptions o;
+      if (mheap->count("--mm-per-px")) {
+        RequirePositive(he.mm_per_px, "--mm-per-px", he.media);
+        o.mm_per_px = he.mm_per_px;
+      }
+      if (mheap->count("--checker-square-mm")) {
+        RequirePositive(square_mm, "--checker-square-mm", he.media);
+        o.checker_square_mm = square_mm;
+      }
+      const im::HeapSummary s = im::MeasureHeap(he.media, o);
+      Emit(s.ToJson(), he.json_out);
+    } else if (*synth) {
+      const json spec = io::ReadJsonFile(synth_truth);
+      const json truth = burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);
+      std::cout << (std::filesystem::path(synth_out) / truth.value("media", std::string())).string() << "\n";
+    }
+  } catch (const InputError& e) {
+    std::cerr << "burdencal: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::string msg = e.what();
+    for (auto& ch : msg) if (ch == '\n') ch = ' ';
+    std::cerr << "burdencal: internal error: " << msg << "\n";
+    return 3;
+  }
+  return 0;
 }

@@ -1,1 +1,10 @@
-
+# burdencal_datasets: the virtual lab (renders the experiments from known physics).
+add_library(burdencal_datasets
+  src/camera.cpp
+  src/lab_drop.cpp
+  src/lab_roll.cpp
+  src/lab_tilt.cpp
+  src/lab_heap.cpp
+)
+target_include_directories(burdencal_datasets PUBLIC include)
+target_link_libraries(burdencal_datasets PUBLIC burdencal_io ${OpenCV_LIBS} nlohmann_json::nlohmann_json)

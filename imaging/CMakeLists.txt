@@ -2,6 +2,11 @@
 add_library(burdencal_imaging
   src/media.cpp
   src/tracker.cpp
+  src/fit.cpp
+  src/drop.cpp
+  src/roll.cpp
+  src/tilt.cpp
+  src/heap.cpp
 )
 target_include_directories(burdencal_imaging PUBLIC include)
 target_link_libraries(burdencal_imaging

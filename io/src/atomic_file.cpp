@@ -12,9 +12,10 @@
 namespace burdencal::io {
 
 std::filesystem::path TempPathFor(const std::filesystem::path& path) {
-  std::filesystem::path tmp = path;
-  tmp += fmt::format(".tmp.{}", static_cast<long>(::getpid()));
-  return tmp;
+  // Hidden sibling that keeps the extension (video writers pick the container from it).
+  const auto name = fmt::format(".{}.tmp{}{}", path.stem().string(), static_cast<long>(::getpid()),
+                                path.extension().string());
+  return path.parent_path() / name;
 }
 
 void CommitTemp(const std::filesystem::path& tmp, const std::filesystem::path& path) {

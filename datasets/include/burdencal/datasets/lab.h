@@ -1,0 +1,37 @@
+// The virtual lab: renders the four thesis experiments from physics with known truth.
+//
+// Each Synth* function reads a truth specification (the JSON given to `burdencal synth --truth`;
+// every field has a default, see docs/virtual-lab.md), integrates the physics, renders the
+// media with the virtual camera (camera.h) into `out_dir`, and writes `out_dir/truth.json`: the
+// specification completed with its defaults plus the derived truth (impact velocities, onset
+// time, ...) and the name of the media file. `spec_file` only names the source in errors.
+//   drop: ball released from rest at height_m above a particle plate; gravity, optional
+//         quadratic air drag, restitution per impact (optionally velocity-dependent).
+//   roll: sphere rolling from rest down a slope with rolling resistance μr:
+//         a = g (sin θ − μr cos θ) / (1 + I/(m r²)).
+//   tilt: particle plate on a plane tilting at a constant rate: stick until tan θ = μs, then
+//         slide with kinetic friction μk.
+//   heap: still photo of a conical heap with particle-scale roughness, rounded apex, concave
+//         foot, optional left/right asymmetry, on a table, seen by a slightly rotated camera.
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace burdencal::datasets {
+
+nlohmann::json SynthDrop(const nlohmann::json& spec, const std::string& out_dir,
+                         const std::string& spec_file = "truth");
+nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
+                         const std::string& spec_file = "truth");
+nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
+                         const std::string& spec_file = "truth");
+nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
+                         const std::string& spec_file = "truth");
+
+// Dispatches on the experiment name ("drop", "roll", "tilt", "heap").
+nlohmann::json Synth(const std::string& experiment, const nlohmann::json& spec,
+                     const std::string& out_dir, const std::string& spec_file);
+
+}  // namespace burdencal::datasets

@@ -1,0 +1,79 @@
+// Helpers shared by the virtual-lab scenes (private to datasets/).
+#pragma once
+
+#include <cmath>
+#include <random>
+#include <string>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "burdencal/datasets/camera.h"
+#include "burdencal/constants.h"
+#include "burdencal/io/error.h"
+
+namespace burdencal::datasets::detail {
+
+constexpr double kG = kStandardGravity;
+
+// Reads a number field with a default and checks it lies in [lo, hi].
+inline double Field(const nlohmann::json& spec, const char* key, double def, double lo, double hi,
+                    const std::string& file) {
+  if (!spec.contains(key)) return def;
+  const auto& v = spec.at(key);
+  if (!v.is_number()) throw InputError(file, fmt::format("field '{}' must be a number", key));
+  const double x = v.get<double>();
+  if (!std::isfinite(x) || x < lo || x > hi)
+    throw InputError(file, fmt::format("field '{}' = {} is outside [{}, {}]", key, x, lo, hi));
+  return x;
+}
+
+inline CameraOptions Camera(const nlohmann::json& spec, const CameraOptions& defaults,
+                            const std::string& file) {
+  CameraOptions o;
+  try {
+    o = CameraOptions::FromJson(spec.value("camera", nlohmann::json::object()), defaults);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(file, fmt::format("field 'camera': {}", e.what()));
+  }
+  if (spec.contains("seed")) o.seed = spec.at("seed").get<uint64_t>();
+  std::string err;
+  if (!o.IsValid(&err)) throw InputError(file, err);
+  return o;
+}
+
+// Textured backdrop of mean `level`, as seen through the camera (no lighting or noise yet).
+inline cv::Mat Backdrop(const CameraOptions& o, double level, std::mt19937_64& rng) {
+  cv::Mat n = SmoothNoise(o.width, o.height, 40.0, rng);
+  cv::Mat out = level + o.texture * n;
+  return out;
+}
+
+// Inverse camera mapping: world (x, z) of an image point (px) under the camera roll.
+inline cv::Point2d ToWorld(const CameraOptions& o, double u, double v) {
+  const double c = std::cos(o.rotation_deg * M_PI / 180.0), s = std::sin(o.rotation_deg * M_PI / 180.0);
+  const double cx = 0.5 * (o.width - 1), cy = 0.5 * (o.height - 1);
+  const double du = u - cx, dv = v - cy;
+  const double u0 = cx + c * du - s * dv, v0 = cy + s * du + c * dv;
+  return {(u0 - o.origin_x_px) * o.mm_per_px / 1000.0, (o.origin_y_px - v0) * o.mm_per_px / 1000.0};
+}
+
+// Paints every pixel by a world-space classifier `shade(x, z, bg) -> value`, averaging
+// ss×ss samples per pixel (anti-aliased edges of static or moving rigid shapes).
+template <typename Shade>
+void PaintWorld(cv::Mat& img, const CameraOptions& o, int ss, Shade&& shade) {
+  for (int r = 0; r < img.rows; ++r) {
+    float* row = img.ptr<float>(r);
+    for (int c = 0; c < img.cols; ++c) {
+      double acc = 0;
+      for (int sy = 0; sy < ss; ++sy)
+        for (int sx = 0; sx < ss; ++sx) {
+          const cv::Point2d w = ToWorld(o, c + (sx + 0.5) / ss - 0.5, r + (sy + 0.5) / ss - 0.5);
+          acc += shade(w.x, w.y, row[c]);
+        }
+      row[c] = static_cast<float>(acc / (ss * ss));
+    }
+  }
+}
+
+}  // namespace burdencal::datasets::detail

@@ -1,0 +1,211 @@
+// Virtual heap photo (thesis Fig. 26 and 36): see lab.h.
+//
+// The free surface is a cone section with flank angles α_left, α_right; the apex is rounded by a
+// morphological opening with a disc (radius chosen so the rounding spans `apex_round_fraction`
+// of the height) and the toe made concave by a closing with the table (`foot_round_fraction`).
+// Particles of diameter d pave the surface (their centres between d/2·0.2 and d/2 inside it) and
+// texture the body. The scene is drawn at `supersample`× resolution, rotated by the camera roll,
+// averaged down, lit and noised, and written as one still (JPEG by default).
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "burdencal/datasets/lab.h"
+#include "burdencal/io/atomic_file.h"
+#include "lab_common.h"
+
+namespace burdencal::datasets {
+
+using detail::Field;
+
+namespace {
+
+// Morphological opening (sign = +1) or closing (sign = −1) of the hypograph of f by a disc of
+// radius R (all in samples of one unit).
+std::vector<double> OpenClose(const std::vector<double>& f, double R, int sign) {
+  const int n = static_cast<int>(f.size()), w = static_cast<int>(std::ceil(R));
+  std::vector<double> k(2 * w + 1);
+  for (int u = -w; u <= w; ++u) k[u + w] = std::sqrt(std::max(0.0, R * R - u * u));
+  auto erode = [&](const std::vector<double>& g) {
+    std::vector<double> out(n);
+    for (int x = 0; x < n; ++x) {
+      double m = 1e300;
+      for (int u = -w; u <= w; ++u) {
+        const int j = std::clamp(x + u, 0, n - 1);
+        m = std::min(m, g[j] - k[u + w]);
+      }
+      out[x] = m + R;
+    }
+    return out;
+  };
+  auto dilate = [&](const std::vector<double>& g) {
+    std::vector<double> out(n);
+    for (int x = 0; x < n; ++x) {
+      double m = -1e300;
+      for (int u = -w; u <= w; ++u) {
+        const int j = std::clamp(x + u, 0, n - 1);
+        m = std::max(m, g[j] + k[u + w]);
+      }
+      out[x] = m - R;
+    }
+    return out;
+  };
+  return sign > 0 ? dilate(erode(f)) : erode(dilate(f));
+}
+
+}  // namespace
+
+nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
+                         const std::string& file) {
+  const double angle = Field(spec, "angle_deg", 32.0, 5.0, 60.0, file);
+  const double al = Field(spec, "angle_left_deg", angle, 5.0, 60.0, file);
+  const double ar = Field(spec, "angle_right_deg", angle, 5.0, 60.0, file);
+  const double H = Field(spec, "height_m", 0.12, 0.01, 2.0, file);
+  const double d = Field(spec, "particle_diameter_m", H / 40, 0.0, 0.5, file);
+  const double apex_frac = Field(spec, "apex_round_fraction", 0.12, 0.0, 0.5, file);
+  const double foot_frac = Field(spec, "foot_round_fraction", 0.10, 0.0, 0.5, file);
+  const double xc = Field(spec, "centre_x_m", 0.0, -10, 10, file);
+  CameraOptions defaults;
+  defaults.width = 1800;
+  defaults.height = 800;
+  defaults.mm_per_px = 0.5;
+  defaults.origin_x_px = 900;
+  defaults.origin_y_px = 560;
+  defaults.rotation_deg = 0.5;
+  defaults.supersample = 3;
+  defaults.codec = "jpg";
+  const CameraOptions cam = detail::Camera(spec, defaults, file);
+  if (cam.codec != "jpg" && cam.codec != "png" && cam.codec != "tiff16")
+    throw InputError(file, "field 'camera.codec' for a heap still must be jpg, png or tiff16");
+  std::mt19937_64 rng(cam.seed);
+  const int ss = cam.supersample;
+  const int W = cam.width * ss, Hc = cam.height * ss;
+  const double px_per_m = 1000.0 / cam.mm_per_px * ss;
+  const double x0 = cam.origin_x_px * ss, y_table = cam.origin_y_px * ss;  // canvas px
+  // Profile z(x) in canvas px above the table, per canvas column.
+  std::vector<double> z(W);
+  const double tl = std::tan(al * M_PI / 180), tr = std::tan(ar * M_PI / 180);
+  for (int c = 0; c < W; ++c) {
+    const double x = (c + 0.5) / px_per_m - (x0 / px_per_m + xc);
+    z[c] = std::max(0.0, H - (x < 0 ? -x * tl : x * tr)) * px_per_m;
+  }
+  const double amin = std::min(al, ar) * M_PI / 180, amax = std::max(al, ar) * M_PI / 180;
+  const double Hpx = H * px_per_m;
+  if (apex_frac > 0) z = OpenClose(z, apex_frac * Hpx / (std::tan(amax) * std::sin(amax)), +1);
+  if (foot_frac > 0) z = OpenClose(z, foot_frac * Hpx / (std::tan(amin / 2) * std::sin(amin)), -1);
+
+  // Canvas: wall, table, heap body, surface particles.
+  cv::Mat canvas(Hc, W, CV_32F);
+  {
+    cv::Mat wall = SmoothNoise(cam.width, cam.height, 60.0, rng), big;
+    cv::resize(wall, big, canvas.size(), 0, 0, cv::INTER_LINEAR);
+    canvas = 0.8 + cam.texture * big;
+    cv::Mat wood = SmoothNoise(cam.width, cam.height, 25.0, rng), wbig;
+    cv::resize(wood, wbig, canvas.size(), 0, 0, cv::INTER_LINEAR);
+    const int yt = static_cast<int>(std::round(y_table));
+    cv::Mat table = canvas.rowRange(yt, Hc);
+    table = 0.52 + 0.05 * wbig.rowRange(yt, Hc);
+  }
+  if (spec.contains("checkerboard")) {
+    const auto& cb = spec.at("checkerboard");
+    const double sq = cb.value("square_m", 0.02) * px_per_m;
+    const int cols = cb.value("cols", 7) + 1, rows = cb.value("rows", 5) + 1;
+    const double cx = cb.value("x_px", 60.0) * ss, cy = cb.value("y_px", 40.0) * ss;
+    cv::rectangle(canvas, cv::Rect2d(cx - sq / 2, cy - sq / 2, sq * (cols + 1), sq * (rows + 1)), 0.95, cv::FILLED);
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c)
+        if ((r + c) % 2 == 0)
+          cv::rectangle(canvas, cv::Rect2d(cx + c * sq, cy + r * sq, sq, sq), 0.08, cv::FILLED);
+  }
+  const double rp = 0.5 * d * px_per_m;
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  {
+    // Body below the surface lowered by one particle radius.
+    std::vector<cv::Point> poly;
+    for (int c = 0; c < W; c += 2)
+      if (z[c] > 0) poly.emplace_back(c, static_cast<int>(y_table - std::max(0.0, z[c] - rp)));
+    if (poly.size() > 2) {
+      poly.emplace_back(poly.back().x, static_cast<int>(y_table));
+      poly.emplace_back(poly.front().x, static_cast<int>(y_table));
+      cv::fillPoly(canvas, std::vector<std::vector<cv::Point>>{poly}, 0.22, cv::LINE_AA);
+    }
+    // Texture of the body: random particles inside it.
+    double area = 0;
+    for (double v : z) area += std::max(0.0, v - rp);
+    const int n_in = rp > 0.5 ? static_cast<int>(area / (4 * rp * rp)) : 0;
+    std::uniform_int_distribution<int> col(0, W - 1);
+    for (int i = 0; i < n_in; ++i) {
+      const int c = col(rng);
+      if (z[c] <= 2 * rp) continue;
+      const double y = y_table - U(rng) * (z[c] - 2 * rp) - rp;
+      cv::circle(canvas, cv::Point(c, static_cast<int>(y)), static_cast<int>(rp * (0.7 + 0.5 * U(rng))),
+                 0.12 + 0.22 * U(rng), cv::FILLED, cv::LINE_AA);
+    }
+    // Surface particles along the profile, by arc length.
+    if (rp > 0.5) {
+      double acc = 0;
+      for (int c = 1; c < W; ++c) {
+        if (z[c] <= 0 && z[c - 1] <= 0) continue;
+        acc += std::hypot(1.0, z[c] - z[c - 1]);
+        if (acc < 1.6 * rp * (0.8 + 0.4 * U(rng))) continue;
+        acc = 0;
+        const double slope = (z[std::min(W - 1, c + 1)] - z[c - 1]) / 2;
+        const double nx = -slope / std::hypot(1.0, slope), nz = 1 / std::hypot(1.0, slope);
+        const double depth = rp * (0.2 + 0.8 * U(rng));
+        const double px = c - nx * depth, pz = z[c] - nz * depth;
+        if (pz < rp * 0.5) continue;
+        cv::circle(canvas, cv::Point(static_cast<int>(px), static_cast<int>(y_table - pz)),
+                   static_cast<int>(rp * (0.85 + 0.3 * U(rng))), 0.12 + 0.22 * U(rng), cv::FILLED,
+                   cv::LINE_AA);
+      }
+    }
+  }
+  // Camera roll about the image centre, then down to sensor resolution.
+  if (cam.rotation_deg != 0) {
+    const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(0.5f * (W - 1), 0.5f * (Hc - 1)), cam.rotation_deg, 1.0);
+    cv::Mat r;
+    cv::warpAffine(canvas, r, rot, canvas.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    canvas = r;
+  }
+  cv::Mat frame;
+  cv::resize(canvas, frame, cv::Size(cam.width, cam.height), 0, 0, cv::INTER_AREA);
+  Sensor sensor(cam, rng);
+  const cv::Mat out = sensor.Expose(frame);
+  std::filesystem::create_directories(out_dir);
+  const std::string ext = cam.codec == "tiff16" ? ".tif" : "." + cam.codec;
+  const auto path = std::filesystem::path(out_dir) / ("heap" + ext);
+  const auto tmp = io::TempPathFor(path);
+  std::vector<int> params;
+  if (cam.codec == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, cam.jpeg_quality};
+  if (!cv::imwrite(tmp.string(), out, params)) throw InputError(path.string(), "cannot write image");
+  io::CommitTemp(tmp, path);
+
+  nlohmann::json truth = spec;
+  truth["experiment"] = "heap";
+  truth["angle_left_deg"] = al;
+  truth["angle_right_deg"] = ar;
+  truth["angle_deg"] = 0.5 * (al + ar);
+  truth["height_m"] = H;
+  truth["particle_diameter_m"] = d;
+  truth["apex_round_fraction"] = apex_frac;
+  truth["foot_round_fraction"] = foot_frac;
+  truth["camera"] = cam.ToJson();
+  truth["media"] = path.filename().string();
+  io::WriteJsonAtomic(std::filesystem::path(out_dir) / "truth.json", truth);
+  return truth;
+}
+
+nlohmann::json Synth(const std::string& experiment, const nlohmann::json& spec,
+                     const std::string& out_dir, const std::string& spec_file) {
+  if (!spec.is_object()) throw InputError(spec_file, "truth specification must be a JSON object");
+  if (experiment == "drop") return SynthDrop(spec, out_dir, spec_file);
+  if (experiment == "roll") return SynthRoll(spec, out_dir, spec_file);
+  if (experiment == "tilt") return SynthTilt(spec, out_dir, spec_file);
+  if (experiment == "heap") return SynthHeap(spec, out_dir, spec_file);
+  throw InputError(spec_file, "unknown experiment '" + experiment + "' (drop, roll, tilt, heap)");
+}
+
+}  // namespace burdencal::datasets

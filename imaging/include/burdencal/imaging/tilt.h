@@ -1,0 +1,39 @@
+// Static friction from a tilting-plane video (thesis §4.2.1 (2), Fig. 34: μs = tan θ at onset).
+//
+// In each frame the plane (the bright bar) is segmented and its angle taken from the second
+// moments of its mask; the particle plate (the dark body on it) is segmented and its position
+// along the plane measured relative to the plane's centroid, so the rotation itself does not
+// move it. The onset of sliding is back-extrapolated: s(t) = s₀ before t₀ and
+// s₀ + c₂ (t − t₀)² + c₃ (t − t₀)³ after it (quadratic when kinetic friction drops at once, cubic
+// when it equals μs and the drive grows with the angle), with t₀ found by NLopt on the profile
+// of the residual sum of squares — not the first frame past a threshold. θ(t) is a line fit of
+// the per-frame angles; μs = tan θ(t₀). The uncertainty combines the angle fit and the
+// curvature of the residual profile in t₀.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace burdencal::imaging {
+
+struct TiltOptions {
+  double max_slide_px = 40.0;  // only the start of the slide is modelled
+  bool IsValid(std::string* error) const;
+};
+
+struct TiltSummary {
+  double mu_s = 0, mu_s_u = 0;
+  double onset_angle_deg = 0, onset_angle_u_deg = 0;
+  double onset_t_s = 0, onset_t_u_s = 0;
+  double tilt_rate_deg_s = 0;
+  double plane_angle_rms_deg = 0;  // scatter of per-frame angles about the line fit
+  int frames = 0, frames_used = 0;
+  std::vector<double> t_s, angle_deg, slide_px;  // per frame (NaN where not measured)
+  nlohmann::json ToJson() const;
+};
+
+TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions& options);
+
+}  // namespace burdencal::imaging

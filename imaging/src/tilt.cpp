@@ -1,0 +1,232 @@
+// Static friction from a tilting-plane video: see tilt.h.
+#include "burdencal/imaging/tilt.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <nlopt.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "burdencal/constants.h"
+#include "burdencal/imaging/fit.h"
+#include "burdencal/imaging/media.h"
+#include "burdencal/io/error.h"
+
+namespace burdencal::imaging {
+
+bool TiltOptions::IsValid(std::string* error) const {
+  if (!(max_slide_px > 2)) {
+    if (error) *error = "max_slide_px must be > 2";
+    return false;
+  }
+  return true;
+}
+
+nlohmann::json TiltSummary::ToJson() const {
+  nlohmann::json per = nlohmann::json::array();
+  for (size_t i = 0; i < t_s.size(); ++i)
+    per.push_back({t_s[i], std::isfinite(angle_deg[i]) ? nlohmann::json(angle_deg[i]) : nlohmann::json(nullptr),
+                   std::isfinite(slide_px[i]) ? nlohmann::json(slide_px[i]) : nlohmann::json(nullptr)});
+  return {{"mu_s", mu_s},
+          {"mu_s_u", mu_s_u},
+          {"onset_angle_deg", onset_angle_deg},
+          {"onset_angle_u_deg", onset_angle_u_deg},
+          {"onset_t_s", onset_t_s},
+          {"onset_t_u_s", onset_t_u_s},
+          {"tilt_rate_deg_s", tilt_rate_deg_s},
+          {"plane_angle_rms_deg", plane_angle_rms_deg},
+          {"frames", frames},
+          {"frames_used", frames_used},
+          {"per_frame_columns", {"t_s", "plane_angle_deg", "plate_along_plane_px"}},
+          {"per_frame", per}};
+}
+
+namespace {
+
+struct FrameMeasure {
+  bool ok = false;
+  double angle_deg = 0;  // plane angle, image x right / y up
+  double along_px = 0;   // plate centroid along the plane, from the plane centroid
+};
+
+int LargestComponent(const cv::Mat& mask, cv::Mat& labels, cv::Mat& stats) {
+  cv::Mat centroids;
+  const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+  int best = -1, area = 0;
+  for (int i = 1; i < n; ++i)
+    if (stats.at<int>(i, cv::CC_STAT_AREA) > area) area = stats.at<int>(i, cv::CC_STAT_AREA), best = i;
+  return best;
+}
+
+FrameMeasure MeasureFrame(const cv::Mat& gray) {
+  FrameMeasure m;
+  cv::Mat u8;
+  gray.convertTo(u8, CV_8U, 255.0);
+  cv::Mat bright;
+  cv::threshold(u8, bright, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
+  cv::Mat labels, stats;
+  const int plane = LargestComponent(bright, labels, stats);
+  if (plane < 0) return m;
+  cv::Mat plane_mask = labels == plane;
+  const cv::Moments pm = cv::moments(plane_mask, true);
+  if (pm.m00 < 100) return m;
+  const double cx = pm.m10 / pm.m00, cy = pm.m01 / pm.m00;
+  const double phi = 0.5 * std::atan2(2 * pm.mu11, pm.mu20 - pm.mu02);  // y down
+  // Elongation check: a plane is a bar, not a blob.
+  const double l1 = pm.mu20 + pm.mu02, l2 = std::sqrt(4 * pm.mu11 * pm.mu11 + std::pow(pm.mu20 - pm.mu02, 2));
+  if ((l1 - l2) <= 0 || (l1 + l2) / (l1 - l2) < 20) return m;
+  m.angle_deg = -phi * kDegPerRad;
+  // The plate sits on the plane: search a band above the plane's top face, as deep as the plane
+  // is long / 6, and take the dark Otsu class of that band.
+  const double ux = std::cos(phi), uy = std::sin(phi);  // along the plane, image axes
+  double nx = -uy, ny = ux;                              // normal; orient it upwards (−y)
+  if (ny > 0) nx = -nx, ny = -ny;
+  const double half_thick = std::sqrt(3.0 * (l1 - l2) / 2 / pm.m00);  // from the minor moment
+  const double half_len = std::sqrt(3.0 * (l1 + l2) / 2 / pm.m00);
+  const double depth = std::max(10.0, half_len / 3);
+  cv::Mat band(u8.size(), CV_8U, cv::Scalar(0));
+  std::vector<uint8_t> vals;
+  for (int r = 0; r < u8.rows; ++r)
+    for (int c = 0; c < u8.cols; ++c) {
+      const double b = (c - cx) * nx + (r - cy) * ny, a = (c - cx) * ux + (r - cy) * uy;
+      if (b > half_thick + 1 && b < half_thick + depth && std::abs(a) < half_len) {
+        band.at<uint8_t>(r, c) = 255;
+        vals.push_back(u8.at<uint8_t>(r, c));
+      }
+    }
+  if (vals.size() < 50) return m;
+  cv::Mat v(vals, false);
+  const double t_dark = cv::threshold(v, v.clone(), 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
+  cv::Mat dark = (u8 < t_dark) & band;
+  cv::morphologyEx(dark, dark, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
+  cv::Mat dl, ds;
+  const int plate = LargestComponent(dark, dl, ds);
+  if (plate < 0) return m;
+  const cv::Moments qm = cv::moments(dl == plate, true);
+  if (qm.m00 < 20) return m;
+  const double px = qm.m10 / qm.m00, py = qm.m01 / qm.m00;
+  // Orient u up the slope (towards smaller image y).
+  const double sgn = uy > 0 ? -1.0 : 1.0;
+  m.along_px = sgn * ((px - cx) * ux + (py - cy) * uy);
+  m.ok = true;
+  return m;
+}
+
+// For fixed t0: least squares of s = s0 + c2 τ² + c3 τ³ (τ = max(t − t0, 0)); returns SSR.
+double HingeSsr(const std::vector<double>& t, const std::vector<double>& s, double t0,
+                Eigen::Vector3d* coef = nullptr) {
+  Eigen::MatrixXd A(t.size(), 3);
+  Eigen::VectorXd b(t.size());
+  for (size_t i = 0; i < t.size(); ++i) {
+    const double tau = std::max(0.0, t[i] - t0);
+    A.row(i) << 1.0, tau * tau, tau * tau * tau;
+    b(i) = s[i];
+  }
+  const Eigen::Vector3d c = A.colPivHouseholderQr().solve(b);
+  if (coef) *coef = c;
+  return (A * c - b).squaredNorm();
+}
+
+}  // namespace
+
+TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions& opt) {
+  std::string err;
+  if (!opt.IsValid(&err)) throw InputError(media, err);
+  if (!(fps > 0) || !std::isfinite(fps)) throw InputError(media, fmt::format("--fps must be > 0 (got {})", fps));
+  auto reader = MediaReader::Open(media);
+  TiltSummary out;
+  cv::Mat f;
+  int i = 0;
+  double range = 0;
+  while (reader->Next(f)) {
+    double mn, mx;
+    cv::minMaxLoc(f, &mn, &mx);
+    range = std::max(range, mx - mn);
+    const FrameMeasure m = MeasureFrame(f);
+    out.t_s.push_back(i / fps);
+    out.angle_deg.push_back(m.ok ? m.angle_deg : NAN);
+    out.slide_px.push_back(m.ok ? m.along_px : NAN);
+    ++i;
+  }
+  out.frames = i;
+  if (i == 0) throw InputError(media, "media contains no frames");
+  if (range < 1e-3) throw InputError(media, "all frames are blank (no contrast)");
+  std::vector<double> t, a, s;
+  for (size_t k = 0; k < out.t_s.size(); ++k)
+    if (std::isfinite(out.angle_deg[k])) t.push_back(out.t_s[k]), a.push_back(out.angle_deg[k]), s.push_back(out.slide_px[k]);
+  if (t.size() < 10) throw InputError(media, "no tilting plane with a particle plate found (fewer than 10 frames)");
+
+  // Angle line θ(t).
+  const PolyFit af = FitPolynomialRobust(t, a, 1);
+  out.tilt_rate_deg_s = af.coef[1];
+  out.plane_angle_rms_deg = af.rms;
+  if (std::abs(out.tilt_rate_deg_s) * (t.back() - t.front()) < 0.5)
+    throw InputError(media, "the plane does not tilt (less than 0.5 degrees over the clip)");
+
+  // Rough onset: first frame whose displacement from the early median exceeds 8 noise sigmas.
+  const size_t n0 = std::max<size_t>(5, t.size() / 10);
+  std::vector<double> early(s.begin(), s.begin() + n0);
+  std::nth_element(early.begin(), early.begin() + n0 / 2, early.end());
+  const double s_early = early[n0 / 2];
+  std::vector<double> dev;
+  for (size_t k = 0; k < n0; ++k) dev.push_back(std::abs(s[k] - s_early));
+  std::nth_element(dev.begin(), dev.begin() + n0 / 2, dev.end());
+  const double noise = std::max(1.4826 * dev[n0 / 2], 0.02);
+  size_t moved = t.size();
+  for (size_t k = 0; k < t.size(); ++k)
+    if (std::abs(s[k] - s_early) > std::max(8 * noise, 1.0)) {
+      // Require it to stay moved (not a glitch).
+      bool stays = true;
+      for (size_t q = k; q < std::min(t.size(), k + 3); ++q) stays &= std::abs(s[q] - s_early) > std::max(8 * noise, 1.0);
+      if (stays) { moved = k; break; }
+    }
+  if (moved == t.size()) throw InputError(media, "the particle plate never slides in the clip");
+  size_t end = moved;
+  while (end < t.size() && std::abs(s[end] - s_early) < opt.max_slide_px) ++end;
+  std::vector<double> tf(t.begin(), t.begin() + end), sf(s.begin(), s.begin() + end);
+  out.frames_used = static_cast<int>(tf.size());
+  // Profile of SSR over t0: a grid over the frames before the rough onset, then NLopt.
+  const double dt = 1.0 / fps;
+  double best_t0 = t[moved], best = 1e300;
+  for (double t0 = t[moved] - 60 * dt; t0 <= t[moved]; t0 += 0.25 * dt) {
+    if (t0 < tf.front()) continue;
+    const double r = HingeSsr(tf, sf, t0);
+    if (r < best) best = r, best_t0 = t0;
+  }
+  nlopt::opt solver(nlopt::LN_BOBYQA, 1);
+  solver.set_lower_bounds(std::vector<double>{best_t0 - 1.0 * dt});
+  solver.set_upper_bounds(std::vector<double>{best_t0 + 1.0 * dt});
+  solver.set_xtol_abs(1e-6 * dt);
+  std::pair<std::vector<double>*, std::vector<double>*> data(&tf, &sf);
+  solver.set_min_objective(
+      [](const std::vector<double>& x, std::vector<double>&, void* data) {
+        auto* d = static_cast<std::pair<std::vector<double>*, std::vector<double>*>*>(data);
+        return HingeSsr(*d->first, *d->second, x[0]);
+      },
+      &data);
+  std::vector<double> x{best_t0};
+  double minf = best;
+  try {
+    solver.optimize(x, minf);
+  } catch (const std::exception&) {
+    // Keep the grid optimum: BOBYQA can stop on a flat profile.
+  }
+  const double t0 = minf <= best ? x[0] : best_t0;
+  const double ssr0 = std::min(minf, best);
+  const double s2 = ssr0 / std::max<double>(1, tf.size() - 4);
+  // Profile curvature: ΔSSR = s² at ±σ(t0).
+  const double h = 0.25 * dt;
+  const double curv = (HingeSsr(tf, sf, t0 + h) - 2 * ssr0 + HingeSsr(tf, sf, t0 - h)) / (h * h);
+  out.onset_t_s = t0;
+  out.onset_t_u_s = curv > 0 ? std::sqrt(2 * s2 / curv) : dt;
+  out.onset_angle_deg = af.Eval(t0);
+  const double var_line = af.cov(0, 0) + 2 * t0 * af.cov(0, 1) + t0 * t0 * af.cov(1, 1);
+  out.onset_angle_u_deg = std::sqrt(var_line + std::pow(out.tilt_rate_deg_s * out.onset_t_u_s, 2));
+  const double th = std::abs(out.onset_angle_deg) / kDegPerRad;
+  out.mu_s = std::tan(th);
+  out.mu_s_u = out.onset_angle_u_deg / kDegPerRad / std::pow(std::cos(th), 2);
+  out.onset_angle_deg = std::abs(out.onset_angle_deg);
+  return out;
+}
+
+}  // namespace burdencal::imaging
