@@ -68,7 +68,7 @@ void AddTrackOptions(CLI::App* cmd, Common& c) {
 }
 
 void Emit(const json& j, const std::string& out) {
-  if (out.empty()) std::cout << j.dump(2) << "\n";
+  if (out.empty() || out == "-") std::cout << j.dump(2) << "\n";
   else io::WriteJsonAtomic(out, j);
 }
 
@@ -221,7 +221,8 @@ int main(int argc, char** argv) {
       if (track->count("--mm-per-px")) RequirePositive(tr.mm_per_px, "--mm-per-px", tr.media);
       const im::Track t = im::TrackParticle(tr.media, tr.fps, TrackOptionsFrom(tr));
       if (!tr.h5_out.empty()) WriteTrackH5(t, tr.h5_out, tr.media, tr.mm_per_px);
-      if (!tr.csv_out.empty()) io::WriteFileAtomic(tr.csv_out, TrackCsv(t, tr));
+      if (tr.csv_out == "-") std::cout << TrackCsv(t, tr);
+      else if (!tr.csv_out.empty()) io::WriteFileAtomic(tr.csv_out, TrackCsv(t, tr));
       if (!tr.json_out.empty() || tr.csv_out.empty()) Emit(TrackJson(t, tr), tr.json_out);
     } else if (*mdrop) {
       RequirePositive(dr.fps, "--fps", dr.media);

@@ -126,7 +126,7 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
   std::vector<double> t, y;
   double radius = 0;
   for (const auto& p : track.points) {
-    if (!p.found) continue;
+    if (!p.found || p.touches_border) continue;  // a cut-off particle has a biased centre
     t.push_back(p.t_s);
     y.push_back(p.y_px);
     radius += p.radius_px;
@@ -176,28 +176,42 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
   }
   if (arcs.size() < 2) throw InputError(source, "no outgoing arc after the first impact");
 
-  // Joint fit.
-  const double h_max = dt_frame / 4;
-  std::vector<std::array<double, 2>> p(arcs.size());
-  double a = 0, k = 0;
+  // Start values: a parabola per arc. An arc that a parabola does not describe (two small
+  // bounces merged because the second was not resolved, the particle at rest) ends the series.
+  std::vector<std::array<double, 2>> p;
+  std::vector<double> arc_rms, arc_a;
+  for (const auto& arc : arcs) {
+    Eigen::MatrixXd A(arc.t.size(), 3);
+    Eigen::VectorXd bv(arc.t.size());
+    for (size_t j = 0; j < arc.t.size(); ++j) {
+      const double tau = arc.t[j] - arc.t_ref;
+      A.row(j) << 1, tau, 0.5 * tau * tau;
+      bv(j) = arc.y[j];
+    }
+    const Eigen::Vector3d c = A.colPivHouseholderQr().solve(bv);
+    p.push_back({c[0], c[1]});
+    arc_rms.push_back(std::sqrt((A * c - bv).squaredNorm() / arc.t.size()));
+    arc_a.push_back(c[2]);
+  }
   {
-    // Start: per-arc parabolas; a from the longest arc.
-    size_t longest = 0;
-    for (size_t i = 0; i < arcs.size(); ++i) {
-      const auto& arc = arcs[i];
-      Eigen::MatrixXd A(arc.t.size(), 3);
-      Eigen::VectorXd bv(arc.t.size());
-      for (size_t j = 0; j < arc.t.size(); ++j) {
-        const double tau = arc.t[j] - arc.t_ref;
-        A.row(j) << 1, tau, 0.5 * tau * tau;
-        bv(j) = arc.y[j];
+    std::vector<double> sorted = arc_rms;
+    std::sort(sorted.begin(), sorted.end());
+    const double med = sorted[sorted.size() / 2];
+    for (size_t i = 1; i < arcs.size(); ++i) {
+      // Rise of the arc: a hop lower than a quarter radius is not resolved as a free flight.
+      const double rise = *std::max_element(arcs[i].y.begin(), arcs[i].y.end()) - arcs[i].y_min_obs;
+      if (arc_rms[i] > std::max(4 * med, 0.5) || rise < std::max(2.0, 0.25 * radius)) {
+        arcs.resize(i);
+        p.resize(i);
+        break;
       }
-      const Eigen::Vector3d c = A.colPivHouseholderQr().solve(bv);
-      p[i] = {c[0], c[1]};
-      if (arc.t.size() > arcs[longest].t.size()) longest = i;
-      if (i == longest) a = c[2];
     }
   }
+  if (arcs.size() < 2) throw InputError(source, "no outgoing arc after the first impact could be fitted");
+  const double h_max = dt_frame / 4;
+  double a = arc_a[0], k = 0;
+  for (size_t i = 0; i < arcs.size(); ++i)
+    if (arcs[i].t.size() > arcs[0].t.size()) a = arc_a[i];
   ceres::Problem problem;
   std::vector<ArcModel> models;
   for (const auto& arc : arcs) models.push_back({arc.t_ref, h_max});

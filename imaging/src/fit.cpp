@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "burdencal/io/error.h"
 
@@ -76,6 +77,56 @@ PolyFit FitPolynomialRobust(const std::vector<double>& t, const std::vector<doub
   return f;
 }
 
+PolyFit FitPolynomialLmeds(const std::vector<double>& t, const std::vector<double>& y,
+                           int degree) {
+  const size_t n = t.size(), p = static_cast<size_t>(degree) + 1;
+  if (n <= p + 1) return FitPolynomial(t, y, degree);
+  std::mt19937_64 rng(12345);
+  std::uniform_int_distribution<size_t> pick(0, n - 1);
+  double best_med = 1e300;
+  Eigen::VectorXd best;
+  std::vector<double> r2(n);
+  const int trials = static_cast<int>(std::min<size_t>(500, n * n));
+  for (int k = 0; k < trials; ++k) {
+    std::vector<size_t> idx;
+    while (idx.size() < p) {
+      const size_t i = pick(rng);
+      if (std::find(idx.begin(), idx.end(), i) == idx.end()) idx.push_back(i);
+    }
+    Eigen::MatrixXd A(p, p);
+    Eigen::VectorXd b(p);
+    for (size_t r = 0; r < p; ++r) {
+      double q = 1;
+      for (size_t c = 0; c < p; ++c, q *= t[idx[r]]) A(r, c) = q;
+      b(r) = y[idx[r]];
+    }
+    const Eigen::FullPivLU<Eigen::MatrixXd> lu(A);
+    if (!lu.isInvertible()) continue;
+    const Eigen::VectorXd c = lu.solve(b);
+    for (size_t i = 0; i < n; ++i) {
+      double v = 0, q = 1;
+      for (size_t j = 0; j < p; ++j, q *= t[i]) v += c[j] * q;
+      r2[i] = (y[i] - v) * (y[i] - v);
+    }
+    std::nth_element(r2.begin(), r2.begin() + n / 2, r2.end());
+    if (r2[n / 2] < best_med) best_med = r2[n / 2], best = c;
+  }
+  if (best.size() == 0) return FitPolynomial(t, y, degree);
+  const double scale = 1.4826 * (1 + 5.0 / (n - p)) * std::sqrt(best_med);
+  std::vector<bool> use(n);
+  int m = 0;
+  for (size_t i = 0; i < n; ++i) {
+    double v = 0, q = 1;
+    for (size_t j = 0; j < p; ++j, q *= t[i]) v += best[j] * q;
+    use[i] = std::abs(y[i] - v) <= std::max(2.5 * scale, 1e-6);
+    m += use[i];
+  }
+  if (m <= static_cast<int>(p)) return FitPolynomial(t, y, degree);
+  PolyFit f = FitMasked(t, y, degree, use);
+  f.inlier = use;
+  return f;
+}
+
 PathSummary SummarizePath(const Track& track) {
   std::vector<double> t, x, y;
   for (const auto& p : track.points) {
@@ -85,8 +136,8 @@ PathSummary SummarizePath(const Track& track) {
     y.push_back(p.y_px);
   }
   if (t.size() < 4) throw InputError("", "fewer than 4 frames with a particle: no path fit");
-  // Trim gross outliers first with robust linear fits of x(t) and y(t).
-  const PolyFit fx = FitPolynomialRobust(t, x, 2), fy = FitPolynomialRobust(t, y, 2);
+  // Trim gross outliers first with least-median fits of x(t) and y(t).
+  const PolyFit fx = FitPolynomialLmeds(t, x, 2), fy = FitPolynomialLmeds(t, y, 2);
   std::vector<double> tt, xx, yy;
   for (size_t i = 0; i < t.size(); ++i) {
     if (!fx.inlier[i] || !fy.inlier[i]) continue;

@@ -52,7 +52,7 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
   for (const auto& p : track.points)
     if (p.found && !p.touches_border) t.push_back(p.t_s), x.push_back(p.x_px), y.push_back(p.y_px);
   if (t.size() < 8) throw InputError(source, "particle found in fewer than 8 frames");
-  const PolyFit fx = FitPolynomialRobust(t, x, 2), fy = FitPolynomialRobust(t, y, 2);
+  const PolyFit fx = FitPolynomialLmeds(t, x, 2), fy = FitPolynomialLmeds(t, y, 2);
   std::vector<double> tt, xx, yy;
   for (size_t i = 0; i < t.size(); ++i)
     if (fx.inlier[i] && fy.inlier[i]) tt.push_back(t[i]), xx.push_back(x[i]), yy.push_back(y[i]);

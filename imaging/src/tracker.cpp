@@ -249,23 +249,32 @@ Plan MakePlan(const std::vector<cv::Mat>& samples, double blank_range, const Tra
       // The median shows the background only where the particle sat in fewer than half of the
       // samples: require the detections to span more than 2.5 particle diameters.
       Detector det(opt, plan.background, plan.polarity, plan.sigma);
-      double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300, rsum = 0, r2sum = 0;
-      int found = 0;
+      std::vector<double> xs, ys, rs;
       for (size_t i = 0; i < samples.size(); ++i) {
         const TrackPoint p = det.Detect(samples[i], static_cast<int>(i), fps);
         if (!p.found) continue;
-        ++found;
-        xmin = std::min(xmin, p.x_px), xmax = std::max(xmax, p.x_px);
-        ymin = std::min(ymin, p.y_px), ymax = std::max(ymax, p.y_px);
-        rsum += p.radius_px;
-        r2sum += p.radius_px * p.radius_px;
+        xs.push_back(p.x_px), ys.push_back(p.y_px), rs.push_back(p.radius_px);
       }
       // ... and a polluted median shows up as blobs whose size varies from frame to frame.
-      const double span = std::hypot(xmax - xmin, ymax - ymin);
-      const double rmean = found > 0 ? rsum / found : 0.0;
-      const double rcv =
-          found > 1 ? std::sqrt(std::max(0.0, r2sum / found - rmean * rmean)) / rmean : 1.0;
-      if (found < 3 || span < 2.5 * 2.0 * rmean || rcv > 0.15) {
+      // Robust statistics: a few wrong detections (a hand in the view) must not decide.
+      auto quantile = [](std::vector<double> v, double q) {
+        std::sort(v.begin(), v.end());
+        return v[static_cast<size_t>(q * (v.size() - 1))];
+      };
+      if (rs.size() < 3)
+        throw InputError(source, "no particle found: nothing moves against the background "
+                                 "(use --segment threshold for a still particle)");
+      bool ok = true;
+      {
+        const double rmed = quantile(rs, 0.5);
+        std::vector<double> dev;
+        for (double r : rs) dev.push_back(std::abs(r - rmed));
+        const double rcv = 1.4826 * quantile(dev, 0.5) / rmed;
+        const double span = std::hypot(quantile(xs, 0.9) - quantile(xs, 0.1),
+                                       quantile(ys, 0.9) - quantile(ys, 0.1));
+        ok = span >= 2.5 * 2.0 * rmed && rcv <= 0.3;
+      }
+      if (!ok) {
         plan.background.release();
         plan.segmentation = "threshold";
       }

@@ -30,6 +30,11 @@ PolyFit FitPolynomial(const std::vector<double>& t, const std::vector<double>& y
 PolyFit FitPolynomialRobust(const std::vector<double>& t, const std::vector<double>& y, int degree,
                             double k_mad = 4.0);
 
+// Least median of squares (Rousseeuw 1984) followed by FitPolynomialRobust on its inliers:
+// survives up to half the samples being gross outliers (a hand crossing the view, a second
+// object). Subsets are drawn from a fixed-seed generator, so the result is repeatable.
+PolyFit FitPolynomialLmeds(const std::vector<double>& t, const std::vector<double>& y, int degree);
+
 // Straight-path summary of a track: principal direction of the found centres, distance along
 // it s(t), the rms perpendicular residual, and constant-velocity / constant-acceleration fits of
 // s(t) (outliers trimmed). Speeds are in px/s; multiply by the scale for physical units.

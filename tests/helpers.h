@@ -1,0 +1,55 @@
+// Test helpers: scratch directories, running the CLI, a synthetic disc frame.
+#pragma once
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+namespace burdencal::test {
+
+inline std::filesystem::path ScratchDir(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("burdencal-test-" + std::to_string(::getpid())) / name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+inline std::string Slurp(const std::filesystem::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Runs the burdencal binary with `args` (already shell-quoted where needed).
+inline RunResult RunCli(const std::string& args) {
+  const auto dir = ScratchDir("cli-run");
+  const auto out = dir / "out.txt", err = dir / "err.txt";
+  const std::string cmd = std::string(BURDENCAL_CLI) + " " + args + " >" + out.string() + " 2>" + err.string();
+  const int status = std::system(cmd.c_str());
+  RunResult r;
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = Slurp(out);
+  r.err = Slurp(err);
+  return r;
+}
+
+inline std::string RealData() { return BURDENCAL_REAL_DATA; }
+
+}  // namespace burdencal::test
