@@ -16,6 +16,7 @@
 #include "burdencal/imaging/fit.h"
 #include "burdencal/imaging/heap.h"
 #include "burdencal/imaging/roll.h"
+#include "burdencal/imaging/session.h"
 #include "burdencal/imaging/tilt.h"
 #include "burdencal/imaging/tracker.h"
 #include "burdencal/io/atomic_file.h"
@@ -209,6 +210,12 @@ int main(int argc, char** argv) {
   synth->add_option("--truth", synth_truth, "truth specification (JSON)")->required();
   synth->add_option("--out", synth_out, "output directory")->required();
 
+  // --- run ---
+  auto* run = app.add_subcommand("run", "measure every experiment of a lab session (manifest.json)");
+  std::string run_session, run_out;
+  run->add_option("SESSION", run_session, "session folder with manifest.json")->required();
+  run->add_option("--out", run_out, "output folder (results.json, card.json)")->required();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -287,6 +294,29 @@ int main(int argc, char** argv) {
       }
       const im::HeapSummary s = im::MeasureHeap(he.media, o);
       Emit(s.ToJson(), he.json_out);
+    } else if (*run) {
+      const json results = im::RunSession(run_session);
+      std::filesystem::create_directories(run_out);
+      io::WriteJsonAtomic(std::filesystem::path(run_out) / "results.json", results);
+      io::WriteJsonAtomic(std::filesystem::path(run_out) / "card.json", results["card"]);
+      int failed = 0;
+      for (const auto& e : results["experiments"]) {
+        if (e["ok"]) {
+          std::cout << fmt::format("{:<20} ok\n", e["id"].get<std::string>());
+        } else {
+          ++failed;
+          std::cout << fmt::format("{:<20} FAILED: {}\n", e["id"].get<std::string>(), e["error"].get<std::string>());
+        }
+      }
+      for (const auto& [pair, v] : results["pairs"].items())
+        for (const auto& [field, c] : v.items())
+          std::cout << fmt::format("{:<16} {:<17} {:.3f} ± {:.3f} (n = {})\n", pair, field,
+                                   c["value"].get<double>(), c["u"].get<double>(), c["n"].get<int>());
+      for (const auto& [mat, c] : results["angle_of_repose_deg"].items())
+        std::cout << fmt::format("{:<16} {:<17} {:.2f} ± {:.2f} deg (n = {})\n", mat, "angle_of_repose",
+                                 c["value"].get<double>(), c["u"].get<double>(), c["n"].get<int>());
+      std::cout << "wrote " << (std::filesystem::path(run_out) / "results.json").string() << " and card.json\n";
+      if (failed) return 4;
     } else if (*synth) {
       const json spec = io::ReadJsonFile(synth_truth);
       const json truth = burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);

@@ -7,6 +7,7 @@ add_library(burdencal_imaging
   src/roll.cpp
   src/tilt.cpp
   src/heap.cpp
+  src/session.cpp
 )
 target_include_directories(burdencal_imaging PUBLIC include)
 target_link_libraries(burdencal_imaging

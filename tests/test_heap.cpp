@@ -40,10 +40,10 @@ TEST_CASE("left and right flanks are measured separately on an asymmetric heap",
 TEST_CASE("scale from a checkerboard in the frame", "[accuracy]") {
   const auto dir = test::ScratchDir("heap-checker");
   const nlohmann::json spec = {{"angle_deg", 30}, {"seed", 4}, {"camera", {{"codec", "png"}}},
-                               {"checkerboard", {{"square_m", 0.015}, {"cols", 7}, {"rows", 5}, {"x_px", 40}, {"y_px", 40}}}};
+                               {"checkerboard", {{"square_m", 0.008}, {"cols", 7}, {"rows", 5}, {"x_px", 700}, {"y_px", 20}}}};
   const auto truth = datasets::SynthHeap(spec, dir.string());
   imaging::HeapOptions o;
-  o.checker_square_mm = 15;
+  o.checker_square_mm = 8;
   const auto s = imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o);
   CHECK(s.scale_source == "checkerboard");
   // The board lies in the (slightly rotated) image plane: scale within 1 %.

@@ -30,8 +30,9 @@ bool CameraOptions::IsValid(std::string* error) const {
   if (time_samples < 1 || time_samples > 64) return fail("camera.time_samples must be in [1, 64]");
   if (!(std::abs(rotation_deg) <= 10)) return fail("camera.rotation_deg must be within ±10");
   if (!(full_well > 0) || !(read_noise >= 0)) return fail("camera noise parameters must be positive");
-  if (codec != "mjpg" && codec != "ffv1" && codec != "png" && codec != "jpg" && codec != "tiff16")
-    return fail("camera.codec must be one of mjpg, ffv1, png, jpg, tiff16 (got '" + codec + "')");
+  if (codec != "mjpg" && codec != "ffv1" && codec != "h264" && codec != "png" && codec != "jpg" &&
+      codec != "tiff16")
+    return fail("camera.codec must be one of mjpg, ffv1, h264, png, jpg, tiff16 (got '" + codec + "')");
   if (jpeg_quality < 10 || jpeg_quality > 100) return fail("camera.jpeg_quality must be in [10, 100]");
   return true;
 }
@@ -151,14 +152,16 @@ MediaWriter::MediaWriter(const std::string& dir, const std::string& stem, const 
     fs::create_directories(tmp_);
     return;
   }
-  const std::string ext = o.codec == "ffv1" ? ".mkv" : ".avi";
+  const std::string ext = o.codec == "ffv1" ? ".mkv" : o.codec == "h264" ? ".mp4" : ".avi";
   final_ = (fs::path(dir) / (stem + ext)).string();
   tmp_ = io::TempPathFor(final_).string();
-  const int fourcc = o.codec == "ffv1" ? cv::VideoWriter::fourcc('F', 'F', 'V', '1')
-                                       : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
+  const int fourcc = o.codec == "ffv1"   ? cv::VideoWriter::fourcc('F', 'F', 'V', '1')
+                     : o.codec == "h264" ? cv::VideoWriter::fourcc('a', 'v', 'c', '1')
+                                         : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
   std::vector<int> params;
   (void)params;
-  // MJPG through OpenCV's own encoder (it honours the quality); FFV1 through FFmpeg.
+  // All through FFmpeg (OpenCV's own MJPEG encoder corrupts frames whose height is not a
+  // multiple of 16); MJPG then uses FFmpeg's default quantiser, not jpeg_quality.
   const int api = cv::CAP_FFMPEG;
   impl_->video.open(tmp_, api, fourcc, o.fps, cv::Size(o.width, o.height), params);
   if (!impl_->video.isOpened()) throw InputError(final_, "cannot open video writer (FFmpeg)");

@@ -102,11 +102,14 @@ class Detector {
   Detector(const TrackOptions& opt, cv::Mat background, double polarity, double sigma)
       : opt_(opt), bg_(std::move(background)), polarity_(polarity), sigma_(sigma) {}
 
-  TrackPoint Detect(const cv::Mat& frame_full, int index, double fps) const {
+  // `window` (optional) narrows the search to where the particle is predicted to be.
+  TrackPoint Detect(const cv::Mat& frame_full, int index, double fps,
+                    const cv::Rect& window = cv::Rect()) const {
     TrackPoint p;
     p.frame = index;
     p.t_s = index / fps;
-    const cv::Rect roi = Roi(frame_full);
+    const cv::Rect roi = window.area() > 0 ? (Roi(frame_full) & window) : Roi(frame_full);
+    if (roi.area() == 0) return p;
     const cv::Mat frame = frame_full(roi);
     cv::Mat d;
     double thresh = 0;
@@ -152,7 +155,12 @@ class Detector {
     const int margin = 3;
     const cv::Rect box = cv::Rect(bx - margin, by - margin, bw + 2 * margin, bh + 2 * margin) &
                          cv::Rect(0, 0, d.cols, d.rows);
-    p.touches_border = bx == 0 || by == 0 || bx + bw >= d.cols || by + bh >= d.rows;
+    const cv::Rect full_roi = Roi(frame_full);
+    p.touches_border = bx + roi.x <= full_roi.x || by + roi.y <= full_roi.y ||
+                       bx + bw + roi.x >= full_roi.x + full_roi.width ||
+                       by + bh + roi.y >= full_roi.y + full_roi.height;
+    // A blob cut by the search window is re-detected on the full region by the caller.
+    p.touches_border |= window.area() > 0 && (bx == 0 || by == 0 || bx + bw >= d.cols || by + bh >= d.rows);
     // Core contrast: a high percentile of d inside the blob.
     std::vector<float> inside;
     inside.reserve(static_cast<size_t>(stats.at<int>(best, cv::CC_STAT_AREA)));
@@ -295,6 +303,41 @@ double FrameRange(const cv::Mat& f) {
   return mx - mn;
 }
 
+// Detection with a search window around the position predicted from the last two detections
+// (constant velocity), falling back to the whole region when the window misses or cuts the
+// particle. Same results as a full search whenever the particle is inside the window.
+class PredictiveTracker {
+ public:
+  PredictiveTracker(const Detector& det, double fps) : det_(det), fps_(fps) {}
+  TrackPoint Next(const cv::Mat& frame, int index) {
+    if (last_.size() == 2) {
+      const TrackPoint& a = last_[0];
+      const TrackPoint& b = last_[1];
+      const double steps = static_cast<double>(index - b.frame) / std::max(1, b.frame - a.frame);
+      const double px = b.x_px + (b.x_px - a.x_px) * steps, py = b.y_px + (b.y_px - a.y_px) * steps;
+      const double speed = std::hypot(b.x_px - a.x_px, b.y_px - a.y_px);
+      const int half = static_cast<int>(4 * b.radius_px + speed + 12);
+      const cv::Rect win(static_cast<int>(px) - half, static_cast<int>(py) - half, 2 * half, 2 * half);
+      TrackPoint p = det_.Detect(frame, index, fps_, win);
+      const bool cut = p.found && p.touches_border;
+      if (p.found && !cut) return Remember(p);
+    }
+    return Remember(det_.Detect(frame, index, fps_));
+  }
+
+ private:
+  TrackPoint Remember(const TrackPoint& p) {
+    if (p.found) {
+      if (last_.size() == 2) last_.erase(last_.begin());
+      last_.push_back(p);
+    }
+    return p;
+  }
+  const Detector& det_;
+  double fps_;
+  std::vector<TrackPoint> last_;
+};
+
 void RequireFound(const Track& t, const std::string& source) {
   if (t.found_count() == 0) throw InputError(source, "no particle found in any frame");
 }
@@ -308,11 +351,9 @@ Track TrackFrames(const std::vector<cv::Mat>& frames, double fps, const TrackOpt
   if (!(fps > 0) || !std::isfinite(fps))
     throw InputError(source_name, fmt::format("--fps must be > 0 (got {})", fps));
   FrameReservoir res(options.background_samples);
-  double range = 0;
-  for (size_t i = 0; i < frames.size(); ++i) {
-    res.Offer(static_cast<int>(i), frames[i]);
-    range = std::max(range, FrameRange(frames[i]));
-  }
+  for (size_t i = 0; i < frames.size(); ++i) res.Offer(static_cast<int>(i), frames[i]);
+  double range = 0;  // blank clips: the evenly spaced samples tell
+  for (const auto& f : res.frames()) range = std::max(range, FrameRange(f));
   const Plan plan = MakePlan(res.frames(), range, options, source_name, fps);
   Detector det(options, plan.background, plan.polarity, plan.sigma);
   Track t;
@@ -320,8 +361,8 @@ Track TrackFrames(const std::vector<cv::Mat>& frames, double fps, const TrackOpt
   t.noise_sigma = plan.sigma;
   t.background = plan.background;
   if (!frames.empty()) t.width = frames[0].cols, t.height = frames[0].rows;
-  for (size_t i = 0; i < frames.size(); ++i)
-    t.points.push_back(det.Detect(frames[i], static_cast<int>(i), fps));
+  PredictiveTracker pt(det, fps);
+  for (size_t i = 0; i < frames.size(); ++i) t.points.push_back(pt.Next(frames[i], static_cast<int>(i)));
   RequireFound(t, source_name);
   return t;
 }
@@ -338,10 +379,8 @@ Track TrackParticle(const std::string& path, double fps, const TrackOptions& opt
     auto reader = MediaReader::Open(path);
     cv::Mat f;
     int i = 0;
-    while (reader->Next(f)) {
-      res.Offer(i++, f);
-      range = std::max(range, FrameRange(f));
-    }
+    while (reader->Next(f)) res.Offer(i++, f);
+    for (const auto& s : res.frames()) range = std::max(range, FrameRange(s));
   }
   const Plan plan = MakePlan(res.frames(), range, options, path, fps);
   Detector det(options, plan.background, plan.polarity, plan.sigma);
@@ -354,7 +393,8 @@ Track TrackParticle(const std::string& path, double fps, const TrackOptions& opt
   t.height = reader->info().height;
   cv::Mat f;
   int i = 0;
-  while (reader->Next(f)) t.points.push_back(det.Detect(f, i++, fps));
+  PredictiveTracker pt(det, fps);
+  while (reader->Next(f)) t.points.push_back(pt.Next(f, i++));
   RequireFound(t, path);
   return t;
 }

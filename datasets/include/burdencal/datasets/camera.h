@@ -3,8 +3,9 @@
 // A frame is rendered by painting objects over a precomputed background with supersampled
 // coverage (`supersample`² samples per pixel) and motion blur (the exposure split into
 // `time_samples` instants), then applying uneven lighting, shot noise (Poisson, approximated as
-// Gaussian with variance I / full_well), read noise and finally the codec (MJPG / JPEG at
-// `jpeg_quality`, or lossless FFV1/PNG/16-bit TIFF). The camera may be rotated by a fraction of a
+// Gaussian with variance I / full_well), read noise and finally the codec (MJPG in AVI with
+// FFmpeg's default quantiser, JPEG stills at `jpeg_quality`, H.264 in MP4, or lossless
+// FFV1/PNG/16-bit TIFF). The camera may be rotated by a fraction of a
 // degree about the image centre, as a real tripod is. Everything is seeded.
 #pragma once
 
@@ -32,7 +33,7 @@ struct CameraOptions {
   double vignetting = 0.15;    // relative fall-off of light to the corners
   double light_gradient = 0.1; // left-right lighting slope
   double texture = 0.06;       // amplitude of the background texture
-  std::string codec = "mjpg";  // mjpg | ffv1 | png | jpg | tiff16
+  std::string codec = "mjpg";  // mjpg | ffv1 | h264 | png | jpg | tiff16
   int jpeg_quality = 90;
   uint64_t seed = 1;
 

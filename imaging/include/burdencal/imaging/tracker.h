@@ -25,8 +25,8 @@ struct TrackOptions {
   double threshold_sigma = 6.0;
   // Smallest contrast counted as foreground, in [0, 1] intensity units (compression artefacts).
   double min_contrast = 0.04;
-  // Frames kept for the median background.
-  int background_samples = 41;
+  // Frames kept for the median background (between this and twice this many).
+  int background_samples = 25;
   // Blobs outside [min_area_px, max_area_px] (px) are ignored; max 0 means no upper bound.
   double min_area_px = 10.0;
   double max_area_px = 0.0;
