@@ -310,7 +310,7 @@ int main(int argc, char** argv) {
       }
       for (const auto& [pair, v] : results["pairs"].items())
         for (const auto& [field, c] : v.items())
-          std::cout << fmt::format("{:<16} {:<17} {:.3f} ± {:.3f} (n = {})\n", pair, field,
+          std::cout << fmt::format("{:<16} {:<17} {:.4f} ± {:.4f} (n = {})\n", pair, field,
                                    c["value"].get<double>(), c["u"].get<double>(), c["n"].get<int>());
       for (const auto& [mat, c] : results["angle_of_repose_deg"].items())
         std::cout << fmt::format("{:<16} {:<17} {:.2f} ± {:.2f} deg (n = {})\n", mat, "angle_of_repose",
