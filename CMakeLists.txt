@@ -32,6 +32,7 @@ find_package(Catch2 2 REQUIRED)
 add_compile_options(-Wall -Wextra)
 
 add_subdirectory(io)
+add_subdirectory(sim)
 add_subdirectory(imaging)
 add_subdirectory(datasets)
 add_subdirectory(cli)

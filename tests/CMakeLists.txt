@@ -11,8 +11,9 @@ add_executable(burdencal_tests
   test_heap.cpp
   test_real_media.cpp
   test_cli.cpp
+  test_sim.cpp
 )
-target_link_libraries(burdencal_tests PRIVATE burdencal_datasets burdencal_imaging burdencal_io Catch2::Catch2)
+target_link_libraries(burdencal_tests PRIVATE burdencal_sim burdencal_datasets burdencal_imaging burdencal_io Catch2::Catch2)
 # The real clips of ../shared/data/real are read in place (see its README).
 set(BURDENCAL_REAL_DATA "" CACHE PATH "folder with the real media (shared/data/real)")
 if(NOT BURDENCAL_REAL_DATA)
@@ -32,3 +33,4 @@ add_test(NAME unit COMMAND burdencal_tests "[unit]")
 add_test(NAME accuracy COMMAND burdencal_tests "[accuracy]")
 add_test(NAME real COMMAND burdencal_tests "[real]")
 add_test(NAME cli COMMAND burdencal_tests "[cli]")
+add_test(NAME physics COMMAND burdencal_tests "[physics]")

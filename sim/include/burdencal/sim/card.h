@@ -1,0 +1,51 @@
+// The material card (burdencal.card/1, DESIGN.md "Data contracts"): materials (species) and
+// per-pair contact parameters, kept separate from any per-contact state (as MercuryDPM does).
+//
+// Pair keys are the two material names joined by '-' in either order. Every value is checked
+// on reading; a bad one raises InputError naming the file and the field (e.g.
+// "card.json: pairs.pellet-steel.restitution = 1.2 is outside (0, 1]").
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace burdencal::sim {
+
+struct Material {
+  std::string name;
+  double density_kgm3 = 0;
+  double youngs_modulus_pa = 0;
+  double poisson_ratio = 0;
+  std::string shape = "sphere";
+  double diameter_m = 0;  // 0 when the card gives none (walls)
+};
+
+struct PairParameters {
+  double restitution = 0.5;
+  double static_friction = 0.5;
+  double rolling_friction = 0.0;
+  double cohesion_energy_density_jm3 = 0.0;  // LIGGGHTS sjkr k; 0 = off
+};
+
+class MaterialCard {
+ public:
+  static MaterialCard FromJson(const nlohmann::json& j, const std::string& file);
+  static MaterialCard Load(const std::string& path);
+
+  int MaterialIndex(const std::string& name, const std::string& context) const;
+  const Material& material(int i) const { return materials_.at(i); }
+  int material_count() const { return static_cast<int>(materials_.size()); }
+  // Throws InputError naming the card when the pair is missing.
+  const PairParameters& Pair(int a, int b) const;
+  const std::string& file() const { return file_; }
+
+ private:
+  std::string file_;
+  std::vector<Material> materials_;
+  std::map<std::pair<int, int>, PairParameters> pairs_;
+};
+
+}  // namespace burdencal::sim

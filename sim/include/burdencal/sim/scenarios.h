@@ -1,0 +1,72 @@
+// The single-particle lab experiments in the DEM (thesis Fig. 32–35): drop onto a plate, a
+// sphere rolling down a slope, a glued particle on a tilting plane. Each returns its
+// trajectory sampled like a camera would (`sample_fps`) plus what the engine itself knows
+// (contact-resolved impact velocities, exact onset), so the same trajectory analysis as for lab
+// video can be applied by the caller and compared with the engine's own numbers.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "burdencal/sim/world.h"
+
+namespace burdencal::sim {
+
+// Single-particle scenarios cost nothing, so they step finely: at the heap default of
+// 0.15 t_R (18 steps per contact) a discretised Hertz-dashpot impact rebounds ~5 % below e
+// (0.185 for e = 0.2); at 0.01 t_R within 0.003 of it, gravity during the contact included.
+inline SimOptions FineSimOptions() {
+  SimOptions s;
+  s.rayleigh_fraction = 0.01;
+  return s;
+}
+
+struct ScenarioOptions {
+  int material = 0;       // particle material (card index)
+  int surface = 0;        // plate / slope / plane material
+  double diameter_m = 0;  // 0: the card's shape.diameter_m, else 14 mm
+  double sample_fps = 800;
+  SimOptions sim = FineSimOptions();
+};
+
+struct Sample {
+  double t_s;
+  Vec3 x, v;
+};
+
+struct DropResult {
+  std::vector<Sample> trajectory;
+  struct Impact {
+    double t_s, v_in_mps, v_out_mps, cor;
+  };
+  std::vector<Impact> impacts;  // from the contact start/end velocities
+  double dt_s = 0;
+  long steps = 0;
+};
+DropResult SimulateDrop(const MaterialCard& card, const ScenarioOptions& o, double height_m,
+                        int max_impacts = 3);
+
+struct RollResult {
+  std::vector<Sample> trajectory;
+  std::vector<double> s_m;    // distance down the slope per sample
+  double accel_mps2 = 0;      // least-squares fit of s(t) after the start-up transient
+  bool rolls = false;         // moved more than one radius
+  double dt_s = 0;
+  long steps = 0;
+};
+RollResult SimulateRoll(const MaterialCard& card, const ScenarioOptions& o, double slope_deg,
+                        double duration_s = 0.4);
+
+struct TiltResult {
+  std::vector<Sample> trajectory;
+  std::vector<double> plane_deg, slide_m;  // per sample
+  double onset_angle_deg = -1;             // plane angle when sliding started (-1: never)
+  double dt_s = 0;
+  long steps = 0;
+};
+TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,
+                        double rate_deg_s, double max_deg = 80);
+
+double DiameterOf(const MaterialCard& card, const ScenarioOptions& o);
+
+}  // namespace burdencal::sim

@@ -1,0 +1,100 @@
+// The DEM world: spheres, walls, neighbour search and the velocity-Verlet integrator.
+//
+// Spheres carry a material index (the card's species); contacts look their constants up in the
+// PairTable built once. Per-contact history (tangential spring, rolling torque) is kept per
+// particle pair and per wall-particle pair and erased when the contact ends. Walls are planes,
+// infinite or finite (a rectangle), optionally rotating about an axis at a constant rate (the
+// tilting plane). Neighbours come from a cell list rebuilt when any sphere has moved more than
+// half the skin. The time step defaults to a fraction of the Rayleigh time
+// t_R = π R √(ρ/G) / (0.1631 ν + 0.8766) of the smallest sphere.
+#pragma once
+
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "burdencal/sim/card.h"
+#include "burdencal/sim/contact.h"
+
+namespace burdencal::sim {
+
+struct SimOptions {
+  double dt_s = 0.0;            // 0: rayleigh_fraction × Rayleigh time
+  double rayleigh_fraction = 0.15;
+  Vec3 gravity = Vec3(0, 0, -9.80665);
+  double skin_fraction = 0.3;   // skin = fraction × largest diameter
+  double youngs_scale = 1.0;    // reduced Young's modulus factor (see PairTable)
+  ContactModelOptions contact;
+  bool IsValid(std::string* error) const;
+};
+
+struct SphereSpec {
+  Vec3 x = Vec3::Zero(), v = Vec3::Zero(), w = Vec3::Zero();
+  double radius = 0.007;
+  int material = 0;
+  bool lock_rotation = false;  // a particle glued to a plate: slides, cannot roll
+};
+
+struct PlaneWall {
+  Vec3 point = Vec3::Zero();
+  Vec3 normal = Vec3::UnitZ();  // side the spheres are on
+  int material = 0;
+  Vec3 axis_u = Vec3::UnitX();  // finite extent: half_u along axis_u, half_v along n × axis_u
+  double half_u = 0, half_v = 0;  // 0 = infinite
+  Vec3 pivot = Vec3::Zero();    // rotation about the line through pivot along rot_axis
+  Vec3 rot_axis = Vec3::UnitY();
+  double omega = 0;             // rad/s
+};
+
+class World {
+ public:
+  World(const MaterialCard& card, const SimOptions& options);
+
+  int AddSphere(const SphereSpec& s);
+  int AddPlane(const PlaneWall& w);
+
+  void Step();
+  void Advance(double seconds);
+
+  double time() const { return time_; }
+  double dt() const { return dt_; }
+  int size() const { return static_cast<int>(x_.size()); }
+  const Vec3& x(int i) const { return x_[i]; }
+  const Vec3& v(int i) const { return v_[i]; }
+  const Vec3& w(int i) const { return w_[i]; }
+  double radius(int i) const { return r_[i]; }
+  double mass(int i) const { return m_[i]; }
+  int contact_count() const { return static_cast<int>(pair_hist_.size() + wall_hist_.size()); }
+  // Current orientation of a (rotating) wall.
+  PlaneWall WallAt(int k, double t) const;
+
+  double KineticEnergy() const;
+  double PotentialEnergy() const;  // gravity, relative to z = 0
+  double ElasticEnergy() const;    // stored in the Hertz springs
+
+ private:
+  void ComputeForces();
+  void RebuildNeighbours();
+  void PairContact(int i, int j);
+  void WallContact(int k, int i, const PlaneWall& w);
+
+  const MaterialCard& card_;
+  SimOptions opt_;
+  PairTable table_;
+  double dt_ = 0, time_ = 0;
+  std::vector<Vec3> x_, v_, w_, f_, t_, x_at_build_;
+  std::vector<double> r_, m_, inertia_;
+  std::vector<int> mat_;
+  std::vector<bool> lock_;
+  std::vector<PlaneWall> walls_;
+  std::vector<std::pair<int, int>> neighbours_;
+  std::unordered_map<uint64_t, ContactHistory> pair_hist_, wall_hist_;
+  double skin_ = 0;
+  bool dirty_ = true;
+  bool forces_ready_ = false;
+};
+
+// Rayleigh time of a sphere (s).
+double RayleighTime(double radius, double density, double youngs, double poisson);
+
+}  // namespace burdencal::sim

@@ -1,0 +1,154 @@
+// Single-particle lab experiments in the DEM: see scenarios.h.
+#include "burdencal/sim/scenarios.h"
+
+#include <cmath>
+
+#include <Eigen/Dense>
+
+#include "burdencal/io/error.h"
+
+namespace burdencal::sim {
+
+namespace {
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+}
+
+double DiameterOf(const MaterialCard& card, const ScenarioOptions& o) {
+  if (o.diameter_m > 0) return o.diameter_m;
+  const double d = card.material(o.material).diameter_m;
+  return d > 0 ? d : 0.014;
+}
+
+DropResult SimulateDrop(const MaterialCard& card, const ScenarioOptions& o, double height_m, int max_impacts) {
+  if (!(height_m > 0)) throw InputError(card.file(), "--height-m must be > 0");
+  World world(card, o.sim);
+  const double r = 0.5 * DiameterOf(card, o);
+  world.AddSphere({Vec3(0, 0, height_m + r), Vec3::Zero(), Vec3::Zero(), r, o.material});
+  PlaneWall plate;
+  plate.material = o.surface;
+  world.AddPlane(plate);
+  DropResult out;
+  out.dt_s = world.dt();
+  const double t_fall = std::sqrt(2 * height_m / 9.80665);
+  const double t_max = t_fall * 4 + 0.5;
+  double next_sample = 0;
+  bool in_contact = false;
+  double v_in = 0, t_in = 0;
+  while (world.time() < t_max && static_cast<int>(out.impacts.size()) < max_impacts) {
+    if (world.time() >= next_sample - 1e-12) {
+      out.trajectory.push_back({world.time(), world.x(0), world.v(0)});
+      next_sample += 1.0 / o.sample_fps;
+    }
+    const Vec3 v_before = world.v(0);
+    world.Step();
+    ++out.steps;
+    const bool touching = world.contact_count() > 0;
+    if (touching && !in_contact) {
+      v_in = std::abs(v_before.z());
+      t_in = world.time();
+    }
+    if (!touching && in_contact) {
+      const double v_out = world.v(0).z();
+      out.impacts.push_back({0.5 * (t_in + world.time()), v_in, v_out, v_out / v_in});
+      if (v_out < 0.02) break;
+    }
+    in_contact = touching;
+  }
+  return out;
+}
+
+RollResult SimulateRoll(const MaterialCard& card, const ScenarioOptions& o, double slope_deg, double duration_s) {
+  if (!(slope_deg > 0 && slope_deg < 90)) throw InputError(card.file(), "--slope-deg must be in (0, 90)");
+  World world(card, o.sim);
+  const double r = 0.5 * DiameterOf(card, o);
+  const double th = slope_deg * kDeg;
+  // Slope through the origin, descending along +x: normal (sinθ, 0, cosθ).
+  const Vec3 n(std::sin(th), 0, std::cos(th)), down(std::cos(th), 0, -std::sin(th));
+  // Start resting on the surface (overlap of the static load, so no drop transient).
+  world.AddSphere({r * n, Vec3::Zero(), Vec3::Zero(), r, o.material});
+  PlaneWall slope;
+  slope.normal = n;
+  slope.material = o.surface;
+  world.AddPlane(slope);
+  RollResult out;
+  out.dt_s = world.dt();
+  double next_sample = 0;
+  while (world.time() < duration_s) {
+    if (world.time() >= next_sample - 1e-12) {
+      out.trajectory.push_back({world.time(), world.x(0), world.v(0)});
+      out.s_m.push_back((world.x(0) - r * n).dot(down));
+      next_sample += 1.0 / o.sample_fps;
+    }
+    world.Step();
+    ++out.steps;
+  }
+  out.rolls = out.s_m.back() > r;
+  // Fit s = s0 + v0 t + a t²/2 on the second half (after the contact settles).
+  const size_t n0 = out.s_m.size() / 4;
+  Eigen::MatrixXd A(out.s_m.size() - n0, 3);
+  Eigen::VectorXd b(out.s_m.size() - n0);
+  for (size_t i = n0; i < out.s_m.size(); ++i) {
+    const double t = out.trajectory[i].t_s;
+    A.row(i - n0) << 1, t, 0.5 * t * t;
+    b(i - n0) = out.s_m[i];
+  }
+  out.accel_mps2 = A.colPivHouseholderQr().solve(b)[2];
+  return out;
+}
+
+TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg, double rate_deg_s,
+                        double max_deg) {
+  if (!(rate_deg_s > 0)) throw InputError(card.file(), "tilt rate must be > 0");
+  World world(card, o.sim);
+  const double r = 0.5 * DiameterOf(card, o);
+  // Plane through the origin tilted by start_deg about y (descending along +x), turning at
+  // rate about the y axis through the origin; the particle is glued (no rolling).
+  const double th0 = start_deg * kDeg;
+  const Vec3 n(std::sin(th0), 0, std::cos(th0)), along(std::cos(th0), 0, -std::sin(th0));
+  const Vec3 start = 0.2 * -along + r * n;
+  world.AddSphere({start, Vec3::Zero(), Vec3::Zero(), r, o.material, true});
+  PlaneWall plane;
+  plane.normal = n;
+  plane.material = o.surface;
+  plane.rot_axis = Vec3(0, 1, 0);  // right-handed about +y: increases the tilt
+  plane.omega = rate_deg_s * kDeg;
+  world.AddPlane(plane);
+  TiltResult out;
+  out.dt_s = world.dt();
+  const double t_max = (max_deg - start_deg) / rate_deg_s;
+  double next_sample = 0;
+  // Position s along the plane in the plane's frame: constant while the particle sticks (up to
+  // µm of elastic creep). With μk = μs the sliding speed grows as (t − t₀)² after onset, so t₀
+  // is back-extrapolated from the first instants at 0.25 and 1 mm/s, where √v is linear in t.
+  double s_prev = 0, t_quarter = -1, v_quarter = 0;
+  bool have_prev = false;
+  while (world.time() < t_max) {
+    const PlaneWall w = world.WallAt(0, world.time());
+    const Vec3 dir = w.normal.cross(w.rot_axis).normalized();  // along the plane
+    const double s = world.x(0).dot(dir);
+    const double ang = start_deg + rate_deg_s * world.time();
+    if (world.time() >= next_sample - 1e-12) {
+      out.trajectory.push_back({world.time(), world.x(0), world.v(0)});
+      out.plane_deg.push_back(ang);
+      out.slide_m.push_back(s);
+      next_sample += 1.0 / o.sample_fps;
+    }
+    if (have_prev && world.time() > 0.05) {
+      const double v = std::abs(s - s_prev) / world.dt();
+      if (t_quarter < 0 && v > 2.5e-4) t_quarter = world.time(), v_quarter = v;
+      if (t_quarter >= 0 && v > 1e-3) {
+        const double a = std::sqrt(v_quarter), b = std::sqrt(v);
+        const double t0 = t_quarter - (world.time() - t_quarter) * a / std::max(b - a, 1e-12);
+        out.onset_angle_deg = start_deg + rate_deg_s * t0;
+        break;
+      }
+    }
+    s_prev = s;
+    have_prev = true;
+    world.Step();
+    ++out.steps;
+  }
+  return out;
+}
+
+}  // namespace burdencal::sim

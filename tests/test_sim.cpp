@@ -1,0 +1,110 @@
+// sim/: contact physics validated against analytic truth (issue #3, "Validation").
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "burdencal/io/error.h"
+#include "burdencal/sim/scenarios.h"
+
+using namespace burdencal;
+using namespace burdencal::sim;
+
+namespace {
+MaterialCard Card(double e, double mu_s, double mu_r) {
+  const nlohmann::json j = {
+      {"format", "burdencal.card/1"},
+      {"materials",
+       {{"pellet", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24},
+                    {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
+        {"steel", {{"density_kgm3", 7850}, {"youngs_modulus_pa", 2e11}, {"poisson_ratio", 0.3}}}}},
+      {"pairs",
+       {{"pellet-pellet", {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}},
+        {"steel-pellet", {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
+  return MaterialCard::FromJson(j, "test-card");
+}
+constexpr double kG = 9.80665;
+}  // namespace
+
+TEST_CASE("card: pair keys in either order, bad values name the field", "[unit]") {
+  const MaterialCard c = Card(0.5, 0.4, 0.1);
+  CHECK(c.Pair(0, 1).restitution == 0.5);
+  CHECK(c.Pair(1, 0).static_friction == 0.4);
+  nlohmann::json bad = {{"format", "burdencal.card/1"},
+                        {"materials", {{"a", {{"density_kgm3", 1000}, {"youngs_modulus_pa", 1e7}, {"poisson_ratio", 0.3}}}}},
+                        {"pairs", {{"a-a", {{"restitution", 1.2}, {"static_friction", 0.5}}}}}};
+  CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "c.json"), Catch::Contains("c.json: pairs.a-a.restitution = 1.2"));
+  bad["pairs"] = {{"a-b", {{"restitution", 0.5}, {"static_friction", 0.5}}}};
+  CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "c.json"), Catch::Contains("unknown material 'b'"));
+}
+
+TEST_CASE("one normal impact: rebound COR equals the input e within 0.01", "[physics]") {
+  for (const double e : {0.2, 0.42, 0.62, 0.9}) {
+    for (const int surface : {0, 1}) {  // particle plate (pellet), steel plate
+      ScenarioOptions o;
+      o.surface = surface;
+      const DropResult r = SimulateDrop(Card(e, 0.5, 0.1), o, 0.2, 1);
+      REQUIRE(r.impacts.size() == 1);
+      INFO("e = " << e << " surface " << surface << ": " << r.impacts[0].cor);
+      CHECK(std::abs(r.impacts[0].cor - e) <= 0.01);
+      CHECK(r.impacts[0].v_in_mps == Approx(std::sqrt(2 * kG * 0.2)).epsilon(0.002));
+    }
+  }
+}
+
+TEST_CASE("sliding onset on a tilting plane at tan(theta) = mu_s within 0.5 degree", "[physics]") {
+  for (const double mu : {0.3, 0.65, 0.9}) {
+    ScenarioOptions o;
+    o.surface = 1;
+    const double onset = std::atan(mu) * 180 / M_PI;
+    const TiltResult r = SimulateTilt(Card(0.5, mu, 0.0), o, onset - 2.0, 2.0);
+    INFO("mu_s " << mu << ": onset " << r.onset_angle_deg << " deg, truth " << onset);
+    CHECK(std::abs(r.onset_angle_deg - onset) <= 0.5);
+  }
+}
+
+TEST_CASE("rolling: below the threshold the sphere stops, above it a = (5/7) g (sin - mu_r cos)", "[physics]") {
+  const double th = 30 * M_PI / 180;
+  for (const double mu_r : {0.05, 0.24, 0.4}) {
+    ScenarioOptions o;
+    const RollResult r = SimulateRoll(Card(0.5, 0.8, mu_r), o, 30.0, 0.4);
+    const double expected = 5.0 / 7.0 * kG * (std::sin(th) - mu_r * std::cos(th));
+    INFO("mu_r " << mu_r << ": a = " << r.accel_mps2 << ", expected " << expected);
+    CHECK(r.rolls);
+    CHECK(r.accel_mps2 == Approx(expected).epsilon(0.03));
+  }
+  ScenarioOptions o;
+  const RollResult stuck = SimulateRoll(Card(0.5, 0.8, 0.7), o, 30.0, 0.4);  // mu_r > tan 30°
+  CHECK_FALSE(stuck.rolls);
+  CHECK(std::abs(stuck.s_m.back()) < 1e-3);
+}
+
+TEST_CASE("with e = 1 and no friction, total energy drifts < 1e-4 over 1e5 steps", "[physics]") {
+  SimOptions so;
+  // Velocity Verlet's energy error per Hertz contact scales as dt²: at the default 0.15 t_R
+  // (18 steps per contact) it accumulates to 3e-3 over these 1e5 steps, at 0.02 t_R below 1e-4.
+  so.rayleigh_fraction = 0.02;
+  so.contact.tangential = "off";
+  so.contact.rolling = "off";
+  const MaterialCard card = Card(1.0, 0.0, 0.0);
+  World w(card, so);
+  w.AddSphere({Vec3(0, 0, 0.03), Vec3(0.1, 0, 0), Vec3::Zero(), 0.007, 0});
+  w.AddSphere({Vec3(0.004, 0.002, 0.07), Vec3(0, 0, -0.5), Vec3::Zero(), 0.007, 0});
+  w.AddSphere({Vec3(-0.02, 0.0, 0.05), Vec3(0.3, 0, 0.2), Vec3::Zero(), 0.007, 0});
+  PlaneWall floor;
+  floor.material = 1;
+  w.AddPlane(floor);
+  auto total = [&] { return w.KineticEnergy() + w.PotentialEnergy() + w.ElasticEnergy(); };
+  const double e0 = total();
+  double worst = 0;
+  int contacts_seen = 0;
+  for (int s = 0; s < 100000; ++s) {
+    w.Step();
+    contacts_seen += w.contact_count() > 0;
+    // Drift is read between contacts: inside one the energy of a Verlet step fluctuates by
+    // O(dt²) and comes back when the contact ends.
+    if (w.contact_count() == 0) worst = std::max(worst, std::abs(total() - e0) / e0);
+  }
+  INFO("worst relative drift " << worst << ", steps in contact " << contacts_seen);
+  CHECK(contacts_seen > 1000);  // the spheres really collided, with the floor and each other
+  CHECK(worst < 1e-4);
+}
