@@ -22,6 +22,7 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/io/h5_table.h"
+#include "sim_commands.h"
 
 using nlohmann::json;
 namespace im = burdencal::imaging;
@@ -216,6 +217,9 @@ int main(int argc, char** argv) {
   run->add_option("SESSION", run_session, "session folder with manifest.json")->required();
   run->add_option("--out", run_out, "output folder (results.json, card.json)")->required();
 
+  burdencal::cli::SimArgs sim_args;
+  auto* simcmd = burdencal::cli::AddSimCommand(app, sim_args);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -294,6 +298,8 @@ int main(int argc, char** argv) {
       }
       const im::HeapSummary s = im::MeasureHeap(he.media, o);
       Emit(s.ToJson(), he.json_out);
+    } else if (*simcmd) {
+      burdencal::cli::RunSim(sim_args);
     } else if (*run) {
       const json results = im::RunSession(run_session);
       std::filesystem::create_directories(run_out);

@@ -1,4 +1,4 @@
 # burdencal_sim: materials (card), contact sub-models, the DEM world and the lab scenarios.
-add_library(burdencal_sim src/card.cpp src/contact.cpp src/world.cpp src/scenarios.cpp)
+add_library(burdencal_sim src/card.cpp src/contact.cpp src/world.cpp src/scenarios.cpp src/liggghts.cpp)
 target_include_directories(burdencal_sim PUBLIC include)
 target_link_libraries(burdencal_sim PUBLIC burdencal_io Eigen3::Eigen)

@@ -90,3 +90,31 @@ TEST_CASE("measure writes the contract keys, atomically", "[cli]") {
   CHECK(j["profile_mm"].size() > 100);
   CHECK(std::abs(j["angle_deg"].get<double>() - 33) < 0.5);
 }
+
+TEST_CASE("sim: summary.json keys, HDF5 trajectory, and card errors naming the field", "[cli]") {
+  const auto dir = test::ScratchDir("sim-cli");
+  std::ofstream(dir / "card.json") << R"({"format": "burdencal.card/1",
+    "materials": {"pellet": {"density_kgm3": 3990, "youngs_modulus_pa": 5e7, "poisson_ratio": 0.24,
+                             "shape": {"kind": "sphere", "diameter_m": 0.014}}},
+    "pairs": {"pellet-pellet": {"restitution": 0.42, "static_friction": 0.65, "rolling_friction": 0.24}}})";
+  const auto r = test::RunCli("sim drop --params " + (dir / "card.json").string() + " --out " + (dir / "d").string() +
+                              " --height-m 0.3");
+  REQUIRE(r.exit_code == 0);
+  const auto s = nlohmann::json::parse(test::Slurp(dir / "d" / "summary.json"));
+  CHECK(std::abs(s["cor"].get<double>() - 0.42) <= 0.01);
+  CHECK(std::abs(s["cor_measured"].get<double>() - s["cor"].get<double>()) <= 0.01);
+  CHECK(s["impacts"][0].contains("v_in_mps"));
+  CHECK(std::filesystem::exists(dir / "d" / "trajectory.h5"));
+  const auto roll = test::RunCli("sim roll --params " + (dir / "card.json").string() + " --out " + (dir / "r").string());
+  REQUIRE(roll.exit_code == 0);
+  const auto rs = nlohmann::json::parse(test::Slurp(dir / "r" / "summary.json"));
+  CHECK(std::abs(rs["mu_r_measured"].get<double>() - 0.24) <= 0.02);
+  CHECK(rs.contains("accel_mps2"));
+  ExpectOneLineError(test::RunCli("sim drop --params " + (dir / "card.json").string() + " --out " + (dir / "x").string() +
+                                  " --surface steel"),
+                     "unknown material 'steel'");
+  std::ofstream(dir / "bad.json") << R"({"format": "burdencal.card/1", "materials": {"p": {"density_kgm3": -1,
+    "youngs_modulus_pa": 5e7, "poisson_ratio": 0.24}}})";
+  ExpectOneLineError(test::RunCli("sim drop --params " + (dir / "bad.json").string() + " --out " + (dir / "y").string()),
+                     "bad.json: materials.p.density_kgm3 = -1");
+}

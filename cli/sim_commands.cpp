@@ -1,0 +1,150 @@
+// `burdencal sim`: see sim_commands.h. Writes DIR/summary.json (contract keys of issue #3) and
+// DIR/trajectory.h5; the simulated trajectory also goes through the imaging module's trajectory
+// analysis (the same operator as for lab video), reported beside the engine's own numbers.
+#include "sim_commands.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "burdencal/imaging/drop.h"
+#include "burdencal/imaging/roll.h"
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+#include "burdencal/io/h5_table.h"
+#include "burdencal/sim/liggghts.h"
+#include "burdencal/sim/scenarios.h"
+
+namespace burdencal::cli {
+
+using nlohmann::json;
+
+CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
+  auto* cmd = app.add_subcommand("sim", "run a lab experiment in the embedded DEM (drop, roll, tilt)");
+  cmd->add_option("EXPERIMENT", a.experiment, "drop | roll | tilt")->required()->check(CLI::IsMember({"drop", "roll", "tilt"}));
+  cmd->add_option("--params", a.params, "material card (burdencal.card/1)")->required();
+  cmd->add_option("--out", a.out, "output folder (summary.json, trajectory.h5)")->required();
+  cmd->add_option("--material", a.material, "particle material (default: the card's first)");
+  cmd->add_option("--surface", a.surface, "plate/slope/plane material (default: the particle's)");
+  cmd->add_option("--height-m", a.height_m, "drop height")->capture_default_str();
+  cmd->add_option("--slope-deg", a.slope_deg, "slope angle (roll)")->capture_default_str();
+  cmd->add_option("--tilt-start-deg", a.tilt_start_deg, "initial plane angle (default: onset − 3°)");
+  cmd->add_option("--tilt-rate-deg-s", a.tilt_rate_deg_s, "tilting rate")->capture_default_str();
+  cmd->add_option("--youngs-scale", a.youngs_scale, "factor on every Young's modulus")->capture_default_str();
+  cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction, "time step / Rayleigh time")->capture_default_str();
+  cmd->add_option("--emit-liggghts", a.emit_liggghts, "also write the equivalent LIGGGHTS deck here (drop)");
+  return cmd;
+}
+
+namespace {
+imaging::Track ToTrack(const std::vector<sim::Sample>& traj, double r, double mm_per_px) {
+  imaging::Track t;
+  t.segmentation = "simulation";
+  const double k = 1000.0 / mm_per_px;
+  for (size_t i = 0; i < traj.size(); ++i) {
+    imaging::TrackPoint p;
+    p.frame = static_cast<int>(i);
+    p.t_s = traj[i].t_s;
+    p.found = true;
+    p.x_px = traj[i].x.x() * k;
+    p.y_px = -traj[i].x.z() * k;  // image y down
+    p.radius_px = r * k;
+    t.points.push_back(p);
+  }
+  return t;
+}
+
+void WriteTrajectory(const std::string& path, const std::vector<sim::Sample>& traj) {
+  io::H5Table tab;
+  tab.group = "trajectory";
+  std::vector<double> t, x, y, z, vx, vz;
+  for (const auto& s : traj) {
+    t.push_back(s.t_s), x.push_back(s.x.x()), y.push_back(s.x.y()), z.push_back(s.x.z());
+    vx.push_back(s.v.x()), vz.push_back(s.v.z());
+  }
+  tab.columns = {{"t_s", "s", t}, {"x_m", "m", x}, {"y_m", "m", y}, {"z_m", "m", z}, {"vx_mps", "m/s", vx}, {"vz_mps", "m/s", vz}};
+  io::WriteH5Tables(path, {tab});
+}
+}  // namespace
+
+void RunSim(const SimArgs& a) {
+  const sim::MaterialCard card = sim::MaterialCard::Load(a.params);
+  sim::ScenarioOptions o;
+  o.material = a.material.empty() ? 0 : card.MaterialIndex(a.material, "--material");
+  o.surface = a.surface.empty() ? o.material : card.MaterialIndex(a.surface, "--surface");
+  o.sim.youngs_scale = a.youngs_scale;
+  o.sim.rayleigh_fraction = a.rayleigh_fraction;
+  o.sample_fps = a.sample_fps;
+  std::string err;
+  if (!o.sim.IsValid(&err)) throw InputError(a.params, err);
+  card.Pair(o.material, o.surface);  // a missing pair is an error before any work
+  const double r = 0.5 * sim::DiameterOf(card, o);
+  std::filesystem::create_directories(a.out);
+  const auto t0 = std::chrono::steady_clock::now();
+  json summary = {{"experiment", a.experiment}, {"params", a.params},
+                  {"material", card.material(o.material).name}, {"surface", card.material(o.surface).name},
+                  {"diameter_m", 2 * r}, {"youngs_scale", a.youngs_scale}};
+  std::vector<sim::Sample> traj;
+  if (a.experiment == "drop") {
+    if (!(a.height_m > 0) || !std::isfinite(a.height_m)) throw InputError(a.params, "--height-m must be > 0");
+    const sim::DropResult d = sim::SimulateDrop(card, o, a.height_m, 3);
+    if (d.impacts.empty()) throw InputError(a.params, "the particle never reached the plate");
+    json impacts = json::array();
+    for (const auto& i : d.impacts)
+      impacts.push_back({{"t_s", i.t_s}, {"v_in_mps", i.v_in_mps}, {"v_out_mps", i.v_out_mps}, {"cor", i.cor}});
+    summary["cor"] = d.impacts[0].cor;
+    summary["impacts"] = impacts;
+    summary["dt_s"] = d.dt_s;
+    summary["steps"] = d.steps;
+    try {
+      imaging::DropOptions dopt;
+      dopt.mm_per_px = 0.5;
+      const auto m = imaging::MeasureDrop(ToTrack(d.trajectory, r, 0.5), dopt, a.params);
+      summary["cor_measured"] = m.impacts[0].cor;  // the lab operator on the 800 fps trajectory
+    } catch (const InputError&) {
+      summary["cor_measured"] = nullptr;
+    }
+    traj = d.trajectory;
+    if (!a.emit_liggghts.empty())
+      summary["liggghts_deck"] = sim::WriteLiggghtsDropDeck(card, o, a.height_m, d.dt_s, d.impacts[0].t_s + 0.05, a.emit_liggghts);
+  } else if (a.experiment == "roll") {
+    const sim::RollResult rr = sim::SimulateRoll(card, o, a.slope_deg, 0.4);
+    summary["accel_mps2"] = rr.accel_mps2;
+    summary["rolls"] = rr.rolls;
+    summary["slope_deg"] = a.slope_deg;
+    summary["mu_r_input"] = card.Pair(o.material, o.surface).rolling_friction;
+    summary["dt_s"] = rr.dt_s;
+    summary["steps"] = rr.steps;
+    summary["mu_r_measured"] = nullptr;
+    if (rr.rolls) {
+      imaging::RollOptions ropt;
+      ropt.mm_per_px = 0.5;
+      ropt.diameter_mm = 2000 * r;
+      ropt.slope_deg = a.slope_deg;
+      // Skip the first quarter: the contact settles from its initial overlap.
+      std::vector<sim::Sample> later(rr.trajectory.begin() + rr.trajectory.size() / 4, rr.trajectory.end());
+      summary["mu_r_measured"] = imaging::MeasureRoll(ToTrack(later, r, 0.5), ropt, a.params).mu_r;
+    }
+    traj = rr.trajectory;
+  } else {
+    const double mu = card.Pair(o.material, o.surface).static_friction;
+    const double onset = std::atan(mu) * 180 / M_PI;
+    const double start = a.tilt_start_deg >= 0 ? a.tilt_start_deg : std::max(0.0, onset - 3);
+    const sim::TiltResult tr = sim::SimulateTilt(card, o, start, a.tilt_rate_deg_s);
+    summary["onset_angle_deg"] = tr.onset_angle_deg >= 0 ? json(tr.onset_angle_deg) : json(nullptr);
+    summary["mu_s_input"] = mu;
+    summary["dt_s"] = tr.dt_s;
+    summary["steps"] = tr.steps;
+    traj = tr.trajectory;
+  }
+  summary["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  WriteTrajectory((std::filesystem::path(a.out) / "trajectory.h5").string(), traj);
+  io::WriteJsonAtomic(std::filesystem::path(a.out) / "summary.json", summary);
+  std::cout << summary.dump(2) << "\n";
+}
+
+}  // namespace burdencal::cli

@@ -1,0 +1,18 @@
+// `burdencal sim drop|roll|tilt`: the thesis's single-particle experiments in the embedded DEM.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace burdencal::cli {
+
+struct SimArgs {
+  std::string experiment, params, out, material, surface, emit_liggghts;
+  double height_m = 1.0, slope_deg = 30.0, tilt_start_deg = -1, tilt_rate_deg_s = 2.0;
+  double youngs_scale = 1.0, rayleigh_fraction = 0.01, sample_fps = 800;
+};
+
+CLI::App* AddSimCommand(CLI::App& app, SimArgs& args);
+// Runs it; throws InputError on bad input.
+void RunSim(const SimArgs& args);
+
+}  // namespace burdencal::cli
