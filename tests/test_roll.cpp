@@ -25,7 +25,9 @@ TEST_CASE("rolling friction within 0.02 on a 30 degree slope; Eq. 17 as printed 
                    << "), " << given.mu_r << " (given slope)");
       CHECK(std::abs(measured.mu_r - mu) <= 0.02);
       CHECK(std::abs(given.mu_r - mu) <= 0.02);
+      CHECK(measured.slope_source == "line");
       CHECK(measured.slope_deg == Approx(30).margin(0.2));
+      CHECK(measured.slope_track_deg == Approx(30).margin(0.2));
       CHECK(given.mu_r_eq17 == Approx(truth["mu_r_eq17"].get<double>()).margin(0.02));
       if (mu == 0.24) CHECK(given.mu_r_eq17 == Approx(0.34).margin(0.01));  // DESIGN.md's figure
     }

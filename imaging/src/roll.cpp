@@ -5,6 +5,8 @@
 
 #include "burdencal/constants.h"
 #include "burdencal/imaging/fit.h"
+
+#include <opencv2/imgproc.hpp>
 #include "burdencal/io/error.h"
 
 namespace burdencal::imaging {
@@ -33,6 +35,8 @@ nlohmann::json RollSummary::ToJson() const {
           {"slope_deg", slope_deg},
           {"slope_u_deg", slope_u_deg},
           {"slope_source", slope_source},
+          {"slope_track_deg", slope_track_deg},
+          {"slope_line_deg", slope_line_deg > 0 ? nlohmann::json(slope_line_deg) : nlohmann::json(nullptr)},
           {"v1_mps", v1_mps},
           {"v2_mps", v2_mps},
           {"segment_m", segment_m},
@@ -44,6 +48,48 @@ nlohmann::json RollSummary::ToJson() const {
           {"diameter_mm", options.diameter_mm},
           {"mm_per_px", options.mm_per_px}};
 }
+
+namespace {
+
+// The slope surface in the background image: the straight edge parallel to the centre path
+// (within 3°) and one particle radius from it, on the side away from the image top. Edge
+// pixels (Canny) within ±2 px of the predicted surface line are fitted by total least squares;
+// returns false when no such edge exists (plain backdrop, no background model).
+bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0, const Eigen::Vector2d& u,
+                             double radius_px, double* angle_deg, double* angle_u_deg) {
+  if (track.background.empty()) return false;
+  cv::Mat u8, edges;
+  track.background.convertTo(u8, CV_8U, 255.0);
+  cv::GaussianBlur(u8, u8, {5, 5}, 1.2);
+  cv::Canny(u8, edges, 20, 60);
+  Eigen::Vector2d nrm(-u.y(), u.x());
+  if (nrm.y() < 0) nrm = -nrm;  // towards larger image y: below the path
+  std::vector<Eigen::Vector2d> pts;
+  for (int r = 0; r < edges.rows; ++r)
+    for (int c = 0; c < edges.cols; ++c) {
+      if (!edges.at<uint8_t>(r, c)) continue;
+      const Eigen::Vector2d q = Eigen::Vector2d(c, r) - p0;
+      if (std::abs(q.dot(nrm) - radius_px) <= 2.0 + 0.1 * radius_px) pts.push_back(Eigen::Vector2d(c, r));
+    }
+  if (pts.size() < 30) return false;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& q : pts) mean += q;
+  mean /= static_cast<double>(pts.size());
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (const auto& q : pts) cov += (q - mean) * (q - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
+  const Eigen::Vector2d dir = es.eigenvectors().col(1);
+  const double ang = std::abs(std::atan2(-dir.y(), std::abs(dir.x()))) * kDegPerRad;
+  const double path_ang = std::abs(std::atan2(-u.y(), std::abs(u.x()))) * kDegPerRad;
+  if (std::abs(ang - path_ang) > 3.0) return false;
+  // Angular standard error of a TLS line: σ_perp / (√n · σ_along).
+  const double var_perp = es.eigenvalues()(0) / pts.size(), var_along = es.eigenvalues()(1) / pts.size();
+  *angle_deg = ang;
+  *angle_u_deg = std::sqrt(var_perp / var_along / pts.size()) * kDegPerRad;
+  return true;
+}
+
+}  // namespace
 
 RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::string& source) {
   std::string err;
@@ -88,10 +134,19 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
 
   RollSummary out;
   out.options = opt;
+  out.slope_track_deg = track_deg;
+  double line_deg = 0, line_u = 0;
+  const double r_px = 0.5 * opt.diameter_mm / opt.mm_per_px;
+  if (SlopeLineFromBackground(track, Eigen::Vector2d(xx[0], yy[0]), u, r_px, &line_deg, &line_u))
+    out.slope_line_deg = line_deg;
   if (opt.slope_deg > 0) {
     out.slope_deg = opt.slope_deg;
     out.slope_u_deg = 0;
     out.slope_source = "given";
+  } else if (out.slope_line_deg > 0) {
+    out.slope_deg = line_deg;
+    out.slope_u_deg = line_u;
+    out.slope_source = "line";
   } else {
     out.slope_deg = track_deg;
     out.slope_u_deg = track_u_deg;

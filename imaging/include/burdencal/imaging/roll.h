@@ -1,7 +1,8 @@
 // Rolling friction from a rolling-slope track (thesis §4.2.1 (2), Fig. 35, Eq. 17 corrected).
 //
-// The centre path of a sphere rolling on a slope is a straight line parallel to the surface, so
-// its direction in the image is the slope angle (unless --slope-deg gives it); s(t) along the
+// The slope angle is --slope-deg when given, else the slope surface detected in the background
+// image (the straight edge parallel to the centre path one radius below it), else the direction
+// of the centre path itself (parallel to the surface); all three are reported. s(t) along the
 // path is fitted with a parabola (covariance from the residuals), v₁ and v₂ are the fitted
 // speeds at the first and last used frames and L the distance between them. The energy balance
 // of DESIGN.md, with the rotational energy of the rolling body,
@@ -32,7 +33,9 @@ struct RollSummary {
   double mu_r = 0, mu_r_u = 0;
   double mu_r_eq17 = 0, mu_r_eq17_m = 0;
   double slope_deg = 0, slope_u_deg = 0;
-  std::string slope_source;  // "given" | "track"
+  std::string slope_source;  // "given" | "line" (surface edge) | "track" (centre path)
+  double slope_track_deg = 0;  // direction of the centre path
+  double slope_line_deg = 0;   // surface edge found in the background (0: none)
   double v1_mps = 0, v2_mps = 0, segment_m = 0;
   double accel_mps2 = 0, accel_u_mps2 = 0;
   double residual_rms_px = 0;
