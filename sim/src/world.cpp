@@ -3,7 +3,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include <fmt/format.h>
 
@@ -13,7 +15,6 @@ namespace burdencal::sim {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
-uint64_t Key(int a, int b) { return (static_cast<uint64_t>(a) << 32) | static_cast<uint32_t>(b); }
 
 // Rodrigues rotation of v about unit axis k by angle a.
 Vec3 Rotate(const Vec3& v, const Vec3& k, double a) {
@@ -61,6 +62,7 @@ int World::AddSphere(const SphereSpec& s) {
   skin_ = std::max(skin_, opt_.skin_fraction * 2 * s.radius);
   dirty_ = true;
   forces_ready_ = false;
+  pairs_checked_ = false;
   return size() - 1;
 }
 
@@ -70,6 +72,7 @@ int World::AddPlane(const PlaneWall& w) {
   p.axis_u = (p.axis_u - p.axis_u.dot(p.normal) * p.normal).normalized();
   p.rot_axis.normalize();
   walls_.push_back(p);
+  pairs_checked_ = false;
   return static_cast<int>(walls_.size()) - 1;
 }
 
@@ -84,104 +87,155 @@ PlaneWall World::WallAt(int k, double t) const {
   return p;
 }
 
+int World::AddFunnel(const FunnelWall& w) {
+  if (!(w.r0 > 0 && w.r1 > 0 && w.z1 > w.z0)) throw InputError(card_.file(), "funnel needs r0, r1 > 0 and z1 > z0");
+  funnels_.push_back(w);
+  pairs_checked_ = false;
+  return static_cast<int>(funnels_.size()) - 1;
+}
+
 void World::RebuildNeighbours() {
-  neighbours_.clear();
   const int n = size();
-  if (n < 2) {
-    x_at_build_ = x_;
-    dirty_ = false;
-    return;
-  }
-  double rmax = *std::max_element(r_.begin(), r_.end());
-  const double cell = 2 * rmax + skin_;
-  Vec3 lo = x_[0], hi = x_[0];
-  for (const auto& p : x_) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
-  const Eigen::Vector3i dims = (((hi - lo) / cell).array().floor().cast<int>() + 1).matrix();
-  std::map<std::array<int, 3>, std::vector<int>> cells;  // ordered: deterministic pair order
-  std::vector<std::array<int, 3>> idx(n);
-  for (int i = 0; i < n; ++i) {
-    const Vec3 q = (x_[i] - lo) / cell;
-    idx[i] = {std::min(dims[0] - 1, static_cast<int>(q[0])), std::min(dims[1] - 1, static_cast<int>(q[1])),
-              std::min(dims[2] - 1, static_cast<int>(q[2]))};
-    cells[idx[i]].push_back(i);
-  }
-  for (int i = 0; i < n; ++i) {
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const auto it = cells.find({idx[i][0] + dx, idx[i][1] + dy, idx[i][2] + dz});
-          if (it == cells.end()) continue;
-          for (int j : it->second) {
-            if (j <= i) continue;
-            const double cut = r_[i] + r_[j] + skin_;
-            if ((x_[i] - x_[j]).squaredNorm() < cut * cut) neighbours_.emplace_back(i, j);
+  std::vector<PairSlot> fresh;
+  if (n >= 2) {
+    const double rmax = *std::max_element(r_.begin(), r_.end());
+    const double cell = 2 * rmax + skin_;
+    Vec3 lo = x_[0], hi = x_[0];
+    for (const auto& p : x_) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+    const int nx = static_cast<int>((hi.x() - lo.x()) / cell) + 1;
+    const int ny = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
+    const int nz = static_cast<int>((hi.z() - lo.z()) / cell) + 1;
+    // Linked cells: head per cell, next per sphere (ascending order inside a cell).
+    std::vector<int> head(static_cast<size_t>(nx) * ny * nz, -1), next(n, -1), cidx(n);
+    std::vector<int> tail(head.size(), -1);
+    for (int i = 0; i < n; ++i) {
+      const int cx = std::min(nx - 1, static_cast<int>((x_[i].x() - lo.x()) / cell));
+      const int cy = std::min(ny - 1, static_cast<int>((x_[i].y() - lo.y()) / cell));
+      const int cz = std::min(nz - 1, static_cast<int>((x_[i].z() - lo.z()) / cell));
+      const int c = (cz * ny + cy) * nx + cx;
+      cidx[i] = c;
+      if (head[c] < 0) head[c] = i;
+      else next[tail[c]] = i;
+      tail[c] = i;
+    }
+    std::vector<int> js;
+    for (int i = 0; i < n; ++i) {
+      const int c = cidx[i];
+      const int cx = c % nx, cy = (c / nx) % ny, cz = c / (nx * ny);
+      js.clear();
+      for (int dz = -1; dz <= 1; ++dz) {
+        const int z = cz + dz;
+        if (z < 0 || z >= nz) continue;
+        for (int dy = -1; dy <= 1; ++dy) {
+          const int y = cy + dy;
+          if (y < 0 || y >= ny) continue;
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int xq = cx + dx;
+            if (xq < 0 || xq >= nx) continue;
+            for (int j = head[(z * ny + y) * nx + xq]; j >= 0; j = next[j]) {
+              if (j <= i) continue;
+              const double cut = r_[i] + r_[j] + skin_;
+              if ((x_[i] - x_[j]).squaredNorm() < cut * cut) js.push_back(j);
+            }
           }
         }
+      }
+      std::sort(js.begin(), js.end());
+      for (int j : js) fresh.push_back({i, j, ContactHistory{}, false});
+    }
   }
-  std::sort(neighbours_.begin(), neighbours_.end());
+  // Carry the histories of pairs that stay neighbours (both lists sorted by (i, j)).
+  size_t k = 0;
+  for (auto& p : fresh) {
+    while (k < pairs_.size() && (pairs_[k].i < p.i || (pairs_[k].i == p.i && pairs_[k].j < p.j))) ++k;
+    if (k < pairs_.size() && pairs_[k].i == p.i && pairs_[k].j == p.j) {
+      p.h = pairs_[k].h;
+      p.touching = pairs_[k].touching;
+    }
+  }
+  pairs_.swap(fresh);
   x_at_build_ = x_;
   dirty_ = false;
 }
 
-void World::PairContact(int i, int j) {
-  const Vec3 d = x_[i] - x_[j];
-  const double dist = d.norm();
-  const double delta = r_[i] + r_[j] - dist;
-  const uint64_t key = Key(i, j);
-  if (delta <= 0) {
-    pair_hist_.erase(key);
-    return;
+void World::CheckPairs() {
+  // Every material pair that can meet must be in the card: checked once, before any force.
+  std::vector<bool> used(card_.material_count(), false);
+  for (int m : mat_) used[m] = true;
+  auto need = [&](int a, int b) {
+    if (!table_.has(a, b))
+      throw InputError(card_.file(), fmt::format("pairs.{}-{} is missing", card_.material(a).name, card_.material(b).name));
+  };
+  for (int a = 0; a < card_.material_count(); ++a) {
+    if (!used[a]) continue;
+    if (size() > 1)
+      for (int b = 0; b < card_.material_count(); ++b)
+        if (used[b]) need(a, b);
+    for (const auto& w : walls_) need(a, w.material);
+    for (const auto& f : funnels_) need(a, f.material);
   }
-  if (!table_.has(mat_[i], mat_[j]))
-    throw InputError(card_.file(), fmt::format("pairs.{}-{} is missing", card_.material(mat_[i]).name,
-                                               card_.material(mat_[j]).name));
+  const size_t nw = walls_.size() + funnels_.size();
+  wall_hist_.assign(nw, std::vector<ContactHistory>(size()));
+  wall_touch_.assign(nw, std::vector<uint8_t>(size(), 0));
+  pairs_checked_ = true;
+}
+
+bool World::PairForce(PairSlot& p, Vec3* f, Vec3* t) {
+  const int i = p.i, j = p.j;
+  const Vec3 d = x_[i] - x_[j];
+  const double rs = r_[i] + r_[j];
+  const double dist2 = d.squaredNorm();
+  if (dist2 >= rs * rs) {
+    if (p.touching) p.h = ContactHistory{}, p.touching = false;  // history ends with the contact
+    return false;
+  }
+  const double dist = std::sqrt(dist2);
   const PairCoefficients& c = table_(mat_[i], mat_[j]);
   ContactState s;
-  s.delta = delta;
+  s.delta = rs - dist;
   s.n = d / dist;
-  s.r_star = r_[i] * r_[j] / (r_[i] + r_[j]);
+  s.r_star = r_[i] * r_[j] / rs;
   s.m_star = m_[i] * m_[j] / (m_[i] + m_[j]);
-  const double cri = r_[i] - 0.5 * delta, crj = r_[j] - 0.5 * delta;
+  const double cri = r_[i] - 0.5 * s.delta, crj = r_[j] - 0.5 * s.delta;
   const Vec3 vrel = v_[i] - v_[j] - (cri * w_[i] + crj * w_[j]).cross(s.n);
   s.vn = vrel.dot(s.n);
   s.vt = vrel - s.vn * s.n;
   s.w_rel = w_[i] - w_[j];
-  ContactHistory& h = pair_hist_[key];
+  p.touching = true;
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
   if (opt_.contact.cohesion == "sjkr") fn += CohesionSjkr::Calculate(c, s);
   Vec3 ft = Vec3::Zero();
-  if (opt_.contact.tangential == "history") ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
-  const Vec3 f = fn * s.n + ft;
-  f_[i] += f;
-  f_[j] -= f;
+  if (opt_.contact.tangential == "history") ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, p.h);
+  const Vec3 force = fn * s.n + ft;
+  f[i] += force;
+  f[j] -= force;
   const Vec3 tq = -s.n.cross(ft);
-  t_[i] += cri * tq;
-  t_[j] += crj * tq;
+  t[i] += cri * tq;
+  t[j] += crj * tq;
   if (opt_.contact.rolling == "epsd2") {
-    const Vec3 mr = RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
-    t_[i] += mr;
-    t_[j] -= mr;
+    const Vec3 mr = RollingEpsd2::Calculate(c, s, fn, kt, dt_, p.h);
+    t[i] += mr;
+    t[j] -= mr;
   }
+  return true;
 }
 
-void World::WallContact(int k, int i, const PlaneWall& w) {
+bool World::WallContact(int k, int i, const PlaneWall& w) {
   const Vec3 rel = x_[i] - w.point;
   const double dist = rel.dot(w.normal);
   const double delta = r_[i] - dist;
-  const uint64_t key = Key(k, i);
-  bool inside = delta > 0 && dist > -r_[i];
+  bool inside = delta > 0 && dist > -r_[i] && time_ < w.active_until;
   if (inside && (w.half_u > 0 || w.half_v > 0)) {
     const Vec3 av = w.normal.cross(w.axis_u);
     inside = std::abs(rel.dot(w.axis_u)) <= w.half_u && std::abs(rel.dot(av)) <= w.half_v;
   }
+  ContactHistory& h = wall_hist_[k][i];
   if (!inside) {
-    wall_hist_.erase(key);
-    return;
+    if (wall_touch_[k][i]) h = ContactHistory{}, wall_touch_[k][i] = 0;
+    return false;
   }
-  if (!table_.has(mat_[i], w.material))
-    throw InputError(card_.file(), fmt::format("pairs.{}-{} is missing", card_.material(mat_[i]).name,
-                                               card_.material(w.material).name));
+  wall_touch_[k][i] = 1;
   const PairCoefficients& c = table_(mat_[i], w.material);
   ContactState s;
   s.delta = delta;
@@ -195,7 +249,6 @@ void World::WallContact(int k, int i, const PlaneWall& w) {
   s.vn = vrel.dot(s.n);
   s.vt = vrel - s.vn * s.n;
   s.w_rel = w_[i] - w.omega * w.rot_axis;
-  ContactHistory& h = wall_hist_[key];
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
   if (opt_.contact.cohesion == "sjkr") fn += CohesionSjkr::Calculate(c, s);
@@ -204,20 +257,92 @@ void World::WallContact(int k, int i, const PlaneWall& w) {
   f_[i] += fn * s.n + ft;
   t_[i] += cri * (-s.n.cross(ft));
   if (opt_.contact.rolling == "epsd2") t_[i] += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
+  return true;
+}
+
+bool World::FunnelContact(int k, int i) {
+  const FunnelWall& w = funnels_[k];
+  const int slot = static_cast<int>(walls_.size()) + k;
+  ContactHistory& h = wall_hist_[slot][i];
+  // Closest point of the generating segment in the (ρ, z) half-plane of the sphere.
+  const double dx = x_[i].x() - w.x, dy = x_[i].y() - w.y;
+  const double rho = std::hypot(dx, dy);
+  const double sz = w.z1 - w.z0, sr = w.r1 - w.r0;
+  double u = ((rho - w.r0) * sr + (x_[i].z() - w.z0) * sz) / (sr * sr + sz * sz);
+  u = std::clamp(u, 0.0, 1.0);
+  const double qr = w.r0 + u * sr, qz = w.z0 + u * sz;
+  const double er = qr - rho, ez = qz - x_[i].z();  // from the sphere centre to the surface
+  const double dist = std::hypot(er, ez);
+  const bool inside_side = rho < qr + 1e-12;
+  if (!(dist < r_[i]) || !inside_side || rho < 1e-12) {
+    if (wall_touch_[slot][i]) h = ContactHistory{}, wall_touch_[slot][i] = 0;
+    return false;
+  }
+  const Vec3 radial(dx / rho, dy / rho, 0);
+  const Vec3 to_wall = (er * radial + Vec3(0, 0, ez)) / dist;
+  PlaneWall tangent;
+  tangent.normal = -to_wall;
+  tangent.point = x_[i] + dist * to_wall;
+  tangent.material = w.material;
+  // Same contact law as a plane tangent to the funnel at the closest point (R* = r, m* = m).
+  return WallContact(slot, i, tangent);
 }
 
 void World::ComputeForces() {
   forces_ready_ = true;
-  for (int i = 0; i < size(); ++i) {
-    f_[i] = m_[i] * opt_.gravity;
-    t_[i].setZero();
-  }
+  if (!pairs_checked_) CheckPairs();
   if (dirty_) RebuildNeighbours();
-  for (const auto& [i, j] : neighbours_) PairContact(i, j);
+  const int n = size();
+  const int nt = threads_;
+  if (static_cast<int>(fbuf_.size()) != nt || (nt > 0 && static_cast<int>(fbuf_[0].size()) != n)) {
+    fbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
+    tbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
+  }
+  int touching = 0;
+  const long np = static_cast<long>(pairs_.size());
+#pragma omp parallel num_threads(nt) reduction(+ : touching)
+  {
+#ifdef _OPENMP
+    const int tid = omp_get_thread_num();
+#else
+    const int tid = 0;
+#endif
+    std::vector<Vec3>& fb = fbuf_[tid];
+    std::vector<Vec3>& tb = tbuf_[tid];
+    std::fill(fb.begin(), fb.end(), Vec3::Zero());
+    std::fill(tb.begin(), tb.end(), Vec3::Zero());
+#pragma omp for schedule(static)
+    for (long p = 0; p < np; ++p) touching += PairForce(pairs_[p], fb.data(), tb.data());
+  }
+  pair_contacts_ = touching;
+  // Fixed-order reduction: the same sums for the same thread count.
+  for (int i = 0; i < n; ++i) {
+    Vec3 f = m_[i] * opt_.gravity, t = Vec3::Zero();
+    for (int k = 0; k < nt; ++k) f += fbuf_[k][i], t += tbuf_[k][i];
+    f_[i] = f;
+    t_[i] = t;
+  }
+  int wall_touching = 0;
   for (int k = 0; k < static_cast<int>(walls_.size()); ++k) {
     const PlaneWall w = WallAt(k, time_);
-    for (int i = 0; i < size(); ++i) WallContact(k, i, w);
+    for (int i = 0; i < n; ++i) wall_touching += WallContact(k, i, w);
   }
+  for (int k = 0; k < static_cast<int>(funnels_.size()); ++k)
+    for (int i = 0; i < n; ++i) wall_touching += FunnelContact(k, i);
+  wall_contacts_ = wall_touching;
+}
+
+std::vector<int> World::Coordination() const {
+  std::vector<int> c(size(), 0);
+  for (const auto& p : pairs_)
+    if (p.touching) ++c[p.i], ++c[p.j];
+  return c;
+}
+
+double World::MaxSpeed() const {
+  double m = 0;
+  for (const auto& v : v_) m = std::max(m, v.squaredNorm());
+  return std::sqrt(m);
 }
 
 void World::Step() {
@@ -259,7 +384,8 @@ double World::PotentialEnergy() const {
 
 double World::ElasticEnergy() const {
   double e = 0;
-  for (const auto& [i, j] : neighbours_) {
+  for (const auto& p : pairs_) {
+    const int i = p.i, j = p.j;
     const double delta = r_[i] + r_[j] - (x_[i] - x_[j]).norm();
     if (delta > 0 && table_.has(mat_[i], mat_[j]))
       e += NormalHertz::Energy(table_(mat_[i], mat_[j]), r_[i] * r_[j] / (r_[i] + r_[j]), delta);

@@ -10,7 +10,6 @@
 #pragma once
 
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include "burdencal/sim/card.h"
@@ -44,6 +43,15 @@ struct PlaneWall {
   Vec3 pivot = Vec3::Zero();    // rotation about the line through pivot along rot_axis
   Vec3 rot_axis = Vec3::UnitY();
   double omega = 0;             // rad/s
+  double active_until = 1e300;  // removed at this time (a gate)
+};
+
+// Axisymmetric wall about the vertical line through (x, y): the frustum between (z0, r0) and
+// (z1, r1), with the spheres inside it. r0 = r1 is a cylinder (hopper), r0 < r1 a funnel.
+struct FunnelWall {
+  double x = 0, y = 0;
+  double z0 = 0, r0 = 0.05, z1 = 0.1, r1 = 0.05;
+  int material = 0;
 };
 
 class World {
@@ -52,6 +60,7 @@ class World {
 
   int AddSphere(const SphereSpec& s);
   int AddPlane(const PlaneWall& w);
+  int AddFunnel(const FunnelWall& w);
 
   void Step();
   void Advance(double seconds);
@@ -64,7 +73,14 @@ class World {
   const Vec3& w(int i) const { return w_[i]; }
   double radius(int i) const { return r_[i]; }
   double mass(int i) const { return m_[i]; }
-  int contact_count() const { return static_cast<int>(pair_hist_.size() + wall_hist_.size()); }
+  // Contacts touching after the last step: between spheres, and of spheres with walls.
+  int contact_count() const { return pair_contacts_ + wall_contacts_; }
+  int pair_contact_count() const { return pair_contacts_; }
+  // Number of sphere–sphere contacts of each sphere (coordination number).
+  std::vector<int> Coordination() const;
+  double MaxSpeed() const;
+  // Uses OpenMP with this many threads for the pair forces (results repeat for a fixed count).
+  void SetThreads(int n) { threads_ = std::max(1, n); }
   // Current orientation of a (rotating) wall.
   PlaneWall WallAt(int k, double t) const;
 
@@ -75,8 +91,16 @@ class World {
  private:
   void ComputeForces();
   void RebuildNeighbours();
-  void PairContact(int i, int j);
-  void WallContact(int k, int i, const PlaneWall& w);
+  void CheckPairs();
+  bool WallContact(int k, int i, const PlaneWall& w);
+  bool FunnelContact(int k, int i);
+  struct PairSlot {
+    int i, j;
+    ContactHistory h;
+    bool touching;
+  };
+  // Force on i from one pair (adds to fi/ti and fj/tj).
+  bool PairForce(PairSlot& p, Vec3* f, Vec3* t);
 
   const MaterialCard& card_;
   SimOptions opt_;
@@ -87,8 +111,13 @@ class World {
   std::vector<int> mat_;
   std::vector<bool> lock_;
   std::vector<PlaneWall> walls_;
-  std::vector<std::pair<int, int>> neighbours_;
-  std::unordered_map<uint64_t, ContactHistory> pair_hist_, wall_hist_;
+  std::vector<FunnelWall> funnels_;
+  std::vector<PairSlot> pairs_;                       // sorted by (i, j)
+  std::vector<std::vector<ContactHistory>> wall_hist_;  // [plane, then funnel][sphere]
+  std::vector<std::vector<uint8_t>> wall_touch_;
+  std::vector<std::vector<Vec3>> fbuf_, tbuf_;         // per-thread accumulators
+  int pair_contacts_ = 0, wall_contacts_ = 0, threads_ = 1;
+  bool pairs_checked_ = false;
   double skin_ = 0;
   bool dirty_ = true;
   bool forces_ready_ = false;
