@@ -11,7 +11,9 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/drop.h"
+#include "burdencal/imaging/heap.h"
 #include "burdencal/imaging/roll.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
@@ -24,8 +26,8 @@ namespace burdencal::cli {
 using nlohmann::json;
 
 CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
-  auto* cmd = app.add_subcommand("sim", "run a lab experiment in the embedded DEM (drop, roll, tilt)");
-  cmd->add_option("EXPERIMENT", a.experiment, "drop | roll | tilt")->required()->check(CLI::IsMember({"drop", "roll", "tilt"}));
+  auto* cmd = app.add_subcommand("sim", "run a lab experiment in the embedded DEM (drop, roll, tilt, heap)");
+  cmd->add_option("EXPERIMENT", a.experiment, "drop | roll | tilt | heap")->required()->check(CLI::IsMember({"drop", "roll", "tilt", "heap"}));
   cmd->add_option("--params", a.params, "material card (burdencal.card/1)")->required();
   cmd->add_option("--out", a.out, "output folder (summary.json, trajectory.h5)")->required();
   cmd->add_option("--material", a.material, "particle material (default: the card's first)");
@@ -36,6 +38,10 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
   cmd->add_option("--tilt-rate-deg-s", a.tilt_rate_deg_s, "tilting rate")->capture_default_str();
   cmd->add_option("--youngs-scale", a.youngs_scale, "factor on every Young's modulus")->capture_default_str();
   cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction, "time step / Rayleigh time")->capture_default_str();
+  cmd->add_option("--n", a.n, "heap: number of spheres")->capture_default_str();
+  cmd->add_option("--threads", a.threads, "heap: OpenMP threads")->capture_default_str();
+  cmd->add_option("--seed", a.seed, "heap: filling seed")->capture_default_str();
+  cmd->add_option("--max-time-s", a.max_time_s, "heap: longest run after the gate opens")->capture_default_str();
   cmd->add_option("--emit-liggghts", a.emit_liggghts, "also write the equivalent LIGGGHTS deck here (drop)");
   return cmd;
 }
@@ -130,6 +136,53 @@ void RunSim(const SimArgs& a) {
       summary["mu_r_measured"] = imaging::MeasureRoll(ToTrack(later, r, 0.5), ropt, a.params).mu_r;
     }
     traj = rr.trajectory;
+  } else if (a.experiment == "heap") {
+    // Heaps use the engine's default step (0.15 t_R) unless told otherwise.
+    if (a.rayleigh_fraction == 0.01) o.sim.rayleigh_fraction = 0.15;
+    sim::HeapOptions ho;
+    ho.n_particles = a.n;
+    ho.threads = a.threads;
+    ho.seed = a.seed;
+    ho.max_time_s = a.max_time_s;
+    const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
+    const std::string view = (std::filesystem::path(a.out) / "side_view.png").string();
+    datasets::SideViewOptions vo;
+    vo.mm_per_px = std::max(0.25, 2000 * r / 12);  // a sphere spans 12 px
+    datasets::RenderHeapSideView(hr.x, hr.radius, vo, view);
+    imaging::HeapOptions hopt;
+    hopt.mm_per_px = vo.mm_per_px;
+    const imaging::HeapSummary hs = imaging::MeasureHeap(view, hopt);
+    double cn = 0;
+    int on_table = 0;
+    for (size_t i = 0; i < hr.x.size(); ++i)
+      if (hr.x[i].z() > 0 && hr.x[i].z() < hr.orifice_height_m) cn += hr.coordination[i], ++on_table;
+    const std::vector<double> bpd = sim::BottomPorosity(hr.x, hr.radius, 2 * r);
+    double pm = 0;
+    for (double p : bpd) pm += p;
+    summary["angle_deg"] = hs.angle_deg;
+    summary["angle_u_deg"] = hs.angle_u_deg;
+    summary["angle_left_deg"] = hs.angle_left_deg;
+    summary["angle_right_deg"] = hs.angle_right_deg;
+    summary["height_mm"] = hs.height_px * vo.mm_per_px;
+    summary["porosity_mean"] = pm / bpd.size();
+    summary["bpd"] = bpd;
+    summary["coordination_mean"] = on_table ? cn / on_table : 0.0;
+    summary["n_particles"] = a.n;
+    summary["at_rest"] = hr.at_rest;
+    summary["gate_open_s"] = hr.gate_open_s;
+    summary["end_s"] = hr.end_s;
+    summary["dt_s"] = hr.dt_s;
+    summary["steps"] = hr.steps;
+    summary["threads"] = a.threads;
+    summary["side_view"] = "side_view.png";
+    io::H5Table tab;
+    tab.group = "particles";
+    std::vector<double> px, py, pz, pr, pc;
+    for (size_t i = 0; i < hr.x.size(); ++i)
+      px.push_back(hr.x[i].x()), py.push_back(hr.x[i].y()), pz.push_back(hr.x[i].z()), pr.push_back(hr.radius[i]),
+          pc.push_back(hr.coordination[i]);
+    tab.columns = {{"x_m", "m", px}, {"y_m", "m", py}, {"z_m", "m", pz}, {"radius_m", "m", pr}, {"contacts", "1", pc}};
+    io::WriteH5Tables((std::filesystem::path(a.out) / "particles.h5").string(), {tab});
   } else {
     const double mu = card.Pair(o.material, o.surface).static_friction;
     const double onset = std::atan(mu) * 180 / M_PI;
@@ -142,7 +195,7 @@ void RunSim(const SimArgs& a) {
     traj = tr.trajectory;
   }
   summary["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  WriteTrajectory((std::filesystem::path(a.out) / "trajectory.h5").string(), traj);
+  if (!traj.empty()) WriteTrajectory((std::filesystem::path(a.out) / "trajectory.h5").string(), traj);
   io::WriteJsonAtomic(std::filesystem::path(a.out) / "summary.json", summary);
   std::cout << summary.dump(2) << "\n";
 }

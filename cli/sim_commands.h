@@ -1,4 +1,4 @@
-// `burdencal sim drop|roll|tilt`: the thesis's single-particle experiments in the embedded DEM.
+// `burdencal sim drop|roll|tilt|heap`: the thesis's experiments in the embedded DEM.
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -9,6 +9,9 @@ struct SimArgs {
   std::string experiment, params, out, material, surface, emit_liggghts;
   double height_m = 1.0, slope_deg = 30.0, tilt_start_deg = -1, tilt_rate_deg_s = 2.0;
   double youngs_scale = 1.0, rayleigh_fraction = 0.01, sample_fps = 800;
+  int n = 5000, threads = 1;
+  uint64_t seed = 1;
+  double max_time_s = 12.0;
 };
 
 CLI::App* AddSimCommand(CLI::App& app, SimArgs& args);

@@ -5,6 +5,7 @@ add_library(burdencal_datasets
   src/lab_roll.cpp
   src/lab_tilt.cpp
   src/lab_heap.cpp
+  src/side_view.cpp
 )
 target_include_directories(burdencal_datasets PUBLIC include)
-target_link_libraries(burdencal_datasets PUBLIC burdencal_io ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
+target_link_libraries(burdencal_datasets PUBLIC burdencal_io Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json)

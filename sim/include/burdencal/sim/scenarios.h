@@ -70,3 +70,40 @@ TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, doub
 double DiameterOf(const MaterialCard& card, const ScenarioOptions& o);
 
 }  // namespace burdencal::sim
+
+namespace burdencal::sim {
+
+// Fixed-funnel heap (thesis §4.1.2, Fig. 26): spheres fill a funnel (a cone of 30° from the
+// vertical under a cylinder) closed by a gate at its orifice; they settle, the gate is removed,
+// and the heap forms on the table below until every sphere is at rest. Dimensions scale with the
+// particle diameter d: orifice radius 3.5 d, hopper radius 9 d; the orifice sits above the
+// tallest heap expected for the particle count (angle 40°, porosity 0.4).
+struct HeapOptions {
+  int n_particles = 5000;
+  double rest_speed_mps = 0.02;  // rest: every sphere slower than this
+  double max_time_s = 12.0;
+  uint64_t seed = 1;
+  int threads = 1;
+};
+
+struct HeapResult {
+  std::vector<Vec3> x;            // sphere centres at rest
+  std::vector<double> radius;
+  std::vector<int> coordination;  // sphere-sphere contacts per sphere
+  double gate_open_s = 0, end_s = 0;
+  bool at_rest = false;
+  double dt_s = 0;
+  long steps = 0;
+  double orifice_height_m = 0;
+};
+HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, const HeapOptions& h);
+
+// Porosity of an axis-aligned box (Eq. 15: P = 1 − Σ V_i / V_box, partial spheres counted by the
+// fraction of their volume inside the box, sampled on a fixed grid of 515 points per sphere).
+double BoxPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, const Vec3& lo, const Vec3& hi);
+
+// The thesis's bottom porosity distribution: five boxes of 5 × 5 × 7 cm (scaled by d / 14 mm)
+// side by side on the table along +x from the heap axis.
+std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, double diameter_m);
+
+}  // namespace burdencal::sim

@@ -61,6 +61,8 @@ class World {
   int AddSphere(const SphereSpec& s);
   int AddPlane(const PlaneWall& w);
   int AddFunnel(const FunnelWall& w);
+  // Removes plane k from time t on (the gate under a hopper).
+  void RemovePlaneAt(int k, double t) { walls_.at(k).active_until = t; }
 
   void Step();
   void Advance(double seconds);

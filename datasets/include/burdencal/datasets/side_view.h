@@ -1,0 +1,26 @@
+// The virtual camera's side view of a simulated heap: an orthographic projection of every sphere
+// onto the x–z plane (dark particles with shading noise, light wall, table below z = 0), drawn
+// at 3× and averaged down, so that the imaging module's heap measurement reads the simulated
+// heap exactly as it reads a lab photo (DESIGN.md, "One measurement operator").
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+
+namespace burdencal::datasets {
+
+struct SideViewOptions {
+  double mm_per_px = 1.0;
+  double margin_fraction = 0.3;  // free table on each side, as a fraction of the heap width
+  int min_width = 400;
+  unsigned seed = 1;
+};
+
+// Renders the spheres (centres x, radii r, metres) and writes a PNG to `path` (atomically).
+// Spheres below the table (fallen off) are ignored.
+void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector<double>& r,
+                        const SideViewOptions& o, const std::string& path);
+
+}  // namespace burdencal::datasets

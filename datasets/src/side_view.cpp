@@ -1,0 +1,55 @@
+// Side view of a simulated heap: see side_view.h.
+#include "burdencal/datasets/side_view.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+
+namespace burdencal::datasets {
+
+void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector<double>& r,
+                        const SideViewOptions& o, const std::string& path) {
+  double xmin = 1e300, xmax = -1e300, zmax = 0;
+  for (size_t i = 0; i < x.size(); ++i) {
+    if (x[i].z() < 0) continue;
+    xmin = std::min(xmin, x[i].x() - r[i]), xmax = std::max(xmax, x[i].x() + r[i]);
+    zmax = std::max(zmax, x[i].z() + r[i]);
+  }
+  if (!(xmax > xmin)) throw InputError(path, "no sphere on the table to render");
+  const int ss = 3;
+  const double px_per_m = 1000.0 / o.mm_per_px;
+  const double width_m = (xmax - xmin) * (1 + 2 * o.margin_fraction);
+  const int W = std::max(o.min_width, static_cast<int>(width_m * px_per_m));
+  const int table_row = static_cast<int>(zmax * px_per_m * 1.6) + 20;
+  const int H = table_row + std::max(40, table_row / 3);
+  const double x0 = 0.5 * (xmin + xmax) - 0.5 * W / px_per_m;  // world x of column 0
+  cv::Mat canvas(H * ss, W * ss, CV_32F, cv::Scalar(0.8));
+  canvas.rowRange(table_row * ss, H * ss).setTo(0.5);
+  std::mt19937 rng(o.seed);
+  std::uniform_real_distribution<float> shade(0.12f, 0.32f);
+  // Far spheres first (painter's order by y), so nearer ones cover them.
+  std::vector<size_t> order(x.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return x[a].y() > x[b].y(); });
+  const int shift = 4;  // sub-pixel circle centres
+  for (size_t i : order) {
+    if (x[i].z() < 0) continue;
+    const double cx = (x[i].x() - x0) * px_per_m * ss, cy = (table_row - x[i].z() * px_per_m) * ss;
+    cv::circle(canvas, cv::Point(static_cast<int>(cx * (1 << shift)), static_cast<int>(cy * (1 << shift))),
+               static_cast<int>(r[i] * px_per_m * ss * (1 << shift)), shade(rng), cv::FILLED, cv::LINE_AA, shift);
+  }
+  cv::Mat small, u8;
+  cv::resize(canvas, small, cv::Size(W, H), 0, 0, cv::INTER_AREA);
+  small.convertTo(u8, CV_8U, 255.0);
+  const auto tmp = io::TempPathFor(path);
+  if (!cv::imwrite(tmp.string(), u8)) throw InputError(path, "cannot write side view");
+  io::CommitTemp(tmp, path);
+}
+
+}  // namespace burdencal::datasets
