@@ -13,6 +13,7 @@ add_executable(burdencal_tests
   test_cli.cpp
   test_sim.cpp
   test_liggghts.cpp
+  test_heap_sim.cpp
 )
 target_link_libraries(burdencal_tests PRIVATE burdencal_sim burdencal_datasets burdencal_imaging burdencal_io Catch2::Catch2)
 # The real clips of ../shared/data/real are read in place (see its README).

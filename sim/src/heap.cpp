@@ -54,55 +54,70 @@ std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector
   return out;
 }
 
+HeapGeometry HeapGeometryFor(int n, double d) {
+  const double vp = kPi / 6 * d * d * d;
+  // Expected heap: cone of 40°, porosity 0.4; the orifice sits 15 % above its apex.
+  const double v_heap = n * vp / 0.6;
+  const double r_heap = std::cbrt(3 * v_heap / (kPi * std::tan(40 * kPi / 180)));
+  HeapGeometry g;
+  g.r_orifice = 3.5 * d;
+  g.r_hopper = 9 * d;
+  g.z_orifice = std::max(1.15 * r_heap * std::tan(40 * kPi / 180), 4 * d);
+  g.funnel_height = (g.r_hopper - g.r_orifice) / std::tan(30 * kPi / 180);
+  // Tube tall enough for the lattice of pitch 1.05 d (packing ≈ 0.45).
+  const double pitch = 1.05 * d;
+  const double v_needed = n * pitch * pitch * pitch * 1.15;
+  const double v_funnel = kPi * g.funnel_height / 3 *
+                          (g.r_orifice * g.r_orifice + g.r_orifice * g.r_hopper + g.r_hopper * g.r_hopper);
+  const double rr = g.r_hopper - 0.5 * d;
+  g.tube_height = std::max(4 * d, (v_needed - 0.5 * v_funnel) / (kPi * rr * rr) + 4 * d);
+  return g;
+}
+
+std::vector<Vec3> FillHopper(const HeapGeometry& g, int n, double d, uint64_t seed, const std::string& file) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jit(-0.02 * d, 0.02 * d);
+  const double pitch = 1.05 * d;
+  std::vector<Vec3> out;
+  const double z_top = g.z_orifice + g.funnel_height + g.tube_height - 0.6 * d;
+  for (double z = g.z_orifice + 0.6 * d; static_cast<int>(out.size()) < n && z < z_top; z += pitch) {
+    const double rad = z < g.z_orifice + g.funnel_height
+                           ? g.r_orifice + (z - g.z_orifice) / g.funnel_height * (g.r_hopper - g.r_orifice)
+                           : g.r_hopper;
+    const double lim = rad - 0.6 * d - pitch * 0.3;
+    for (double y = -lim; y <= lim && static_cast<int>(out.size()) < n; y += pitch)
+      for (double x = -lim; x <= lim && static_cast<int>(out.size()) < n; x += pitch) {
+        if (x * x + y * y > lim * lim) continue;
+        out.emplace_back(x + jit(rng), y + jit(rng), z + jit(rng));
+      }
+  }
+  if (static_cast<int>(out.size()) < n) throw InputError(file, "hopper too small for --n (internal sizing error)");
+  return out;
+}
+
 HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, const HeapOptions& h) {
   if (h.n_particles < 10 || h.n_particles > 200000) throw InputError(card.file(), "--n must be in [10, 200000]");
   const double d = DiameterOf(card, o), r = 0.5 * d;
-  const double vp = kPi / 6 * d * d * d;
-  // Expected heap: cone of 40°, porosity 0.4.
-  const double v_heap = h.n_particles * vp / 0.6;
-  const double r_heap = std::cbrt(3 * v_heap / (kPi * std::tan(40 * kPi / 180)));
-  const double h_heap = r_heap * std::tan(40 * kPi / 180);
-  const double r_o = 3.5 * d, r_h = 9 * d;
-  const double z_o = std::max(1.15 * h_heap, 4 * d);
-  const double h_f = (r_h - r_o) / std::tan(30 * kPi / 180);
-  // Cylinder tall enough for the spheres on a lattice of pitch 1.05 d (packing ≈ 0.45).
-  const double pitch = 1.05 * d;
-  const double v_needed = h.n_particles * pitch * pitch * pitch * 1.15;
-  const double v_funnel = kPi * h_f / 3 * (r_o * r_o + r_o * r_h + r_h * r_h);
-  const double h_c = std::max(4 * d, (v_needed - 0.5 * v_funnel) / (kPi * (r_h - r) * (r_h - r)) + 4 * d);
-
+  HeapResult out;
+  out.geometry = HeapGeometryFor(h.n_particles, d);
+  const HeapGeometry& g = out.geometry;
+  out.initial_x = FillHopper(g, h.n_particles, d, h.seed, card.file());
   World world(card, o.sim);
   world.SetThreads(h.threads);
-  FunnelWall funnel{0, 0, z_o, r_o, z_o + h_f, r_h, o.surface};
-  FunnelWall tube{0, 0, z_o + h_f, r_h, z_o + h_f + h_c, r_h, o.surface};
-  world.AddFunnel(funnel);
-  world.AddFunnel(tube);
+  world.AddFunnel({0, 0, g.z_orifice, g.r_orifice, g.z_orifice + g.funnel_height, g.r_hopper, o.surface});
+  world.AddFunnel({0, 0, g.z_orifice + g.funnel_height, g.r_hopper, g.z_orifice + g.funnel_height + g.tube_height,
+                   g.r_hopper, o.surface});
   PlaneWall table;
   table.material = o.surface;
   world.AddPlane(table);
   PlaneWall gate;
-  gate.point = Vec3(0, 0, z_o);
+  gate.point = Vec3(0, 0, g.z_orifice);
   gate.material = o.surface;
-  gate.half_u = gate.half_v = r_o + d;
+  gate.half_u = gate.half_v = g.r_orifice + d;
   const int gate_index = world.AddPlane(gate);
-  // Fill: lattice points inside the funnel and tube, with a seeded jitter.
-  std::mt19937_64 rng(h.seed);
-  std::uniform_real_distribution<double> jit(-0.02 * d, 0.02 * d);
-  int placed = 0;
-  for (double z = z_o + 0.6 * d; placed < h.n_particles && z < z_o + h_f + h_c - 0.6 * d; z += pitch) {
-    const double rad = z < z_o + h_f ? r_o + (z - z_o) / h_f * (r_h - r_o) : r_h;
-    const double lim = rad - 0.6 * d - pitch * 0.3;
-    for (double y = -lim; y <= lim && placed < h.n_particles; y += pitch)
-      for (double x = -lim; x <= lim && placed < h.n_particles; x += pitch) {
-        if (x * x + y * y > lim * lim) continue;
-        world.AddSphere({Vec3(x + jit(rng), y + jit(rng), z + jit(rng)), Vec3::Zero(), Vec3::Zero(), r, o.material});
-        ++placed;
-      }
-  }
-  if (placed < h.n_particles) throw InputError(card.file(), "hopper too small for --n (internal sizing error)");
-  HeapResult out;
+  for (const auto& p : out.initial_x) world.AddSphere({p, Vec3::Zero(), Vec3::Zero(), r, o.material});
   out.dt_s = world.dt();
-  out.orifice_height_m = z_o;
+  out.orifice_height_m = g.z_orifice;
   // Settle on the gate.
   while (world.time() < 3.0) {
     for (int k = 0; k < 200; ++k) world.Step(), ++out.steps;

@@ -86,7 +86,17 @@ struct HeapOptions {
   int threads = 1;
 };
 
+// Funnel geometry for n spheres of diameter d, and the seeded lattice filling of it.
+struct HeapGeometry {
+  double r_orifice = 0, r_hopper = 0, z_orifice = 0, funnel_height = 0, tube_height = 0;
+};
+HeapGeometry HeapGeometryFor(int n_particles, double diameter_m);
+std::vector<Vec3> FillHopper(const HeapGeometry& g, int n_particles, double diameter_m, uint64_t seed,
+                             const std::string& card_file);
+
 struct HeapResult {
+  HeapGeometry geometry;
+  std::vector<Vec3> initial_x;    // the filling
   std::vector<Vec3> x;            // sphere centres at rest
   std::vector<double> radius;
   std::vector<int> coordination;  // sphere-sphere contacts per sphere

@@ -1,0 +1,80 @@
+// sim/ heaps: porosity boxes, repeatability, and the thesis's μs trend (Fig. 27).
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "burdencal/datasets/side_view.h"
+#include "burdencal/imaging/heap.h"
+#include "burdencal/sim/scenarios.h"
+#include "helpers.h"
+
+using namespace burdencal;
+using namespace burdencal::sim;
+
+namespace {
+MaterialCard PelletCard(double mu_s, double mu_r) {
+  const nlohmann::json j = {
+      {"format", "burdencal.card/1"},
+      {"materials", {{"pellet", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24},
+                                 {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}}}},
+      {"pairs", {{"pellet-pellet", {{"restitution", 0.42}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
+  return MaterialCard::FromJson(j, "card");
+}
+
+double HeapAngle(const HeapResult& h, const std::string& name) {
+  const auto dir = test::ScratchDir(name);
+  datasets::SideViewOptions vo;
+  vo.mm_per_px = 14.0 / 12;
+  const std::string view = (dir / "side.png").string();
+  datasets::RenderHeapSideView(h.x, h.radius, vo, view);
+  imaging::HeapOptions ho;
+  ho.mm_per_px = vo.mm_per_px;
+  return imaging::MeasureHeap(view, ho).angle_deg;
+}
+}  // namespace
+
+TEST_CASE("box porosity counts whole and partial spheres (Eq. 15)", "[unit]") {
+  const std::vector<Vec3> x = {Vec3(0.5, 0.5, 0.5)};
+  const std::vector<double> r = {0.2};
+  const double vs = 4.0 / 3.0 * M_PI * 0.008;
+  CHECK(BoxPorosity(x, r, Vec3(0, 0, 0), Vec3(1, 1, 1)) == Approx(1 - vs).epsilon(0.005));
+  // Cut through the centre: half the sphere is inside.
+  CHECK(BoxPorosity(x, r, Vec3(0, 0, 0), Vec3(0.5, 1, 1)) == Approx(1 - 0.5 * vs / 0.5).epsilon(0.01));
+  CHECK(BoxPorosity(x, r, Vec3(2, 2, 2), Vec3(3, 3, 3)) == 1.0);
+}
+
+TEST_CASE("a heap repeats bit for bit for a fixed seed and thread count", "[physics]") {
+  ScenarioOptions o;
+  o.sim.rayleigh_fraction = 0.15;
+  HeapOptions h;
+  h.n_particles = 300;
+  h.threads = 2;
+  h.max_time_s = 1.0;
+  const HeapResult a = SimulateHeap(PelletCard(0.4, 0.2), o, h);
+  const HeapResult b = SimulateHeap(PelletCard(0.4, 0.2), o, h);
+  REQUIRE(a.x.size() == b.x.size());
+  bool same = true;
+  for (size_t i = 0; i < a.x.size(); ++i) same &= a.x[i] == b.x[i];
+  CHECK(same);
+  h.seed = 2;
+  const HeapResult c = SimulateHeap(PelletCard(0.4, 0.2), o, h);
+  CHECK_FALSE(c.x[0] == a.x[0]);  // the seed matters, so the check above can fail
+}
+
+// At mu_s = 0.01 the 1500-sphere heap spreads to a layer one or two spheres thick whose flanks
+// the 20-80 % rule cannot fit; the trend is checked from 0.2 to 0.4.
+TEST_CASE("raising mu_s from 0.2 to 0.4 at mu_r = 0.2 steepens the sphere heap (thesis Fig. 27)", "[physics]") {
+  ScenarioOptions o;
+  o.sim.rayleigh_fraction = 0.15;
+  HeapOptions h;
+  h.n_particles = 1500;
+  h.threads = 2;
+  const HeapResult low = SimulateHeap(PelletCard(0.2, 0.2), o, h);
+  const HeapResult high = SimulateHeap(PelletCard(0.4, 0.2), o, h);
+  CHECK(high.at_rest);
+  const double a_low = HeapAngle(low, "heap-low"), a_high = HeapAngle(high, "heap-high");
+  INFO("angle at mu_s 0.2: " << a_low << " deg, at 0.4: " << a_high << " deg");
+  CHECK(a_high - a_low >= 8.0);
+  CHECK(a_high > 15.0);
+  CHECK(a_high < 40.0);
+}
