@@ -22,6 +22,7 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/io/h5_table.h"
+#include "bench_dem.h"
 #include "sim_commands.h"
 
 using nlohmann::json;
@@ -219,6 +220,8 @@ int main(int argc, char** argv) {
 
   burdencal::cli::SimArgs sim_args;
   auto* simcmd = burdencal::cli::AddSimCommand(app, sim_args);
+  burdencal::cli::BenchArgs bench_args;
+  auto* benchdem = burdencal::cli::AddBenchCommand(app, bench_args);
 
   try {
     app.parse(argc, argv);
@@ -298,6 +301,8 @@ int main(int argc, char** argv) {
       }
       const im::HeapSummary s = im::MeasureHeap(he.media, o);
       Emit(s.ToJson(), he.json_out);
+    } else if (*benchdem) {
+      burdencal::cli::RunBenchDem(bench_args);
     } else if (*simcmd) {
       burdencal::cli::RunSim(sim_args);
     } else if (*run) {

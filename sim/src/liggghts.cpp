@@ -86,3 +86,61 @@ DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m) {
 }
 
 }  // namespace burdencal::sim
+
+namespace burdencal::sim {
+
+std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec3>& x, double radius_m,
+                                 double half_m, double dt_s, long steps, const std::string& dir) {
+  const Material& m = card.material(0);
+  const PairParameters& p = card.Pair(0, 0);
+  double ztop = 0;
+  for (const auto& q : x) ztop = std::max(ztop, q.z());
+  std::ostringstream data;
+  data << "burdencal bed\n\n" << x.size() << " atoms\n1 atom types\n\n"
+       << fmt::format("{:.9g} {:.9g} xlo xhi\n{:.9g} {:.9g} ylo yhi\n{:.9g} {:.9g} zlo zhi\n\nAtoms\n\n", -half_m, half_m,
+                      -half_m, half_m, -0.01, ztop + 0.05);
+  for (size_t i = 0; i < x.size(); ++i)
+    data << fmt::format("{} 1 {:.9g} {:.9g} {:.12g} {:.12g} {:.12g}\n", i + 1, 2 * radius_m, m.density_kgm3, x[i].x(),
+                        x[i].y(), x[i].z());
+  std::ostringstream in;
+  in << "# burdencal bench: settled bed, same contact model\n"
+     << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
+     << "communicate single vel yes\nunits si\nhard_particles yes\n"
+     << "read_data bed.data\n"
+     << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * 2 * radius_m)
+     << fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g}\n", m.youngs_modulus_pa)
+     << fmt::format("fix m2 all property/global poissonsRatio peratomtype {}\n", m.poisson_ratio)
+     << fmt::format("fix m3 all property/global coefficientRestitution peratomtypepair 1 {}\n", p.restitution)
+     << fmt::format("fix m4 all property/global coefficientFriction peratomtypepair 1 {}\n", p.static_friction)
+     << fmt::format("fix m5 all property/global coefficientRollingFriction peratomtypepair 1 {}\n", p.rolling_friction)
+     << "pair_style gran model hertz tangential history rolling_friction epsd2\npair_coeff * *\n"
+     << fmt::format("timestep {:.9g}\n", dt_s)
+     << "fix gravi all gravity 9.80665 vector 0.0 0.0 -1.0\n"
+     << "fix wz all wall/gran model hertz tangential history rolling_friction epsd2 primitive type 1 zplane 0.0\n"
+     << fmt::format("fix wx1 all wall/gran model hertz tangential history rolling_friction epsd2 primitive type 1 xplane {:.9g}\n", -half_m)
+     << fmt::format("fix wx2 all wall/gran model hertz tangential history rolling_friction epsd2 primitive type 1 xplane {:.9g}\n", half_m)
+     << fmt::format("fix wy1 all wall/gran model hertz tangential history rolling_friction epsd2 primitive type 1 yplane {:.9g}\n", -half_m)
+     << fmt::format("fix wy2 all wall/gran model hertz tangential history rolling_friction epsd2 primitive type 1 yplane {:.9g}\n", half_m)
+     << "fix integr all nve/sphere\nthermo 5000\n"
+     << fmt::format("run {}\n", steps);
+  std::filesystem::create_directories(dir);
+  io::WriteFileAtomic(std::filesystem::path(dir) / "bed.data", data.str());
+  const auto path = std::filesystem::path(dir) / "in.bed";
+  io::WriteFileAtomic(path, in.str());
+  return path.string();
+}
+
+double LiggghtsLoopTime(const std::string& log_path) {
+  std::ifstream in(log_path);
+  if (!in) throw InputError(log_path, "no LIGGGHTS log");
+  std::string line;
+  double t = -1;
+  while (std::getline(in, line)) {
+    const auto k = line.find("Loop time of ");
+    if (k != std::string::npos) t = std::stod(line.substr(k + 13));
+  }
+  if (t < 0) throw InputError(log_path, "LIGGGHTS log has no 'Loop time' line (the run failed?)");
+  return t;
+}
+
+}  // namespace burdencal::sim

@@ -43,6 +43,10 @@ World::World(const MaterialCard& card, const SimOptions& options)
     : card_(card), opt_(options), table_(card, options.youngs_scale) {
   std::string err;
   if (!opt_.IsValid(&err)) throw InputError(card.file(), err);
+  // The model choice is checked once, centrally; the force loops read flags.
+  use_tangential_ = opt_.contact.tangential == "history";
+  use_rolling_ = opt_.contact.rolling == "epsd2";
+  use_cohesion_ = opt_.contact.cohesion == "sjkr";
 }
 
 int World::AddSphere(const SphereSpec& s) {
@@ -204,16 +208,16 @@ bool World::PairForce(PairSlot& p, Vec3* f, Vec3* t) {
   p.touching = true;
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
-  if (opt_.contact.cohesion == "sjkr") fn += CohesionSjkr::Calculate(c, s);
+  if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
   Vec3 ft = Vec3::Zero();
-  if (opt_.contact.tangential == "history") ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, p.h);
+  if (use_tangential_) ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, p.h);
   const Vec3 force = fn * s.n + ft;
   f[i] += force;
   f[j] -= force;
   const Vec3 tq = -s.n.cross(ft);
   t[i] += cri * tq;
   t[j] += crj * tq;
-  if (opt_.contact.rolling == "epsd2") {
+  if (use_rolling_) {
     const Vec3 mr = RollingEpsd2::Calculate(c, s, fn, kt, dt_, p.h);
     t[i] += mr;
     t[j] -= mr;
@@ -251,12 +255,12 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
   s.w_rel = w_[i] - w.omega * w.rot_axis;
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
-  if (opt_.contact.cohesion == "sjkr") fn += CohesionSjkr::Calculate(c, s);
+  if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
   Vec3 ft = Vec3::Zero();
-  if (opt_.contact.tangential == "history") ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
+  if (use_tangential_) ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
   f_[i] += fn * s.n + ft;
   t_[i] += cri * (-s.n.cross(ft));
-  if (opt_.contact.rolling == "epsd2") t_[i] += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
+  if (use_rolling_) t_[i] += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
   return true;
 }
 
@@ -264,15 +268,27 @@ bool World::FunnelContact(int k, int i) {
   const FunnelWall& w = funnels_[k];
   const int slot = static_cast<int>(walls_.size()) + k;
   ContactHistory& h = wall_hist_[slot][i];
-  // Closest point of the generating segment in the (ρ, z) half-plane of the sphere.
+  // Cheap rejections first: most spheres are far from the funnel most of the time.
+  const double zi = x_[i].z();
+  const bool near_z = zi > w.z0 - r_[i] && zi < w.z1 + r_[i];
   const double dx = x_[i].x() - w.x, dy = x_[i].y() - w.y;
-  const double rho = std::hypot(dx, dy);
+  const double rho2 = dx * dx + dy * dy;
+  // Inside this radius the sphere is farther than r from the surface: the distance to the
+  // generating line is at least (min radius − ρ)·cos α, α the funnel's angle from the axis.
+  const double cos_a = (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
+  const double rin = std::min(w.r0, w.r1) - r_[i] / cos_a;
+  if (!near_z || (rin > 0 && rho2 < rin * rin)) {
+    if (wall_touch_[slot][i]) h = ContactHistory{}, wall_touch_[slot][i] = 0;
+    return false;
+  }
+  // Closest point of the generating segment in the (ρ, z) half-plane of the sphere.
+  const double rho = std::sqrt(rho2);
   const double sz = w.z1 - w.z0, sr = w.r1 - w.r0;
   double u = ((rho - w.r0) * sr + (x_[i].z() - w.z0) * sz) / (sr * sr + sz * sz);
   u = std::clamp(u, 0.0, 1.0);
   const double qr = w.r0 + u * sr, qz = w.z0 + u * sz;
   const double er = qr - rho, ez = qz - x_[i].z();  // from the sphere centre to the surface
-  const double dist = std::hypot(er, ez);
+  const double dist = std::sqrt(er * er + ez * ez);
   const bool inside_side = rho < qr + 1e-12;
   if (!(dist < r_[i]) || !inside_side || rho < 1e-12) {
     if (wall_touch_[slot][i]) h = ContactHistory{}, wall_touch_[slot][i] = 0;
@@ -322,13 +338,16 @@ void World::ComputeForces() {
     f_[i] = f;
     t_[i] = t;
   }
+  // Walls: each sphere only touches its own force, so spheres split over threads freely.
+  std::vector<PlaneWall> planes;
+  for (int k = 0; k < static_cast<int>(walls_.size()); ++k) planes.push_back(WallAt(k, time_));
+  const int nplanes = static_cast<int>(planes.size()), nfun = static_cast<int>(funnels_.size());
   int wall_touching = 0;
-  for (int k = 0; k < static_cast<int>(walls_.size()); ++k) {
-    const PlaneWall w = WallAt(k, time_);
-    for (int i = 0; i < n; ++i) wall_touching += WallContact(k, i, w);
+#pragma omp parallel for num_threads(nt) schedule(static) reduction(+ : wall_touching)
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < nplanes; ++k) wall_touching += WallContact(k, i, planes[k]);
+    for (int k = 0; k < nfun; ++k) wall_touching += FunnelContact(k, i);
   }
-  for (int k = 0; k < static_cast<int>(funnels_.size()); ++k)
-    for (int i = 0; i < n; ++i) wall_touching += FunnelContact(k, i);
   wall_contacts_ = wall_touching;
 }
 

@@ -21,3 +21,16 @@ std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOption
 DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m);
 
 }  // namespace burdencal::sim
+
+namespace burdencal::sim {
+
+// A box bed for the side-by-side benchmark: spheres at `x` (radius r, material 0 of the card,
+// at rest) between planes x = ±half, y = ±half, z = 0, run for `steps` steps of `dt_s` with
+// the same contact model. Writes DIR/in.bed and DIR/bed.data; LIGGGHTS prints its loop time.
+std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec3>& x, double radius_m,
+                                 double half_m, double dt_s, long steps, const std::string& dir);
+
+// "Loop time of T on P procs for N steps" from a LIGGGHTS log (seconds; the last run).
+double LiggghtsLoopTime(const std::string& log_path);
+
+}  // namespace burdencal::sim

@@ -120,6 +120,7 @@ class World {
   std::vector<std::vector<Vec3>> fbuf_, tbuf_;         // per-thread accumulators
   int pair_contacts_ = 0, wall_contacts_ = 0, threads_ = 1;
   bool pairs_checked_ = false;
+  bool use_tangential_ = true, use_rolling_ = true, use_cohesion_ = false;
   double skin_ = 0;
   bool dirty_ = true;
   bool forces_ready_ = false;

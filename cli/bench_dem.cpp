@@ -1,0 +1,136 @@
+// `burdencal bench dem`: see bench_dem.h. The bed: n spheres of 8 mm (ρ 3990 kg/m³, Y 5e7 Pa,
+// ν 0.24, e 0.5, μs 0.5, μr 0.1) poured on a lattice into a 0.2 m square box and settled by our
+// engine; both engines then start from those positions at rest (no contact history) and run
+// the same number of steps with the same time step, walls and contact model.
+#include "bench_dem.h"
+
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <random>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+#include "burdencal/sim/liggghts.h"
+#include "burdencal/sim/world.h"
+
+namespace burdencal::cli {
+
+using nlohmann::json;
+using sim::Vec3;
+
+CLI::App* AddBenchCommand(CLI::App& app, BenchArgs& a) {
+  auto* bench = app.add_subcommand("bench", "benchmarks (throughput, never asserted)");
+  bench->require_subcommand(1);
+  auto* dem = bench->add_subcommand("dem", "our DEM vs LIGGGHTS on the same settled bed");
+  dem->add_option("--json", a.json_out, "write the figures here too");
+  dem->add_option("--n", a.n, "spheres")->capture_default_str();
+  dem->add_option("--steps", a.steps, "timed steps")->capture_default_str();
+  dem->add_option("--settle-s", a.settle_s, "settling time before timing (s)")->capture_default_str();
+  dem->add_option("--work", a.work_dir, "folder for the LIGGGHTS run (default: a temporary one)");
+  return dem;
+}
+
+namespace {
+sim::MaterialCard BenchCard() {
+  return sim::MaterialCard::FromJson(
+      {{"format", "burdencal.card/1"},
+       {"materials", {{"bead", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24}}}}},
+       {"pairs", {{"bead-bead", {{"restitution", 0.5}, {"static_friction", 0.5}, {"rolling_friction", 0.1}}}}}},
+      "bench card");
+}
+
+void AddBox(sim::World& w, double half) {
+  sim::PlaneWall floor;
+  w.AddPlane(floor);
+  for (int axis = 0; axis < 2; ++axis)
+    for (int sgn : {-1, 1}) {
+      sim::PlaneWall p;
+      p.normal = Vec3::Zero();
+      p.normal[axis] = -sgn;
+      p.point = Vec3::Zero();
+      p.point[axis] = sgn * half;
+      p.axis_u = axis == 0 ? Vec3::UnitY() : Vec3::UnitX();
+      w.AddPlane(p);
+    }
+}
+
+double TimeOurs(const sim::MaterialCard& card, const std::vector<Vec3>& x, double r, double half, double dt, long steps,
+                int threads) {
+  sim::SimOptions so;
+  so.dt_s = dt;
+  sim::World w(card, so);
+  w.SetThreads(threads);
+  AddBox(w, half);
+  for (const auto& p : x) w.AddSphere({p, Vec3::Zero(), Vec3::Zero(), r, 0});
+  w.Step();  // neighbour lists and buffers outside the timing
+  const auto t0 = std::chrono::steady_clock::now();
+  for (long s = 0; s < steps; ++s) w.Step();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+void RunBenchDem(const BenchArgs& a) {
+  if (a.n < 10 || a.steps < 1) throw InputError("bench", "--n must be >= 10 and --steps >= 1");
+  const sim::MaterialCard card = BenchCard();
+  const double d = 0.008, r = 0.5 * d, half = 0.1;
+  // Pour on a lattice and settle (2 threads; not timed).
+  sim::SimOptions so;
+  sim::World settle(card, so);
+  settle.SetThreads(2);
+  AddBox(settle, half);
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> jit(-0.02 * d, 0.02 * d);
+  const double pitch = 1.05 * d;
+  int placed = 0;
+  for (double z = r * 1.1; placed < a.n; z += pitch)
+    for (double y = -half + pitch / 2; y < half - r && placed < a.n; y += pitch)
+      for (double x = -half + pitch / 2; x < half - r && placed < a.n; x += pitch, ++placed)
+        settle.AddSphere({Vec3(x + jit(rng), y + jit(rng), z), Vec3::Zero(), Vec3::Zero(), r, 0});
+  settle.Advance(a.settle_s);
+  std::vector<Vec3> bed;
+  for (int i = 0; i < settle.size(); ++i) bed.push_back(settle.x(i));
+  const double dt = settle.dt();
+  std::cerr << fmt::format("bed: {} spheres settled for {} s (dt {:.3g} s); timing {} steps\n", a.n, a.settle_s, dt, a.steps);
+
+  const double ours1 = TimeOurs(card, bed, r, half, dt, a.steps, 1);
+  const double ours2 = TimeOurs(card, bed, r, half, dt, a.steps, 2);
+  const std::string work = a.work_dir.empty() ? (std::filesystem::temp_directory_path() / "burdencal-bench-dem").string() : a.work_dir;
+  sim::WriteLiggghtsBedDeck(card, bed, r, half, dt, a.steps, work);
+  auto run = [&](const std::string& launcher, const std::string& log) -> double {
+    const std::string cmd = "cd " + work + " && " + launcher + "liggghts -in in.bed -log " + log + " > /dev/null 2>&1";
+    if (std::system(cmd.c_str()) != 0) return -1;
+    return sim::LiggghtsLoopTime((std::filesystem::path(work) / log).string());
+  };
+  const double lig1 = run("", "log.serial");
+  const double lig2 = std::system("command -v mpirun > /dev/null 2>&1") == 0 ? run("mpirun --allow-run-as-root --oversubscribe -np 2 ", "log.mpi2") : -1;
+  const double ps = static_cast<double>(a.n) * a.steps;
+  json j = {{"n", a.n},
+            {"steps", a.steps},
+            {"dt_s", dt},
+            {"threads", 1},
+            {"ours_psteps_per_s", ps / ours1},
+            {"ours_2threads_psteps_per_s", ps / ours2}};
+  if (lig1 > 0) {
+    j["liggghts_psteps_per_s"] = ps / lig1;
+    j["ratio"] = lig1 / ours1;
+  } else {
+    j["liggghts_psteps_per_s"] = nullptr;
+    j["ratio"] = nullptr;
+  }
+  if (lig2 > 0) {
+    j["liggghts_2procs_psteps_per_s"] = ps / lig2;
+    j["ratio_2"] = lig2 / ours2;
+  } else {
+    j["liggghts_2procs_psteps_per_s"] = nullptr;
+    j["ratio_2"] = nullptr;
+  }
+  if (!a.json_out.empty()) io::WriteJsonAtomic(a.json_out, j);
+  std::cout << j.dump(2) << "\n";
+}
+
+}  // namespace burdencal::cli
