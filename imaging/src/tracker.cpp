@@ -344,59 +344,65 @@ void RequireFound(const Track& t, const std::string& source) {
 
 }  // namespace
 
-Track TrackFrames(const std::vector<cv::Mat>& frames, double fps, const TrackOptions& options,
-                  const std::string& source_name) {
+namespace {
+
+void ValidateTrackInputs(const TrackOptions& options, double fps, const std::string& source) {
   std::string err;
-  if (!options.IsValid(&err)) throw InputError(source_name, "track options: " + err);
-  if (!(fps > 0) || !std::isfinite(fps))
-    throw InputError(source_name, fmt::format("--fps must be > 0 (got {})", fps));
-  FrameReservoir res(options.background_samples);
-  for (size_t i = 0; i < frames.size(); ++i) res.Offer(static_cast<int>(i), frames[i]);
+  if (!options.IsValid(&err)) throw InputError(source, "track options: " + err);
+  if (!(fps > 0) || !std::isfinite(fps)) throw InputError(source, fmt::format("--fps must be > 0 (got {})", fps));
+}
+
+// Plans the segmentation from the sampled frames, then detects in every frame that `next`
+// yields (the frames in memory, or a second decode of the file).
+template <typename NextFrame>
+Track TrackWithSamples(const FrameReservoir& res, const TrackOptions& options, double fps,
+                       const std::string& source, int width, int height, NextFrame&& next) {
   double range = 0;  // blank clips: the evenly spaced samples tell
   for (const auto& f : res.frames()) range = std::max(range, FrameRange(f));
-  const Plan plan = MakePlan(res.frames(), range, options, source_name, fps);
-  Detector det(options, plan.background, plan.polarity, plan.sigma);
+  const Plan plan = MakePlan(res.frames(), range, options, source, fps);
+  const Detector det(options, plan.background, plan.polarity, plan.sigma);
   Track t;
   t.segmentation = plan.segmentation;
   t.noise_sigma = plan.sigma;
   t.background = plan.background;
-  if (!frames.empty()) t.width = frames[0].cols, t.height = frames[0].rows;
+  t.width = width;
+  t.height = height;
   PredictiveTracker pt(det, fps);
-  for (size_t i = 0; i < frames.size(); ++i) t.points.push_back(pt.Next(frames[i], static_cast<int>(i)));
-  RequireFound(t, source_name);
+  cv::Mat f;
+  for (int i = 0; next(f); ++i) t.points.push_back(pt.Next(f, i));
+  RequireFound(t, source);
   return t;
 }
 
+}  // namespace
+
+Track TrackFrames(const std::vector<cv::Mat>& frames, double fps, const TrackOptions& options,
+                  const std::string& source_name) {
+  ValidateTrackInputs(options, fps, source_name);
+  FrameReservoir res(options.background_samples);
+  for (size_t i = 0; i < frames.size(); ++i) res.Offer(static_cast<int>(i), frames[i]);
+  size_t k = 0;
+  return TrackWithSamples(res, options, fps, source_name, frames.empty() ? 0 : frames[0].cols,
+                          frames.empty() ? 0 : frames[0].rows, [&](cv::Mat& f) {
+                            if (k >= frames.size()) return false;
+                            f = frames[k++];
+                            return true;
+                          });
+}
+
 Track TrackParticle(const std::string& path, double fps, const TrackOptions& options) {
-  std::string err;
-  if (!options.IsValid(&err)) throw InputError(path, "track options: " + err);
-  if (!(fps > 0) || !std::isfinite(fps))
-    throw InputError(path, fmt::format("--fps must be > 0 (got {})", fps));
+  ValidateTrackInputs(options, fps, path);
   // Pass 1: sample the background; pass 2: detect. Two decodes keep memory bounded.
   FrameReservoir res(options.background_samples);
-  double range = 0;
   {
     auto reader = MediaReader::Open(path);
     cv::Mat f;
     int i = 0;
     while (reader->Next(f)) res.Offer(i++, f);
-    for (const auto& s : res.frames()) range = std::max(range, FrameRange(s));
   }
-  const Plan plan = MakePlan(res.frames(), range, options, path, fps);
-  Detector det(options, plan.background, plan.polarity, plan.sigma);
-  Track t;
-  t.segmentation = plan.segmentation;
-  t.noise_sigma = plan.sigma;
-  t.background = plan.background;
   auto reader = MediaReader::Open(path);
-  t.width = reader->info().width;
-  t.height = reader->info().height;
-  cv::Mat f;
-  int i = 0;
-  PredictiveTracker pt(det, fps);
-  while (reader->Next(f)) t.points.push_back(pt.Next(f, i++));
-  RequireFound(t, path);
-  return t;
+  return TrackWithSamples(res, options, fps, path, reader->info().width, reader->info().height,
+                          [&](cv::Mat& f) { return reader->Next(f); });
 }
 
 }  // namespace burdencal::imaging
