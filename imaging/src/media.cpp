@@ -106,7 +106,9 @@ class SequenceReader : public MediaReader {
     cv::Mat first = Load(files_[0]);
     info_.width = first.cols;
     info_.height = first.rows;
-    info_.bit_depth = first.depth() == CV_16U ? DetectDepth16(first) : 8;
+    // 16-bit files are read as full-range 16 bit (cameras that store 10/12-bit data in 16-bit
+    // words still scale consistently frame to frame).
+    info_.bit_depth = first.depth() == CV_16U ? 16 : 8;
   }
   bool Next(cv::Mat& gray) override {
     if (next_ >= files_.size()) return false;
@@ -123,8 +125,6 @@ class SequenceReader : public MediaReader {
     if (img.empty()) throw InputError(p.string(), "cannot decode image file");
     return img;
   }
-  // 16-bit files written by cameras often hold 10/12-bit data; all full-range writers use 16.
-  static int DetectDepth16(const cv::Mat&) { return 16; }
   std::vector<fs::path> files_;
   size_t next_ = 0;
 };

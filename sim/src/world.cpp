@@ -309,14 +309,14 @@ void World::ComputeForces() {
   if (!pairs_checked_) CheckPairs();
   if (dirty_) RebuildNeighbours();
   const int n = size();
-  const int nt = threads_;
+  const int nt = EffectiveThreads();
   if (static_cast<int>(fbuf_.size()) != nt || (nt > 0 && static_cast<int>(fbuf_[0].size()) != n)) {
     fbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
     tbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
   }
   int touching = 0;
   const long np = static_cast<long>(pairs_.size());
-#pragma omp parallel num_threads(nt) reduction(+ : touching)
+#pragma omp parallel num_threads(nt) if (nt > 1) reduction(+ : touching)
   {
 #ifdef _OPENMP
     const int tid = omp_get_thread_num();
@@ -331,20 +331,19 @@ void World::ComputeForces() {
     for (long p = 0; p < np; ++p) touching += PairForce(pairs_[p], fb.data(), tb.data());
   }
   pair_contacts_ = touching;
-  // Fixed-order reduction: the same sums for the same thread count.
+  // Per sphere: the fixed-order reduction of the thread buffers (the same sums for the same
+  // thread count), then its wall contacts — each sphere writes only its own force and torque,
+  // so spheres split over threads freely.
+  std::vector<PlaneWall> planes;
+  for (int k = 0; k < static_cast<int>(walls_.size()); ++k) planes.push_back(WallAt(k, time_));
+  const int nplanes = static_cast<int>(planes.size()), nfun = static_cast<int>(funnels_.size());
+  int wall_touching = 0;
+#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(+ : wall_touching)
   for (int i = 0; i < n; ++i) {
     Vec3 f = m_[i] * opt_.gravity, t = Vec3::Zero();
     for (int k = 0; k < nt; ++k) f += fbuf_[k][i], t += tbuf_[k][i];
     f_[i] = f;
     t_[i] = t;
-  }
-  // Walls: each sphere only touches its own force, so spheres split over threads freely.
-  std::vector<PlaneWall> planes;
-  for (int k = 0; k < static_cast<int>(walls_.size()); ++k) planes.push_back(WallAt(k, time_));
-  const int nplanes = static_cast<int>(planes.size()), nfun = static_cast<int>(funnels_.size());
-  int wall_touching = 0;
-#pragma omp parallel for num_threads(nt) schedule(static) reduction(+ : wall_touching)
-  for (int i = 0; i < n; ++i) {
     for (int k = 0; k < nplanes; ++k) wall_touching += WallContact(k, i, planes[k]);
     for (int k = 0; k < nfun; ++k) wall_touching += FunnelContact(k, i);
   }
@@ -368,17 +367,22 @@ void World::Step() {
   if (dt_ == 0) throw InputError(card_.file(), "world has no particles");
   if (!forces_ready_) ComputeForces();
   const double h = 0.5 * dt_;
+  const int n = size();
+  const int nt = EffectiveThreads();
+  const bool built = !x_at_build_.empty();
   double max_disp2 = 0;
-  for (int i = 0; i < size(); ++i) {
+#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
+  for (int i = 0; i < n; ++i) {
     v_[i] += h * f_[i] / m_[i];
     if (!lock_[i]) w_[i] += h * t_[i] / inertia_[i];
     x_[i] += dt_ * v_[i];
-    if (!x_at_build_.empty()) max_disp2 = std::max(max_disp2, (x_[i] - x_at_build_[i]).squaredNorm());
+    if (built) max_disp2 = std::max(max_disp2, (x_[i] - x_at_build_[i]).squaredNorm());
   }
   if (4 * max_disp2 > skin_ * skin_) dirty_ = true;
   time_ += dt_;
   ComputeForces();
-  for (int i = 0; i < size(); ++i) {
+#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
+  for (int i = 0; i < n; ++i) {
     v_[i] += h * f_[i] / m_[i];
     if (!lock_[i]) w_[i] += h * t_[i] / inertia_[i];
   }

@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <string>
 
+// Every raiser formats its message with fmt; included here for them.
 #include <fmt/format.h>
 
 namespace burdencal {
@@ -21,12 +22,5 @@ class InputError : public std::runtime_error {
  private:
   std::string file_;
 };
-
-// Throws InputError unless `ok`; `fmt_str` describes the problem.
-template <typename... Args>
-void Require(bool ok, const std::string& file, fmt::format_string<Args...> fmt_str,
-             Args&&... args) {
-  if (!ok) throw InputError(file, fmt::format(fmt_str, std::forward<Args>(args)...));
-}
 
 }  // namespace burdencal

@@ -83,6 +83,8 @@ class World {
   double MaxSpeed() const;
   // Uses OpenMP with this many threads for the pair forces (results repeat for a fixed count).
   void SetThreads(int n) { threads_ = std::max(1, n); }
+  // Small worlds (single-particle scenarios) run on one thread: a team costs more than it saves.
+  int EffectiveThreads() const { return size() > 256 ? threads_ : 1; }
   // Current orientation of a (rotating) wall.
   PlaneWall WallAt(int k, double t) const;
 
