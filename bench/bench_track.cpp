@@ -7,7 +7,6 @@
 #include <chrono>
 #include <filesystem>
 #include <iostream>
-
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
@@ -19,10 +18,15 @@ using Clock = std::chrono::steady_clock;
 
 int main(int argc, char** argv) {
   cv::setNumThreads(1);
-  const std::string dir = argc > 1 ? argv[1] : (std::filesystem::temp_directory_path() / "burdencal-bench").string();
-  const nlohmann::json truth = burdencal::datasets::SynthDrop({{"cor", 0.5}, {"frames", 800}, {"seed", 1}}, dir);
-  const std::string media = (std::filesystem::path(dir) / truth["media"].get<std::string>()).string();
-  auto secs = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
+  const std::string dir =
+      argc > 1 ? argv[1] : (std::filesystem::temp_directory_path() / "burdencal-bench").string();
+  const nlohmann::json truth =
+      burdencal::datasets::SynthDrop({{"cor", 0.5}, {"frames", 800}, {"seed", 1}}, dir);
+  const std::string media =
+      (std::filesystem::path(dir) / truth["media"].get<std::string>()).string();
+  auto secs = [](Clock::time_point a) {
+    return std::chrono::duration<double>(Clock::now() - a).count();
+  };
 
   auto t0 = Clock::now();
   const auto frames = burdencal::imaging::ReadAllFrames(media);

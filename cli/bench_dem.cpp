@@ -4,14 +4,14 @@
 // the same number of steps with the same time step, walls and contact model.
 #include "bench_dem.h"
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
-#include <random>
-
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <random>
 
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
@@ -30,7 +30,8 @@ CLI::App* AddBenchCommand(CLI::App& app, BenchArgs& a) {
   dem->add_option("--json", a.json_out, "write the figures here too");
   dem->add_option("--n", a.n, "spheres")->capture_default_str();
   dem->add_option("--steps", a.steps, "timed steps")->capture_default_str();
-  dem->add_option("--settle-s", a.settle_s, "settling time before timing (s)")->capture_default_str();
+  dem->add_option("--settle-s", a.settle_s, "settling time before timing (s)")
+      ->capture_default_str();
   dem->add_option("--work", a.work_dir, "folder for the LIGGGHTS run (default: a temporary one)");
   return dem;
 }
@@ -39,8 +40,11 @@ namespace {
 sim::MaterialCard BenchCard() {
   return sim::MaterialCard::FromJson(
       {{"format", "burdencal.card/1"},
-       {"materials", {{"bead", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24}}}}},
-       {"pairs", {{"bead-bead", {{"restitution", 0.5}, {"static_friction", 0.5}, {"rolling_friction", 0.1}}}}}},
+       {"materials",
+        {{"bead", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24}}}}},
+       {"pairs",
+        {{"bead-bead",
+          {{"restitution", 0.5}, {"static_friction", 0.5}, {"rolling_friction", 0.1}}}}}},
       "bench card");
 }
 
@@ -59,8 +63,8 @@ void AddBox(sim::World& w, double half) {
     }
 }
 
-double TimeOurs(const sim::MaterialCard& card, const std::vector<Vec3>& x, double r, double half, double dt, long steps,
-                int threads) {
+double TimeOurs(const sim::MaterialCard& card, const std::vector<Vec3>& x, double r, double half,
+                double dt, long steps, int threads) {
   sim::SimOptions so;
   so.dt_s = dt;
   sim::World w(card, so);
@@ -95,19 +99,25 @@ void RunBenchDem(const BenchArgs& a) {
   std::vector<Vec3> bed;
   for (int i = 0; i < settle.size(); ++i) bed.push_back(settle.x(i));
   const double dt = settle.dt();
-  std::cerr << fmt::format("bed: {} spheres settled for {} s (dt {:.3g} s); timing {} steps\n", a.n, a.settle_s, dt, a.steps);
+  std::cerr << fmt::format("bed: {} spheres settled for {} s (dt {:.3g} s); timing {} steps\n", a.n,
+                           a.settle_s, dt, a.steps);
 
   const double ours1 = TimeOurs(card, bed, r, half, dt, a.steps, 1);
   const double ours2 = TimeOurs(card, bed, r, half, dt, a.steps, 2);
-  const std::string work = a.work_dir.empty() ? (std::filesystem::temp_directory_path() / "burdencal-bench-dem").string() : a.work_dir;
+  const std::string work =
+      a.work_dir.empty() ? (std::filesystem::temp_directory_path() / "burdencal-bench-dem").string()
+                         : a.work_dir;
   sim::WriteLiggghtsBedDeck(card, bed, r, half, dt, a.steps, work);
   auto run = [&](const std::string& launcher, const std::string& log) -> double {
-    const std::string cmd = "cd " + work + " && " + launcher + "liggghts -in in.bed -log " + log + " > /dev/null 2>&1";
+    const std::string cmd =
+        "cd " + work + " && " + launcher + "liggghts -in in.bed -log " + log + " > /dev/null 2>&1";
     if (std::system(cmd.c_str()) != 0) return -1;
     return sim::LiggghtsLoopTime((std::filesystem::path(work) / log).string());
   };
   const double lig1 = run("", "log.serial");
-  const double lig2 = std::system("command -v mpirun > /dev/null 2>&1") == 0 ? run("mpirun --allow-run-as-root --oversubscribe -np 2 ", "log.mpi2") : -1;
+  const double lig2 = std::system("command -v mpirun > /dev/null 2>&1") == 0
+                          ? run("mpirun --allow-run-as-root --oversubscribe -np 2 ", "log.mpi2")
+                          : -1;
   const double ps = static_cast<double>(a.n) * a.steps;
   json j = {{"n", a.n},
             {"steps", a.steps},

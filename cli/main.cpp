@@ -1,16 +1,17 @@
 // burdencal: the command-line front end. Thin: parses options, calls the libraries, writes
 // JSON/CSV/HDF5 atomically, and turns every InputError into one line on stderr and exit 2.
 // The commands and JSON keys are a contract (README.md, docs/cli.md): add, never rename.
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
-#include <CLI/CLI.hpp>
-#include <fmt/format.h>
-#include <nlohmann/json.hpp>
-
+#include "bench_dem.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/drop.h"
 #include "burdencal/imaging/fit.h"
@@ -22,7 +23,6 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/io/h5_table.h"
-#include "bench_dem.h"
 #include "sim_commands.h"
 
 using nlohmann::json;
@@ -49,8 +49,10 @@ void RequirePositive(double v, const char* flag, const std::string& file) {
 
 im::TrackOptions TrackOptionsFrom(const Common& c) {
   im::TrackOptions o;
-  if (c.segment == "background") o.segmentation = im::TrackOptions::Segmentation::kBackground;
-  else if (c.segment == "threshold") o.segmentation = im::TrackOptions::Segmentation::kThreshold;
+  if (c.segment == "background")
+    o.segmentation = im::TrackOptions::Segmentation::kBackground;
+  else if (c.segment == "threshold")
+    o.segmentation = im::TrackOptions::Segmentation::kThreshold;
   else if (c.segment != "auto")
     throw InputError(c.media, "--segment must be auto, background or threshold");
   if (!c.roi.empty()) {
@@ -65,14 +67,18 @@ im::TrackOptions TrackOptionsFrom(const Common& c) {
 void AddTrackOptions(CLI::App* cmd, Common& c) {
   cmd->add_option("--segment", c.segment, "auto | background | threshold")->capture_default_str();
   cmd->add_option("--roi", c.roi, "region of interest x,y,width,height (px)")->delimiter(',');
-  cmd->add_option("--min-area-px", c.min_area_px, "smallest particle blob (px)")->capture_default_str();
-  cmd->add_option("--max-area-px", c.max_area_px, "largest particle blob (px), 0 = none")->capture_default_str();
+  cmd->add_option("--min-area-px", c.min_area_px, "smallest particle blob (px)")
+      ->capture_default_str();
+  cmd->add_option("--max-area-px", c.max_area_px, "largest particle blob (px), 0 = none")
+      ->capture_default_str();
   cmd->add_option("--h5", c.h5_out, "also write the tracked centres to this HDF5 file");
 }
 
 void Emit(const json& j, const std::string& out) {
-  if (out.empty() || out == "-") std::cout << j.dump(2) << "\n";
-  else io::WriteJsonAtomic(out, j);
+  if (out.empty() || out == "-")
+    std::cout << j.dump(2) << "\n";
+  else
+    io::WriteJsonAtomic(out, j);
 }
 
 void WriteTrackH5(const im::Track& t, const std::string& path, const std::string& source,
@@ -86,7 +92,7 @@ void WriteTrackH5(const im::Track& t, const std::string& path, const std::string
     x.push_back(p.found ? p.x_px : NAN), y.push_back(p.found ? p.y_px : NAN);
     r.push_back(p.found ? p.radius_px : NAN);
   }
-  tab.columns = {{"frame", "1", f}, {"t_s", "s", ts}, {"found", "1", found},
+  tab.columns = {{"frame", "1", f}, {"t_s", "s", ts},  {"found", "1", found},
                  {"x_px", "px", x}, {"y_px", "px", y}, {"radius_px", "px", r}};
   if (mm_per_px > 0) tab.attributes["mm_per_px"] = fmt::format("{}", mm_per_px);
   io::WriteH5Tables(path, {tab});
@@ -103,8 +109,11 @@ json TrackJson(const im::Track& t, const Common& c) {
     }
     frames.push_back(f);
   }
-  json j = {{"source", c.media}, {"fps", c.fps}, {"segmentation", t.segmentation},
-            {"frames_total", t.points.size()}, {"frames_found", t.found_count()},
+  json j = {{"source", c.media},
+            {"fps", c.fps},
+            {"segmentation", t.segmentation},
+            {"frames_total", t.points.size()},
+            {"frames_found", t.found_count()},
             {"frames", frames}};
   if (c.mm_per_px > 0) j["mm_per_px"] = c.mm_per_px;
   if (t.found_count() >= 4) {
@@ -136,7 +145,8 @@ std::string TrackCsv(const im::Track& t, const Common& c) {
     os << fmt::format("{},{:.9g},{},", p.frame, p.t_s, p.found ? 1 : 0);
     if (p.found) {
       os << fmt::format("{:.6f},{:.6f},{:.4f}", p.x_px, p.y_px, p.radius_px);
-      if (c.mm_per_px > 0) os << fmt::format(",{:.6f},{:.6f}", p.x_px * c.mm_per_px, p.y_px * c.mm_per_px);
+      if (c.mm_per_px > 0)
+        os << fmt::format(",{:.6f},{:.6f}", p.x_px * c.mm_per_px, p.y_px * c.mm_per_px);
     } else {
       os << ",," << (c.mm_per_px > 0 ? ",," : "");
     }
@@ -148,7 +158,8 @@ std::string TrackCsv(const im::Track& t, const Common& c) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"burdencal: lab media -> measured DEM parameters (restitution, friction, angle of repose)"};
+  CLI::App app{
+      "burdencal: lab media -> measured DEM parameters (restitution, friction, angle of repose)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "burdencal 0.1.0");
 
@@ -163,17 +174,21 @@ int main(int argc, char** argv) {
   AddTrackOptions(track, tr);
 
   // --- measure ---
-  auto* measure = app.add_subcommand("measure", "measure COR, rolling/static friction or angle of repose");
+  auto* measure =
+      app.add_subcommand("measure", "measure COR, rolling/static friction or angle of repose");
   measure->require_subcommand(1);
   Common dr;
   double drop_diam_mm = 0, drop_height_m = 0;
   bool drop_drag = false;
-  auto* mdrop = measure->add_subcommand("drop", "coefficient of restitution from a drop-bounce video");
+  auto* mdrop =
+      measure->add_subcommand("drop", "coefficient of restitution from a drop-bounce video");
   mdrop->add_option("MEDIA", dr.media)->required();
   mdrop->add_option("--fps", dr.fps)->required();
   mdrop->add_option("--mm-per-px", dr.mm_per_px)->required();
-  mdrop->add_option("--diameter-mm", drop_diam_mm, "particle diameter (reported, checks the track)");
-  mdrop->add_option("--height-m", drop_height_m, "drop height, for the first impact's height ratio");
+  mdrop->add_option("--diameter-mm", drop_diam_mm,
+                    "particle diameter (reported, checks the track)");
+  mdrop->add_option("--height-m", drop_height_m,
+                    "drop height, for the first impact's height ratio");
   mdrop->add_flag("--drag", drop_drag, "fit a quadratic air-drag term");
   mdrop->add_option("--json", dr.json_out);
   AddTrackOptions(mdrop, dr);
@@ -186,7 +201,8 @@ int main(int argc, char** argv) {
   mroll->add_option("--mm-per-px", ro.mm_per_px)->required();
   mroll->add_option("--diameter-mm", roll_diam_mm)->required();
   mroll->add_option("--slope-deg", roll_slope, "slope angle (default: measured from the video)");
-  mroll->add_option("--inertia-factor", roll_inertia, "I/(m r^2): 0.4 solid sphere")->capture_default_str();
+  mroll->add_option("--inertia-factor", roll_inertia, "I/(m r^2): 0.4 solid sphere")
+      ->capture_default_str();
   mroll->add_option("--json", ro.json_out);
   AddTrackOptions(mroll, ro);
 
@@ -201,19 +217,22 @@ int main(int argc, char** argv) {
   auto* mheap = measure->add_subcommand("heap", "angle of repose and profile from a heap photo");
   mheap->add_option("IMAGE", he.media)->required();
   mheap->add_option("--mm-per-px", he.mm_per_px, "image scale (or use a checkerboard)");
-  mheap->add_option("--checker-square-mm", square_mm, "scale from a checkerboard of this square size");
+  mheap->add_option("--checker-square-mm", square_mm,
+                    "scale from a checkerboard of this square size");
   mheap->add_option("--json", he.json_out);
 
   // --- synth ---
   auto* synth = app.add_subcommand("synth", "render an experiment with known truth (virtual lab)");
   std::string synth_exp, synth_truth, synth_out;
-  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap")->required()
+  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap")
+      ->required()
       ->check(CLI::IsMember({"drop", "roll", "tilt", "heap"}));
   synth->add_option("--truth", synth_truth, "truth specification (JSON)")->required();
   synth->add_option("--out", synth_out, "output directory")->required();
 
   // --- run ---
-  auto* run = app.add_subcommand("run", "measure every experiment of a lab session (manifest.json)");
+  auto* run =
+      app.add_subcommand("run", "measure every experiment of a lab session (manifest.json)");
   std::string run_session, run_out;
   run->add_option("SESSION", run_session, "session folder with manifest.json")->required();
   run->add_option("--out", run_out, "output folder (results.json, card.json)")->required();
@@ -235,8 +254,10 @@ int main(int argc, char** argv) {
       if (track->count("--mm-per-px")) RequirePositive(tr.mm_per_px, "--mm-per-px", tr.media);
       const im::Track t = im::TrackParticle(tr.media, tr.fps, TrackOptionsFrom(tr));
       if (!tr.h5_out.empty()) WriteTrackH5(t, tr.h5_out, tr.media, tr.mm_per_px);
-      if (tr.csv_out == "-") std::cout << TrackCsv(t, tr);
-      else if (!tr.csv_out.empty()) io::WriteFileAtomic(tr.csv_out, TrackCsv(t, tr));
+      if (tr.csv_out == "-")
+        std::cout << TrackCsv(t, tr);
+      else if (!tr.csv_out.empty())
+        io::WriteFileAtomic(tr.csv_out, TrackCsv(t, tr));
       if (!tr.json_out.empty() || tr.csv_out.empty()) Emit(TrackJson(t, tr), tr.json_out);
     } else if (*mdrop) {
       RequirePositive(dr.fps, "--fps", dr.media);
@@ -250,8 +271,11 @@ int main(int argc, char** argv) {
       const im::DropSummary s = im::MeasureDrop(t, o, dr.media);
       json impacts = json::array();
       for (const auto& i : s.impacts) {
-        json ji = {{"t_s", i.t_s}, {"v_in_mps", i.v_in_mps}, {"v_out_mps", i.v_out_mps},
-                   {"cor", i.cor}, {"cor_u", i.cor_u}};
+        json ji = {{"t_s", i.t_s},
+                   {"v_in_mps", i.v_in_mps},
+                   {"v_out_mps", i.v_out_mps},
+                   {"cor", i.cor},
+                   {"cor_u", i.cor_u}};
         ji["cor_height_ratio"] = i.cor_height_ratio ? json(*i.cor_height_ratio) : json(nullptr);
         impacts.push_back(ji);
       }
@@ -259,11 +283,18 @@ int main(int argc, char** argv) {
       int n = 0;
       for (const auto& p : t.points)
         if (p.found) d_px += 2 * p.radius_px, ++n;
-      json j = {{"source", dr.media}, {"fps", dr.fps}, {"mm_per_px", dr.mm_per_px},
-                {"cor", s.impacts[0].cor}, {"cor_u", s.impacts[0].cor_u},
-                {"impacts", impacts}, {"accel_mps2", s.accel_mps2}, {"accel_mps2_u", s.accel_u_mps2},
-                {"drag_per_m", s.drag_per_m}, {"residual_rms_px", s.residual_rms_px},
-                {"arcs", s.arcs}, {"frames_used", s.frames_used},
+      json j = {{"source", dr.media},
+                {"fps", dr.fps},
+                {"mm_per_px", dr.mm_per_px},
+                {"cor", s.impacts[0].cor},
+                {"cor_u", s.impacts[0].cor_u},
+                {"impacts", impacts},
+                {"accel_mps2", s.accel_mps2},
+                {"accel_mps2_u", s.accel_u_mps2},
+                {"drag_per_m", s.drag_per_m},
+                {"residual_rms_px", s.residual_rms_px},
+                {"arcs", s.arcs},
+                {"frames_used", s.frames_used},
                 {"diameter_tracked_mm", d_px / n * dr.mm_per_px},
                 {"segmentation", t.segmentation}};
       if (drop_diam_mm > 0) j["diameter_mm"] = drop_diam_mm;
@@ -278,7 +309,8 @@ int main(int argc, char** argv) {
       o.inertia_factor = roll_inertia;
       if (mroll->count("--slope-deg")) {
         if (!(roll_slope > 0 && roll_slope < 90))
-          throw InputError(ro.media, fmt::format("--slope-deg must be in (0, 90) (got {})", roll_slope));
+          throw InputError(ro.media,
+                           fmt::format("--slope-deg must be in (0, 90) (got {})", roll_slope));
         o.slope_deg = roll_slope;
       }
       const im::Track t = im::TrackParticle(ro.media, ro.fps, TrackOptionsFrom(ro));
@@ -316,29 +348,35 @@ int main(int argc, char** argv) {
           std::cout << fmt::format("{:<20} ok\n", e["id"].get<std::string>());
         } else {
           ++failed;
-          std::cout << fmt::format("{:<20} FAILED: {}\n", e["id"].get<std::string>(), e["error"].get<std::string>());
+          std::cout << fmt::format("{:<20} FAILED: {}\n", e["id"].get<std::string>(),
+                                   e["error"].get<std::string>());
         }
       }
       for (const auto& [pair, v] : results["pairs"].items())
         for (const auto& [field, c] : v.items())
           std::cout << fmt::format("{:<16} {:<17} {:.4f} ± {:.4f} (n = {})\n", pair, field,
-                                   c["value"].get<double>(), c["u"].get<double>(), c["n"].get<int>());
+                                   c["value"].get<double>(), c["u"].get<double>(),
+                                   c["n"].get<int>());
       for (const auto& [mat, c] : results["angle_of_repose_deg"].items())
-        std::cout << fmt::format("{:<16} {:<17} {:.2f} ± {:.2f} deg (n = {})\n", mat, "angle_of_repose",
-                                 c["value"].get<double>(), c["u"].get<double>(), c["n"].get<int>());
-      std::cout << "wrote " << (std::filesystem::path(run_out) / "results.json").string() << " and card.json\n";
+        std::cout << fmt::format("{:<16} {:<17} {:.2f} ± {:.2f} deg (n = {})\n", mat,
+                                 "angle_of_repose", c["value"].get<double>(), c["u"].get<double>(),
+                                 c["n"].get<int>());
+      std::cout << "wrote " << (std::filesystem::path(run_out) / "results.json").string()
+                << " and card.json\n";
       if (failed) return 4;
     } else if (*synth) {
       const json spec = io::ReadJsonFile(synth_truth);
       const json truth = burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);
-      std::cout << (std::filesystem::path(synth_out) / truth.value("media", std::string())).string() << "\n";
+      std::cout << (std::filesystem::path(synth_out) / truth.value("media", std::string())).string()
+                << "\n";
     }
   } catch (const InputError& e) {
     std::cerr << "burdencal: " << e.what() << "\n";
     return 2;
   } catch (const std::exception& e) {
     std::string msg = e.what();
-    for (auto& ch : msg) if (ch == '\n') ch = ' ';
+    for (auto& ch : msg)
+      if (ch == '\n') ch = ' ';
     std::cerr << "burdencal: internal error: " << msg << "\n";
     return 3;
   }

@@ -3,12 +3,12 @@
 // analysis (the same operator as for lab video), reported beside the engine's own numbers.
 #include "sim_commands.h"
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
-
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "burdencal/datasets/side_view.h"
@@ -26,23 +26,31 @@ namespace burdencal::cli {
 using nlohmann::json;
 
 CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
-  auto* cmd = app.add_subcommand("sim", "run a lab experiment in the embedded DEM (drop, roll, tilt, heap)");
-  cmd->add_option("EXPERIMENT", a.experiment, "drop | roll | tilt | heap")->required()->check(CLI::IsMember({"drop", "roll", "tilt", "heap"}));
+  auto* cmd = app.add_subcommand(
+      "sim", "run a lab experiment in the embedded DEM (drop, roll, tilt, heap)");
+  cmd->add_option("EXPERIMENT", a.experiment, "drop | roll | tilt | heap")
+      ->required()
+      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap"}));
   cmd->add_option("--params", a.params, "material card (burdencal.card/1)")->required();
   cmd->add_option("--out", a.out, "output folder (summary.json, trajectory.h5)")->required();
   cmd->add_option("--material", a.material, "particle material (default: the card's first)");
   cmd->add_option("--surface", a.surface, "plate/slope/plane material (default: the particle's)");
   cmd->add_option("--height-m", a.height_m, "drop height")->capture_default_str();
   cmd->add_option("--slope-deg", a.slope_deg, "slope angle (roll)")->capture_default_str();
-  cmd->add_option("--tilt-start-deg", a.tilt_start_deg, "initial plane angle (default: onset − 3°)");
+  cmd->add_option("--tilt-start-deg", a.tilt_start_deg,
+                  "initial plane angle (default: onset − 3°)");
   cmd->add_option("--tilt-rate-deg-s", a.tilt_rate_deg_s, "tilting rate")->capture_default_str();
-  cmd->add_option("--youngs-scale", a.youngs_scale, "factor on every Young's modulus")->capture_default_str();
-  cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction, "time step / Rayleigh time")->capture_default_str();
+  cmd->add_option("--youngs-scale", a.youngs_scale, "factor on every Young's modulus")
+      ->capture_default_str();
+  cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction, "time step / Rayleigh time")
+      ->capture_default_str();
   cmd->add_option("--n", a.n, "heap: number of spheres")->capture_default_str();
   cmd->add_option("--threads", a.threads, "heap: OpenMP threads")->capture_default_str();
   cmd->add_option("--seed", a.seed, "heap: filling seed")->capture_default_str();
-  cmd->add_option("--max-time-s", a.max_time_s, "heap: longest run after the gate opens")->capture_default_str();
-  cmd->add_option("--emit-liggghts", a.emit_liggghts, "also write the equivalent LIGGGHTS deck here (drop)");
+  cmd->add_option("--max-time-s", a.max_time_s, "heap: longest run after the gate opens")
+      ->capture_default_str();
+  cmd->add_option("--emit-liggghts", a.emit_liggghts,
+                  "also write the equivalent LIGGGHTS deck here (drop)");
   return cmd;
 }
 
@@ -72,7 +80,8 @@ void WriteTrajectory(const std::string& path, const std::vector<sim::Sample>& tr
     t.push_back(s.t_s), x.push_back(s.x.x()), y.push_back(s.x.y()), z.push_back(s.x.z());
     vx.push_back(s.v.x()), vz.push_back(s.v.z());
   }
-  tab.columns = {{"t_s", "s", t}, {"x_m", "m", x}, {"y_m", "m", y}, {"z_m", "m", z}, {"vx_mps", "m/s", vx}, {"vz_mps", "m/s", vz}};
+  tab.columns = {{"t_s", "s", t}, {"x_m", "m", x},       {"y_m", "m", y},
+                 {"z_m", "m", z}, {"vx_mps", "m/s", vx}, {"vz_mps", "m/s", vz}};
   io::WriteH5Tables(path, {tab});
 }
 }  // namespace
@@ -91,17 +100,22 @@ void RunSim(const SimArgs& a) {
   const double r = 0.5 * sim::DiameterOf(card, o);
   std::filesystem::create_directories(a.out);
   const auto t0 = std::chrono::steady_clock::now();
-  json summary = {{"experiment", a.experiment}, {"params", a.params},
-                  {"material", card.material(o.material).name}, {"surface", card.material(o.surface).name},
-                  {"diameter_m", 2 * r}, {"youngs_scale", a.youngs_scale}};
+  json summary = {{"experiment", a.experiment},
+                  {"params", a.params},
+                  {"material", card.material(o.material).name},
+                  {"surface", card.material(o.surface).name},
+                  {"diameter_m", 2 * r},
+                  {"youngs_scale", a.youngs_scale}};
   std::vector<sim::Sample> traj;
   if (a.experiment == "drop") {
-    if (!(a.height_m > 0) || !std::isfinite(a.height_m)) throw InputError(a.params, "--height-m must be > 0");
+    if (!(a.height_m > 0) || !std::isfinite(a.height_m))
+      throw InputError(a.params, "--height-m must be > 0");
     const sim::DropResult d = sim::SimulateDrop(card, o, a.height_m, 3);
     if (d.impacts.empty()) throw InputError(a.params, "the particle never reached the plate");
     json impacts = json::array();
     for (const auto& i : d.impacts)
-      impacts.push_back({{"t_s", i.t_s}, {"v_in_mps", i.v_in_mps}, {"v_out_mps", i.v_out_mps}, {"cor", i.cor}});
+      impacts.push_back(
+          {{"t_s", i.t_s}, {"v_in_mps", i.v_in_mps}, {"v_out_mps", i.v_out_mps}, {"cor", i.cor}});
     summary["cor"] = d.impacts[0].cor;
     summary["impacts"] = impacts;
     summary["dt_s"] = d.dt_s;
@@ -116,7 +130,8 @@ void RunSim(const SimArgs& a) {
     }
     traj = d.trajectory;
     if (!a.emit_liggghts.empty())
-      summary["liggghts_deck"] = sim::WriteLiggghtsDropDeck(card, o, a.height_m, d.dt_s, d.impacts[0].t_s + 0.05, a.emit_liggghts);
+      summary["liggghts_deck"] = sim::WriteLiggghtsDropDeck(
+          card, o, a.height_m, d.dt_s, d.impacts[0].t_s + 0.05, a.emit_liggghts);
   } else if (a.experiment == "roll") {
     const sim::RollResult rr = sim::SimulateRoll(card, o, a.slope_deg, 0.4);
     summary["accel_mps2"] = rr.accel_mps2;
@@ -132,7 +147,8 @@ void RunSim(const SimArgs& a) {
       ropt.diameter_mm = 2000 * r;
       ropt.slope_deg = a.slope_deg;
       // Skip the first quarter: the contact settles from its initial overlap.
-      std::vector<sim::Sample> later(rr.trajectory.begin() + rr.trajectory.size() / 4, rr.trajectory.end());
+      std::vector<sim::Sample> later(rr.trajectory.begin() + rr.trajectory.size() / 4,
+                                     rr.trajectory.end());
       summary["mu_r_measured"] = imaging::MeasureRoll(ToTrack(later, r, 0.5), ropt, a.params).mu_r;
     }
     traj = rr.trajectory;
@@ -155,7 +171,8 @@ void RunSim(const SimArgs& a) {
     double cn = 0;
     int on_table = 0;
     for (size_t i = 0; i < hr.x.size(); ++i)
-      if (hr.x[i].z() > 0 && hr.x[i].z() < hr.orifice_height_m) cn += hr.coordination[i], ++on_table;
+      if (hr.x[i].z() > 0 && hr.x[i].z() < hr.orifice_height_m)
+        cn += hr.coordination[i], ++on_table;
     const std::vector<double> bpd = sim::BottomPorosity(hr.x, hr.radius, 2 * r);
     double pm = 0;
     for (double p : bpd) pm += p;
@@ -179,9 +196,13 @@ void RunSim(const SimArgs& a) {
     tab.group = "particles";
     std::vector<double> px, py, pz, pr, pc;
     for (size_t i = 0; i < hr.x.size(); ++i)
-      px.push_back(hr.x[i].x()), py.push_back(hr.x[i].y()), pz.push_back(hr.x[i].z()), pr.push_back(hr.radius[i]),
-          pc.push_back(hr.coordination[i]);
-    tab.columns = {{"x_m", "m", px}, {"y_m", "m", py}, {"z_m", "m", pz}, {"radius_m", "m", pr}, {"contacts", "1", pc}};
+      px.push_back(hr.x[i].x()), py.push_back(hr.x[i].y()), pz.push_back(hr.x[i].z()),
+          pr.push_back(hr.radius[i]), pc.push_back(hr.coordination[i]);
+    tab.columns = {{"x_m", "m", px},
+                   {"y_m", "m", py},
+                   {"z_m", "m", pz},
+                   {"radius_m", "m", pr},
+                   {"contacts", "1", pc}};
     io::WriteH5Tables((std::filesystem::path(a.out) / "particles.h5").string(), {tab});
   } else {
     const double mu = card.Pair(o.material, o.surface).static_friction;
@@ -195,7 +216,8 @@ void RunSim(const SimArgs& a) {
     traj = tr.trajectory;
   }
   summary["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!traj.empty()) WriteTrajectory((std::filesystem::path(a.out) / "trajectory.h5").string(), traj);
+  if (!traj.empty())
+    WriteTrajectory((std::filesystem::path(a.out) / "trajectory.h5").string(), traj);
   io::WriteJsonAtomic(std::filesystem::path(a.out) / "summary.json", summary);
   std::cout << summary.dump(2) << "\n";
 }

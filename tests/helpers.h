@@ -1,6 +1,7 @@
 // Test helpers: scratch directories, running the CLI, a synthetic disc frame.
 #pragma once
 
+#include <fmt/format.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -8,12 +9,10 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
-
-#include <fmt/format.h>
-#include <nlohmann/json.hpp>
 
 namespace burdencal::test {
 
@@ -41,7 +40,8 @@ inline std::string Slurp(const std::filesystem::path& p) {
 inline RunResult RunCli(const std::string& args) {
   const auto dir = ScratchDir("cli-run");
   const auto out = dir / "out.txt", err = dir / "err.txt";
-  const std::string cmd = std::string(BURDENCAL_CLI) + " " + args + " >" + out.string() + " 2>" + err.string();
+  const std::string cmd =
+      std::string(BURDENCAL_CLI) + " " + args + " >" + out.string() + " 2>" + err.string();
   const int status = std::system(cmd.c_str());
   RunResult r;
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;

@@ -1,6 +1,5 @@
 // CLI contract: bad input exits non-zero with one line naming the file; no half-written output.
 #include <catch2/catch.hpp>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include "burdencal/datasets/lab.h"
@@ -23,15 +22,19 @@ std::string Seq(const std::string& name, int frames, const cv::Mat& img) {
 }  // namespace
 
 TEST_CASE("missing, empty and undecodable files", "[cli]") {
-  ExpectOneLineError(test::RunCli("measure drop /no/such/clip.avi --fps 800 --mm-per-px 0.5"), "/no/such/clip.avi");
+  ExpectOneLineError(test::RunCli("measure drop /no/such/clip.avi --fps 800 --mm-per-px 0.5"),
+                     "/no/such/clip.avi");
   const auto dir = test::ScratchDir("bad-files");
   std::ofstream(dir / "empty.avi").close();
-  ExpectOneLineError(test::RunCli("measure drop " + (dir / "empty.avi").string() + " --fps 800 --mm-per-px 0.5"),
-                     "empty.avi: file is empty");
+  ExpectOneLineError(
+      test::RunCli("measure drop " + (dir / "empty.avi").string() + " --fps 800 --mm-per-px 0.5"),
+      "empty.avi: file is empty");
   std::ofstream(dir / "junk.avi") << "this is not a video at all, just text pretending";
-  ExpectOneLineError(test::RunCli("track " + (dir / "junk.avi").string() + " --fps 800"), "not a decodable video");
+  ExpectOneLineError(test::RunCli("track " + (dir / "junk.avi").string() + " --fps 800"),
+                     "not a decodable video");
   std::filesystem::create_directories(dir / "nothing");
-  ExpectOneLineError(test::RunCli("track " + (dir / "nothing").string() + " --fps 800"), "no image frames");
+  ExpectOneLineError(test::RunCli("track " + (dir / "nothing").string() + " --fps 800"),
+                     "no image frames");
   ExpectOneLineError(test::RunCli("measure heap " + (dir / "junk.avi").string()), "junk.avi");
 }
 
@@ -41,15 +44,16 @@ TEST_CASE("blank frames and frames without a particle", "[cli]") {
   cv::Mat tex(48, 64, CV_8U);
   cv::randu(tex, 80, 160);
   const std::string still = Seq("still", 12, tex);
-  ExpectOneLineError(test::RunCli("measure drop " + still + " --fps 100 --mm-per-px 0.5"), "no particle found");
+  ExpectOneLineError(test::RunCli("measure drop " + still + " --fps 100 --mm-per-px 0.5"),
+                     "no particle found");
 }
 
 TEST_CASE("a particle that never hits the plate", "[cli]") {
   const auto dir = test::ScratchDir("no-impact");
   // 60 frames end long before the ball reaches the plate.
   const auto truth = datasets::SynthDrop({{"cor", 0.5}, {"frames", 60}, {"seed", 3}}, dir.string());
-  const auto r = test::RunCli("measure drop " + (dir / "drop.avi").string() + " --fps 800 --mm-per-px 0.5 --json " +
-                              (dir / "out.json").string());
+  const auto r = test::RunCli("measure drop " + (dir / "drop.avi").string() +
+                              " --fps 800 --mm-per-px 0.5 --json " + (dir / "out.json").string());
   ExpectOneLineError(r, "never hits the plate");
   CHECK_FALSE(std::filesystem::exists(dir / "out.json"));
 }
@@ -57,8 +61,9 @@ TEST_CASE("a particle that never hits the plate", "[cli]") {
 TEST_CASE("a heap that touches the image border", "[cli]") {
   const auto dir = test::ScratchDir("heap-border");
   datasets::SynthHeap({{"angle_deg", 9}, {"seed", 2}}, dir.string());
-  ExpectOneLineError(test::RunCli("measure heap " + (dir / "heap.jpg").string() + " --mm-per-px 0.5"),
-                     "touches the image border");
+  ExpectOneLineError(
+      test::RunCli("measure heap " + (dir / "heap.jpg").string() + " --mm-per-px 0.5"),
+      "touches the image border");
 }
 
 TEST_CASE("bad numbers: fps, scale, slope", "[cli]") {
@@ -66,15 +71,20 @@ TEST_CASE("bad numbers: fps, scale, slope", "[cli]") {
   const std::string clip = Seq("any", 3, cv::Mat(32, 32, CV_8U, cv::Scalar(100)));
   ExpectOneLineError(test::RunCli("track " + clip + " --fps 0"), "--fps must be a positive number");
   ExpectOneLineError(test::RunCli("measure drop " + clip + " --fps -800 --mm-per-px 0.5"), "--fps");
-  ExpectOneLineError(test::RunCli("measure drop " + clip + " --fps 800 --mm-per-px nan"), "--mm-per-px");
-  ExpectOneLineError(test::RunCli("measure drop " + clip + " --fps 800 --mm-per-px -0.5"), "--mm-per-px");
-  ExpectOneLineError(test::RunCli("measure roll " + clip + " --fps 800 --mm-per-px 0.5 --diameter-mm 14 --slope-deg 95"),
+  ExpectOneLineError(test::RunCli("measure drop " + clip + " --fps 800 --mm-per-px nan"),
+                     "--mm-per-px");
+  ExpectOneLineError(test::RunCli("measure drop " + clip + " --fps 800 --mm-per-px -0.5"),
+                     "--mm-per-px");
+  ExpectOneLineError(test::RunCli("measure roll " + clip +
+                                  " --fps 800 --mm-per-px 0.5 --diameter-mm 14 --slope-deg 95"),
                      "--slope-deg must be in (0, 90)");
-  ExpectOneLineError(test::RunCli("measure roll " + clip + " --fps 800 --mm-per-px 0.5 --diameter-mm 14 --slope-deg 0"),
+  ExpectOneLineError(test::RunCli("measure roll " + clip +
+                                  " --fps 800 --mm-per-px 0.5 --diameter-mm 14 --slope-deg 0"),
                      "--slope-deg");
   ExpectOneLineError(test::RunCli("measure tilt " + clip + " --fps nan"), "--fps");
   std::ofstream(dir / "spec.json") << "{\"cor\": 1.5}";
-  ExpectOneLineError(test::RunCli("synth drop --truth " + (dir / "spec.json").string() + " --out " + (dir / "o").string()),
+  ExpectOneLineError(test::RunCli("synth drop --truth " + (dir / "spec.json").string() + " --out " +
+                                  (dir / "o").string()),
                      "spec.json: field 'cor' = 1.5 is outside (0, 1)");
 }
 
@@ -82,10 +92,12 @@ TEST_CASE("measure writes the contract keys, atomically", "[cli]") {
   const auto dir = test::ScratchDir("contract");
   datasets::SynthHeap({{"angle_deg", 33}, {"seed", 1}}, dir.string());
   const auto out = dir / "heap.json";
-  const auto r = test::RunCli("measure heap " + (dir / "heap.jpg").string() + " --mm-per-px 0.5 --json " + out.string());
+  const auto r = test::RunCli("measure heap " + (dir / "heap.jpg").string() +
+                              " --mm-per-px 0.5 --json " + out.string());
   REQUIRE(r.exit_code == 0);
   const auto j = nlohmann::json::parse(test::Slurp(out));
-  for (const char* k : {"angle_deg", "angle_u_deg", "angle_left_deg", "angle_right_deg", "height_mm", "base_mm", "profile_mm"})
+  for (const char* k : {"angle_deg", "angle_u_deg", "angle_left_deg", "angle_right_deg",
+                        "height_mm", "base_mm", "profile_mm"})
     CHECK(j.contains(k));
   CHECK(j["profile_mm"].size() > 100);
   CHECK(std::abs(j["angle_deg"].get<double>() - 33) < 0.5);
@@ -97,24 +109,27 @@ TEST_CASE("sim: summary.json keys, HDF5 trajectory, and card errors naming the f
     "materials": {"pellet": {"density_kgm3": 3990, "youngs_modulus_pa": 5e7, "poisson_ratio": 0.24,
                              "shape": {"kind": "sphere", "diameter_m": 0.014}}},
     "pairs": {"pellet-pellet": {"restitution": 0.42, "static_friction": 0.65, "rolling_friction": 0.24}}})";
-  const auto r = test::RunCli("sim drop --params " + (dir / "card.json").string() + " --out " + (dir / "d").string() +
-                              " --height-m 0.3");
+  const auto r = test::RunCli("sim drop --params " + (dir / "card.json").string() + " --out " +
+                              (dir / "d").string() + " --height-m 0.3");
   REQUIRE(r.exit_code == 0);
   const auto s = nlohmann::json::parse(test::Slurp(dir / "d" / "summary.json"));
   CHECK(std::abs(s["cor"].get<double>() - 0.42) <= 0.01);
   CHECK(std::abs(s["cor_measured"].get<double>() - s["cor"].get<double>()) <= 0.01);
   CHECK(s["impacts"][0].contains("v_in_mps"));
   CHECK(std::filesystem::exists(dir / "d" / "trajectory.h5"));
-  const auto roll = test::RunCli("sim roll --params " + (dir / "card.json").string() + " --out " + (dir / "r").string());
+  const auto roll = test::RunCli("sim roll --params " + (dir / "card.json").string() + " --out " +
+                                 (dir / "r").string());
   REQUIRE(roll.exit_code == 0);
   const auto rs = nlohmann::json::parse(test::Slurp(dir / "r" / "summary.json"));
   CHECK(std::abs(rs["mu_r_measured"].get<double>() - 0.24) <= 0.02);
   CHECK(rs.contains("accel_mps2"));
-  ExpectOneLineError(test::RunCli("sim drop --params " + (dir / "card.json").string() + " --out " + (dir / "x").string() +
-                                  " --surface steel"),
+  ExpectOneLineError(test::RunCli("sim drop --params " + (dir / "card.json").string() + " --out " +
+                                  (dir / "x").string() + " --surface steel"),
                      "unknown material 'steel'");
-  std::ofstream(dir / "bad.json") << R"({"format": "burdencal.card/1", "materials": {"p": {"density_kgm3": -1,
+  std::ofstream(dir / "bad.json")
+      << R"({"format": "burdencal.card/1", "materials": {"p": {"density_kgm3": -1,
     "youngs_modulus_pa": 5e7, "poisson_ratio": 0.24}}})";
-  ExpectOneLineError(test::RunCli("sim drop --params " + (dir / "bad.json").string() + " --out " + (dir / "y").string()),
+  ExpectOneLineError(test::RunCli("sim drop --params " + (dir / "bad.json").string() + " --out " +
+                                  (dir / "y").string()),
                      "bad.json: materials.p.density_kgm3 = -1");
 }

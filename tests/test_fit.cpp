@@ -1,6 +1,5 @@
 // imaging/fit: polynomial fits, their covariance, and outlier-robust variants.
 #include <catch2/catch.hpp>
-
 #include <random>
 
 #include "burdencal/imaging/fit.h"
@@ -15,7 +14,8 @@ TEST_CASE("polynomial fit recovers coefficients and an honest covariance", "[uni
   const int reps = 200;
   for (int r = 0; r < reps; ++r) {
     std::vector<double> t, y;
-    for (int i = 0; i < 50; ++i) t.push_back(i * 0.02), y.push_back(1 + 2 * t.back() - 4.9 * t.back() * t.back() + n(rng));
+    for (int i = 0; i < 50; ++i)
+      t.push_back(i * 0.02), y.push_back(1 + 2 * t.back() - 4.9 * t.back() * t.back() + n(rng));
     const PolyFit f = FitPolynomial(t, y, 2);
     sum2 += std::pow(f.coef[2] + 4.9, 2);
     ustd += std::sqrt(f.cov(2, 2));

@@ -1,4 +1,5 @@
-// Heap photo: angle of repose (issue #2: |error| <= 0.5° for 20°..45°, roughness, 0.5° camera roll).
+// Heap photo: angle of repose (issue #2: |error| <= 0.5° for 20°..45°, roughness, 0.5° camera
+// roll).
 #include <catch2/catch.hpp>
 
 #include "burdencal/datasets/lab.h"
@@ -7,18 +8,20 @@
 
 using namespace burdencal;
 
-TEST_CASE("angle of repose within 0.5 degree on rough heaps seen by a rotated camera", "[accuracy]") {
+TEST_CASE("angle of repose within 0.5 degree on rough heaps seen by a rotated camera",
+          "[accuracy]") {
   for (const double angle : {20.0, 27.0, 34.0, 45.0}) {
     for (const int seed : {1, 2, 3}) {
       const auto dir = test::ScratchDir("heap");
-      const nlohmann::json spec = {{"angle_deg", angle}, {"seed", seed * 100 + static_cast<int>(angle)},
+      const nlohmann::json spec = {{"angle_deg", angle},
+                                   {"seed", seed * 100 + static_cast<int>(angle)},
                                    {"camera", {{"rotation_deg", seed == 2 ? -0.5 : 0.5}}}};
       const auto truth = datasets::SynthHeap(spec, dir.string());
       imaging::HeapOptions o;
       o.mm_per_px = 0.5;
       const auto s = imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o);
-      INFO("angle " << angle << " seed " << seed << ": " << s.angle_deg << " ± " << s.angle_u_deg << " (L "
-                    << s.angle_left_deg << ", R " << s.angle_right_deg << ")");
+      INFO("angle " << angle << " seed " << seed << ": " << s.angle_deg << " ± " << s.angle_u_deg
+                    << " (L " << s.angle_left_deg << ", R " << s.angle_right_deg << ")");
       CHECK(std::abs(s.angle_deg - angle) <= 0.5);
       CHECK(s.table_angle_deg == Approx(spec["camera"]["rotation_deg"].get<double>()).margin(0.1));
       CHECK(s.angle_u_deg > 0);
@@ -39,8 +42,12 @@ TEST_CASE("left and right flanks are measured separately on an asymmetric heap",
 
 TEST_CASE("scale from a checkerboard in the frame", "[accuracy]") {
   const auto dir = test::ScratchDir("heap-checker");
-  const nlohmann::json spec = {{"angle_deg", 30}, {"seed", 4}, {"camera", {{"codec", "png"}}},
-                               {"checkerboard", {{"square_m", 0.008}, {"cols", 7}, {"rows", 5}, {"x_px", 700}, {"y_px", 20}}}};
+  const nlohmann::json spec = {
+      {"angle_deg", 30},
+      {"seed", 4},
+      {"camera", {{"codec", "png"}}},
+      {"checkerboard",
+       {{"square_m", 0.008}, {"cols", 7}, {"rows", 5}, {"x_px", 700}, {"y_px", 20}}}};
   const auto truth = datasets::SynthHeap(spec, dir.string());
   imaging::HeapOptions o;
   o.checker_square_mm = 8;

@@ -1,6 +1,5 @@
 // sim/ heaps: porosity boxes, repeatability, and the thesis's μs trend (Fig. 27).
 #include <catch2/catch.hpp>
-
 #include <cmath>
 
 #include "burdencal/datasets/side_view.h"
@@ -15,9 +14,15 @@ namespace {
 MaterialCard PelletCard(double mu_s, double mu_r) {
   const nlohmann::json j = {
       {"format", "burdencal.card/1"},
-      {"materials", {{"pellet", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24},
-                                 {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}}}},
-      {"pairs", {{"pellet-pellet", {{"restitution", 0.42}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
+      {"materials",
+       {{"pellet",
+         {{"density_kgm3", 3990},
+          {"youngs_modulus_pa", 5e7},
+          {"poisson_ratio", 0.24},
+          {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}}}},
+      {"pairs",
+       {{"pellet-pellet",
+         {{"restitution", 0.42}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
   return MaterialCard::FromJson(j, "card");
 }
 
@@ -39,7 +44,8 @@ TEST_CASE("box porosity counts whole and partial spheres (Eq. 15)", "[unit]") {
   const double vs = 4.0 / 3.0 * M_PI * 0.008;
   CHECK(BoxPorosity(x, r, Vec3(0, 0, 0), Vec3(1, 1, 1)) == Approx(1 - vs).epsilon(0.005));
   // Cut through the centre: half the sphere is inside.
-  CHECK(BoxPorosity(x, r, Vec3(0, 0, 0), Vec3(0.5, 1, 1)) == Approx(1 - 0.5 * vs / 0.5).epsilon(0.01));
+  CHECK(BoxPorosity(x, r, Vec3(0, 0, 0), Vec3(0.5, 1, 1)) ==
+        Approx(1 - 0.5 * vs / 0.5).epsilon(0.01));
   CHECK(BoxPorosity(x, r, Vec3(2, 2, 2), Vec3(3, 3, 3)) == 1.0);
 }
 
@@ -63,7 +69,8 @@ TEST_CASE("a heap repeats bit for bit for a fixed seed and thread count", "[phys
 
 // At mu_s = 0.01 the 1500-sphere heap spreads to a layer one or two spheres thick whose flanks
 // the 20-80 % rule cannot fit; the trend is checked from 0.2 to 0.4.
-TEST_CASE("raising mu_s from 0.2 to 0.4 at mu_r = 0.2 steepens the sphere heap (thesis Fig. 27)", "[physics]") {
+TEST_CASE("raising mu_s from 0.2 to 0.4 at mu_r = 0.2 steepens the sphere heap (thesis Fig. 27)",
+          "[physics]") {
   ScenarioOptions o;
   o.sim.rayleigh_fraction = 0.15;
   HeapOptions h;

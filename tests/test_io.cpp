@@ -43,7 +43,9 @@ TEST_CASE("JSON errors name the file", "[unit]") {
 
 TEST_CASE("HDF5 tables round-trip", "[unit]") {
   const auto dir = test::ScratchDir("h5");
-  io::H5Table t{"track", {{"t_s", "s", {0.0, 0.5, 1.0}}, {"x_px", "px", {1.5, 2.5, -3.25}}}, {{"source", "x.avi"}}};
+  io::H5Table t{"track",
+                {{"t_s", "s", {0.0, 0.5, 1.0}}, {"x_px", "px", {1.5, 2.5, -3.25}}},
+                {{"source", "x.avi"}}};
   io::WriteH5Tables(dir / "t.h5", {t});
   const auto x = io::ReadH5Column(dir / "t.h5", "track", "x_px");
   REQUIRE(x.size() == 3);

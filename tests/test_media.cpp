@@ -1,6 +1,5 @@
 // imaging/media: every input kind decodes to the same normalised gray frames.
 #include <catch2/catch.hpp>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
@@ -16,14 +15,16 @@ namespace {
 cv::Mat Gradient(int w, int h, int frame) {
   cv::Mat m(h, w, CV_8U);
   for (int r = 0; r < h; ++r)
-    for (int c = 0; c < w; ++c) m.at<uint8_t>(r, c) = static_cast<uint8_t>((c * 2 + r + frame * 10) % 256);
+    for (int c = 0; c < w; ++c)
+      m.at<uint8_t>(r, c) = static_cast<uint8_t>((c * 2 + r + frame * 10) % 256);
   return m;
 }
 }  // namespace
 
 TEST_CASE("numbered frame sequences are read in numeric order, 8 and 16 bit", "[unit]") {
   const auto dir = test::ScratchDir("seq");
-  for (int i : {10, 2, 1}) cv::imwrite((dir / ("f" + std::to_string(i) + ".png")).string(), Gradient(64, 32, i));
+  for (int i : {10, 2, 1})
+    cv::imwrite((dir / ("f" + std::to_string(i) + ".png")).string(), Gradient(64, 32, i));
   MediaInfo info;
   const auto frames = ReadAllFrames(dir.string(), &info);
   REQUIRE(frames.size() == 3);
@@ -45,7 +46,8 @@ TEST_CASE("colour JPEG frames become gray", "[unit]") {
   cv::imwrite((dir / "0.jpg").string(), bgr);
   cv::imwrite((dir / "1.jpg").string(), bgr);
   const auto frames = ReadAllFrames(dir.string());
-  CHECK(frames[0].at<float>(10, 10) == Approx((0.114 * 200 + 0.587 * 100 + 0.299 * 50) / 255).margin(0.02));
+  CHECK(frames[0].at<float>(10, 10) ==
+        Approx((0.114 * 200 + 0.587 * 100 + 0.299 * 50) / 255).margin(0.02));
 }
 
 TEST_CASE("videos decode through FFmpeg: AVI/MJPG, MKV/FFV1, MP4/H.264", "[unit]") {
@@ -62,12 +64,15 @@ TEST_CASE("videos decode through FFmpeg: AVI/MJPG, MKV/FFV1, MP4/H.264", "[unit]
     CHECK(frames.size() == 5);
     CHECK(info.kind == "video");
     const double tol = codec == "ffv1" ? 1e-6 : 0.05;
-    CHECK(frames[3].at<float>(20, 20) == Approx(Gradient(64, 48, 3).at<uint8_t>(20, 20) / 255.0).margin(tol));
+    CHECK(frames[3].at<float>(20, 20) ==
+          Approx(Gradient(64, 48, 3).at<uint8_t>(20, 20) / 255.0).margin(tol));
   }
   // H.264 in MP4 through the ffmpeg command line (OpenCV's writer may lack x264).
-  for (int i = 0; i < 5; ++i) cv::imwrite((dir / ("p" + std::to_string(i) + ".png")).string(), Gradient(64, 48, i));
-  const std::string cmd = "ffmpeg -loglevel error -y -framerate 25 -i " + (dir / "p%d.png").string() +
-                          " -c:v libx264 -pix_fmt yuv420p " + (dir / "c.mp4").string();
+  for (int i = 0; i < 5; ++i)
+    cv::imwrite((dir / ("p" + std::to_string(i) + ".png")).string(), Gradient(64, 48, i));
+  const std::string cmd = "ffmpeg -loglevel error -y -framerate 25 -i " +
+                          (dir / "p%d.png").string() + " -c:v libx264 -pix_fmt yuv420p " +
+                          (dir / "c.mp4").string();
   REQUIRE(std::system(cmd.c_str()) == 0);
   CHECK(ReadAllFrames((dir / "c.mp4").string()).size() == 5);
 }
@@ -75,10 +80,11 @@ TEST_CASE("videos decode through FFmpeg: AVI/MJPG, MKV/FFV1, MP4/H.264", "[unit]
 TEST_CASE("Photron 12-bit packed MRAW is unpacked bit-exactly", "[unit]") {
   const auto dir = test::ScratchDir("mraw");
   const int w = 4, h = 2, n = 2;
-  std::ofstream(dir / "c.cihx") << "binary preamble\n<cih><frameInfo><totalFrame>" << n
-                                << "</totalFrame></frameInfo><recordInfo><recordRate>1000</recordRate></recordInfo>"
-                                << "<imageDataInfo><resolution><width>" << w << "</width><height>" << h
-                                << "</height></resolution><colorInfo><bit>12</bit></colorInfo></imageDataInfo></cih>";
+  std::ofstream(dir / "c.cihx")
+      << "binary preamble\n<cih><frameInfo><totalFrame>" << n
+      << "</totalFrame></frameInfo><recordInfo><recordRate>1000</recordRate></recordInfo>"
+      << "<imageDataInfo><resolution><width>" << w << "</width><height>" << h
+      << "</height></resolution><colorInfo><bit>12</bit></colorInfo></imageDataInfo></cih>";
   std::vector<uint16_t> px(w * h * n);
   for (size_t i = 0; i < px.size(); ++i) px[i] = static_cast<uint16_t>((i * 517) % 4096);
   std::ofstream raw(dir / "c.mraw", std::ios::binary);

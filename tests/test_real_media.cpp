@@ -19,7 +19,10 @@ json TrackJson(const std::string& args, const std::string& name) {
 // The ball moves 37 px in 15 frames, less than its 126 px diameter, so no frame median shows the
 // background: the clip is tracked with per-frame thresholding.
 TEST_CASE("Photron MRAW: the falling ball's straight path leaves <= 0.05 px", "[real]") {
-  const json j = TrackJson(test::RealData() + "/pyMRAW/ball_12bit.cihx --fps 30000 --roi 0,0,384,300 --segment threshold", "mraw");
+  const json j =
+      TrackJson(test::RealData() +
+                    "/pyMRAW/ball_12bit.cihx --fps 30000 --roi 0,0,384,300 --segment threshold",
+                "mraw");
   CHECK(j["frames_found"] == 15);
   INFO("perpendicular rms " << j["path"]["perpendicular_rms_px"]);
   CHECK(j["path"]["perpendicular_rms_px"].get<double>() <= 0.05);
@@ -28,7 +31,8 @@ TEST_CASE("Photron MRAW: the falling ball's straight path leaves <= 0.05 px", "[
   CHECK(j["path"]["speed_px_s"].get<double>() / 30000 == Approx(2.647).epsilon(0.01));
 }
 
-TEST_CASE("real MP4s: the rolling ball's speed within 2 % at the stated scale; --fps wins", "[real]") {
+TEST_CASE("real MP4s: the rolling ball's speed within 2 % at the stated scale; --fps wins",
+          "[real]") {
   struct Clip {
     const char* name;
     double px_per_m, speed_mps;
@@ -36,7 +40,8 @@ TEST_CASE("real MP4s: the rolling ball's speed within 2 % at the stated scale; -
   for (const Clip c : {Clip{"slow", 262.05, 0.3168}, Clip{"fast", 262.47, 0.5245}}) {
     const std::string media =
         test::RealData() + "/OpenSourcePhysics-tracker/uniform-motion-ball-" + c.name + ".mp4";
-    const std::string common = fmt::format(" --mm-per-px {} --roi 60,278,560,18 --max-area-px 80", 1000 / c.px_per_m);
+    const std::string common =
+        fmt::format(" --mm-per-px {} --roi 60,278,560,18 --max-area-px 80", 1000 / c.px_per_m);
     // Frames are 333.67 ms apart (every 10th frame of a 29.97 fps camera).
     const json j = TrackJson(media + " --fps 2.997003" + common, std::string("mp4-") + c.name);
     const double v = j["path"]["speed_mps"];

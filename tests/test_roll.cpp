@@ -7,22 +7,27 @@
 
 using namespace burdencal;
 
-TEST_CASE("rolling friction within 0.02 on a 30 degree slope; Eq. 17 as printed reads high", "[accuracy]") {
+TEST_CASE("rolling friction within 0.02 on a 30 degree slope; Eq. 17 as printed reads high",
+          "[accuracy]") {
   for (const double mu : {0.05, 0.24, 0.4}) {
     for (const int seed : {1, 2}) {
       const auto dir = test::ScratchDir("roll");
-      const nlohmann::json spec = {{"mu_r", mu}, {"slope_deg", 30}, {"seed", seed + static_cast<int>(mu * 100)}, {"frames", 250}};
+      const nlohmann::json spec = {{"mu_r", mu},
+                                   {"slope_deg", 30},
+                                   {"seed", seed + static_cast<int>(mu * 100)},
+                                   {"frames", 250}};
       const auto truth = datasets::SynthRoll(spec, dir.string());
       const std::string media = (dir / truth["media"].get<std::string>()).string();
       const imaging::Track t = imaging::TrackParticle(media, 800);
       imaging::RollOptions o;
       o.mm_per_px = truth["camera"]["mm_per_px"];
       o.diameter_mm = 14;
-      const imaging::RollSummary measured = imaging::MeasureRoll(t, o, media);  // slope from the track
+      const imaging::RollSummary measured =
+          imaging::MeasureRoll(t, o, media);  // slope from the track
       o.slope_deg = 30;
       const imaging::RollSummary given = imaging::MeasureRoll(t, o, media);
-      INFO("mu_r " << mu << " seed " << seed << ": " << measured.mu_r << " (track slope " << measured.slope_deg
-                   << "), " << given.mu_r << " (given slope)");
+      INFO("mu_r " << mu << " seed " << seed << ": " << measured.mu_r << " (track slope "
+                   << measured.slope_deg << "), " << given.mu_r << " (given slope)");
       CHECK(std::abs(measured.mu_r - mu) <= 0.02);
       CHECK(std::abs(given.mu_r - mu) <= 0.02);
       CHECK(measured.slope_source == "line");

@@ -1,6 +1,5 @@
 // sim/: contact physics validated against analytic truth (issue #3, "Validation").
 #include <catch2/catch.hpp>
-
 #include <cmath>
 
 #include "burdencal/io/error.h"
@@ -14,12 +13,17 @@ MaterialCard Card(double e, double mu_s, double mu_r) {
   const nlohmann::json j = {
       {"format", "burdencal.card/1"},
       {"materials",
-       {{"pellet", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24},
-                    {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
+       {{"pellet",
+         {{"density_kgm3", 3990},
+          {"youngs_modulus_pa", 5e7},
+          {"poisson_ratio", 0.24},
+          {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
         {"steel", {{"density_kgm3", 7850}, {"youngs_modulus_pa", 2e11}, {"poisson_ratio", 0.3}}}}},
       {"pairs",
-       {{"pellet-pellet", {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}},
-        {"steel-pellet", {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
+       {{"pellet-pellet",
+         {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}},
+        {"steel-pellet",
+         {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
   return MaterialCard::FromJson(j, "test-card");
 }
 constexpr double kG = 9.80665;
@@ -29,10 +33,13 @@ TEST_CASE("card: pair keys in either order, bad values name the field", "[unit]"
   const MaterialCard c = Card(0.5, 0.4, 0.1);
   CHECK(c.Pair(0, 1).restitution == 0.5);
   CHECK(c.Pair(1, 0).static_friction == 0.4);
-  nlohmann::json bad = {{"format", "burdencal.card/1"},
-                        {"materials", {{"a", {{"density_kgm3", 1000}, {"youngs_modulus_pa", 1e7}, {"poisson_ratio", 0.3}}}}},
-                        {"pairs", {{"a-a", {{"restitution", 1.2}, {"static_friction", 0.5}}}}}};
-  CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "c.json"), Catch::Contains("c.json: pairs.a-a.restitution = 1.2"));
+  nlohmann::json bad = {
+      {"format", "burdencal.card/1"},
+      {"materials",
+       {{"a", {{"density_kgm3", 1000}, {"youngs_modulus_pa", 1e7}, {"poisson_ratio", 0.3}}}}},
+      {"pairs", {{"a-a", {{"restitution", 1.2}, {"static_friction", 0.5}}}}}};
+  CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "c.json"),
+                    Catch::Contains("c.json: pairs.a-a.restitution = 1.2"));
   bad["pairs"] = {{"a-b", {{"restitution", 0.5}, {"static_friction", 0.5}}}};
   CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "c.json"), Catch::Contains("unknown material 'b'"));
 }
@@ -62,7 +69,8 @@ TEST_CASE("sliding onset on a tilting plane at tan(theta) = mu_s within 0.5 degr
   }
 }
 
-TEST_CASE("rolling: below the threshold the sphere stops, above it a = (5/7) g (sin - mu_r cos)", "[physics]") {
+TEST_CASE("rolling: below the threshold the sphere stops, above it a = (5/7) g (sin - mu_r cos)",
+          "[physics]") {
   const double th = 30 * M_PI / 180;
   for (const double mu_r : {0.05, 0.24, 0.4}) {
     ScenarioOptions o;

@@ -1,6 +1,5 @@
 // imaging/tracker: sub-pixel centres on rendered discs with known positions.
 #include <catch2/catch.hpp>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include "burdencal/datasets/camera.h"
@@ -9,7 +8,8 @@
 
 using namespace burdencal;
 
-TEST_CASE("tracker finds sub-pixel centres of blurred, noisy discs within 0.05 px", "[unit][accuracy]") {
+TEST_CASE("tracker finds sub-pixel centres of blurred, noisy discs within 0.05 px",
+          "[unit][accuracy]") {
   datasets::CameraOptions o;
   o.width = 160, o.height = 120, o.codec = "png";
   std::mt19937_64 rng(11);
@@ -21,7 +21,8 @@ TEST_CASE("tracker finds sub-pixel centres of blurred, noisy discs within 0.05 p
   for (int i = 0; i < 40; ++i) {
     const cv::Point2d c(20.0 + 2.713 * i, 30.0 + 1.377 * i + 0.01 * i * i);
     std::vector<datasets::DiscSprite> inst;
-    for (int k = 0; k < 4; ++k) inst.push_back({c + cv::Point2d(0.3 * (k - 1.5), 0.2 * (k - 1.5)), 7.0, 0.2, 0.5});
+    for (int k = 0; k < 4; ++k)
+      inst.push_back({c + cv::Point2d(0.3 * (k - 1.5), 0.2 * (k - 1.5)), 7.0, 0.2, 0.5});
     truth.push_back(c);
     cv::Mat f = bg.clone();
     datasets::PaintBlurredDisc(f, inst, 4);

@@ -1,10 +1,10 @@
 // The virtual camera: see camera.h.
 #include "burdencal/datasets/camera.h"
 
+#include <fmt/format.h>
+
 #include <cmath>
 #include <filesystem>
-
-#include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -25,15 +25,19 @@ bool CameraOptions::IsValid(std::string* error) const {
     return fail("camera width/height must be in [16, 8192]");
   if (!(mm_per_px > 0)) return fail("camera.mm_per_px must be > 0");
   if (!(fps > 0)) return fail("camera.fps must be > 0");
-  if (!(exposure_s >= 0 && exposure_s <= 1.0 / fps)) return fail("camera.exposure_s must be in [0, 1/fps]");
+  if (!(exposure_s >= 0 && exposure_s <= 1.0 / fps))
+    return fail("camera.exposure_s must be in [0, 1/fps]");
   if (supersample < 1 || supersample > 16) return fail("camera.supersample must be in [1, 16]");
   if (time_samples < 1 || time_samples > 64) return fail("camera.time_samples must be in [1, 64]");
   if (!(std::abs(rotation_deg) <= 10)) return fail("camera.rotation_deg must be within ±10");
-  if (!(full_well > 0) || !(read_noise >= 0)) return fail("camera noise parameters must be positive");
+  if (!(full_well > 0) || !(read_noise >= 0))
+    return fail("camera noise parameters must be positive");
   if (codec != "mjpg" && codec != "ffv1" && codec != "h264" && codec != "png" && codec != "jpg" &&
       codec != "tiff16")
-    return fail("camera.codec must be one of mjpg, ffv1, h264, png, jpg, tiff16 (got '" + codec + "')");
-  if (jpeg_quality < 10 || jpeg_quality > 100) return fail("camera.jpeg_quality must be in [10, 100]");
+    return fail("camera.codec must be one of mjpg, ffv1, h264, png, jpg, tiff16 (got '" + codec +
+                "')");
+  if (jpeg_quality < 10 || jpeg_quality > 100)
+    return fail("camera.jpeg_quality must be in [10, 100]");
   return true;
 }
 
@@ -61,15 +65,24 @@ CameraOptions CameraOptions::FromJson(const nlohmann::json& j, const CameraOptio
 }
 
 nlohmann::json CameraOptions::ToJson() const {
-  return {{"width", width},         {"height", height},
-          {"mm_per_px", mm_per_px}, {"origin_x_px", origin_x_px},
-          {"origin_y_px", origin_y_px}, {"rotation_deg", rotation_deg},
-          {"fps", fps},             {"exposure_s", exposure_s},
-          {"supersample", supersample}, {"time_samples", time_samples},
-          {"full_well", full_well}, {"read_noise", read_noise},
-          {"vignetting", vignetting}, {"light_gradient", light_gradient},
-          {"texture", texture},     {"codec", codec},
-          {"jpeg_quality", jpeg_quality}, {"seed", seed}};
+  return {{"width", width},
+          {"height", height},
+          {"mm_per_px", mm_per_px},
+          {"origin_x_px", origin_x_px},
+          {"origin_y_px", origin_y_px},
+          {"rotation_deg", rotation_deg},
+          {"fps", fps},
+          {"exposure_s", exposure_s},
+          {"supersample", supersample},
+          {"time_samples", time_samples},
+          {"full_well", full_well},
+          {"read_noise", read_noise},
+          {"vignetting", vignetting},
+          {"light_gradient", light_gradient},
+          {"texture", texture},
+          {"codec", codec},
+          {"jpeg_quality", jpeg_quality},
+          {"seed", seed}};
 }
 
 CameraModel::CameraModel(const CameraOptions& o) : o_(o) {
@@ -131,8 +144,10 @@ cv::Mat Sensor::Expose(const cv::Mat& radiance) const {
   cvrng.fill(n, cv::RNG::NORMAL, 0.0, 1.0);
   lit += sigma.mul(n);
   cv::Mat out;
-  if (o_.codec == "tiff16") lit.convertTo(out, CV_16U, 65535.0);  // saturates outside [0, 1]
-  else lit.convertTo(out, CV_8U, 255.0);
+  if (o_.codec == "tiff16")
+    lit.convertTo(out, CV_16U, 65535.0);  // saturates outside [0, 1]
+  else
+    lit.convertTo(out, CV_8U, 255.0);
   return out;
 }
 
@@ -179,15 +194,18 @@ MediaWriter::~MediaWriter() {
 
 void MediaWriter::Write(const cv::Mat& frame) {
   if (sequence_) {
-    const std::string name = (fs::path(tmp_) / fmt::format("frame_{:05d}{}", count_, ext_)).string();
+    const std::string name =
+        (fs::path(tmp_) / fmt::format("frame_{:05d}{}", count_, ext_)).string();
     std::vector<int> params;
     if (ext_ == ".jpg") params = {cv::IMWRITE_JPEG_QUALITY, quality_};
     if (!cv::imwrite(name, frame, params)) throw InputError(name, "cannot write frame");
   } else {
     cv::Mat bgr;
     cv::Mat f8;
-    if (frame.depth() != CV_8U) frame.convertTo(f8, CV_8U, 1.0 / 257.0);
-    else f8 = frame;
+    if (frame.depth() != CV_8U)
+      frame.convertTo(f8, CV_8U, 1.0 / 257.0);
+    else
+      f8 = frame;
     cv::cvtColor(f8, bgr, cv::COLOR_GRAY2BGR);
     impl_->video.write(bgr);
   }

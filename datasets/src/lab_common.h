@@ -2,14 +2,13 @@
 #pragma once
 
 #include <cmath>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 #include <random>
 #include <string>
 
-#include <nlohmann/json.hpp>
-#include <opencv2/core.hpp>
-
-#include "burdencal/datasets/camera.h"
 #include "burdencal/constants.h"
+#include "burdencal/datasets/camera.h"
 #include "burdencal/io/error.h"
 
 namespace burdencal::datasets::detail {
@@ -51,7 +50,8 @@ inline cv::Mat Backdrop(const CameraOptions& o, double level, std::mt19937_64& r
 
 // Inverse camera mapping: world (x, z) of an image point (px) under the camera roll.
 inline cv::Point2d ToWorld(const CameraOptions& o, double u, double v) {
-  const double c = std::cos(o.rotation_deg * M_PI / 180.0), s = std::sin(o.rotation_deg * M_PI / 180.0);
+  const double c = std::cos(o.rotation_deg * M_PI / 180.0),
+               s = std::sin(o.rotation_deg * M_PI / 180.0);
   const double cx = 0.5 * (o.width - 1), cy = 0.5 * (o.height - 1);
   const double du = u - cx, dv = v - cy;
   const double u0 = cx + c * du - s * dv, v0 = cy + s * du + c * dv;

@@ -36,7 +36,8 @@ class Trajectory {
   double ZAt(double t) const {
     if (t <= s_.front().t) return s_.front().z;
     if (t >= s_.back().t) return s_.back().z;
-    auto it = std::upper_bound(s_.begin(), s_.end(), t, [](double tt, const Sample& a) { return tt < a.t; });
+    auto it = std::upper_bound(s_.begin(), s_.end(), t,
+                               [](double tt, const Sample& a) { return tt < a.t; });
     const Sample& b = *it;
     const Sample& a = *(it - 1);
     const double h = b.t - a.t;
@@ -62,14 +63,18 @@ nlohmann::json SynthDrop(const nlohmann::json& spec, const std::string& out_dir,
   std::vector<double> cor;
   if (spec.contains("cor")) {
     const auto& c = spec.at("cor");
-    if (c.is_number()) cor.push_back(c.get<double>());
-    else if (c.is_array()) for (const auto& x : c) cor.push_back(x.get<double>());
-    else throw InputError(file, "field 'cor' must be a number or a list of numbers");
+    if (c.is_number())
+      cor.push_back(c.get<double>());
+    else if (c.is_array())
+      for (const auto& x : c) cor.push_back(x.get<double>());
+    else
+      throw InputError(file, "field 'cor' must be a number or a list of numbers");
   } else {
     cor.push_back(0.5);
   }
   for (double e : cor)
-    if (!(e > 0 && e < 1)) throw InputError(file, fmt::format("field 'cor' = {} is outside (0, 1)", e));
+    if (!(e > 0 && e < 1))
+      throw InputError(file, fmt::format("field 'cor' = {} is outside (0, 1)", e));
   CameraOptions defaults;  // 256×768 at 0.5 mm/px, 800 fps: a 0.38 m tall view above the plate
   defaults.origin_y_px = 720;
   const CameraOptions cam = detail::Camera(spec, defaults, file);
@@ -135,7 +140,8 @@ nlohmann::json SynthDrop(const nlohmann::json& spec, const std::string& out_dir,
   cv::Mat plate_tex = SmoothNoise(cam.width, cam.height, 6.0, rng);
   {
     cv::Mat bg = scene.clone();
-    detail::PaintWorld(scene, cam, 2, [&](double, double zw, float) { return zw < 0 ? -1.0 : 0.0; });
+    detail::PaintWorld(scene, cam, 2,
+                       [&](double, double zw, float) { return zw < 0 ? -1.0 : 0.0; });
     for (int rr = 0; rr < scene.rows; ++rr)
       for (int cc = 0; cc < scene.cols; ++cc) {
         const float cov = -scene.at<float>(rr, cc);  // plate coverage in [0, 1]

@@ -9,7 +9,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -114,7 +113,8 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
     const double sq = cb.value("square_m", 0.02) * px_per_m;
     const int cols = cb.value("cols", 7) + 1, rows = cb.value("rows", 5) + 1;
     const double cx = cb.value("x_px", 60.0) * ss, cy = cb.value("y_px", 40.0) * ss;
-    cv::rectangle(canvas, cv::Rect2d(cx - sq / 2, cy - sq / 2, sq * (cols + 1), sq * (rows + 1)), 0.95, cv::FILLED);
+    cv::rectangle(canvas, cv::Rect2d(cx - sq / 2, cy - sq / 2, sq * (cols + 1), sq * (rows + 1)),
+                  0.95, cv::FILLED);
     for (int r = 0; r < rows; ++r)
       for (int c = 0; c < cols; ++c)
         if ((r + c) % 2 == 0)
@@ -141,8 +141,9 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
       const int c = col(rng);
       if (z[c] <= 2 * rp) continue;
       const double y = y_table - U(rng) * (z[c] - 2 * rp) - rp;
-      cv::circle(canvas, cv::Point(c, static_cast<int>(y)), static_cast<int>(rp * (0.7 + 0.5 * U(rng))),
-                 0.12 + 0.22 * U(rng), cv::FILLED, cv::LINE_AA);
+      cv::circle(canvas, cv::Point(c, static_cast<int>(y)),
+                 static_cast<int>(rp * (0.7 + 0.5 * U(rng))), 0.12 + 0.22 * U(rng), cv::FILLED,
+                 cv::LINE_AA);
     }
     // Surface particles along the profile, by arc length.
     if (rp > 0.5) {
@@ -165,7 +166,8 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   }
   // Camera roll about the image centre, then down to sensor resolution.
   if (cam.rotation_deg != 0) {
-    const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(0.5f * (W - 1), 0.5f * (Hc - 1)), cam.rotation_deg, 1.0);
+    const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(0.5f * (W - 1), 0.5f * (Hc - 1)),
+                                                cam.rotation_deg, 1.0);
     cv::Mat r;
     cv::warpAffine(canvas, r, rot, canvas.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
     canvas = r;
@@ -180,7 +182,8 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   const auto tmp = io::TempPathFor(path);
   std::vector<int> params;
   if (cam.codec == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, cam.jpeg_quality};
-  if (!cv::imwrite(tmp.string(), out, params)) throw InputError(path.string(), "cannot write image");
+  if (!cv::imwrite(tmp.string(), out, params))
+    throw InputError(path.string(), "cannot write image");
   io::CommitTemp(tmp, path);
 
   nlohmann::json truth = spec;

@@ -22,7 +22,8 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
   const int frames = static_cast<int>(Field(spec, "frames", 300, 10, 100000, file));
   const double th = slope_deg * M_PI / 180.0;
   const double accel = kG * (std::sin(th) - mu_r * std::cos(th)) / (1 + inertia);
-  if (!(accel > 0)) throw InputError(file, "field 'mu_r' is above tan(slope): the sphere would not roll");
+  if (!(accel > 0))
+    throw InputError(file, "field 'mu_r' is above tan(slope): the sphere would not roll");
   CameraOptions defaults;
   defaults.width = 768;
   defaults.height = 480;
@@ -38,7 +39,8 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
   const double tn = std::tan(th);
   {
     cv::Mat cover = cv::Mat::zeros(scene.size(), CV_32F);
-    detail::PaintWorld(cover, cam, 2, [&](double x, double z, float) { return z < -x * tn ? 1.0 : 0.0; });
+    detail::PaintWorld(cover, cam, 2,
+                       [&](double x, double z, float) { return z < -x * tn ? 1.0 : 0.0; });
     for (int rr = 0; rr < scene.rows; ++rr)
       for (int cc = 0; cc < scene.cols; ++cc) {
         const float cv_ = cover.at<float>(rr, cc);

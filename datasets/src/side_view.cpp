@@ -3,10 +3,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <random>
 
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
@@ -41,8 +40,10 @@ void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector
   for (size_t i : order) {
     if (x[i].z() < 0) continue;
     const double cx = (x[i].x() - x0) * px_per_m * ss, cy = (table_row - x[i].z() * px_per_m) * ss;
-    cv::circle(canvas, cv::Point(static_cast<int>(cx * (1 << shift)), static_cast<int>(cy * (1 << shift))),
-               static_cast<int>(r[i] * px_per_m * ss * (1 << shift)), shade(rng), cv::FILLED, cv::LINE_AA, shift);
+    cv::circle(canvas,
+               cv::Point(static_cast<int>(cx * (1 << shift)), static_cast<int>(cy * (1 << shift))),
+               static_cast<int>(r[i] * px_per_m * ss * (1 << shift)), shade(rng), cv::FILLED,
+               cv::LINE_AA, shift);
   }
   cv::Mat small, u8;
   cv::resize(canvas, small, cv::Size(W, H), 0, 0, cv::INTER_AREA);

@@ -1,11 +1,11 @@
 // Coefficient of restitution from a drop-bounce track: see drop.h.
 #include "burdencal/imaging/drop.h"
 
-#include <algorithm>
-#include <cmath>
-
 #include <ceres/ceres.h>
 #include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
 
 #include "burdencal/io/error.h"
 
@@ -28,9 +28,10 @@ std::string DropSummary::BriefReport() const {
   std::string s = fmt::format("{} arcs, {} frames, a = {:.4f} ± {:.4f} m/s², rms {:.3f} px", arcs,
                               frames_used, accel_mps2, accel_u_mps2, residual_rms_px);
   for (size_t i = 0; i < impacts.size(); ++i)
-    s += fmt::format("\n impact {}: t = {:.5f} s, v_in = {:.4f}, v_out = {:.4f} m/s, e = {:.4f} ± {:.4f}",
-                     i + 1, impacts[i].t_s, impacts[i].v_in_mps, impacts[i].v_out_mps,
-                     impacts[i].cor, impacts[i].cor_u);
+    s += fmt::format(
+        "\n impact {}: t = {:.5f} s, v_in = {:.4f}, v_out = {:.4f} m/s, e = {:.4f} ± {:.4f}", i + 1,
+        impacts[i].t_s, impacts[i].v_in_mps, impacts[i].v_out_mps, impacts[i].cor,
+        impacts[i].cor_u);
   return s;
 }
 
@@ -56,8 +57,8 @@ void Propagate(double& y, double& v, double a, double k, double dt, double h_max
 struct Arc {
   std::vector<double> t, y;
   double t_ref = 0;
-  double y_min_obs = 0;       // highest observed point (smallest image y)
-  bool apex_inside = false;   // the observed apex is not at either end of the arc
+  double y_min_obs = 0;      // highest observed point (smallest image y)
+  bool apex_inside = false;  // the observed apex is not at either end of the arc
 };
 
 struct ArcModel {
@@ -133,8 +134,9 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
   }
   if (t.size() < 10) throw InputError(source, "particle found in fewer than 10 frames");
   radius /= t.size();
-  const double dt_frame = (t.back() - t.front()) / std::max<double>(1, track.points.back().frame -
-                                                                          track.points.front().frame);
+  const double dt_frame =
+      (t.back() - t.front()) /
+      std::max<double>(1, track.points.back().frame - track.points.front().frame);
   // Bounces: local maxima of image y near the lowest level reached (the plate).
   const double y_low = *std::max_element(y.begin(), y.end());
   const double tol = std::max(3.0, 0.6 * radius);
@@ -207,7 +209,8 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
       }
     }
   }
-  if (arcs.size() < 2) throw InputError(source, "no outgoing arc after the first impact could be fitted");
+  if (arcs.size() < 2)
+    throw InputError(source, "no outgoing arc after the first impact could be fitted");
   const double h_max = dt_frame / 4;
   double a = arc_a[0], k = 0;
   for (size_t i = 0; i < arcs.size(); ++i)
@@ -226,8 +229,10 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
     problem.AddResidualBlock(cost, nullptr, {p[i].data(), &a, &k});
     n_res += arcs[i].t.size();
   }
-  if (!opt.fit_drag) problem.SetParameterBlockConstant(&k);
-  else problem.SetParameterLowerBound(&k, 0, 0.0);
+  if (!opt.fit_drag)
+    problem.SetParameterBlockConstant(&k);
+  else
+    problem.SetParameterLowerBound(&k, 0, 0.0);
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_QR;
   so.max_num_iterations = 100;
@@ -267,7 +272,8 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
       }
       for (size_t i = 0; i < blocks.size(); ++i)
         for (size_t j = 0; j < blocks.size(); ++j) {
-          Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m(size[i], size[j]);
+          Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> m(size[i],
+                                                                                   size[j]);
           covariance.GetCovarianceBlock(blocks[i], blocks[j], m.data());
           cov.block(offset[i], offset[j], size[i], size[j]) = m;
         }
@@ -326,7 +332,8 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
     const double h_out = e0.yc - arcs[j + 1].y_min_obs;
     double h_in = arcs[j].apex_inside ? e0.yc - arcs[j].y_min_obs : 0.0;
     if (j == 0 && !arcs[j].apex_inside && opt.drop_height_m > 0) h_in = opt.drop_height_m / mps;
-    if (h_in > 0 && h_out > 0 && arcs[j + 1].apex_inside) imp.cor_height_ratio = std::sqrt(h_out / h_in);
+    if (h_in > 0 && h_out > 0 && arcs[j + 1].apex_inside)
+      imp.cor_height_ratio = std::sqrt(h_out / h_in);
     out.impacts.push_back(imp);
   }
   if (out.impacts.empty())

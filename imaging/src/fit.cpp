@@ -54,8 +54,8 @@ PolyFit FitPolynomial(const std::vector<double>& t, const std::vector<double>& y
   return FitMasked(t, y, degree, std::vector<bool>(t.size(), true));
 }
 
-PolyFit FitPolynomialRobust(const std::vector<double>& t, const std::vector<double>& y,
-                            int degree, double k_mad) {
+PolyFit FitPolynomialRobust(const std::vector<double>& t, const std::vector<double>& y, int degree,
+                            double k_mad) {
   std::vector<bool> use(t.size(), true);
   PolyFit f = FitMasked(t, y, degree, use);
   for (int iter = 0; iter < 10; ++iter) {
@@ -77,8 +77,7 @@ PolyFit FitPolynomialRobust(const std::vector<double>& t, const std::vector<doub
   return f;
 }
 
-PolyFit FitPolynomialLmeds(const std::vector<double>& t, const std::vector<double>& y,
-                           int degree) {
+PolyFit FitPolynomialLmeds(const std::vector<double>& t, const std::vector<double>& y, int degree) {
   const size_t n = t.size(), p = static_cast<size_t>(degree) + 1;
   if (n <= p + 1) return FitPolynomial(t, y, degree);
   std::mt19937_64 rng(12345);

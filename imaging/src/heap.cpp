@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -19,11 +18,13 @@ bool HeapOptions::IsValid(std::string* error) const {
     if (error) *error = m;
     return false;
   };
-  if (!(mm_per_px >= 0) || !std::isfinite(mm_per_px)) return fail("--mm-per-px must be a positive number");
+  if (!(mm_per_px >= 0) || !std::isfinite(mm_per_px))
+    return fail("--mm-per-px must be a positive number");
   if (!(checker_square_mm >= 0)) return fail("--checker-square-mm must be positive");
   if (!(foot_fraction >= 0 && foot_fraction < apex_fraction && apex_fraction <= 1))
     return fail("need 0 <= foot_fraction < apex_fraction <= 1");
-  if (!(margin_fraction > 0.02 && margin_fraction < 0.4)) return fail("margin_fraction must be in (0.02, 0.4)");
+  if (!(margin_fraction > 0.02 && margin_fraction < 0.4))
+    return fail("margin_fraction must be in (0.02, 0.4)");
   return true;
 }
 
@@ -32,17 +33,18 @@ nlohmann::json HeapSummary::ToJson() const {
   nlohmann::json prof = nlohmann::json::array();
   const double k = scaled ? mm_per_px : 1.0;
   for (const auto& [x, h] : profile_px) prof.push_back({x * k, h * k});
-  nlohmann::json j = {{"angle_deg", angle_deg},
-                      {"angle_u_deg", angle_u_deg},
-                      {"angle_left_deg", angle_left_deg},
-                      {"angle_left_u_deg", angle_left_u_deg},
-                      {"angle_right_deg", angle_right_deg},
-                      {"angle_right_u_deg", angle_right_u_deg},
-                      {"table_angle_deg", table_angle_deg},
-                      {"height_px", height_px},
-                      {"base_px", base_px},
-                      {"scale_source", scale_source},
-                      {"flank_rule", "straight part: heights between 20% and 80% of the heap height"}};
+  nlohmann::json j = {
+      {"angle_deg", angle_deg},
+      {"angle_u_deg", angle_u_deg},
+      {"angle_left_deg", angle_left_deg},
+      {"angle_left_u_deg", angle_left_u_deg},
+      {"angle_right_deg", angle_right_deg},
+      {"angle_right_u_deg", angle_right_u_deg},
+      {"table_angle_deg", table_angle_deg},
+      {"height_px", height_px},
+      {"base_px", base_px},
+      {"scale_source", scale_source},
+      {"flank_rule", "straight part: heights between 20% and 80% of the heap height"}};
   if (scaled) {
     j["mm_per_px"] = mm_per_px;
     j["height_mm"] = height_px * mm_per_px;
@@ -65,7 +67,9 @@ struct Flank {
 
 Flank FitFlank(const std::vector<double>& x, const std::vector<double>& h, const std::string& src,
                const char* side) {
-  if (x.size() < 8) throw InputError(src, fmt::format("{} flank has only {} columns in its straight part", side, x.size()));
+  if (x.size() < 8)
+    throw InputError(
+        src, fmt::format("{} flank has only {} columns in its straight part", side, x.size()));
   const PolyFit f = FitPolynomial(x, h, 1);
   // Lag-1 autocorrelation of the residuals inflates the variance: (1 + ρ) / (1 − ρ).
   double num = 0, den = 0;
@@ -92,7 +96,8 @@ bool EdgeInColumn(const cv::Mat& gy, int c, int r0, int r1, double* row, double*
     if (v > bv) bv = v, best = r;
   }
   if (best < 1 || best >= gy.rows - 1) return false;
-  const double a = std::abs(gy.at<float>(best - 1, c)), b = bv, d = std::abs(gy.at<float>(best + 1, c));
+  const double a = std::abs(gy.at<float>(best - 1, c)), b = bv,
+               d = std::abs(gy.at<float>(best + 1, c));
   const double den = a - 2 * b + d;
   *row = best + (den < 0 ? 0.5 * (a - d) / den : 0.0);
   *strength = bv;
@@ -104,9 +109,12 @@ double ScaleFromCheckerboard(const cv::Mat& gray, const HeapOptions& o, const st
   gray.convertTo(u8, CV_8U, 255.0);
   std::vector<cv::Point2f> corners;
   const cv::Size pattern(o.checker_cols, o.checker_rows);
-  if (!cv::findChessboardCorners(u8, pattern, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE))
-    throw InputError(src, fmt::format("no {}x{} checkerboard found for the scale", o.checker_cols, o.checker_rows));
-  cv::cornerSubPix(u8, corners, {5, 5}, {-1, -1}, {cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3});
+  if (!cv::findChessboardCorners(u8, pattern, corners,
+                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE))
+    throw InputError(src, fmt::format("no {}x{} checkerboard found for the scale", o.checker_cols,
+                                      o.checker_rows));
+  cv::cornerSubPix(u8, corners, {5, 5}, {-1, -1},
+                   {cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3});
   // Mean spacing of neighbouring corners along rows and columns.
   double sum = 0;
   int n = 0;
@@ -165,7 +173,8 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   const cv::Point2f centre(0.5f * (W - 1), static_cast<float>(table.Eval(0.5 * (W - 1))));
   const cv::Mat rot = cv::getRotationMatrix2D(centre, tilt * kDegPerRad, 1.0);
   cv::Mat level;
-  cv::warpAffine(gray, level, rot, gray.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(-1));
+  cv::warpAffine(gray, level, rot, gray.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+                 cv::Scalar(-1));
   const int table_row = static_cast<int>(std::floor(centre.y));
   if (table_row < 10) throw InputError(path, "table line too close to the top of the image");
   // Otsu above the table on valid pixels.
@@ -182,15 +191,18 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   const double thr = t8 / 255.0;
   cv::Mat mask = (above < thr) & valid;
   const int k = std::max(3, H / 150) | 1;
-  cv::morphologyEx(mask, mask, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
-  cv::morphologyEx(mask, mask, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
+  cv::morphologyEx(mask, mask, cv::MORPH_CLOSE,
+                   cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
+  cv::morphologyEx(mask, mask, cv::MORPH_OPEN,
+                   cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
   cv::Mat labels, stats, cents;
   const int n = cv::connectedComponentsWithStats(mask, labels, stats, cents, 8, CV_32S);
   int heap = -1, area = 0;
   for (int i = 1; i < n; ++i) {
     const int bottom = stats.at<int>(i, cv::CC_STAT_TOP) + stats.at<int>(i, cv::CC_STAT_HEIGHT);
     if (bottom < table_row - 3) continue;  // must stand on the table
-    if (stats.at<int>(i, cv::CC_STAT_AREA) > area) area = stats.at<int>(i, cv::CC_STAT_AREA), heap = i;
+    if (stats.at<int>(i, cv::CC_STAT_AREA) > area)
+      area = stats.at<int>(i, cv::CC_STAT_AREA), heap = i;
   }
   if (heap < 0 || area < 200) throw InputError(path, "no heap found on the table");
   const int bx = stats.at<int>(heap, cv::CC_STAT_LEFT), bw = stats.at<int>(heap, cv::CC_STAT_WIDTH);
@@ -203,7 +215,10 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   for (int c = bx; c < bx + bw; ++c) {
     int top = -1;
     for (int r = 0; r < table_row; ++r)
-      if (labels.at<int>(r, c) == heap) { top = r; break; }
+      if (labels.at<int>(r, c) == heap) {
+        top = r;
+        break;
+      }
     if (top < 0) continue;
     double y = top;
     if (top >= 1) {
@@ -221,7 +236,9 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   double hmax = -1;
   for (size_t i = 0; i < ph.size(); ++i) {
     std::vector<double> w;
-    for (size_t j = (i >= static_cast<size_t>(win) ? i - win : 0); j <= std::min(ph.size() - 1, i + win); ++j) w.push_back(ph[j]);
+    for (size_t j = (i >= static_cast<size_t>(win) ? i - win : 0);
+         j <= std::min(ph.size() - 1, i + win); ++j)
+      w.push_back(ph[j]);
     std::nth_element(w.begin(), w.begin() + w.size() / 2, w.end());
     if (w[w.size() / 2] > hmax) hmax = w[w.size() / 2], apex = i;
   }

@@ -4,11 +4,10 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
-#include <regex>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
+#include <regex>
 
 #include "burdencal/io/error.h"
 
@@ -28,10 +27,17 @@ cv::Mat ToGray32(const cv::Mat& image, int bit_depth) {
   cv::Mat out;
   double scale = 1.0;
   switch (gray.depth()) {
-    case CV_8U: scale = 1.0 / 255.0; break;
-    case CV_16U: scale = 1.0 / ((1 << std::clamp(bit_depth, 9, 16)) - 1); break;
-    case CV_32F: scale = 1.0; break;
-    default: scale = 1.0;
+    case CV_8U:
+      scale = 1.0 / 255.0;
+      break;
+    case CV_16U:
+      scale = 1.0 / ((1 << std::clamp(bit_depth, 9, 16)) - 1);
+      break;
+    case CV_32F:
+      scale = 1.0;
+      break;
+    default:
+      scale = 1.0;
   }
   gray.convertTo(out, CV_32F, scale);
   return out;

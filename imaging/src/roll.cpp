@@ -2,11 +2,10 @@
 #include "burdencal/imaging/roll.h"
 
 #include <cmath>
+#include <opencv2/imgproc.hpp>
 
 #include "burdencal/constants.h"
 #include "burdencal/imaging/fit.h"
-
-#include <opencv2/imgproc.hpp>
 #include "burdencal/io/error.h"
 
 namespace burdencal::imaging {
@@ -16,10 +15,13 @@ bool RollOptions::IsValid(std::string* error) const {
     if (error) *error = m;
     return false;
   };
-  if (!(mm_per_px > 0) || !std::isfinite(mm_per_px)) return fail("--mm-per-px must be a positive number");
-  if (!(diameter_mm > 0) || !std::isfinite(diameter_mm)) return fail("--diameter-mm must be a positive number");
+  if (!(mm_per_px > 0) || !std::isfinite(mm_per_px))
+    return fail("--mm-per-px must be a positive number");
+  if (!(diameter_mm > 0) || !std::isfinite(diameter_mm))
+    return fail("--diameter-mm must be a positive number");
   if (!(slope_deg >= 0 && slope_deg < 90)) return fail("--slope-deg must be in (0, 90)");
-  if (!(inertia_factor >= 0 && inertia_factor <= 1)) return fail("--inertia-factor must be in [0, 1]");
+  if (!(inertia_factor >= 0 && inertia_factor <= 1))
+    return fail("--inertia-factor must be in [0, 1]");
   if (!(gravity_mps2 > 0)) return fail("gravity must be > 0");
   return true;
 }
@@ -29,14 +31,16 @@ nlohmann::json RollSummary::ToJson() const {
           {"mu_r_u", mu_r_u},
           {"mu_r_eq17", mu_r_eq17},
           {"mu_r_eq17_m", mu_r_eq17_m},
-          {"mu_r_note", "mu_r: energy balance with rotational energy (dimensionless, LIGGGHTS "
-                        "coefficientRollingFriction); mu_r_eq17: thesis Eq. 17 as printed divided "
-                        "by r; mu_r_eq17_m: Eq. 17 as printed (m)"},
+          {"mu_r_note",
+           "mu_r: energy balance with rotational energy (dimensionless, LIGGGHTS "
+           "coefficientRollingFriction); mu_r_eq17: thesis Eq. 17 as printed divided "
+           "by r; mu_r_eq17_m: Eq. 17 as printed (m)"},
           {"slope_deg", slope_deg},
           {"slope_u_deg", slope_u_deg},
           {"slope_source", slope_source},
           {"slope_track_deg", slope_track_deg},
-          {"slope_line_deg", slope_line_deg > 0 ? nlohmann::json(slope_line_deg) : nlohmann::json(nullptr)},
+          {"slope_line_deg",
+           slope_line_deg > 0 ? nlohmann::json(slope_line_deg) : nlohmann::json(nullptr)},
           {"v1_mps", v1_mps},
           {"v2_mps", v2_mps},
           {"segment_m", segment_m},
@@ -55,8 +59,9 @@ namespace {
 // (within 3°) and one particle radius from it, on the side away from the image top. Edge
 // pixels (Canny) within ±2 px of the predicted surface line are fitted by total least squares;
 // returns false when no such edge exists (plain backdrop, no background model).
-bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0, const Eigen::Vector2d& u,
-                             double radius_px, double* angle_deg, double* angle_u_deg) {
+bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0,
+                             const Eigen::Vector2d& u, double radius_px, double* angle_deg,
+                             double* angle_u_deg) {
   if (track.background.empty()) return false;
   cv::Mat u8, edges;
   track.background.convertTo(u8, CV_8U, 255.0);
@@ -69,7 +74,8 @@ bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0, cons
     for (int c = 0; c < edges.cols; ++c) {
       if (!edges.at<uint8_t>(r, c)) continue;
       const Eigen::Vector2d q = Eigen::Vector2d(c, r) - p0;
-      if (std::abs(q.dot(nrm) - radius_px) <= 2.0 + 0.1 * radius_px) pts.push_back(Eigen::Vector2d(c, r));
+      if (std::abs(q.dot(nrm) - radius_px) <= 2.0 + 0.1 * radius_px)
+        pts.push_back(Eigen::Vector2d(c, r));
     }
   if (pts.size() < 30) return false;
   Eigen::Vector2d mean = Eigen::Vector2d::Zero();
@@ -83,7 +89,8 @@ bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0, cons
   const double path_ang = std::abs(std::atan2(-u.y(), std::abs(u.x()))) * kDegPerRad;
   if (std::abs(ang - path_ang) > 3.0) return false;
   // Angular standard error of a TLS line: σ_perp / (√n · σ_along).
-  const double var_perp = es.eigenvalues()(0) / pts.size(), var_along = es.eigenvalues()(1) / pts.size();
+  const double var_perp = es.eigenvalues()(0) / pts.size(),
+               var_along = es.eigenvalues()(1) / pts.size();
   *angle_deg = ang;
   *angle_u_deg = std::sqrt(var_perp / var_along / pts.size()) * kDegPerRad;
   return true;
@@ -170,7 +177,8 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
   out.mu_r = std::tan(th) - k * dv2 / (2 * g * L * std::cos(th));
   // (v₂² − v₁²)/(2L) equals the fitted a, so the uncertainty follows from a and θ.
   const double dmu_da = -k / (g * std::cos(th));
-  const double dmu_dth = 1 / std::pow(std::cos(th), 2) - k * a * std::sin(th) / (g * std::pow(std::cos(th), 2));
+  const double dmu_dth =
+      1 / std::pow(std::cos(th), 2) - k * a * std::sin(th) / (g * std::pow(std::cos(th), 2));
   out.mu_r_u = std::hypot(dmu_da * a_u, dmu_dth * out.slope_u_deg / kDegPerRad);
   // Thesis Eq. 17 as printed: μr = [2gL sinθ − (v₂² − v₁²)] r / (2 g cosθ L).
   out.mu_r_eq17 = (2 * g * L * std::sin(th) - dv2) / (2 * g * std::cos(th) * L);

@@ -22,10 +22,12 @@ namespace {
 
 double Number(const json& e, const char* key, const std::string& file, const std::string& id) {
   if (!e.contains(key) || !e.at(key).is_number())
-    throw InputError(file, fmt::format("experiment '{}': field '{}' missing or not a number", id, key));
+    throw InputError(file,
+                     fmt::format("experiment '{}': field '{}' missing or not a number", id, key));
   const double v = e.at(key).get<double>();
   if (!std::isfinite(v) || v <= 0)
-    throw InputError(file, fmt::format("experiment '{}': field '{}' must be positive (got {})", id, key, v));
+    throw InputError(
+        file, fmt::format("experiment '{}': field '{}' must be positive (got {})", id, key, v));
   return v;
 }
 
@@ -57,7 +59,8 @@ json RunSession(const std::string& dir) {
   const json manifest = io::ReadJsonFile(manifest_path);
   if (manifest.value("format", "") != "burdencal.session/1")
     throw InputError(mf, "field 'format' must be \"burdencal.session/1\"");
-  if (!manifest.contains("experiments") || !manifest["experiments"].is_array() || manifest["experiments"].empty())
+  if (!manifest.contains("experiments") || !manifest["experiments"].is_array() ||
+      manifest["experiments"].empty())
     throw InputError(mf, "field 'experiments' must be a non-empty list");
 
   json results = json::array();
@@ -111,7 +114,9 @@ json RunSession(const std::string& dir) {
         auto& rep = angle[e.value("material", "unknown")];
         rep.values.push_back(s.angle_deg), rep.u.push_back(s.angle_u_deg), rep.from.push_back(id);
       } else {
-        throw InputError(mf, fmt::format("experiment '{}': unknown type '{}' (drop, roll, tilt, heap)", id, type));
+        throw InputError(
+            mf,
+            fmt::format("experiment '{}': unknown type '{}' (drop, roll, tilt, heap)", id, type));
       }
       r["ok"] = true;
     } catch (const InputError& err) {
@@ -122,7 +127,8 @@ json RunSession(const std::string& dir) {
     results.push_back(r);
   }
   // Partial card: pair values with provenance.
-  json card = {{"format", "burdencal.card/1"}, {"pairs", json::object()}, {"provenance", json::object()}};
+  json card = {
+      {"format", "burdencal.card/1"}, {"pairs", json::object()}, {"provenance", json::object()}};
   json combined = json::object();
   auto put = [&](const std::map<std::string, Repeats>& m, const char* field, const char* kind) {
     for (const auto& [pair, rep] : m) {
@@ -134,8 +140,10 @@ json RunSession(const std::string& dir) {
     }
   };
   put(cor, "restitution", "drop-bounce video, arc fits (burdencal measure drop)");
-  put(mu_s, "static_friction", "tilting-plane video, back-extrapolated onset (burdencal measure tilt)");
-  put(mu_r, "rolling_friction", "rolling-slope video, energy balance with rotation (burdencal measure roll)");
+  put(mu_s, "static_friction",
+      "tilting-plane video, back-extrapolated onset (burdencal measure tilt)");
+  put(mu_r, "rolling_friction",
+      "rolling-slope video, energy balance with rotation (burdencal measure roll)");
   json heaps = json::object();
   for (const auto& [mat, rep] : angle) heaps[mat] = rep.Combine();
   return {{"format", "burdencal.session-results/1"},

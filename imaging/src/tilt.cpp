@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-
 #include <nlopt.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -25,8 +24,10 @@ bool TiltOptions::IsValid(std::string* error) const {
 nlohmann::json TiltSummary::ToJson() const {
   nlohmann::json per = nlohmann::json::array();
   for (size_t i = 0; i < t_s.size(); ++i)
-    per.push_back({t_s[i], std::isfinite(angle_deg[i]) ? nlohmann::json(angle_deg[i]) : nlohmann::json(nullptr),
-                   std::isfinite(slide_px[i]) ? nlohmann::json(slide_px[i]) : nlohmann::json(nullptr)});
+    per.push_back(
+        {t_s[i],
+         std::isfinite(angle_deg[i]) ? nlohmann::json(angle_deg[i]) : nlohmann::json(nullptr),
+         std::isfinite(slide_px[i]) ? nlohmann::json(slide_px[i]) : nlohmann::json(nullptr)});
   return {{"mu_s", mu_s},
           {"mu_s_u", mu_s_u},
           {"onset_angle_deg", onset_angle_deg},
@@ -54,7 +55,8 @@ int LargestComponent(const cv::Mat& mask, cv::Mat& labels, cv::Mat& stats) {
   const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
   int best = -1, area = 0;
   for (int i = 1; i < n; ++i)
-    if (stats.at<int>(i, cv::CC_STAT_AREA) > area) area = stats.at<int>(i, cv::CC_STAT_AREA), best = i;
+    if (stats.at<int>(i, cv::CC_STAT_AREA) > area)
+      area = stats.at<int>(i, cv::CC_STAT_AREA), best = i;
   return best;
 }
 
@@ -73,13 +75,14 @@ FrameMeasure MeasureFrame(const cv::Mat& gray) {
   const double cx = pm.m10 / pm.m00, cy = pm.m01 / pm.m00;
   const double phi = 0.5 * std::atan2(2 * pm.mu11, pm.mu20 - pm.mu02);  // y down
   // Elongation check: a plane is a bar, not a blob.
-  const double l1 = pm.mu20 + pm.mu02, l2 = std::sqrt(4 * pm.mu11 * pm.mu11 + std::pow(pm.mu20 - pm.mu02, 2));
+  const double l1 = pm.mu20 + pm.mu02,
+               l2 = std::sqrt(4 * pm.mu11 * pm.mu11 + std::pow(pm.mu20 - pm.mu02, 2));
   if ((l1 - l2) <= 0 || (l1 + l2) / (l1 - l2) < 20) return m;
   m.angle_deg = -phi * kDegPerRad;
   // The plate sits on the plane: search a band above the plane's top face, as deep as the plane
   // is long / 6, and take the dark Otsu class of that band.
   const double ux = std::cos(phi), uy = std::sin(phi);  // along the plane, image axes
-  double nx = -uy, ny = ux;                              // normal; orient it upwards (−y)
+  double nx = -uy, ny = ux;                             // normal; orient it upwards (−y)
   if (ny > 0) nx = -nx, ny = -ny;
   const double half_thick = std::sqrt(3.0 * (l1 - l2) / 2 / pm.m00);  // from the minor moment
   const double half_len = std::sqrt(3.0 * (l1 + l2) / 2 / pm.m00);
@@ -98,7 +101,8 @@ FrameMeasure MeasureFrame(const cv::Mat& gray) {
   cv::Mat v(vals, false);
   const double t_dark = cv::threshold(v, v.clone(), 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
   cv::Mat dark = (u8 < t_dark) & band;
-  cv::morphologyEx(dark, dark, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
+  cv::morphologyEx(dark, dark, cv::MORPH_OPEN,
+                   cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
   cv::Mat dl, ds;
   const int plate = LargestComponent(dark, dl, ds);
   if (plate < 0) return m;
@@ -132,7 +136,8 @@ double HingeSsr(const std::vector<double>& t, const std::vector<double>& s, doub
 TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions& opt) {
   std::string err;
   if (!opt.IsValid(&err)) throw InputError(media, err);
-  if (!(fps > 0) || !std::isfinite(fps)) throw InputError(media, fmt::format("--fps must be > 0 (got {})", fps));
+  if (!(fps > 0) || !std::isfinite(fps))
+    throw InputError(media, fmt::format("--fps must be > 0 (got {})", fps));
   auto reader = MediaReader::Open(media);
   TiltSummary out;
   cv::Mat f;
@@ -153,8 +158,10 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
   if (range < 1e-3) throw InputError(media, "all frames are blank (no contrast)");
   std::vector<double> t, a, s;
   for (size_t k = 0; k < out.t_s.size(); ++k)
-    if (std::isfinite(out.angle_deg[k])) t.push_back(out.t_s[k]), a.push_back(out.angle_deg[k]), s.push_back(out.slide_px[k]);
-  if (t.size() < 10) throw InputError(media, "no tilting plane with a particle plate found (fewer than 10 frames)");
+    if (std::isfinite(out.angle_deg[k]))
+      t.push_back(out.t_s[k]), a.push_back(out.angle_deg[k]), s.push_back(out.slide_px[k]);
+  if (t.size() < 10)
+    throw InputError(media, "no tilting plane with a particle plate found (fewer than 10 frames)");
 
   // Angle line θ(t).
   const PolyFit af = FitPolynomialRobust(t, a, 1);
@@ -177,8 +184,12 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
     if (std::abs(s[k] - s_early) > std::max(8 * noise, 1.0)) {
       // Require it to stay moved (not a glitch).
       bool stays = true;
-      for (size_t q = k; q < std::min(t.size(), k + 3); ++q) stays &= std::abs(s[q] - s_early) > std::max(8 * noise, 1.0);
-      if (stays) { moved = k; break; }
+      for (size_t q = k; q < std::min(t.size(), k + 3); ++q)
+        stays &= std::abs(s[q] - s_early) > std::max(8 * noise, 1.0);
+      if (stays) {
+        moved = k;
+        break;
+      }
     }
   if (moved == t.size()) throw InputError(media, "the particle plate never slides in the clip");
   size_t end = moved;

@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
-
 #include <opencv2/imgproc.hpp>
 
 #include "burdencal/io/error.h"
@@ -151,7 +150,8 @@ class Detector {
     }
     if (best < 0) return p;
     const int bx = stats.at<int>(best, cv::CC_STAT_LEFT), by = stats.at<int>(best, cv::CC_STAT_TOP);
-    const int bw = stats.at<int>(best, cv::CC_STAT_WIDTH), bh = stats.at<int>(best, cv::CC_STAT_HEIGHT);
+    const int bw = stats.at<int>(best, cv::CC_STAT_WIDTH),
+              bh = stats.at<int>(best, cv::CC_STAT_HEIGHT);
     const int margin = 3;
     const cv::Rect box = cv::Rect(bx - margin, by - margin, bw + 2 * margin, bh + 2 * margin) &
                          cv::Rect(0, 0, d.cols, d.rows);
@@ -160,7 +160,8 @@ class Detector {
                        bx + bw + roi.x >= full_roi.x + full_roi.width ||
                        by + bh + roi.y >= full_roi.y + full_roi.height;
     // A blob cut by the search window is re-detected on the full region by the caller.
-    p.touches_border |= window.area() > 0 && (bx == 0 || by == 0 || bx + bw >= d.cols || by + bh >= d.rows);
+    p.touches_border |=
+        window.area() > 0 && (bx == 0 || by == 0 || bx + bw >= d.cols || by + bh >= d.rows);
     // Core contrast: a high percentile of d inside the blob.
     std::vector<float> inside;
     inside.reserve(static_cast<size_t>(stats.at<int>(best, cv::CC_STAT_AREA)));
@@ -270,8 +271,9 @@ Plan MakePlan(const std::vector<cv::Mat>& samples, double blank_range, const Tra
         return v[static_cast<size_t>(q * (v.size() - 1))];
       };
       if (rs.size() < 3)
-        throw InputError(source, "no particle found: nothing moves against the background "
-                                 "(use --segment threshold for a still particle)");
+        throw InputError(source,
+                         "no particle found: nothing moves against the background "
+                         "(use --segment threshold for a still particle)");
       bool ok = true;
       {
         const double rmed = quantile(rs, 0.5);
@@ -317,7 +319,8 @@ class PredictiveTracker {
       const double px = b.x_px + (b.x_px - a.x_px) * steps, py = b.y_px + (b.y_px - a.y_px) * steps;
       const double speed = std::hypot(b.x_px - a.x_px, b.y_px - a.y_px);
       const int half = static_cast<int>(4 * b.radius_px + speed + 12);
-      const cv::Rect win(static_cast<int>(px) - half, static_cast<int>(py) - half, 2 * half, 2 * half);
+      const cv::Rect win(static_cast<int>(px) - half, static_cast<int>(py) - half, 2 * half,
+                         2 * half);
       TrackPoint p = det_.Detect(frame, index, fps_, win);
       const bool cut = p.found && p.touches_border;
       if (p.found && !cut) return Remember(p);
@@ -349,7 +352,8 @@ namespace {
 void ValidateTrackInputs(const TrackOptions& options, double fps, const std::string& source) {
   std::string err;
   if (!options.IsValid(&err)) throw InputError(source, "track options: " + err);
-  if (!(fps > 0) || !std::isfinite(fps)) throw InputError(source, fmt::format("--fps must be > 0 (got {})", fps));
+  if (!(fps > 0) || !std::isfinite(fps))
+    throw InputError(source, fmt::format("--fps must be > 0 (got {})", fps));
 }
 
 // Plans the segmentation from the sampled frames, then detects in every frame that `next`

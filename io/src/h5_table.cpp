@@ -54,8 +54,8 @@ std::vector<double> ReadH5Column(const std::filesystem::path& path, const std::s
     if (!values.empty()) ds.read(values.data(), H5::PredType::NATIVE_DOUBLE);
     return values;
   } catch (const H5::Exception& e) {
-    throw InputError(path.string(), fmt::format("cannot read /{}/{}: {}", group, column,
-                                                e.getDetailMsg()));
+    throw InputError(path.string(),
+                     fmt::format("cannot read /{}/{}: {}", group, column, e.getDetailMsg()));
   }
 }
 

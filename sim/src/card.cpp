@@ -9,17 +9,19 @@
 namespace burdencal::sim {
 
 namespace {
-double Get(const nlohmann::json& obj, const std::string& path, const char* key, double lo, double hi,
-           bool lo_open, const std::string& file, const double* def = nullptr) {
+double Get(const nlohmann::json& obj, const std::string& path, const char* key, double lo,
+           double hi, bool lo_open, const std::string& file, const double* def = nullptr) {
   if (!obj.contains(key)) {
     if (def) return *def;
     throw InputError(file, fmt::format("{}.{} is missing", path, key));
   }
-  if (!obj.at(key).is_number()) throw InputError(file, fmt::format("{}.{} must be a number", path, key));
+  if (!obj.at(key).is_number())
+    throw InputError(file, fmt::format("{}.{} must be a number", path, key));
   const double v = obj.at(key).get<double>();
   const bool ok = std::isfinite(v) && (lo_open ? v > lo : v >= lo) && v <= hi;
   if (!ok)
-    throw InputError(file, fmt::format("{}.{} = {} is outside {}{}, {}]", path, key, v, lo_open ? "(" : "[", lo, hi));
+    throw InputError(file, fmt::format("{}.{} = {} is outside {}{}, {}]", path, key, v,
+                                       lo_open ? "(" : "[", lo, hi));
   return v;
 }
 }  // namespace
@@ -43,7 +45,8 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
     if (m.contains("shape")) {
       const auto& s = m["shape"];
       mat.shape = s.value("kind", "sphere");
-      if (mat.shape != "sphere" && mat.shape != "cylinder" && mat.shape != "cone" && mat.shape != "clump")
+      if (mat.shape != "sphere" && mat.shape != "cylinder" && mat.shape != "cone" &&
+          mat.shape != "clump")
         throw InputError(file, path + ".shape.kind must be sphere, cylinder, cone or clump");
       const double zero = 0;
       mat.diameter_m = Get(s, path + ".shape", "diameter_m", 0, 10, false, file, &zero);
@@ -62,7 +65,8 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
       pp.static_friction = Get(p, path, "static_friction", 0, 10, false, file);
       const double zero = 0;
       pp.rolling_friction = Get(p, path, "rolling_friction", 0, 10, false, file, &zero);
-      pp.cohesion_energy_density_jm3 = Get(p, path, "cohesion_energy_density_jm3", 0, 1e9, false, file, &zero);
+      pp.cohesion_energy_density_jm3 =
+          Get(p, path, "cohesion_energy_density_jm3", 0, 1e9, false, file, &zero);
       card.pairs_[{std::min(a, b), std::max(a, b)}] = pp;
     }
   }
@@ -82,7 +86,8 @@ int MaterialCard::MaterialIndex(const std::string& name, const std::string& cont
 const PairParameters& MaterialCard::Pair(int a, int b) const {
   const auto it = pairs_.find({std::min(a, b), std::max(a, b)});
   if (it == pairs_.end())
-    throw InputError(file_, fmt::format("pairs.{}-{} is missing", materials_[a].name, materials_[b].name));
+    throw InputError(file_,
+                     fmt::format("pairs.{}-{} is missing", materials_[a].name, materials_[b].name));
   return it->second;
 }
 

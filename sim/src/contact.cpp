@@ -19,7 +19,8 @@ PairTable::PairTable(const MaterialCard& card, double youngs_scale) : n_(card.ma
       const Material& A = card.material(a);
       const Material& B = card.material(b);
       const double ya = A.youngs_modulus_pa * youngs_scale, yb = B.youngs_modulus_pa * youngs_scale;
-      c.y_star = 1.0 / ((1 - A.poisson_ratio * A.poisson_ratio) / ya + (1 - B.poisson_ratio * B.poisson_ratio) / yb);
+      c.y_star = 1.0 / ((1 - A.poisson_ratio * A.poisson_ratio) / ya +
+                        (1 - B.poisson_ratio * B.poisson_ratio) / yb);
       c.g_star = 1.0 / (2 * (2 - A.poisson_ratio) * (1 + A.poisson_ratio) / ya +
                         2 * (2 - B.poisson_ratio) * (1 + B.poisson_ratio) / yb);
       try {
@@ -102,7 +103,8 @@ bool ContactModelOptions::IsValid(std::string* error) const {
     return false;
   };
   if (normal != "hertz") return fail("contact.normal must be 'hertz'");
-  if (tangential != "history" && tangential != "off") return fail("contact.tangential must be history or off");
+  if (tangential != "history" && tangential != "off")
+    return fail("contact.tangential must be history or off");
   if (rolling != "epsd2" && rolling != "off") return fail("contact.rolling must be epsd2 or off");
   if (cohesion != "sjkr" && cohesion != "off") return fail("contact.cohesion must be sjkr or off");
   return true;

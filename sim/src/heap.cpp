@@ -28,7 +28,8 @@ const std::vector<Vec3>& BallPoints() {
 }
 }  // namespace
 
-double BoxPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, const Vec3& lo, const Vec3& hi) {
+double BoxPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, const Vec3& lo,
+                   const Vec3& hi) {
   const auto& pts = BallPoints();
   double solid = 0;
   for (size_t i = 0; i < x.size(); ++i) {
@@ -45,7 +46,8 @@ double BoxPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, con
   return 1 - solid / (size.x() * size.y() * size.z());
 }
 
-std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, double d) {
+std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector<double>& r,
+                                   double d) {
   const double k = d / 0.014;
   const double w = 0.05 * k, h = 0.07 * k;
   std::vector<double> out;
@@ -67,23 +69,27 @@ HeapGeometry HeapGeometryFor(int n, double d) {
   // Tube tall enough for the lattice of pitch 1.05 d (packing ≈ 0.45).
   const double pitch = 1.05 * d;
   const double v_needed = n * pitch * pitch * pitch * 1.15;
-  const double v_funnel = kPi * g.funnel_height / 3 *
-                          (g.r_orifice * g.r_orifice + g.r_orifice * g.r_hopper + g.r_hopper * g.r_hopper);
+  const double v_funnel =
+      kPi * g.funnel_height / 3 *
+      (g.r_orifice * g.r_orifice + g.r_orifice * g.r_hopper + g.r_hopper * g.r_hopper);
   const double rr = g.r_hopper - 0.5 * d;
   g.tube_height = std::max(4 * d, (v_needed - 0.5 * v_funnel) / (kPi * rr * rr) + 4 * d);
   return g;
 }
 
-std::vector<Vec3> FillHopper(const HeapGeometry& g, int n, double d, uint64_t seed, const std::string& file) {
+std::vector<Vec3> FillHopper(const HeapGeometry& g, int n, double d, uint64_t seed,
+                             const std::string& file) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> jit(-0.02 * d, 0.02 * d);
   const double pitch = 1.05 * d;
   std::vector<Vec3> out;
   const double z_top = g.z_orifice + g.funnel_height + g.tube_height - 0.6 * d;
-  for (double z = g.z_orifice + 0.6 * d; static_cast<int>(out.size()) < n && z < z_top; z += pitch) {
-    const double rad = z < g.z_orifice + g.funnel_height
-                           ? g.r_orifice + (z - g.z_orifice) / g.funnel_height * (g.r_hopper - g.r_orifice)
-                           : g.r_hopper;
+  for (double z = g.z_orifice + 0.6 * d; static_cast<int>(out.size()) < n && z < z_top;
+       z += pitch) {
+    const double rad =
+        z < g.z_orifice + g.funnel_height
+            ? g.r_orifice + (z - g.z_orifice) / g.funnel_height * (g.r_hopper - g.r_orifice)
+            : g.r_hopper;
     const double lim = rad - 0.6 * d - pitch * 0.3;
     for (double y = -lim; y <= lim && static_cast<int>(out.size()) < n; y += pitch)
       for (double x = -lim; x <= lim && static_cast<int>(out.size()) < n; x += pitch) {
@@ -91,12 +97,14 @@ std::vector<Vec3> FillHopper(const HeapGeometry& g, int n, double d, uint64_t se
         out.emplace_back(x + jit(rng), y + jit(rng), z + jit(rng));
       }
   }
-  if (static_cast<int>(out.size()) < n) throw InputError(file, "hopper too small for --n (internal sizing error)");
+  if (static_cast<int>(out.size()) < n)
+    throw InputError(file, "hopper too small for --n (internal sizing error)");
   return out;
 }
 
 HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, const HeapOptions& h) {
-  if (h.n_particles < 10 || h.n_particles > 200000) throw InputError(card.file(), "--n must be in [10, 200000]");
+  if (h.n_particles < 10 || h.n_particles > 200000)
+    throw InputError(card.file(), "--n must be in [10, 200000]");
   const double d = DiameterOf(card, o), r = 0.5 * d;
   HeapResult out;
   out.geometry = HeapGeometryFor(h.n_particles, d);
@@ -104,9 +112,10 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   out.initial_x = FillHopper(g, h.n_particles, d, h.seed, card.file());
   World world(card, o.sim);
   world.SetThreads(h.threads);
-  world.AddFunnel({0, 0, g.z_orifice, g.r_orifice, g.z_orifice + g.funnel_height, g.r_hopper, o.surface});
-  world.AddFunnel({0, 0, g.z_orifice + g.funnel_height, g.r_hopper, g.z_orifice + g.funnel_height + g.tube_height,
-                   g.r_hopper, o.surface});
+  world.AddFunnel(
+      {0, 0, g.z_orifice, g.r_orifice, g.z_orifice + g.funnel_height, g.r_hopper, o.surface});
+  world.AddFunnel({0, 0, g.z_orifice + g.funnel_height, g.r_hopper,
+                   g.z_orifice + g.funnel_height + g.tube_height, g.r_hopper, o.surface});
   PlaneWall table;
   table.material = o.surface;
   world.AddPlane(table);
@@ -115,7 +124,8 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   gate.material = o.surface;
   gate.half_u = gate.half_v = g.r_orifice + d;
   const int gate_index = world.AddPlane(gate);
-  for (const auto& p : out.initial_x) world.AddSphere({p, Vec3::Zero(), Vec3::Zero(), r, o.material});
+  for (const auto& p : out.initial_x)
+    world.AddSphere({p, Vec3::Zero(), Vec3::Zero(), r, o.material});
   out.dt_s = world.dt();
   out.orifice_height_m = g.z_orifice;
   // Settle on the gate.
@@ -135,7 +145,8 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   }
   out.end_s = world.time();
   out.coordination = world.Coordination();
-  for (int i = 0; i < world.size(); ++i) out.x.push_back(world.x(i)), out.radius.push_back(world.radius(i));
+  for (int i = 0; i < world.size(); ++i)
+    out.x.push_back(world.x(i)), out.radius.push_back(world.radius(i));
   return out;
 }
 

@@ -1,9 +1,8 @@
 // Single-particle lab experiments in the DEM: see scenarios.h.
 #include "burdencal/sim/scenarios.h"
 
-#include <cmath>
-
 #include <Eigen/Dense>
+#include <cmath>
 
 #include "burdencal/io/error.h"
 
@@ -19,7 +18,8 @@ double DiameterOf(const MaterialCard& card, const ScenarioOptions& o) {
   return d > 0 ? d : 0.014;
 }
 
-DropResult SimulateDrop(const MaterialCard& card, const ScenarioOptions& o, double height_m, int max_impacts) {
+DropResult SimulateDrop(const MaterialCard& card, const ScenarioOptions& o, double height_m,
+                        int max_impacts) {
   if (!(height_m > 0)) throw InputError(card.file(), "--height-m must be > 0");
   World world(card, o.sim);
   const double r = 0.5 * DiameterOf(card, o);
@@ -57,8 +57,10 @@ DropResult SimulateDrop(const MaterialCard& card, const ScenarioOptions& o, doub
   return out;
 }
 
-RollResult SimulateRoll(const MaterialCard& card, const ScenarioOptions& o, double slope_deg, double duration_s) {
-  if (!(slope_deg > 0 && slope_deg < 90)) throw InputError(card.file(), "--slope-deg must be in (0, 90)");
+RollResult SimulateRoll(const MaterialCard& card, const ScenarioOptions& o, double slope_deg,
+                        double duration_s) {
+  if (!(slope_deg > 0 && slope_deg < 90))
+    throw InputError(card.file(), "--slope-deg must be in (0, 90)");
   World world(card, o.sim);
   const double r = 0.5 * DiameterOf(card, o);
   const double th = slope_deg * kDeg;
@@ -96,8 +98,8 @@ RollResult SimulateRoll(const MaterialCard& card, const ScenarioOptions& o, doub
   return out;
 }
 
-TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg, double rate_deg_s,
-                        double max_deg) {
+TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,
+                        double rate_deg_s, double max_deg) {
   if (!(rate_deg_s > 0)) throw InputError(card.file(), "tilt rate must be > 0");
   World world(card, o.sim);
   const double r = 0.5 * DiameterOf(card, o);

@@ -28,7 +28,8 @@ bool SimOptions::IsValid(std::string* error) const {
     return false;
   };
   if (!(dt_s >= 0)) return fail("dt must be >= 0");
-  if (!(rayleigh_fraction > 0 && rayleigh_fraction <= 0.5)) return fail("rayleigh_fraction must be in (0, 0.5]");
+  if (!(rayleigh_fraction > 0 && rayleigh_fraction <= 0.5))
+    return fail("rayleigh_fraction must be in (0, 0.5]");
   if (!(skin_fraction > 0 && skin_fraction <= 1)) return fail("skin_fraction must be in (0, 1]");
   if (!(youngs_scale > 0)) return fail("youngs_scale must be > 0");
   return contact.IsValid(error);
@@ -50,7 +51,8 @@ World::World(const MaterialCard& card, const SimOptions& options)
 }
 
 int World::AddSphere(const SphereSpec& s) {
-  if (s.material < 0 || s.material >= card_.material_count()) throw InputError(card_.file(), "sphere material out of range");
+  if (s.material < 0 || s.material >= card_.material_count())
+    throw InputError(card_.file(), "sphere material out of range");
   const Material& m = card_.material(s.material);
   x_.push_back(s.x), v_.push_back(s.v), w_.push_back(s.w);
   f_.push_back(Vec3::Zero()), t_.push_back(Vec3::Zero());
@@ -60,7 +62,8 @@ int World::AddSphere(const SphereSpec& s) {
   inertia_.push_back(0.4 * mass * s.radius * s.radius);
   mat_.push_back(s.material);
   lock_.push_back(s.lock_rotation);
-  const double tr = RayleighTime(s.radius, m.density_kgm3, m.youngs_modulus_pa * opt_.youngs_scale, m.poisson_ratio);
+  const double tr = RayleighTime(s.radius, m.density_kgm3, m.youngs_modulus_pa * opt_.youngs_scale,
+                                 m.poisson_ratio);
   const double dt = opt_.dt_s > 0 ? opt_.dt_s : opt_.rayleigh_fraction * tr;
   dt_ = dt_ == 0 ? dt : std::min(dt_, dt);
   skin_ = std::max(skin_, opt_.skin_fraction * 2 * s.radius);
@@ -92,7 +95,8 @@ PlaneWall World::WallAt(int k, double t) const {
 }
 
 int World::AddFunnel(const FunnelWall& w) {
-  if (!(w.r0 > 0 && w.r1 > 0 && w.z1 > w.z0)) throw InputError(card_.file(), "funnel needs r0, r1 > 0 and z1 > z0");
+  if (!(w.r0 > 0 && w.r1 > 0 && w.z1 > w.z0))
+    throw InputError(card_.file(), "funnel needs r0, r1 > 0 and z1 > z0");
   funnels_.push_back(w);
   pairs_checked_ = false;
   return static_cast<int>(funnels_.size()) - 1;
@@ -118,8 +122,10 @@ void World::RebuildNeighbours() {
       const int cz = std::min(nz - 1, static_cast<int>((x_[i].z() - lo.z()) / cell));
       const int c = (cz * ny + cy) * nx + cx;
       cidx[i] = c;
-      if (head[c] < 0) head[c] = i;
-      else next[tail[c]] = i;
+      if (head[c] < 0)
+        head[c] = i;
+      else
+        next[tail[c]] = i;
       tail[c] = i;
     }
     std::vector<int> js;
@@ -151,7 +157,8 @@ void World::RebuildNeighbours() {
   // Carry the histories of pairs that stay neighbours (both lists sorted by (i, j)).
   size_t k = 0;
   for (auto& p : fresh) {
-    while (k < pairs_.size() && (pairs_[k].i < p.i || (pairs_[k].i == p.i && pairs_[k].j < p.j))) ++k;
+    while (k < pairs_.size() && (pairs_[k].i < p.i || (pairs_[k].i == p.i && pairs_[k].j < p.j)))
+      ++k;
     if (k < pairs_.size() && pairs_[k].i == p.i && pairs_[k].j == p.j) {
       p.h = pairs_[k].h;
       p.touching = pairs_[k].touching;
@@ -168,7 +175,8 @@ void World::CheckPairs() {
   for (int m : mat_) used[m] = true;
   auto need = [&](int a, int b) {
     if (!table_.has(a, b))
-      throw InputError(card_.file(), fmt::format("pairs.{}-{} is missing", card_.material(a).name, card_.material(b).name));
+      throw InputError(card_.file(), fmt::format("pairs.{}-{} is missing", card_.material(a).name,
+                                                 card_.material(b).name));
   };
   for (int a = 0; a < card_.material_count(); ++a) {
     if (!used[a]) continue;
@@ -248,7 +256,8 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
   s.m_star = m_[i];
   const double cri = r_[i] - 0.5 * delta;
   const Vec3 contact = x_[i] - cri * s.n;
-  const Vec3 vwall = w.omega != 0 ? Vec3(w.omega * w.rot_axis.cross(contact - w.pivot)) : Vec3::Zero();
+  const Vec3 vwall =
+      w.omega != 0 ? Vec3(w.omega * w.rot_axis.cross(contact - w.pivot)) : Vec3::Zero();
   const Vec3 vrel = v_[i] - vwall - (cri * w_[i]).cross(s.n);
   s.vn = vrel.dot(s.n);
   s.vt = vrel - s.vn * s.n;
@@ -275,7 +284,8 @@ bool World::FunnelContact(int k, int i) {
   const double rho2 = dx * dx + dy * dy;
   // Inside this radius the sphere is farther than r from the surface: the distance to the
   // generating line is at least (min radius − ρ)·cos α, α the funnel's angle from the axis.
-  const double cos_a = (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
+  const double cos_a =
+      (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
   const double rin = std::min(w.r0, w.r1) - r_[i] / cos_a;
   if (!near_z || (rin > 0 && rho2 < rin * rin)) {
     if (wall_touch_[slot][i]) h = ContactHistory{}, wall_touch_[slot][i] = 0;
@@ -395,7 +405,8 @@ void World::Advance(double seconds) {
 
 double World::KineticEnergy() const {
   double e = 0;
-  for (int i = 0; i < size(); ++i) e += 0.5 * m_[i] * v_[i].squaredNorm() + 0.5 * inertia_[i] * w_[i].squaredNorm();
+  for (int i = 0; i < size(); ++i)
+    e += 0.5 * m_[i] * v_[i].squaredNorm() + 0.5 * inertia_[i] * w_[i].squaredNorm();
   return e;
 }
 
@@ -417,7 +428,8 @@ double World::ElasticEnergy() const {
     const PlaneWall w = WallAt(k, time_);
     for (int i = 0; i < size(); ++i) {
       const double delta = r_[i] - (x_[i] - w.point).dot(w.normal);
-      if (delta > 0 && table_.has(mat_[i], w.material)) e += NormalHertz::Energy(table_(mat_[i], w.material), r_[i], delta);
+      if (delta > 0 && table_.has(mat_[i], w.material))
+        e += NormalHertz::Energy(table_(mat_[i], w.material), r_[i], delta);
     }
   }
   return e;

@@ -11,11 +11,10 @@
 
 #include <cstdint>
 #include <functional>
-#include <random>
-#include <string>
-
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <random>
+#include <string>
 
 namespace burdencal::datasets {
 
@@ -23,17 +22,17 @@ struct CameraOptions {
   int width = 256, height = 768;
   double mm_per_px = 0.5;
   double origin_x_px = 128, origin_y_px = 700;  // image position of world (0, 0) before rotation
-  double rotation_deg = 0.0;   // camera roll; positive turns the image counter-clockwise
+  double rotation_deg = 0.0;  // camera roll; positive turns the image counter-clockwise
   double fps = 800.0;
   double exposure_s = 1.0 / 4000;
   int supersample = 4;
   int time_samples = 6;
-  double full_well = 3000.0;   // electrons at intensity 1 (shot noise)
-  double read_noise = 0.006;   // in intensity units
-  double vignetting = 0.15;    // relative fall-off of light to the corners
-  double light_gradient = 0.1; // left-right lighting slope
-  double texture = 0.06;       // amplitude of the background texture
-  std::string codec = "mjpg";  // mjpg | ffv1 | h264 | png | jpg | tiff16
+  double full_well = 3000.0;    // electrons at intensity 1 (shot noise)
+  double read_noise = 0.006;    // in intensity units
+  double vignetting = 0.15;     // relative fall-off of light to the corners
+  double light_gradient = 0.1;  // left-right lighting slope
+  double texture = 0.06;        // amplitude of the background texture
+  std::string codec = "mjpg";   // mjpg | ffv1 | h264 | png | jpg | tiff16
   int jpeg_quality = 90;
   uint64_t seed = 1;
 

@@ -15,9 +15,8 @@
 //         foot, optional left/right asymmetry, on a table, seen by a slightly rotated camera.
 #pragma once
 
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace burdencal::datasets {
 

@@ -4,10 +4,9 @@
 // heap exactly as it reads a lab photo (DESIGN.md, "One measurement operator").
 #pragma once
 
+#include <Eigen/Dense>
 #include <string>
 #include <vector>
-
-#include <Eigen/Dense>
 
 namespace burdencal::datasets {
 

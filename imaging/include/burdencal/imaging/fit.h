@@ -5,9 +5,8 @@
 // downstream comes from the scatter of the data actually fitted, not from a constant.
 #pragma once
 
-#include <vector>
-
 #include <Eigen/Dense>
+#include <vector>
 
 #include "burdencal/imaging/tracker.h"
 
@@ -16,7 +15,7 @@ namespace burdencal::imaging {
 struct PolyFit {
   Eigen::VectorXd coef;  // c0 + c1 t + c2 t² + ...
   Eigen::MatrixXd cov;
-  double rms = 0.0;      // residual rms
+  double rms = 0.0;  // residual rms
   int n = 0;
   std::vector<bool> inlier;  // per input sample
   double Eval(double t) const;
@@ -40,11 +39,11 @@ PolyFit FitPolynomialLmeds(const std::vector<double>& t, const std::vector<doubl
 // s(t) (outliers trimmed). Speeds are in px/s; multiply by the scale for physical units.
 struct PathSummary {
   int n_used = 0;
-  double direction_deg = 0.0;      // angle of the path in the image, x right, y up, (-90, 90]
+  double direction_deg = 0.0;  // angle of the path in the image, x right, y up, (-90, 90]
   double perpendicular_rms_px = 0.0;
-  double speed_px_s = 0.0, speed_u_px_s = 0.0;   // linear fit of s(t)
-  double accel_px_s2 = 0.0, accel_u_px_s2 = 0.0; // quadratic fit of s(t)
-  double linear_rms_px = 0.0;      // residual of the linear fit of s(t)
+  double speed_px_s = 0.0, speed_u_px_s = 0.0;    // linear fit of s(t)
+  double accel_px_s2 = 0.0, accel_u_px_s2 = 0.0;  // quadratic fit of s(t)
+  double linear_rms_px = 0.0;                     // residual of the linear fit of s(t)
 };
 PathSummary SummarizePath(const Track& track);
 

@@ -18,16 +18,15 @@
 //    several columns).
 #pragma once
 
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 namespace burdencal::imaging {
 
 struct HeapOptions {
-  double mm_per_px = 0;          // 0: from the checkerboard, or px only
-  double checker_square_mm = 0;  // > 0: find a checkerboard and take the scale from it
+  double mm_per_px = 0;                    // 0: from the checkerboard, or px only
+  double checker_square_mm = 0;            // > 0: find a checkerboard and take the scale from it
   int checker_cols = 7, checker_rows = 5;  // inner corners
   double foot_fraction = 0.2;
   double apex_fraction = 0.8;
@@ -41,8 +40,8 @@ struct HeapSummary {
   double angle_right_deg = 0, angle_right_u_deg = 0;
   double table_angle_deg = 0;  // camera roll seen through the table line
   double height_px = 0, base_px = 0;
-  double mm_per_px = 0;        // 0 when no scale
-  std::string scale_source;    // "given" | "checkerboard" | "none"
+  double mm_per_px = 0;                               // 0 when no scale
+  std::string scale_source;                           // "given" | "checkerboard" | "none"
   std::vector<std::pair<double, double>> profile_px;  // (x from apex, h), px
   nlohmann::json ToJson() const;
 };

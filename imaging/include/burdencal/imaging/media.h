@@ -10,19 +10,18 @@
 #pragma once
 
 #include <memory>
+#include <opencv2/core.hpp>
 #include <string>
 #include <vector>
-
-#include <opencv2/core.hpp>
 
 namespace burdencal::imaging {
 
 struct MediaInfo {
   std::string path;
-  std::string kind;       // "video", "sequence", "image", "mraw"
+  std::string kind;  // "video", "sequence", "image", "mraw"
   int width = 0;
   int height = 0;
-  int frame_count = -1;   // -1 when the container does not say
+  int frame_count = -1;        // -1 when the container does not say
   double container_fps = 0.0;  // as stored in the file; informational only
   int bit_depth = 8;
 };

@@ -12,18 +12,17 @@
 // printed (a lever arm in metres).
 #pragma once
 
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "burdencal/imaging/tracker.h"
 
 namespace burdencal::imaging {
 
 struct RollOptions {
-  double mm_per_px = 0;       // required
-  double diameter_mm = 0;     // required
-  double slope_deg = 0;       // 0: measure from the track
+  double mm_per_px = 0;         // required
+  double diameter_mm = 0;       // required
+  double slope_deg = 0;         // 0: measure from the track
   double inertia_factor = 0.4;  // I / (m r²): 2/5 for a solid sphere
   double gravity_mps2 = 9.80665;
   bool IsValid(std::string* error) const;
@@ -33,7 +32,7 @@ struct RollSummary {
   double mu_r = 0, mu_r_u = 0;
   double mu_r_eq17 = 0, mu_r_eq17_m = 0;
   double slope_deg = 0, slope_u_deg = 0;
-  std::string slope_source;  // "given" | "line" (surface edge) | "track" (centre path)
+  std::string slope_source;    // "given" | "line" (surface edge) | "track" (centre path)
   double slope_track_deg = 0;  // direction of the centre path
   double slope_line_deg = 0;   // surface edge found in the background (0: none)
   double v1_mps = 0, v2_mps = 0, segment_m = 0;

@@ -10,14 +10,14 @@
 //       "pair": "pellet-steel", "height_m": 1.0, "diameter_mm": 14},
 //      {"id": "roll/p-p-01", "type": "roll", ..., "diameter_mm": 14, "slope_deg": 30},
 //      {"id": "tilt/p-p-01", "type": "tilt", "media": "...", "fps": 100, "pair": "pellet-pellet"},
-//      {"id": "heap/p-01", "type": "heap", "media": "heap.jpg", "mm_per_px": 0.5, "material": "pellet"}]}
+//      {"id": "heap/p-01", "type": "heap", "media": "heap.jpg", "mm_per_px": 0.5, "material":
+//      "pellet"}]}
 // Repeats of one quantity are combined as their mean, with u = the standard error of the mean
 // when there are several repeats (their scatter), or the fit uncertainty of the single run.
 #pragma once
 
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace burdencal::imaging {
 

@@ -11,10 +11,9 @@
 // curvature of the residual profile in t₀.
 #pragma once
 
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 namespace burdencal::imaging {
 

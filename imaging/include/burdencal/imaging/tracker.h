@@ -41,8 +41,8 @@ struct TrackPoint {
   double t_s = 0.0;
   bool found = false;
   double x_px = 0.0, y_px = 0.0;  // image coordinates, y down, pixel centres at integers
-  double area_px = 0.0;            // coverage-weighted area
-  double radius_px = 0.0;          // sqrt(area / pi)
+  double area_px = 0.0;           // coverage-weighted area
+  double radius_px = 0.0;         // sqrt(area / pi)
   bool touches_border = false;
 };
 
@@ -51,7 +51,7 @@ struct Track {
   std::string segmentation;  // the one used
   double noise_sigma = 0.0;  // robust noise of the contrast image
   int width = 0, height = 0;
-  cv::Mat background;        // CV_32F, empty for threshold segmentation
+  cv::Mat background;  // CV_32F, empty for threshold segmentation
   int found_count() const;
 };
 

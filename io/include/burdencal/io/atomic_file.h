@@ -2,14 +2,14 @@
 //
 // An interrupted run must never leave a half-written result nor destroy an earlier one
 // (DESIGN.md, "Data contracts"). WriteFileAtomic writes `content` to a hidden temporary in the
-// same directory (`.name.tmp<pid>.ext`), flushes it, and renames it over `path` (rename(2) is atomic within a file
-// system). TempPathFor gives writers that need a file name (HDF5, video) the same scheme.
+// same directory (`.name.tmp<pid>.ext`), flushes it, and renames it over `path` (rename(2) is
+// atomic within a file system). TempPathFor gives writers that need a file name (HDF5, video) the
+// same scheme.
 #pragma once
 
 #include <filesystem>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace burdencal::io {
 

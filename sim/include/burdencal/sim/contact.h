@@ -13,10 +13,9 @@
 //   SJKR cohesion (off by default): F = k_c·A, A = π(2R*δ) the contact area (LIGGGHTS sjkr).
 #pragma once
 
+#include <Eigen/Dense>
 #include <string>
 #include <vector>
-
-#include <Eigen/Dense>
 
 #include "burdencal/sim/card.h"
 
@@ -54,18 +53,19 @@ struct ContactHistory {
 
 // Geometry and kinematics of one contact, filled by the caller.
 struct ContactState {
-  double delta = 0;             // overlap (m), > 0
-  Vec3 n = Vec3::UnitZ();       // unit normal, from j to i
+  double delta = 0;        // overlap (m), > 0
+  Vec3 n = Vec3::UnitZ();  // unit normal, from j to i
   double r_star = 0, m_star = 0;
-  double vn = 0;                // relative normal velocity (v_i − v_j)·n
-  Vec3 vt = Vec3::Zero();       // relative tangential velocity at the contact point
-  Vec3 w_rel = Vec3::Zero();    // ω_i − ω_j
+  double vn = 0;              // relative normal velocity (v_i − v_j)·n
+  Vec3 vt = Vec3::Zero();     // relative tangential velocity at the contact point
+  Vec3 w_rel = Vec3::Zero();  // ω_i − ω_j
 };
 
 struct NormalHertz {
   // Returns Fₙ (may be slightly negative at the end of a damped contact, as in LIGGGHTS without
   // limitForce); sets kt and gamma_t for the tangential piece.
-  static double Calculate(const PairCoefficients& c, const ContactState& s, double* kt, double* gamma_t);
+  static double Calculate(const PairCoefficients& c, const ContactState& s, double* kt,
+                          double* gamma_t);
   // Elastic energy stored at overlap δ: (8/15) Y* √R* δ^(5/2).
   static double Energy(const PairCoefficients& c, double r_star, double delta);
 };

@@ -14,8 +14,9 @@
 namespace burdencal::sim {
 
 // Writes DIR/in.drop; returns its path.
-std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOptions& o, double height_m,
-                                  double dt_s, double duration_s, const std::string& dir);
+std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  double height_m, double dt_s, double duration_s,
+                                  const std::string& dir);
 
 // Parses DIR/traj.txt written by that deck.
 DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m);
@@ -27,8 +28,9 @@ namespace burdencal::sim {
 // A box bed for the side-by-side benchmark: spheres at `x` (radius r, material 0 of the card,
 // at rest) between planes x = ±half, y = ±half, z = 0, run for `steps` steps of `dt_s` with
 // the same contact model. Writes DIR/in.bed and DIR/bed.data; LIGGGHTS prints its loop time.
-std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec3>& x, double radius_m,
-                                 double half_m, double dt_s, long steps, const std::string& dir);
+std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec3>& x,
+                                 double radius_m, double half_m, double dt_s, long steps,
+                                 const std::string& dir);
 
 // "Loop time of T on P procs for N steps" from a LIGGGHTS log (seconds; the last run).
 double LiggghtsLoopTime(const std::string& log_path);

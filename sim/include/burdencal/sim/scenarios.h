@@ -48,9 +48,9 @@ DropResult SimulateDrop(const MaterialCard& card, const ScenarioOptions& o, doub
 
 struct RollResult {
   std::vector<Sample> trajectory;
-  std::vector<double> s_m;    // distance down the slope per sample
-  double accel_mps2 = 0;      // least-squares fit of s(t) after the start-up transient
-  bool rolls = false;         // moved more than one radius
+  std::vector<double> s_m;  // distance down the slope per sample
+  double accel_mps2 = 0;    // least-squares fit of s(t) after the start-up transient
+  bool rolls = false;       // moved more than one radius
   double dt_s = 0;
   long steps = 0;
 };
@@ -91,13 +91,13 @@ struct HeapGeometry {
   double r_orifice = 0, r_hopper = 0, z_orifice = 0, funnel_height = 0, tube_height = 0;
 };
 HeapGeometry HeapGeometryFor(int n_particles, double diameter_m);
-std::vector<Vec3> FillHopper(const HeapGeometry& g, int n_particles, double diameter_m, uint64_t seed,
-                             const std::string& card_file);
+std::vector<Vec3> FillHopper(const HeapGeometry& g, int n_particles, double diameter_m,
+                             uint64_t seed, const std::string& card_file);
 
 struct HeapResult {
   HeapGeometry geometry;
-  std::vector<Vec3> initial_x;    // the filling
-  std::vector<Vec3> x;            // sphere centres at rest
+  std::vector<Vec3> initial_x;  // the filling
+  std::vector<Vec3> x;          // sphere centres at rest
   std::vector<double> radius;
   std::vector<int> coordination;  // sphere-sphere contacts per sphere
   double gate_open_s = 0, end_s = 0;
@@ -110,10 +110,12 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
 
 // Porosity of an axis-aligned box (Eq. 15: P = 1 − Σ V_i / V_box, partial spheres counted by the
 // fraction of their volume inside the box, sampled on a fixed grid of 515 points per sphere).
-double BoxPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, const Vec3& lo, const Vec3& hi);
+double BoxPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, const Vec3& lo,
+                   const Vec3& hi);
 
 // The thesis's bottom porosity distribution: five boxes of 5 × 5 × 7 cm (scaled by d / 14 mm)
 // side by side on the table along +x from the heap axis.
-std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, double diameter_m);
+std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector<double>& r,
+                                   double diameter_m);
 
 }  // namespace burdencal::sim

@@ -18,11 +18,11 @@
 namespace burdencal::sim {
 
 struct SimOptions {
-  double dt_s = 0.0;            // 0: rayleigh_fraction × Rayleigh time
+  double dt_s = 0.0;  // 0: rayleigh_fraction × Rayleigh time
   double rayleigh_fraction = 0.15;
   Vec3 gravity = Vec3(0, 0, -9.80665);
-  double skin_fraction = 0.3;   // skin = fraction × largest diameter
-  double youngs_scale = 1.0;    // reduced Young's modulus factor (see PairTable)
+  double skin_fraction = 0.3;  // skin = fraction × largest diameter
+  double youngs_scale = 1.0;   // reduced Young's modulus factor (see PairTable)
   ContactModelOptions contact;
   bool IsValid(std::string* error) const;
 };
@@ -38,9 +38,9 @@ struct PlaneWall {
   Vec3 point = Vec3::Zero();
   Vec3 normal = Vec3::UnitZ();  // side the spheres are on
   int material = 0;
-  Vec3 axis_u = Vec3::UnitX();  // finite extent: half_u along axis_u, half_v along n × axis_u
+  Vec3 axis_u = Vec3::UnitX();    // finite extent: half_u along axis_u, half_v along n × axis_u
   double half_u = 0, half_v = 0;  // 0 = infinite
-  Vec3 pivot = Vec3::Zero();    // rotation about the line through pivot along rot_axis
+  Vec3 pivot = Vec3::Zero();      // rotation about the line through pivot along rot_axis
   Vec3 rot_axis = Vec3::UnitY();
   double omega = 0;             // rad/s
   double active_until = 1e300;  // removed at this time (a gate)
@@ -116,10 +116,10 @@ class World {
   std::vector<bool> lock_;
   std::vector<PlaneWall> walls_;
   std::vector<FunnelWall> funnels_;
-  std::vector<PairSlot> pairs_;                       // sorted by (i, j)
+  std::vector<PairSlot> pairs_;                         // sorted by (i, j)
   std::vector<std::vector<ContactHistory>> wall_hist_;  // [plane, then funnel][sphere]
   std::vector<std::vector<uint8_t>> wall_touch_;
-  std::vector<std::vector<Vec3>> fbuf_, tbuf_;         // per-thread accumulators
+  std::vector<std::vector<Vec3>> fbuf_, tbuf_;  // per-thread accumulators
   int pair_contacts_ = 0, wall_contacts_ = 0, threads_ = 1;
   bool pairs_checked_ = false;
   bool use_tangential_ = true, use_rolling_ = true, use_cohesion_ = false;
