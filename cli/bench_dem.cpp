@@ -125,20 +125,13 @@ void RunBenchDem(const BenchArgs& a) {
             {"threads", 1},
             {"ours_psteps_per_s", ps / ours1},
             {"ours_2threads_psteps_per_s", ps / ours2}};
-  if (lig1 > 0) {
-    j["liggghts_psteps_per_s"] = ps / lig1;
-    j["ratio"] = lig1 / ours1;
-  } else {
-    j["liggghts_psteps_per_s"] = nullptr;
-    j["ratio"] = nullptr;
-  }
-  if (lig2 > 0) {
-    j["liggghts_2procs_psteps_per_s"] = ps / lig2;
-    j["ratio_2"] = lig2 / ours2;
-  } else {
-    j["liggghts_2procs_psteps_per_s"] = nullptr;
-    j["ratio_2"] = nullptr;
-  }
+  // LIGGGHTS figures are null when its run failed (or mpirun is missing).
+  auto put = [&](const char* rate_key, const char* ratio_key, double lig_s, double ours_s) {
+    j[rate_key] = lig_s > 0 ? json(ps / lig_s) : json(nullptr);
+    j[ratio_key] = lig_s > 0 ? json(lig_s / ours_s) : json(nullptr);
+  };
+  put("liggghts_psteps_per_s", "ratio", lig1, ours1);
+  put("liggghts_2procs_psteps_per_s", "ratio_2", lig2, ours2);
   if (!a.json_out.empty()) io::WriteJsonAtomic(a.json_out, j);
   std::cout << j.dump(2) << "\n";
 }

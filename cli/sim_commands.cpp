@@ -42,7 +42,8 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
   cmd->add_option("--tilt-rate-deg-s", a.tilt_rate_deg_s, "tilting rate")->capture_default_str();
   cmd->add_option("--youngs-scale", a.youngs_scale, "factor on every Young's modulus")
       ->capture_default_str();
-  cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction, "time step / Rayleigh time")
+  cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction,
+                  "time step / Rayleigh time (default 0.01, heap 0.15)")
       ->capture_default_str();
   cmd->add_option("--n", a.n, "heap: number of spheres")->capture_default_str();
   cmd->add_option("--threads", a.threads, "heap: OpenMP threads")->capture_default_str();
@@ -92,7 +93,12 @@ void RunSim(const SimArgs& a) {
   o.material = a.material.empty() ? 0 : card.MaterialIndex(a.material, "--material");
   o.surface = a.surface.empty() ? o.material : card.MaterialIndex(a.surface, "--surface");
   o.sim.youngs_scale = a.youngs_scale;
-  o.sim.rayleigh_fraction = a.rayleigh_fraction;
+  // Single-particle scenarios step finely (FineSimOptions); heaps at the engine default.
+  if (a.rayleigh_fraction < 0) throw InputError(a.params, "--rayleigh-fraction must be > 0");
+  if (a.rayleigh_fraction > 0)
+    o.sim.rayleigh_fraction = a.rayleigh_fraction;
+  else if (a.experiment == "heap")
+    o.sim.rayleigh_fraction = sim::SimOptions().rayleigh_fraction;
   o.sample_fps = a.sample_fps;
   std::string err;
   if (!o.sim.IsValid(&err)) throw InputError(a.params, err);
@@ -153,8 +159,6 @@ void RunSim(const SimArgs& a) {
     }
     traj = rr.trajectory;
   } else if (a.experiment == "heap") {
-    // Heaps use the engine's default step (0.15 t_R) unless told otherwise.
-    if (a.rayleigh_fraction == 0.01) o.sim.rayleigh_fraction = 0.15;
     sim::HeapOptions ho;
     ho.n_particles = a.n;
     ho.threads = a.threads;

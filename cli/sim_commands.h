@@ -8,7 +8,8 @@ namespace burdencal::cli {
 struct SimArgs {
   std::string experiment, params, out, material, surface, emit_liggghts;
   double height_m = 1.0, slope_deg = 30.0, tilt_start_deg = -1, tilt_rate_deg_s = 2.0;
-  double youngs_scale = 1.0, rayleigh_fraction = 0.01, sample_fps = 800;
+  double youngs_scale = 1.0, rayleigh_fraction = 0,  // 0: the scenario's default step
+      sample_fps = 800;
   int n = 5000, threads = 1;
   uint64_t seed = 1;
   double max_time_s = 12.0;

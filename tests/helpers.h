@@ -52,4 +52,21 @@ inline RunResult RunCli(const std::string& args) {
 
 inline std::string RealData() { return BURDENCAL_REAL_DATA; }
 
+// The card of the sim tests: 14 mm pellets (Y reduced to 5e7 Pa) and a steel plate, one set of
+// pair values for pellet-pellet and pellet-steel.
+inline nlohmann::json PelletSteelCard(double e, double mu_s, double mu_r) {
+  const nlohmann::json pair = {
+      {"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}};
+  return {
+      {"format", "burdencal.card/1"},
+      {"materials",
+       {{"pellet",
+         {{"density_kgm3", 3990},
+          {"youngs_modulus_pa", 5e7},
+          {"poisson_ratio", 0.24},
+          {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
+        {"steel", {{"density_kgm3", 7850}, {"youngs_modulus_pa", 2e11}, {"poisson_ratio", 0.3}}}}},
+      {"pairs", {{"pellet-pellet", pair}, {"steel-pellet", pair}}}};
+}
+
 }  // namespace burdencal::test

@@ -12,18 +12,7 @@ using namespace burdencal::sim;
 
 namespace {
 MaterialCard PelletCard(double mu_s, double mu_r) {
-  const nlohmann::json j = {
-      {"format", "burdencal.card/1"},
-      {"materials",
-       {{"pellet",
-         {{"density_kgm3", 3990},
-          {"youngs_modulus_pa", 5e7},
-          {"poisson_ratio", 0.24},
-          {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}}}},
-      {"pairs",
-       {{"pellet-pellet",
-         {{"restitution", 0.42}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
-  return MaterialCard::FromJson(j, "card");
+  return MaterialCard::FromJson(test::PelletSteelCard(0.42, mu_s, mu_r), "card");
 }
 
 double HeapAngle(const HeapResult& h, const std::string& name) {

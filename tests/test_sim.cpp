@@ -4,27 +4,14 @@
 
 #include "burdencal/io/error.h"
 #include "burdencal/sim/scenarios.h"
+#include "helpers.h"
 
 using namespace burdencal;
 using namespace burdencal::sim;
 
 namespace {
 MaterialCard Card(double e, double mu_s, double mu_r) {
-  const nlohmann::json j = {
-      {"format", "burdencal.card/1"},
-      {"materials",
-       {{"pellet",
-         {{"density_kgm3", 3990},
-          {"youngs_modulus_pa", 5e7},
-          {"poisson_ratio", 0.24},
-          {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
-        {"steel", {{"density_kgm3", 7850}, {"youngs_modulus_pa", 2e11}, {"poisson_ratio", 0.3}}}}},
-      {"pairs",
-       {{"pellet-pellet",
-         {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}},
-        {"steel-pellet",
-         {{"restitution", e}, {"static_friction", mu_s}, {"rolling_friction", mu_r}}}}}};
-  return MaterialCard::FromJson(j, "test-card");
+  return MaterialCard::FromJson(test::PelletSteelCard(e, mu_s, mu_r), "test-card");
 }
 constexpr double kG = 9.80665;
 }  // namespace

@@ -173,12 +173,10 @@ MediaWriter::MediaWriter(const std::string& dir, const std::string& stem, const 
   const int fourcc = o.codec == "ffv1"   ? cv::VideoWriter::fourcc('F', 'F', 'V', '1')
                      : o.codec == "h264" ? cv::VideoWriter::fourcc('a', 'v', 'c', '1')
                                          : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
-  std::vector<int> params;
-  (void)params;
   // All through FFmpeg (OpenCV's own MJPEG encoder corrupts frames whose height is not a
   // multiple of 16); MJPG then uses FFmpeg's default quantiser, not jpeg_quality.
   const int api = cv::CAP_FFMPEG;
-  impl_->video.open(tmp_, api, fourcc, o.fps, cv::Size(o.width, o.height), params);
+  impl_->video.open(tmp_, api, fourcc, o.fps, cv::Size(o.width, o.height));
   if (!impl_->video.isOpened()) throw InputError(final_, "cannot open video writer (FFmpeg)");
   quality_ = o.jpeg_quality;
 }
