@@ -63,8 +63,13 @@ void AddBox(sim::World& w, double half) {
     }
 }
 
-double TimeOurs(const sim::MaterialCard& card, const std::vector<Vec3>& x, double r, double half,
-                double dt, long steps, int threads) {
+struct OursTiming {
+  double seconds = 0;
+  double pairs_per_sphere = 0, contacts_per_sphere = 0;  // at the end of the run
+};
+
+OursTiming TimeOurs(const sim::MaterialCard& card, const std::vector<Vec3>& x, double r,
+                    double half, double dt, long steps, int threads) {
   sim::SimOptions so;
   so.dt_s = dt;
   sim::World w(card, so);
@@ -74,7 +79,11 @@ double TimeOurs(const sim::MaterialCard& card, const std::vector<Vec3>& x, doubl
   w.Step();  // neighbour lists and buffers outside the timing
   const auto t0 = std::chrono::steady_clock::now();
   for (long s = 0; s < steps; ++s) w.Step();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  OursTiming t;
+  t.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  t.pairs_per_sphere = static_cast<double>(w.neighbour_pair_count()) / w.size();
+  t.contacts_per_sphere = static_cast<double>(w.pair_contact_count()) / w.size();
+  return t;
 }
 }  // namespace
 
@@ -102,8 +111,9 @@ void RunBenchDem(const BenchArgs& a) {
   std::cerr << fmt::format("bed: {} spheres settled for {} s (dt {:.3g} s); timing {} steps\n", a.n,
                            a.settle_s, dt, a.steps);
 
-  const double ours1 = TimeOurs(card, bed, r, half, dt, a.steps, 1);
-  const double ours2 = TimeOurs(card, bed, r, half, dt, a.steps, 2);
+  const OursTiming t1 = TimeOurs(card, bed, r, half, dt, a.steps, 1);
+  const OursTiming t2 = TimeOurs(card, bed, r, half, dt, a.steps, 2);
+  const double ours1 = t1.seconds, ours2 = t2.seconds;
   const std::string work =
       a.work_dir.empty() ? (std::filesystem::temp_directory_path() / "burdencal-bench-dem").string()
                          : a.work_dir;
@@ -124,7 +134,9 @@ void RunBenchDem(const BenchArgs& a) {
             {"dt_s", dt},
             {"threads", 1},
             {"ours_psteps_per_s", ps / ours1},
-            {"ours_2threads_psteps_per_s", ps / ours2}};
+            {"ours_2threads_psteps_per_s", ps / ours2},
+            {"neighbour_pairs_per_sphere", t1.pairs_per_sphere},
+            {"contacts_per_sphere", t1.contacts_per_sphere}};
   // LIGGGHTS figures are null when its run failed (or mpirun is missing).
   auto put = [&](const char* rate_key, const char* ratio_key, double lig_s, double ours_s) {
     j[rate_key] = lig_s > 0 ? json(ps / lig_s) : json(nullptr);

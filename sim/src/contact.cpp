@@ -39,62 +39,19 @@ PairTable::PairTable(const MaterialCard& card, double youngs_scale) : n_(card.ma
     }
 }
 
-double NormalHertz::Calculate(const PairCoefficients& c, const ContactState& s, double* kt,
-                              double* gamma_t) {
-  const double sq = std::sqrt(s.r_star * s.delta);
-  const double sn = 2 * c.y_star * sq, st = 8 * c.g_star * sq;
-  const double kn = 4.0 / 3.0 * c.y_star * sq;
-  const double gamma_n = -2 * kSqrt56 * c.beta * std::sqrt(sn * s.m_star);
-  *kt = st;
-  *gamma_t = -2 * kSqrt56 * c.beta * std::sqrt(st * s.m_star);
-  return kn * s.delta - gamma_n * s.vn;
-}
-
-double NormalHertz::Energy(const PairCoefficients& c, double r_star, double delta) {
-  return 8.0 / 15.0 * c.y_star * std::sqrt(r_star) * std::pow(delta, 2.5);
-}
-
-Vec3 TangentialHistory::Calculate(const PairCoefficients& c, const ContactState& s, double fn,
-                                  double kt, double gamma_t, double dt, ContactHistory& h) {
-  // Keep the spring in the tangent plane without changing its length (the contact rotates).
-  const double len = h.shear.norm();
-  h.shear -= h.shear.dot(s.n) * s.n;
-  const double len2 = h.shear.norm();
-  if (len2 > 0) h.shear *= len / len2;
-  h.shear += s.vt * dt;
-  const Vec3 spring = -kt * h.shear;
-  const double cap = c.mu_s * std::max(fn, 0.0);
-  const double f2 = spring.squaredNorm();
-  if (f2 > cap * cap) {
-    // Coulomb (Eq. 13): the spring is truncated to the friction limit; sliding, no damping.
-    const double ratio = f2 > 0 ? cap / std::sqrt(f2) : 0.0;
-    h.shear *= ratio;
-    return spring * ratio;
-  }
-  return spring - gamma_t * s.vt;
-}
-
-Vec3 RollingEpsd2::Calculate(const PairCoefficients& c, const ContactState& s, double fn, double kt,
-                             double dt, ContactHistory& h) {
-  if (c.mu_r <= 0) return Vec3::Zero();
-  // Torsion (rotation about the normal) does not contribute (LIGGGHTS torsionTorque off).
-  const Vec3 wr = s.w_rel - s.w_rel.dot(s.n) * s.n;
-  const double len = h.rolling.norm();
-  h.rolling -= h.rolling.dot(s.n) * s.n;
-  const double len2 = h.rolling.norm();
-  if (len2 > 0) h.rolling *= len / len2;
-  const double kr = kt * s.r_star * s.r_star;
-  h.rolling -= kr * wr * dt;
-  const double cap = c.mu_r * s.r_star * std::max(fn, 0.0);
-  const double m = h.rolling.norm();
-  if (m > cap) h.rolling *= (m > 0 ? cap / m : 0.0);
-  return h.rolling;
-}
-
-double CohesionSjkr::Calculate(const PairCoefficients& c, const ContactState& s) {
-  if (c.cohesion <= 0) return 0.0;
-  // Contact area of two spheres of effective radius R* at overlap δ: π·(2R*δ).
-  return -c.cohesion * kPi * 2 * s.r_star * s.delta;
+ContactConstants ContactConstants::From(const PairCoefficients& c, double r_star, double m_star) {
+  ContactConstants k;
+  k.r_star = r_star;
+  const double sr = std::sqrt(r_star), qr = std::sqrt(sr);
+  k.kn0 = 4.0 / 3.0 * c.y_star * sr;
+  k.kt0 = 8 * c.g_star * sr;
+  // γ = −2√(5/6)β√(S m*) with S = S0·√(R*δ): γ = gamma0·δ^¼.
+  k.gn0 = -2 * kSqrt56 * c.beta * std::sqrt(2 * c.y_star * m_star) * qr;
+  k.gt0 = -2 * kSqrt56 * c.beta * std::sqrt(8 * c.g_star * m_star) * qr;
+  k.mu_s = c.mu_s;
+  k.mu_r = c.mu_r;
+  k.cohesion_area = c.cohesion * kPi * 2 * r_star;
+  return k;
 }
 
 bool ContactModelOptions::IsValid(std::string* error) const {

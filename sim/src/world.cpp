@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "burdencal/io/error.h"
+#include "burdencal/sim/clump.h"
 
 namespace burdencal::sim {
 
@@ -50,27 +51,116 @@ World::World(const MaterialCard& card, const SimOptions& options)
   use_cohesion_ = opt_.contact.cohesion == "sjkr";
 }
 
+int World::SpeciesOf(int material, double radius, double mass) {
+  for (size_t k = 0; k < species_list_.size(); ++k) {
+    const Species& sp = species_list_[k];
+    if (sp.material == material && sp.radius == radius && sp.mass == mass)
+      return static_cast<int>(k);
+  }
+  // Each kind pair has its constants in a table built once; a size distribution needs classes.
+  if (species_list_.size() >= 512)
+    throw InputError(card_.file(),
+                     "more than 512 distinct particle kinds (material, radius, mass): bin the "
+                     "size distribution into classes");
+  species_list_.push_back({material, radius, mass});
+  return static_cast<int>(species_list_.size()) - 1;
+}
+
 int World::AddSphere(const SphereSpec& s) {
   if (s.material < 0 || s.material >= card_.material_count())
     throw InputError(card_.file(), "sphere material out of range");
+  if (!(s.radius > 0)) throw InputError(card_.file(), "sphere radius must be > 0");
   const Material& m = card_.material(s.material);
+  const double mass = 4.0 / 3.0 * kPi * std::pow(s.radius, 3) * m.density_kgm3;
   x_.push_back(s.x), v_.push_back(s.v), w_.push_back(s.w);
   f_.push_back(Vec3::Zero()), t_.push_back(Vec3::Zero());
   r_.push_back(s.radius);
-  const double mass = 4.0 / 3.0 * kPi * std::pow(s.radius, 3) * m.density_kgm3;
   m_.push_back(mass);
   inertia_.push_back(0.4 * mass * s.radius * s.radius);
   mat_.push_back(s.material);
-  lock_.push_back(s.lock_rotation);
-  const double tr = RayleighTime(s.radius, m.density_kgm3, m.youngs_modulus_pa * opt_.youngs_scale,
+  lock_.push_back(s.lock_rotation ? 1 : 0);
+  body_.push_back(-1);
+  offset_.push_back(Vec3::Zero());
+  species_.push_back(SpeciesOf(s.material, s.radius, mass));
+  NoteRadius(s.radius, m);
+  return size() - 1;
+}
+
+void World::NoteRadius(double radius, const Material& m) {
+  const double tr = RayleighTime(radius, m.density_kgm3, m.youngs_modulus_pa * opt_.youngs_scale,
                                  m.poisson_ratio);
   const double dt = opt_.dt_s > 0 ? opt_.dt_s : opt_.rayleigh_fraction * tr;
   dt_ = dt_ == 0 ? dt : std::min(dt_, dt);
-  skin_ = std::max(skin_, opt_.skin_fraction * 2 * s.radius);
+  skin_ = std::max(skin_, opt_.skin_fraction * 2 * radius);
   dirty_ = true;
   forces_ready_ = false;
   pairs_checked_ = false;
-  return size() - 1;
+}
+
+int World::AddClump(const ClumpTemplate& t, const ClumpSpec& s) {
+  if (s.material < 0 || s.material >= card_.material_count())
+    throw InputError(card_.file(), "clump material out of range");
+  if (t.spheres.empty()) throw InputError(card_.file(), "clump template has no spheres");
+  const Material& m = card_.material(s.material);
+  // Principal frame of the union's inertia tensor (template frame, about the union's centre).
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(t.union_props.inertia_per_density);
+  Eigen::Matrix3d axes = eig.eigenvectors();
+  if (axes.determinant() < 0) axes.col(2) = -axes.col(2);
+  Clump c;
+  c.mass = m.density_kgm3 * t.union_props.volume;
+  c.inertia = m.density_kgm3 * eig.eigenvalues();
+  c.q = (s.q * Eigen::Quaterniond(axes)).normalized();
+  c.x = s.x;
+  c.v = s.v;
+  c.f = c.t = Vec3::Zero();
+  // L = R I Rᵀ ω, held in the principal frame: l = I (Rᵀ ω).
+  c.l_body = c.inertia.cwiseProduct(c.q.toRotationMatrix().transpose() * s.w);
+  c.first = size();
+  c.count = static_cast<int>(t.spheres.size());
+  const int body = static_cast<int>(clumps_.size());
+  clumps_.push_back(c);
+  for (const auto& sp : t.spheres) {
+    x_.push_back(Vec3::Zero()), v_.push_back(Vec3::Zero()), w_.push_back(Vec3::Zero());
+    f_.push_back(Vec3::Zero()), t_.push_back(Vec3::Zero());
+    r_.push_back(sp.radius);
+    m_.push_back(c.mass);  // a member's contacts see the whole body's mass
+    inertia_.push_back(0);
+    mat_.push_back(s.material);
+    lock_.push_back(0);
+    body_.push_back(body);
+    offset_.push_back(axes.transpose() * (sp.center - t.union_props.center));
+    species_.push_back(SpeciesOf(s.material, sp.radius, c.mass));
+    NoteRadius(sp.radius, m);
+  }
+  PlaceClumpSpheres(body);
+  return body;
+}
+
+void World::PlaceClumpSpheres(int k) {
+  const Clump& c = clumps_[k];
+  const Eigen::Matrix3d rot = c.q.toRotationMatrix();
+  const Vec3 omega = rot * c.l_body.cwiseQuotient(c.inertia);
+  for (int i = c.first; i < c.first + c.count; ++i) {
+    const Vec3 arm = rot * offset_[i];
+    x_[i] = c.x + arm;
+    v_[i] = c.v + omega.cross(arm);
+    w_[i] = omega;
+  }
+}
+
+Vec3 World::clump_omega(int k) const {
+  const Clump& c = clumps_[k];
+  return c.q.toRotationMatrix() * c.l_body.cwiseQuotient(c.inertia);
+}
+
+Eigen::Matrix3d World::clump_inertia_world(int k) const {
+  const Clump& c = clumps_[k];
+  const Eigen::Matrix3d rot = c.q.toRotationMatrix();
+  return rot * c.inertia.asDiagonal() * rot.transpose();
+}
+
+Vec3 World::clump_angular_momentum(int k) const {
+  return clumps_[k].q.toRotationMatrix() * clumps_[k].l_body;
 }
 
 int World::AddPlane(const PlaneWall& w) {
@@ -91,6 +181,7 @@ PlaneWall World::WallAt(int k, double t) const {
     p.axis_u = Rotate(p.axis_u, p.rot_axis, a);
     p.point = p.pivot + Rotate(p.point - p.pivot, p.rot_axis, a);
   }
+  if (p.velocity.squaredNorm() > 0) p.point += p.velocity * std::min(t, p.move_until);
   return p;
 }
 
@@ -143,7 +234,7 @@ void World::RebuildNeighbours() {
             const int xq = cx + dx;
             if (xq < 0 || xq >= nx) continue;
             for (int j = head[(z * ny + y) * nx + xq]; j >= 0; j = next[j]) {
-              if (j <= i) continue;
+              if (j <= i || (body_[i] >= 0 && body_[i] == body_[j])) continue;
               const double cut = r_[i] + r_[j] + skin_;
               if ((x_[i] - x_[j]).squaredNorm() < cut * cut) js.push_back(j);
             }
@@ -186,6 +277,24 @@ void World::CheckPairs() {
     for (const auto& w : walls_) need(a, w.material);
     for (const auto& f : funnels_) need(a, f.material);
   }
+  // Contact constants of every kind pair and kind–wall-material pair, built once.
+  const int ns = static_cast<int>(species_list_.size()), nm = card_.material_count();
+  pair_constants_.assign(static_cast<size_t>(ns) * ns, ContactConstants{});
+  wall_constants_.assign(static_cast<size_t>(ns) * nm, ContactConstants{});
+  for (int a = 0; a < ns; ++a) {
+    const Species& A = species_list_[a];
+    for (int b = 0; b < ns; ++b) {
+      const Species& B = species_list_[b];
+      if (!table_.has(A.material, B.material)) continue;
+      pair_constants_[a * ns + b] = ContactConstants::From(
+          table_(A.material, B.material), A.radius * B.radius / (A.radius + B.radius),
+          A.mass * B.mass / (A.mass + B.mass));
+    }
+    for (int w = 0; w < nm; ++w)
+      if (table_.has(A.material, w))
+        wall_constants_[a * nm + w] =
+            ContactConstants::From(table_(A.material, w), A.radius, A.mass);
+  }
   const size_t nw = walls_.size() + funnels_.size();
   wall_hist_.assign(nw, std::vector<ContactHistory>(size()));
   wall_touch_.assign(nw, std::vector<uint8_t>(size(), 0));
@@ -202,12 +311,11 @@ bool World::PairForce(PairSlot& p, Vec3* f, Vec3* t) {
     return false;
   }
   const double dist = std::sqrt(dist2);
-  const PairCoefficients& c = table_(mat_[i], mat_[j]);
+  const ContactConstants& c = Constants(species_[i], species_[j]);
   ContactState s;
   s.delta = rs - dist;
-  s.n = d / dist;
-  s.r_star = r_[i] * r_[j] / rs;
-  s.m_star = m_[i] * m_[j] / (m_[i] + m_[j]);
+  s.sqrt_delta = std::sqrt(s.delta);
+  s.n = d * (1.0 / dist);
   const double cri = r_[i] - 0.5 * s.delta, crj = r_[j] - 0.5 * s.delta;
   const Vec3 vrel = v_[i] - v_[j] - (cri * w_[i] + crj * w_[j]).cross(s.n);
   s.vn = vrel.dot(s.n);
@@ -217,15 +325,17 @@ bool World::PairForce(PairSlot& p, Vec3* f, Vec3* t) {
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
   if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
-  Vec3 ft = Vec3::Zero();
-  if (use_tangential_) ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, p.h);
-  const Vec3 force = fn * s.n + ft;
+  Vec3 force = fn * s.n;
+  if (use_tangential_) {
+    const Vec3 ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, p.h);
+    force += ft;
+    const Vec3 tq = -s.n.cross(ft);
+    t[i] += cri * tq;
+    t[j] += crj * tq;
+  }
   f[i] += force;
   f[j] -= force;
-  const Vec3 tq = -s.n.cross(ft);
-  t[i] += cri * tq;
-  t[j] += crj * tq;
-  if (use_rolling_) {
+  if (use_rolling_ && c.mu_r > 0) {
     const Vec3 mr = RollingEpsd2::Calculate(c, s, fn, kt, dt_, p.h);
     t[i] += mr;
     t[j] -= mr;
@@ -242,22 +352,21 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
     const Vec3 av = w.normal.cross(w.axis_u);
     inside = std::abs(rel.dot(w.axis_u)) <= w.half_u && std::abs(rel.dot(av)) <= w.half_v;
   }
-  ContactHistory& h = wall_hist_[k][i];
   if (!inside) {
-    if (wall_touch_[k][i]) h = ContactHistory{}, wall_touch_[k][i] = 0;
+    if (wall_touch_[k][i]) wall_hist_[k][i] = ContactHistory{}, wall_touch_[k][i] = 0;
     return false;
   }
+  ContactHistory& h = wall_hist_[k][i];
   wall_touch_[k][i] = 1;
-  const PairCoefficients& c = table_(mat_[i], w.material);
+  const ContactConstants& c = WallConstants(species_[i], w.material);
   ContactState s;
   s.delta = delta;
+  s.sqrt_delta = std::sqrt(delta);
   s.n = w.normal;
-  s.r_star = r_[i];
-  s.m_star = m_[i];
   const double cri = r_[i] - 0.5 * delta;
   const Vec3 contact = x_[i] - cri * s.n;
-  const Vec3 vwall =
-      w.omega != 0 ? Vec3(w.omega * w.rot_axis.cross(contact - w.pivot)) : Vec3::Zero();
+  Vec3 vwall = time_ < w.move_until ? w.velocity : Vec3::Zero();
+  if (w.omega != 0) vwall += w.omega * w.rot_axis.cross(contact - w.pivot);
   const Vec3 vrel = v_[i] - vwall - (cri * w_[i]).cross(s.n);
   s.vn = vrel.dot(s.n);
   s.vt = vrel - s.vn * s.n;
@@ -269,7 +378,7 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
   if (use_tangential_) ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
   f_[i] += fn * s.n + ft;
   t_[i] += cri * (-s.n.cross(ft));
-  if (use_rolling_) t_[i] += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
+  if (use_rolling_ && c.mu_r > 0) t_[i] += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
   return true;
 }
 
@@ -320,25 +429,34 @@ void World::ComputeForces() {
   if (dirty_) RebuildNeighbours();
   const int n = size();
   const int nt = EffectiveThreads();
-  if (static_cast<int>(fbuf_.size()) != nt || (nt > 0 && static_cast<int>(fbuf_[0].size()) != n)) {
-    fbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
-    tbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
-  }
   int touching = 0;
   const long np = static_cast<long>(pairs_.size());
-#pragma omp parallel num_threads(nt) if (nt > 1) reduction(+ : touching)
-  {
+  if (nt == 1) {
+    // One thread: pair forces go straight into the spheres' sums.
+    for (int i = 0; i < n; ++i) {
+      f_[i] = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero();
+      t_[i] = Vec3::Zero();
+    }
+    for (long p = 0; p < np; ++p) touching += PairForce(pairs_[p], f_.data(), t_.data());
+  } else {
+    if (static_cast<int>(fbuf_.size()) != nt || static_cast<int>(fbuf_[0].size()) != n) {
+      fbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
+      tbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
+    }
+#pragma omp parallel num_threads(nt) reduction(+ : touching)
+    {
 #ifdef _OPENMP
-    const int tid = omp_get_thread_num();
+      const int tid = omp_get_thread_num();
 #else
-    const int tid = 0;
+      const int tid = 0;
 #endif
-    std::vector<Vec3>& fb = fbuf_[tid];
-    std::vector<Vec3>& tb = tbuf_[tid];
-    std::fill(fb.begin(), fb.end(), Vec3::Zero());
-    std::fill(tb.begin(), tb.end(), Vec3::Zero());
+      std::vector<Vec3>& fb = fbuf_[tid];
+      std::vector<Vec3>& tb = tbuf_[tid];
+      std::fill(fb.begin(), fb.end(), Vec3::Zero());
+      std::fill(tb.begin(), tb.end(), Vec3::Zero());
 #pragma omp for schedule(static)
-    for (long p = 0; p < np; ++p) touching += PairForce(pairs_[p], fb.data(), tb.data());
+      for (long p = 0; p < np; ++p) touching += PairForce(pairs_[p], fb.data(), tb.data());
+    }
   }
   pair_contacts_ = touching;
   // Per sphere: the fixed-order reduction of the thread buffers (the same sums for the same
@@ -350,14 +468,72 @@ void World::ComputeForces() {
   int wall_touching = 0;
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(+ : wall_touching)
   for (int i = 0; i < n; ++i) {
-    Vec3 f = m_[i] * opt_.gravity, t = Vec3::Zero();
-    for (int k = 0; k < nt; ++k) f += fbuf_[k][i], t += tbuf_[k][i];
-    f_[i] = f;
-    t_[i] = t;
-    for (int k = 0; k < nplanes; ++k) wall_touching += WallContact(k, i, planes[k]);
+    if (nt > 1) {
+      Vec3 f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero(), t = Vec3::Zero();
+      for (int k = 0; k < nt; ++k) f += fbuf_[k][i], t += tbuf_[k][i];
+      f_[i] = f;
+      t_[i] = t;
+    }
+    for (int k = 0; k < nplanes; ++k) {
+      // Most spheres are far from most walls: only those within reach or still marked as
+      // touching (their history must be reset) go through the contact.
+      const PlaneWall& w = planes[k];
+      if ((x_[i] - w.point).dot(w.normal) >= r_[i] && !wall_touch_[k][i]) continue;
+      wall_touching += WallContact(k, i, w);
+    }
     for (int k = 0; k < nfun; ++k) wall_touching += FunnelContact(k, i);
   }
   wall_contacts_ = wall_touching;
+  ClumpForces(nt);
+}
+
+void World::ClumpForces(int nt) {
+  const int nc = clump_count();
+#pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
+  for (int k = 0; k < nc; ++k) {
+    Clump& c = clumps_[k];
+    Vec3 f = c.mass * opt_.gravity, t = Vec3::Zero();
+    for (int i = c.first; i < c.first + c.count; ++i) {
+      f += f_[i];
+      t += (x_[i] - c.x).cross(f_[i]) + t_[i];
+    }
+    c.f = f;
+    c.t = t;
+  }
+}
+
+namespace {
+// Free rotation of a rigid body about its principal axis k for time tau (Miller et al. 2002):
+// the orientation turns by φ = tau·l_k/I_k about body axis k and the body-frame angular
+// momentum turns by −φ about it (the world-frame momentum is unchanged).
+void FreeRotate(int k, double tau, const Vec3& inertia, Eigen::Quaterniond& q, Vec3& l) {
+  const double phi = tau * l[k] / inertia[k];
+  if (phi == 0) return;
+  const Vec3 axis = Vec3::Unit(k);
+  q = q * Eigen::Quaterniond(Eigen::AngleAxisd(phi, axis));
+  l = Eigen::AngleAxisd(-phi, axis) * l;
+}
+}  // namespace
+
+void World::IntegrateClumpsFirstHalf(int nt) {
+  const int nc = clump_count();
+  const double h = 0.5 * dt_;
+#pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
+  for (int k = 0; k < nc; ++k) {
+    Clump& c = clumps_[k];
+    c.v += h * c.f / c.mass;
+    c.l_body += h * (c.q.conjugate() * c.t);
+    // Symmetric splitting R3(h/2) R2(h/2) R1(h) R2(h/2) R3(h/2) of the free rotor: symplectic,
+    // time-reversible, and exact for a body spinning about one principal axis.
+    FreeRotate(2, h, c.inertia, c.q, c.l_body);
+    FreeRotate(1, h, c.inertia, c.q, c.l_body);
+    FreeRotate(0, dt_, c.inertia, c.q, c.l_body);
+    FreeRotate(1, h, c.inertia, c.q, c.l_body);
+    FreeRotate(2, h, c.inertia, c.q, c.l_body);
+    c.q.normalize();
+    c.x += dt_ * c.v;
+    PlaceClumpSpheres(k);
+  }
 }
 
 std::vector<int> World::Coordination() const {
@@ -379,22 +555,36 @@ void World::Step() {
   const double h = 0.5 * dt_;
   const int n = size();
   const int nt = EffectiveThreads();
-  const bool built = !x_at_build_.empty();
-  double max_disp2 = 0;
-#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
+#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
   for (int i = 0; i < n; ++i) {
+    if (body_[i] >= 0) continue;
     v_[i] += h * f_[i] / m_[i];
     if (!lock_[i]) w_[i] += h * t_[i] / inertia_[i];
     x_[i] += dt_ * v_[i];
-    if (built) max_disp2 = std::max(max_disp2, (x_[i] - x_at_build_[i]).squaredNorm());
   }
-  if (4 * max_disp2 > skin_ * skin_) dirty_ = true;
+  IntegrateClumpsFirstHalf(nt);
+  if (!x_at_build_.empty()) {
+    double max_disp2 = 0;
+#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
+    for (int i = 0; i < n; ++i)
+      max_disp2 = std::max(max_disp2, (x_[i] - x_at_build_[i]).squaredNorm());
+    if (4 * max_disp2 > skin_ * skin_) dirty_ = true;
+  }
   time_ += dt_;
   ComputeForces();
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
   for (int i = 0; i < n; ++i) {
+    if (body_[i] >= 0) continue;
     v_[i] += h * f_[i] / m_[i];
     if (!lock_[i]) w_[i] += h * t_[i] / inertia_[i];
+  }
+  const int nc = clump_count();
+#pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
+  for (int k = 0; k < nc; ++k) {
+    Clump& c = clumps_[k];
+    c.v += h * c.f / c.mass;
+    c.l_body += h * (c.q.conjugate() * c.t);
+    PlaceClumpSpheres(k);
   }
 }
 
@@ -406,13 +596,18 @@ void World::Advance(double seconds) {
 double World::KineticEnergy() const {
   double e = 0;
   for (int i = 0; i < size(); ++i)
-    e += 0.5 * m_[i] * v_[i].squaredNorm() + 0.5 * inertia_[i] * w_[i].squaredNorm();
+    if (body_[i] < 0)
+      e += 0.5 * m_[i] * v_[i].squaredNorm() + 0.5 * inertia_[i] * w_[i].squaredNorm();
+  for (const Clump& c : clumps_)
+    e += 0.5 * c.mass * c.v.squaredNorm() + 0.5 * c.l_body.dot(c.l_body.cwiseQuotient(c.inertia));
   return e;
 }
 
 double World::PotentialEnergy() const {
   double e = 0;
-  for (int i = 0; i < size(); ++i) e -= m_[i] * opt_.gravity.dot(x_[i]);
+  for (int i = 0; i < size(); ++i)
+    if (body_[i] < 0) e -= m_[i] * opt_.gravity.dot(x_[i]);
+  for (const Clump& c : clumps_) e -= c.mass * opt_.gravity.dot(c.x);
   return e;
 }
 

@@ -1,6 +1,7 @@
 // Contact sub-models (in the manner of LAMMPS GRANULAR's gran_sub_mod_*): one small class per
-// piece, each with validated coefficients and one Calculate(). A pair's derived constants are
-// built once per material pair (PairTable), per-contact state lives in ContactHistory.
+// piece, each with validated coefficients and one Calculate(). A material pair's constants are
+// built once (PairTable); the constants of a contact between two kinds of body (material, radius,
+// mass) are derived once from them (ContactConstants); per-contact state lives in ContactHistory.
 //
 // Forms (DESIGN.md "Physics reference"; LIGGGHTS `gran model hertz tangential history
 // rolling_friction epsd2`; thesis Eq. 3–13 with its typesetting slips corrected):
@@ -11,9 +12,12 @@
 //   Fₙ = kₙδ − γₙvₙ (vₙ < 0 approaching); tangential spring history truncated at μₛFₙ (Eq. 13);
 //   EPSD2 rolling: kᵣ = kₜR*², incremental torque, |Mᵣ| ≤ μᵣR*Fₙ, no damping torque (Eq. 9–12);
 //   SJKR cohesion (off by default): F = k_c·A, A = π(2R*δ) the contact area (LIGGGHTS sjkr).
+// The kernels are inline: they run once per contact per step and dominate the engine's time.
+// Every stiffness and damping scales with a power of δ, so a contact needs √δ and δ^¼ only.
 #pragma once
 
 #include <Eigen/Dense>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -45,6 +49,15 @@ class PairTable {
   std::vector<bool> set_;
 };
 
+// The constants of a contact between two given bodies: the pair's coefficients folded with the
+// effective radius R* and mass m*, so that kₙ = kn0·√δ, γₙ = gn0·δ^¼, kₜ = kt0·√δ, γₜ = gt0·δ^¼.
+struct ContactConstants {
+  double r_star = 0;
+  double kn0 = 0, gn0 = 0, kt0 = 0, gt0 = 0;
+  double mu_s = 0, mu_r = 0, cohesion_area = 0;  // cohesion_area = k_c·2πR*
+  static ContactConstants From(const PairCoefficients& c, double r_star, double m_star);
+};
+
 // Per-contact state: named history slots (LIGGGHTS style), reset when the contact ends.
 struct ContactHistory {
   Vec3 shear = Vec3::Zero();    // tangential spring elongation δₜ (m)
@@ -53,37 +66,80 @@ struct ContactHistory {
 
 // Geometry and kinematics of one contact, filled by the caller.
 struct ContactState {
-  double delta = 0;        // overlap (m), > 0
-  Vec3 n = Vec3::UnitZ();  // unit normal, from j to i
-  double r_star = 0, m_star = 0;
+  double delta = 0;           // overlap (m), > 0
+  double sqrt_delta = 0;      // √δ
+  Vec3 n = Vec3::UnitZ();     // unit normal, from j to i
   double vn = 0;              // relative normal velocity (v_i − v_j)·n
   Vec3 vt = Vec3::Zero();     // relative tangential velocity at the contact point
   Vec3 w_rel = Vec3::Zero();  // ω_i − ω_j
 };
 
+// Keeps a history vector in the tangent plane without changing its length (the contact rotates).
+inline void ProjectKeepingLength(Vec3& h, const Vec3& n) {
+  const double len2 = h.squaredNorm();
+  if (len2 == 0) return;
+  const double hn = h.dot(n);
+  h -= hn * n;
+  const double rest2 = len2 - hn * hn;
+  if (rest2 > 1e-12 * len2) h *= std::sqrt(len2 / rest2);
+}
+
 struct NormalHertz {
   // Returns Fₙ (may be slightly negative at the end of a damped contact, as in LIGGGHTS without
   // limitForce); sets kt and gamma_t for the tangential piece.
-  static double Calculate(const PairCoefficients& c, const ContactState& s, double* kt,
-                          double* gamma_t);
+  static double Calculate(const ContactConstants& c, const ContactState& s, double* kt,
+                          double* gamma_t) {
+    const double q = std::sqrt(s.sqrt_delta);  // δ^¼
+    *kt = c.kt0 * s.sqrt_delta;
+    *gamma_t = c.gt0 * q;
+    return c.kn0 * s.sqrt_delta * s.delta - c.gn0 * q * s.vn;
+  }
   // Elastic energy stored at overlap δ: (8/15) Y* √R* δ^(5/2).
-  static double Energy(const PairCoefficients& c, double r_star, double delta);
+  static double Energy(const PairCoefficients& c, double r_star, double delta) {
+    return 8.0 / 15.0 * c.y_star * std::sqrt(r_star) * std::pow(delta, 2.5);
+  }
 };
 
 struct TangentialHistory {
   // Updates the spring (projected onto the current tangent plane), returns Fₜ on i.
-  static Vec3 Calculate(const PairCoefficients& c, const ContactState& s, double fn, double kt,
-                        double gamma_t, double dt, ContactHistory& h);
+  static Vec3 Calculate(const ContactConstants& c, const ContactState& s, double fn, double kt,
+                        double gamma_t, double dt, ContactHistory& h) {
+    ProjectKeepingLength(h.shear, s.n);
+    h.shear += s.vt * dt;
+    const Vec3 spring = -kt * h.shear;
+    const double cap = c.mu_s * std::max(fn, 0.0);
+    const double f2 = spring.squaredNorm();
+    if (f2 > cap * cap) {
+      // Coulomb (Eq. 13): the spring is truncated to the friction limit; sliding, no damping.
+      const double ratio = cap / std::sqrt(f2);
+      h.shear *= ratio;
+      return spring * ratio;
+    }
+    return spring - gamma_t * s.vt;
+  }
 };
 
 struct RollingEpsd2 {
   // Returns the rolling torque on i (j receives its negative).
-  static Vec3 Calculate(const PairCoefficients& c, const ContactState& s, double fn, double kt,
-                        double dt, ContactHistory& h);
+  static Vec3 Calculate(const ContactConstants& c, const ContactState& s, double fn, double kt,
+                        double dt, ContactHistory& h) {
+    // Torsion (rotation about the normal) does not contribute (LIGGGHTS torsionTorque off).
+    const Vec3 wr = s.w_rel - s.w_rel.dot(s.n) * s.n;
+    ProjectKeepingLength(h.rolling, s.n);
+    const double kr = kt * c.r_star * c.r_star;
+    h.rolling -= kr * dt * wr;
+    const double cap = c.mu_r * c.r_star * std::max(fn, 0.0);
+    const double m2 = h.rolling.squaredNorm();
+    if (m2 > cap * cap) h.rolling *= cap / std::sqrt(m2);
+    return h.rolling;
+  }
 };
 
 struct CohesionSjkr {
-  static double Calculate(const PairCoefficients& c, const ContactState& s);
+  // Contact area of two spheres of effective radius R* at overlap δ: π·(2R*δ).
+  static double Calculate(const ContactConstants& c, const ContactState& s) {
+    return -c.cohesion_area * s.delta;
+  }
 };
 
 // Which pieces are active (a registry in miniature: keyword -> piece).

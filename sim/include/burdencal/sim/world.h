@@ -1,10 +1,18 @@
-// The DEM world: spheres, walls, neighbour search and the velocity-Verlet integrator.
+// The DEM world: spheres, multi-sphere clumps, walls, neighbour search and the velocity-Verlet
+// integrator.
 //
-// Spheres carry a material index (the card's species); contacts look their constants up in the
-// PairTable built once. Per-contact history (tangential spring, rolling torque) is kept per
-// particle pair and per wall-particle pair and erased when the contact ends. Walls are planes,
-// infinite or finite (a rectangle), optionally rotating about an axis at a constant rate (the
-// tilting plane). Neighbours come from a cell list rebuilt when any sphere has moved more than
+// Spheres carry a material index (the card's species). A clump is a rigid body made of member
+// spheres (clump.h builds the templates): its mass, centre and inertia tensor are those of the
+// union of its spheres; it moves by velocity Verlet for the centre and, for the orientation, the
+// symplectic free-rotor splitting of Miller et al. (J. Chem. Phys. 116, 8649, 2002, "NO_SQUISH")
+// with the angular momentum held in the body's principal frame and a unit quaternion.
+// Contacts between spheres of different bodies use the constants of their kind of body
+// (material, radius, body mass) derived once per kind pair from the PairTable. Per-contact
+// history (tangential spring, rolling torque) is kept per sphere pair and per wall-sphere pair
+// and erased when the contact ends. Walls are planes, infinite or finite (a rectangle),
+// optionally rotating about an axis at a constant rate (the tilting plane) or translating at a
+// constant velocity for a while (a bottom lowered at a set speed), and axisymmetric frusta
+// (hopper, funnel). Neighbours come from a cell list rebuilt when any sphere has moved more than
 // half the skin. The time step defaults to a fraction of the Rayleigh time
 // t_R = π R √(ρ/G) / (0.1631 ν + 0.8766) of the smallest sphere.
 #pragma once
@@ -42,7 +50,9 @@ struct PlaneWall {
   double half_u = 0, half_v = 0;  // 0 = infinite
   Vec3 pivot = Vec3::Zero();      // rotation about the line through pivot along rot_axis
   Vec3 rot_axis = Vec3::UnitY();
-  double omega = 0;             // rad/s
+  double omega = 0;              // rad/s
+  Vec3 velocity = Vec3::Zero();  // translation (m/s) from t = 0 until move_until
+  double move_until = 1e300;
   double active_until = 1e300;  // removed at this time (a gate)
 };
 
@@ -54,11 +64,23 @@ struct FunnelWall {
   int material = 0;
 };
 
+struct ClumpTemplate;
+
+// The state of one clump handed to AddClump / read back with ClumpX etc.
+struct ClumpSpec {
+  Vec3 x = Vec3::Zero();                                  // centre of mass
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  // orientation of the template frame
+  Vec3 v = Vec3::Zero(), w = Vec3::Zero();
+  int material = 0;
+};
+
 class World {
  public:
   World(const MaterialCard& card, const SimOptions& options);
 
   int AddSphere(const SphereSpec& s);
+  // Adds the spheres of the template as one rigid body; returns the clump's index.
+  int AddClump(const ClumpTemplate& t, const ClumpSpec& s);
   int AddPlane(const PlaneWall& w);
   int AddFunnel(const FunnelWall& w);
   // Removes plane k from time t on (the gate under a hopper).
@@ -75,9 +97,22 @@ class World {
   const Vec3& w(int i) const { return w_[i]; }
   double radius(int i) const { return r_[i]; }
   double mass(int i) const { return m_[i]; }
+  // The clump sphere i belongs to, -1 for a free sphere.
+  int body_of(int i) const { return body_[i]; }
+  int clump_count() const { return static_cast<int>(clumps_.size()); }
+  const Vec3& clump_x(int c) const { return clumps_[c].x; }
+  const Vec3& clump_v(int c) const { return clumps_[c].v; }
+  const Eigen::Quaterniond& clump_q(int c) const { return clumps_[c].q; }
+  double clump_mass(int c) const { return clumps_[c].mass; }
+  Vec3 clump_omega(int c) const;
+  // Inertia tensor about the centre in world axes.
+  Eigen::Matrix3d clump_inertia_world(int c) const;
+  Vec3 clump_angular_momentum(int c) const;
   // Contacts touching after the last step: between spheres, and of spheres with walls.
   int contact_count() const { return pair_contacts_ + wall_contacts_; }
   int pair_contact_count() const { return pair_contacts_; }
+  // Sphere pairs in the neighbour list (touching or within the skin).
+  int neighbour_pair_count() const { return static_cast<int>(pairs_.size()); }
   // Number of sphere–sphere contacts of each sphere (coordination number).
   std::vector<int> Coordination() const;
   double MaxSpeed() const;
@@ -88,7 +123,7 @@ class World {
   // Current orientation of a (rotating) wall.
   PlaneWall WallAt(int k, double t) const;
 
-  double KineticEnergy() const;
+  double KineticEnergy() const;    // translation and rotation, clumps as bodies
   double PotentialEnergy() const;  // gravity, relative to z = 0
   double ElasticEnergy() const;    // stored in the Hertz springs
 
@@ -98,10 +133,33 @@ class World {
   void CheckPairs();
   bool WallContact(int k, int i, const PlaneWall& w);
   bool FunnelContact(int k, int i);
+  int SpeciesOf(int material, double radius, double mass);
+  const ContactConstants& Constants(int si, int sj) const {
+    return pair_constants_[si * species_list_.size() + sj];
+  }
+  const ContactConstants& WallConstants(int si, int wall_material) const {
+    return wall_constants_[si * card_.material_count() + wall_material];
+  }
+  void IntegrateClumpsFirstHalf(int nt);
+  void ClumpForces(int nt);
+  void PlaceClumpSpheres(int c);
+  void NoteRadius(double radius, const Material& m);
   struct PairSlot {
     int i, j;
     ContactHistory h;
     bool touching;
+  };
+  struct Species {
+    int material;
+    double radius, mass;
+  };
+  struct Clump {
+    Vec3 x, v, f, t;
+    Eigen::Quaterniond q;  // principal frame → world
+    Vec3 l_body;           // angular momentum in the principal frame
+    Vec3 inertia;          // principal moments
+    double mass;
+    int first, count;  // member spheres first … first + count − 1
   };
   // Force on i from one pair (adds to fi/ti and fj/tj).
   bool PairForce(PairSlot& p, Vec3* f, Vec3* t);
@@ -112,8 +170,13 @@ class World {
   double dt_ = 0, time_ = 0;
   std::vector<Vec3> x_, v_, w_, f_, t_, x_at_build_;
   std::vector<double> r_, m_, inertia_;
-  std::vector<int> mat_;
-  std::vector<bool> lock_;
+  std::vector<int> mat_, species_, body_;
+  std::vector<uint8_t> lock_;
+  std::vector<Vec3> offset_;  // member sphere's position in its clump's principal frame
+  std::vector<Clump> clumps_;
+  std::vector<Species> species_list_;
+  std::vector<ContactConstants> pair_constants_;  // [si * ns + sj], built in CheckPairs
+  std::vector<ContactConstants> wall_constants_;  // [si * materials + wall material]
   std::vector<PlaneWall> walls_;
   std::vector<FunnelWall> funnels_;
   std::vector<PairSlot> pairs_;                         // sorted by (i, j)

@@ -1,0 +1,120 @@
+// sim/: multi-sphere clumps — union mass properties, the thesis's cylinder and cone templates,
+// rigid-body rotation (issue #3, "Physics" and "Validation").
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "burdencal/sim/clump.h"
+#include "burdencal/sim/world.h"
+#include "helpers.h"
+
+using namespace burdencal;
+using namespace burdencal::sim;
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+}
+
+TEST_CASE("union of overlapping spheres: volume and inertia of the union, not the sum", "[unit]") {
+  const double r = 0.005, d = 0.006;
+  const std::vector<ClumpSphere> two = {{Vec3(-d / 2, 0, 0), r}, {Vec3(d / 2, 0, 0), r}};
+  const UnionProperties u = UnionMassProperties(two);
+  // Two spheres minus the lens they share: V_lens = π(4r + d)(2r − d)²/12.
+  const double lens = kPi * (4 * r + d) * (2 * r - d) * (2 * r - d) / 12;
+  const double want = 2 * 4.0 / 3.0 * kPi * r * r * r - lens;
+  CHECK(u.volume == Approx(want).epsilon(0.002));
+  CHECK(u.center.norm() < 1e-7);
+  // A single sphere: I = (2/5) V r² about every axis.
+  const UnionProperties one = UnionMassProperties({{Vec3(0.01, 0.02, 0.03), r}});
+  const double v1 = 4.0 / 3.0 * kPi * r * r * r;
+  CHECK(one.volume == Approx(v1).epsilon(0.002));
+  CHECK((one.center - Vec3(0.01, 0.02, 0.03)).norm() < 1e-7);
+  for (int k = 0; k < 3; ++k)
+    CHECK(one.inertia_per_density(k, k) == Approx(0.4 * v1 * r * r).epsilon(0.003));
+  CHECK(std::abs(one.inertia_per_density(0, 1)) < 1e-3 * one.inertia_per_density(0, 0));
+}
+
+TEST_CASE("cylinder template (14 x 10 mm): mass and inertia within 2% of the solid cylinder",
+          "[unit]") {
+  const ClumpTemplate t = CylinderTemplate(0.014, 0.010, 18);
+  INFO("spheres " << t.spheres.size() << ", volume error " << t.volume_error << ", inertia error "
+                  << t.inertia_error << ", shape error " << t.shape_error);
+  const double r = 0.007, h = 0.010, v = kPi * r * r * h;
+  CHECK(t.spheres.size() >= 10);
+  CHECK(std::abs(t.union_props.volume - v) / v < 0.02);
+  // Analytic solid cylinder about its centre: I_zz = V r²/2, I_xx = V (3r² + h²)/12.
+  CHECK(std::abs(t.union_props.inertia_per_density(2, 2) - v * r * r / 2) / (v * r * r / 2) < 0.02);
+  const double ixx = v * (3 * r * r + h * h) / 12;
+  CHECK(std::abs(t.union_props.inertia_per_density(0, 0) - ixx) / ixx < 0.02);
+  CHECK(std::abs(t.union_props.inertia_per_density(1, 1) - ixx) / ixx < 0.02);
+  CHECK(std::abs(t.union_props.center.z() - h / 2) < 1e-4);
+  CHECK(t.inertia_error < 0.02);
+  CHECK(std::abs(t.volume_error) < 0.02);
+  CHECK(t.sphericity == Approx(0.862).margin(0.002));  // Eq. 1; the thesis prints 0.86
+}
+
+TEST_CASE("cone template (14 x 10 mm): sphericity of Eq. 1 and the errors it reports", "[unit]") {
+  const ClumpTemplate t = ConeTemplate(0.014, 0.010, 20);
+  INFO("spheres " << t.spheres.size() << ", volume error " << t.volume_error << ", inertia error "
+                  << t.inertia_error << ", shape error " << t.shape_error);
+  CHECK(t.sphericity == Approx(0.734).margin(0.002));
+  // The centre of a cone sits at a quarter of its height.
+  CHECK(std::abs(t.union_props.center.z() - 0.0025) < 5e-4);
+  CHECK(std::abs(t.volume_error) < 0.02);
+  CHECK(t.inertia_error < 0.02);
+  // More spheres shape the tip better.
+  const ClumpTemplate fine = ConeTemplate(0.014, 0.010, 80);
+  CHECK(fine.spheres.size() > t.spheres.size());
+  CHECK(fine.shape_error < t.shape_error);
+}
+
+TEST_CASE("free rigid clump: angular momentum and energy conserved, torque-free precession",
+          "[physics]") {
+  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.5, 0.5, 0.1), "card");
+  SimOptions so;
+  so.gravity = Vec3::Zero();
+  World w(card, so);
+  ClumpSpec s;
+  s.x = Vec3(0, 0, 1);
+  s.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3(1, 2, 3).normalized()));
+  s.w = Vec3(30, -12, 50);  // rad/s, not about a principal axis: the body tumbles
+  w.AddClump(CylinderTemplate(0.014, 0.010, 18), s);
+  const Vec3 l0 = w.clump_angular_momentum(0);
+  const double e0 = w.KineticEnergy();
+  // L = I ω in world axes at the start.
+  CHECK((w.clump_inertia_world(0) * w.clump_omega(0) - l0).norm() < 1e-9 * l0.norm());
+  const Vec3 w0 = w.clump_omega(0);
+  for (int k = 0; k < 20000; ++k) w.Step();
+  INFO("dt " << w.dt() << ", omega change " << (w.clump_omega(0) - w0).norm());
+  CHECK((w.clump_angular_momentum(0) - l0).norm() < 1e-9 * l0.norm());
+  CHECK(std::abs(w.KineticEnergy() - e0) < 1e-5 * e0);
+  // ω itself changes (the body tumbles), the members stay rigid around the centre.
+  CHECK((w.clump_omega(0) - w0).norm() > 0.05 * w0.norm());
+  const Vec3 c = w.clump_x(0);
+  double dmax = 0;
+  for (int i = 0; i < w.size(); ++i) dmax = std::max(dmax, (w.x(i) - c).norm());
+  CHECK(dmax < 0.0095);
+  CHECK((c - Vec3(0, 0, 1)).norm() < 1e-12);
+}
+
+TEST_CASE("a dropped cylinder clump comes to rest on its flat face or its side", "[physics]") {
+  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.3, 0.5, 0.05), "card");
+  for (const double tilt : {0.2, 1.3}) {  // nearly upright, nearly on its side
+    World w(card, SimOptions{});
+    PlaneWall floor;
+    floor.material = 1;
+    w.AddPlane(floor);
+    ClumpSpec s;
+    s.x = Vec3(0, 0, 0.03);
+    s.q = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, Vec3::UnitX()));
+    w.AddClump(CylinderTemplate(0.014, 0.010, 18), s);
+    w.Advance(1.5);
+    const Vec3 axis = w.clump_q(0) * Vec3::UnitZ();  // principal axis of the cylinder
+    const double z = w.clump_x(0).z();
+    INFO("tilt " << tilt << ": centre height " << z << ", axis " << axis.transpose());
+    CHECK(w.MaxSpeed() < 1e-3);
+    // Lying flat: centre at h/2 = 5 mm; on its side: at r = 7 mm (overlap and sphere bumps aside).
+    const bool flat = std::abs(z - 0.005) < 0.0006;
+    const bool side = std::abs(z - 0.007) < 0.0006;
+    CHECK((flat || side));
+  }
+}
