@@ -172,12 +172,21 @@ void RunSim(const SimArgs& a) {
     imaging::HeapOptions hopt;
     hopt.mm_per_px = vo.mm_per_px;
     const imaging::HeapSummary hs = imaging::MeasureHeap(view, hopt);
+    // Mean coordination of the particles on the table (below the orifice), each particle
+    // counted once by its first sphere.
     double cn = 0;
     int on_table = 0;
-    for (size_t i = 0; i < hr.x.size(); ++i)
+    std::vector<uint8_t> seen(hr.n_particles, 0);
+    for (size_t i = 0; i < hr.x.size(); ++i) {
+      const int p = hr.particle[i];
+      if (seen[p]) continue;
+      seen[p] = 1;
       if (hr.x[i].z() > 0 && hr.x[i].z() < hr.orifice_height_m)
-        cn += hr.coordination[i], ++on_table;
-    const std::vector<double> bpd = sim::BottomPorosity(hr.x, hr.radius, 2 * r);
+        cn += hr.coordination[p], ++on_table;
+    }
+    // Thesis §4.1.2: boxes of 5 × 5 × 7 cm, 5 × 2.5 × 7 cm for cones.
+    const std::vector<double> bpd =
+        sim::BottomPorosity(hr.x, hr.radius, 2 * r, hr.shape == "cone" ? 0.5 : 1.0);
     double pm = 0;
     for (double p : bpd) pm += p;
     summary["angle_deg"] = hs.angle_deg;
@@ -188,7 +197,10 @@ void RunSim(const SimArgs& a) {
     summary["porosity_mean"] = pm / bpd.size();
     summary["bpd"] = bpd;
     summary["coordination_mean"] = on_table ? cn / on_table : 0.0;
-    summary["n_particles"] = a.n;
+    summary["n_particles"] = hr.n_particles;
+    summary["n_spheres"] = hr.x.size();
+    summary["shape"] = hr.shape;
+    summary["gate_to_rest_wall_s"] = hr.gate_to_rest_wall_s;
     summary["at_rest"] = hr.at_rest;
     summary["gate_open_s"] = hr.gate_open_s;
     summary["end_s"] = hr.end_s;
@@ -198,15 +210,13 @@ void RunSim(const SimArgs& a) {
     summary["side_view"] = "side_view.png";
     io::H5Table tab;
     tab.group = "particles";
-    std::vector<double> px, py, pz, pr, pc;
+    std::vector<double> px, py, pz, pr, pc, pp;
     for (size_t i = 0; i < hr.x.size(); ++i)
       px.push_back(hr.x[i].x()), py.push_back(hr.x[i].y()), pz.push_back(hr.x[i].z()),
-          pr.push_back(hr.radius[i]), pc.push_back(hr.coordination[i]);
-    tab.columns = {{"x_m", "m", px},
-                   {"y_m", "m", py},
-                   {"z_m", "m", pz},
-                   {"radius_m", "m", pr},
-                   {"contacts", "1", pc}};
+          pr.push_back(hr.radius[i]), pc.push_back(hr.coordination[hr.particle[i]]),
+          pp.push_back(hr.particle[i]);
+    tab.columns = {{"x_m", "m", px},      {"y_m", "m", py},      {"z_m", "m", pz},
+                   {"radius_m", "m", pr}, {"contacts", "1", pc}, {"particle", "1", pp}};
     io::WriteH5Tables((std::filesystem::path(a.out) / "particles.h5").string(), {tab});
   } else {
     const double mu = card.Pair(o.material, o.surface).static_friction;

@@ -4,6 +4,7 @@
 
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/heap.h"
+#include "burdencal/sim/clump.h"
 #include "burdencal/sim/scenarios.h"
 #include "helpers.h"
 
@@ -73,4 +74,42 @@ TEST_CASE("raising mu_s from 0.2 to 0.4 at mu_r = 0.2 steepens the sphere heap (
   CHECK(a_high - a_low >= 8.0);
   CHECK(a_high > 15.0);
   CHECK(a_high < 40.0);
+}
+
+TEST_CASE("a heap of cylinder clumps comes to rest with rigid, union-counted particles",
+          "[physics]") {
+  nlohmann::json j = test::PelletSteelCard(0.42, 0.4, 0.2);
+  j["materials"]["pellet"]["shape"] = {
+      {"kind", "cylinder"}, {"diameter_m", 0.014}, {"height_m", 0.010}};
+  const MaterialCard card = MaterialCard::FromJson(j, "card");
+  ScenarioOptions o;
+  o.sim.rayleigh_fraction = 0.15;
+  HeapOptions h;
+  h.n_particles = 250;
+  h.threads = 2;
+  const HeapResult r = SimulateHeap(card, o, h);
+  CHECK(r.at_rest);
+  REQUIRE(r.n_particles == 250);
+  REQUIRE(r.x.size() == 250 * 18);
+  // Members of one clump stay within the cylinder's bounding sphere (8.6 mm) of each other's
+  // centre: the body is rigid.
+  const ClumpTemplate t = TemplateFor(card, 0);
+  double worst = 0;
+  for (int p = 0; p < r.n_particles; ++p) {
+    Vec3 c = Vec3::Zero();
+    for (int k = 0; k < 18; ++k) c += r.x[p * 18 + k];
+    c /= 18;
+    for (int k = 0; k < 18; ++k) worst = std::max(worst, (r.x[p * 18 + k] - c).norm());
+  }
+  CHECK(worst < BoundingRadius(t));
+  double cn = 0;
+  for (int c : r.coordination) cn += c;
+  cn /= r.n_particles;
+  // A small box at the heap's foot centre: union porosity of a random cylinder packing.
+  const double p = BoxPorosity(r.x, r.radius, Vec3(-0.02, -0.02, 0), Vec3(0.02, 0.02, 0.012));
+  INFO("coordination " << cn << ", porosity " << p);
+  CHECK(cn > 1.5);  // a small heap: many particles lie in one layer on the table
+  CHECK(cn < 8.0);
+  CHECK(p > 0.25);
+  CHECK(p < 0.6);
 }

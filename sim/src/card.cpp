@@ -50,6 +50,38 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
         throw InputError(file, path + ".shape.kind must be sphere, cylinder, cone or clump");
       const double zero = 0;
       mat.diameter_m = Get(s, path + ".shape", "diameter_m", 0, 10, false, file, &zero);
+      if (mat.shape == "cylinder" || mat.shape == "cone") {
+        if (!(mat.diameter_m > 0))
+          throw InputError(file,
+                           path + ".shape.diameter_m is missing (needed by a " + mat.shape + ")");
+        const double h = mat.diameter_m * 10.0 / 14.0;
+        mat.height_m = Get(s, path + ".shape", "height_m", 0, 10, true, file, &h);
+        const double n = mat.shape == "cylinder" ? 18 : 20;
+        mat.n_spheres =
+            static_cast<int>(Get(s, path + ".shape", "n_spheres", 1, 1000, false, file, &n));
+      }
+      if (mat.shape == "clump") {
+        if (!s.contains("spheres") || !s["spheres"].is_array() || s["spheres"].empty())
+          throw InputError(file, path + ".shape.spheres must be a non-empty list of [x, y, z, r]");
+        for (size_t k = 0; k < s["spheres"].size(); ++k) {
+          const auto& q = s["spheres"][k];
+          const std::string at = fmt::format("{}.shape.spheres[{}]", path, k);
+          if (!q.is_array() || q.size() != 4 || !q[0].is_number() || !q[1].is_number() ||
+              !q[2].is_number() || !q[3].is_number())
+            throw InputError(file, at + " must be [x_m, y_m, z_m, radius_m]");
+          std::array<double, 4> v{q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
+                                  q[3].get<double>()};
+          if (!(v[3] > 0 && v[3] < 10) || !std::isfinite(v[0] + v[1] + v[2]))
+            throw InputError(file, at + ": radius must be in (0, 10) m and centres finite");
+          mat.clump_spheres.push_back(v);
+        }
+        if (!(mat.diameter_m > 0)) {
+          double ext = 0;
+          for (const auto& v : mat.clump_spheres)
+            ext = std::max(ext, std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) + v[3]);
+          mat.diameter_m = 2 * ext;
+        }
+      }
     }
     card.materials_.push_back(mat);
   }

@@ -7,6 +7,8 @@
 #include <nlopt.hpp>
 #include <stdexcept>
 
+#include "burdencal/io/error.h"
+
 namespace burdencal::sim {
 
 namespace {
@@ -246,6 +248,30 @@ ClumpTemplate SpheresTemplate(const std::vector<ClumpSphere>& spheres) {
   t.true_props = t.union_props;
   t.sphericity = -1;  // no true shape to measure
   return t;
+}
+
+ClumpTemplate TemplateFor(const MaterialCard& card, int material) {
+  const Material& m = card.material(material);
+  try {
+    if (m.shape == "cylinder") return CylinderTemplate(m.diameter_m, m.height_m, m.n_spheres);
+    if (m.shape == "cone") return ConeTemplate(m.diameter_m, m.height_m, m.n_spheres);
+    if (m.shape == "clump") {
+      std::vector<ClumpSphere> spheres;
+      for (const auto& v : m.clump_spheres) spheres.push_back({Vec3(v[0], v[1], v[2]), v[3]});
+      return SpheresTemplate(spheres);
+    }
+  } catch (const std::invalid_argument& e) {
+    throw InputError(card.file(), "materials." + m.name + ".shape: " + e.what());
+  }
+  throw InputError(card.file(),
+                   "materials." + m.name + ".shape.kind is '" + m.shape + "', not a clump shape");
+}
+
+double BoundingRadius(const ClumpTemplate& t) {
+  double r = 0;
+  for (const auto& s : t.spheres)
+    r = std::max(r, (s.center - t.union_props.center).norm() + s.radius);
+  return r;
 }
 
 }  // namespace burdencal::sim

@@ -543,6 +543,37 @@ std::vector<int> World::Coordination() const {
   return c;
 }
 
+int World::particle_count() const {
+  int free = 0;
+  for (int b : body_) free += b < 0;
+  return free + clump_count();
+}
+
+std::vector<int> World::ParticleIndex() const {
+  std::vector<int> index(size());
+  int free = 0;
+  for (int i = 0; i < size(); ++i)
+    if (body_[i] < 0) index[i] = free++;
+  for (int i = 0; i < size(); ++i)
+    if (body_[i] >= 0) index[i] = free + body_[i];
+  return index;
+}
+
+std::vector<int> World::ParticleCoordination() const {
+  const std::vector<int> index = ParticleIndex();
+  std::vector<std::pair<int, int>> touching;
+  for (const auto& p : pairs_)
+    if (p.touching) {
+      const int a = index[p.i], b = index[p.j];
+      touching.emplace_back(std::min(a, b), std::max(a, b));
+    }
+  std::sort(touching.begin(), touching.end());
+  touching.erase(std::unique(touching.begin(), touching.end()), touching.end());
+  std::vector<int> c(particle_count(), 0);
+  for (const auto& [a, b] : touching) ++c[a], ++c[b];
+  return c;
+}
+
 double World::MaxSpeed() const {
   double m = 0;
   for (const auto& v : v_) m = std::max(m, v.squaredNorm());

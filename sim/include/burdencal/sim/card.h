@@ -6,6 +6,7 @@
 // "card.json: pairs.pellet-steel.restitution = 1.2 is outside (0, 1]").
 #pragma once
 
+#include <array>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -18,8 +19,14 @@ struct Material {
   double density_kgm3 = 0;
   double youngs_modulus_pa = 0;
   double poisson_ratio = 0;
-  std::string shape = "sphere";
-  double diameter_m = 0;  // 0 when the card gives none (walls)
+  std::string shape = "sphere";  // sphere | cylinder | cone | clump
+  double diameter_m = 0;         // 0 when the card gives none (walls)
+  // cylinder / cone: height (default 10/14 of the diameter, the thesis's 14 × 10 mm) and the
+  // number of spheres of the clump template (default 18 cylinder, 20 cone).
+  double height_m = 0;
+  int n_spheres = 0;
+  // clump: the member spheres {x, y, z, radius} (m) in the clump's own frame.
+  std::vector<std::array<double, 4>> clump_spheres;
 };
 
 struct PairParameters {

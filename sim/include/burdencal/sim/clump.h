@@ -19,6 +19,8 @@
 #include <string>
 #include <vector>
 
+#include "burdencal/sim/card.h"
+
 namespace burdencal::sim {
 
 struct ClumpSphere {
@@ -55,6 +57,12 @@ ClumpTemplate CylinderTemplate(double diameter_m, double height_m, int n_spheres
 ClumpTemplate ConeTemplate(double diameter_m, double height_m, int n_spheres);
 // A user-given clump (the card's shape kind "clump"): properties of the union, no true shape.
 ClumpTemplate SpheresTemplate(const std::vector<ClumpSphere>& spheres);
+
+// The template of a card material whose shape is cylinder, cone or clump (InputError otherwise).
+ClumpTemplate TemplateFor(const MaterialCard& card, int material);
+
+// Radius of the smallest sphere about the union's centre that holds every member sphere.
+double BoundingRadius(const ClumpTemplate& t);
 
 // Eq. 1.
 double Sphericity(double volume, double area);

@@ -87,20 +87,28 @@ struct HeapOptions {
 };
 
 // Funnel geometry for n spheres of diameter d, and the seeded lattice filling of it.
+// Particles that are clumps (card shape cylinder, cone or clump) are filled at the pitch of
+// their bounding sphere (`fill_diameter_m`) in seeded random orientations; the expected heap
+// volume uses the particle volume (0: a sphere of diameter_m).
 struct HeapGeometry {
   double r_orifice = 0, r_hopper = 0, z_orifice = 0, funnel_height = 0, tube_height = 0;
 };
-HeapGeometry HeapGeometryFor(int n_particles, double diameter_m);
-std::vector<Vec3> FillHopper(const HeapGeometry& g, int n_particles, double diameter_m,
+HeapGeometry HeapGeometryFor(int n_particles, double diameter_m, double particle_volume_m3 = 0,
+                             double fill_diameter_m = 0);
+std::vector<Vec3> FillHopper(const HeapGeometry& g, int n_particles, double fill_diameter_m,
                              uint64_t seed, const std::string& card_file);
 
 struct HeapResult {
   HeapGeometry geometry;
   std::vector<Vec3> initial_x;  // the filling
-  std::vector<Vec3> x;          // sphere centres at rest
+  std::vector<Vec3> x;          // sphere centres at rest (a clump's members included)
   std::vector<double> radius;
-  std::vector<int> coordination;  // sphere-sphere contacts per sphere
+  std::vector<int> particle;      // per sphere, its particle
+  std::vector<int> coordination;  // per particle, the other particles it touches
+  int n_particles = 0;
+  std::string shape = "sphere";
   double gate_open_s = 0, end_s = 0;
+  double gate_to_rest_wall_s = 0;  // wall-clock time from the gate opening to rest
   bool at_rest = false;
   double dt_s = 0;
   long steps = 0;
@@ -108,14 +116,16 @@ struct HeapResult {
 };
 HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, const HeapOptions& h);
 
-// Porosity of an axis-aligned box (Eq. 15: P = 1 − Σ V_i / V_box, partial spheres counted by the
-// fraction of their volume inside the box, sampled on a fixed grid of 515 points per sphere).
+// Porosity of an axis-aligned box (Eq. 15: P = 1 − V_solid / V_box), the solid volume being that
+// of the union of the spheres inside the box (partial spheres by their part inside; a clump's
+// overlapping members once), sampled on a fixed grid of spacing r_min/8 (≤ 400 per axis).
 double BoxPorosity(const std::vector<Vec3>& x, const std::vector<double>& r, const Vec3& lo,
                    const Vec3& hi);
 
 // The thesis's bottom porosity distribution: five boxes of 5 × 5 × 7 cm (scaled by d / 14 mm)
-// side by side on the table along +x from the heap axis.
+// side by side on the table along +x from the heap axis; `depth_scale` 0.5 gives the cones'
+// 5 × 2.5 × 7 cm boxes.
 std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector<double>& r,
-                                   double diameter_m);
+                                   double diameter_m, double depth_scale = 1.0);
 
 }  // namespace burdencal::sim

@@ -115,6 +115,11 @@ class World {
   int neighbour_pair_count() const { return static_cast<int>(pairs_.size()); }
   // Number of sphere–sphere contacts of each sphere (coordination number).
   std::vector<int> Coordination() const;
+  // Particles are the free spheres (in order) followed by the clumps: the number of distinct
+  // other particles each one touches (a clump touching another at two spheres counts once).
+  int particle_count() const;
+  std::vector<int> ParticleIndex() const;  // per sphere, its particle
+  std::vector<int> ParticleCoordination() const;
   double MaxSpeed() const;
   // Uses OpenMP with this many threads for the pair forces (results repeat for a fixed count).
   void SetThreads(int n) { threads_ = std::max(1, n); }
