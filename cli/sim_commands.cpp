@@ -51,7 +51,7 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
   cmd->add_option("--max-time-s", a.max_time_s, "heap: longest run after the gate opens")
       ->capture_default_str();
   cmd->add_option("--emit-liggghts", a.emit_liggghts,
-                  "also write the equivalent LIGGGHTS deck here (drop)");
+                  "also write the equivalent LIGGGHTS deck here (drop; heap of spheres)");
   return cmd;
 }
 
@@ -165,6 +165,8 @@ void RunSim(const SimArgs& a) {
     ho.seed = a.seed;
     ho.max_time_s = a.max_time_s;
     const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
+    if (!a.emit_liggghts.empty())
+      summary["liggghts_deck"] = sim::WriteLiggghtsHeapDeck(card, o, hr, a.emit_liggghts);
     const std::string view = (std::filesystem::path(a.out) / "side_view.png").string();
     datasets::SideViewOptions vo;
     vo.mm_per_px = std::max(0.25, 2000 * r / 12);  // a sphere spans 12 px

@@ -14,6 +14,10 @@
 #include <sstream>
 #include <string>
 
+#include "burdencal/datasets/side_view.h"
+#include "burdencal/imaging/heap.h"
+#include "burdencal/sim/contact.h"
+
 namespace burdencal::test {
 
 inline std::filesystem::path ScratchDir(const std::string& name) {
@@ -67,6 +71,20 @@ inline nlohmann::json PelletSteelCard(double e, double mu_s, double mu_r) {
           {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
         {"steel", {{"density_kgm3", 7850}, {"youngs_modulus_pa", 2e11}, {"poisson_ratio", 0.3}}}}},
       {"pairs", {{"pellet-pellet", pair}, {"steel-pellet", pair}}}};
+}
+
+// The angle of repose of a simulated heap through the lab operator: rendered side view (a
+// 14 mm sphere spans 12 px), then the imaging module's heap measurement.
+inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<double>& r,
+                          const std::string& name) {
+  const auto dir = ScratchDir(name);
+  datasets::SideViewOptions vo;
+  vo.mm_per_px = 14.0 / 12;
+  const std::string view = (dir / "side.png").string();
+  datasets::RenderHeapSideView(x, r, vo, view);
+  imaging::HeapOptions ho;
+  ho.mm_per_px = vo.mm_per_px;
+  return imaging::MeasureHeap(view, ho).angle_deg;
 }
 
 }  // namespace burdencal::test

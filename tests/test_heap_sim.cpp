@@ -17,14 +17,7 @@ MaterialCard PelletCard(double mu_s, double mu_r) {
 }
 
 double HeapAngle(const HeapResult& h, const std::string& name) {
-  const auto dir = test::ScratchDir(name);
-  datasets::SideViewOptions vo;
-  vo.mm_per_px = 14.0 / 12;
-  const std::string view = (dir / "side.png").string();
-  datasets::RenderHeapSideView(h.x, h.radius, vo, view);
-  imaging::HeapOptions ho;
-  ho.mm_per_px = vo.mm_per_px;
-  return imaging::MeasureHeap(view, ho).angle_deg;
+  return test::HeapAngleOf(h.x, h.radius, name);
 }
 }  // namespace
 

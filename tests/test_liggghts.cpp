@@ -1,5 +1,5 @@
 // Cross-engine: the same drop run by LIGGGHTS 3.8 (Debian package), from a deck we generate,
-// in the test itself (issue #3: drop COR within 0.01 of LIGGGHTS).
+// in the test itself (issue #3: drop COR within 0.01 of LIGGGHTS; heap angle within 1.5°).
 #include <catch2/catch.hpp>
 
 #include "burdencal/sim/liggghts.h"
@@ -39,4 +39,31 @@ TEST_CASE("drop COR agrees with LIGGGHTS within 0.01 (same deck, same time step)
     const double e = surface == 0 ? 0.42 : 0.62;
     CHECK(std::abs(lig.impacts[0].cor - e) <= 0.01);
   }
+}
+
+TEST_CASE("heap angle of repose agrees with LIGGGHTS within 1.5 deg (Table 2: mu_s 0.4, mu_r 0.2)",
+          "[physics][liggghts]") {
+  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.4, 0.2), "card");
+  ScenarioOptions o;
+  o.surface = 1;  // steel funnel and table
+  o.sim.rayleigh_fraction = 0.15;
+  HeapOptions h;
+  h.n_particles = 1500;
+  h.threads = 2;
+  const HeapResult ours = SimulateHeap(card, o, h);
+  REQUIRE(ours.at_rest);
+  const auto dir = test::ScratchDir("liggghts-heap");
+  WriteLiggghtsHeapDeck(card, o, ours, dir.string());
+  const bool mpi = std::system("command -v mpirun > /dev/null 2>&1") == 0;
+  const std::string cmd = "cd " + dir.string() + " && " +
+                          (mpi ? "mpirun --allow-run-as-root --oversubscribe -np 2 " : "") +
+                          "liggghts -in in.heap > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const HeapResult lig = ReadLiggghtsHeap(dir.string());
+  REQUIRE(lig.x.size() == 1500);
+  const double a_ours = test::HeapAngleOf(ours.x, ours.radius, "heap-ours");
+  const double a_lig = test::HeapAngleOf(lig.x, lig.radius, "heap-liggghts");
+  INFO("angle ours " << a_ours << " deg, LIGGGHTS " << a_lig << " deg");
+  CHECK(std::abs(a_ours - a_lig) <= 1.5);
+  CHECK(a_ours > 15);
 }

@@ -13,21 +13,47 @@
 
 namespace burdencal::sim {
 
-std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOptions& o,
-                                  double height_m, double dt_s, double duration_s,
-                                  const std::string& dir) {
+namespace {
+// Materials of a two-type deck (1: the particle, 2: the surface) and the contact model.
+std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o) {
   const Material& p = card.material(o.material);
   const Material& s = card.material(o.surface);
   const PairParameters& pp = card.Pair(o.material, o.material);
   const PairParameters& ps = card.Pair(o.material, o.surface);
-  // Surface–surface values never act (the plate is a wall) but LIGGGHTS wants a full matrix.
+  // Surface–surface values never act (the surface is a wall) but LIGGGHTS wants a full matrix.
   PairParameters ss = ps;
   try {
     ss = card.Pair(o.surface, o.surface);
   } catch (const InputError&) {
   }
-  const double d = DiameterOf(card, o);
   const double scale = o.sim.youngs_scale;
+  return fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g} {:.9g}\n",
+                     p.youngs_modulus_pa * scale, s.youngs_modulus_pa * scale) +
+         fmt::format("fix m2 all property/global poissonsRatio peratomtype {} {}\n",
+                     p.poisson_ratio, s.poisson_ratio) +
+         fmt::format(
+             "fix m3 all property/global coefficientRestitution peratomtypepair 2 {} {} {} {}\n",
+             pp.restitution, ps.restitution, ps.restitution, ss.restitution) +
+         fmt::format(
+             "fix m4 all property/global coefficientFriction peratomtypepair 2 {} {} {} {}\n",
+             pp.static_friction, ps.static_friction, ps.static_friction, ss.static_friction) +
+         fmt::format(
+             "fix m5 all property/global coefficientRollingFriction peratomtypepair 2 {} {} {} "
+             "{}\n",
+             pp.rolling_friction, ps.rolling_friction, ps.rolling_friction, ss.rolling_friction) +
+         "pair_style gran model hertz tangential history rolling_friction epsd2\npair_coeff * *\n";
+}
+
+constexpr const char* kWallModel =
+    "wall/gran model hertz tangential history rolling_friction epsd2";
+}  // namespace
+
+std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  double height_m, double dt_s, double duration_s,
+                                  const std::string& dir) {
+  const Material& p = card.material(o.material);
+  const Material& s = card.material(o.surface);
+  const double d = DiameterOf(card, o);
   std::ostringstream in;
   in << "# burdencal: drop of one " << p.name << " sphere onto a " << s.name << " plate\n"
      << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
@@ -35,21 +61,7 @@ std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOption
      << fmt::format("region reg block -0.1 0.1 -0.1 0.1 -0.01 {} units box\n", height_m + d + 0.1)
      << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\n"
      << "hard_particles yes\n"
-     << fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g} {:.9g}\n",
-                    p.youngs_modulus_pa * scale, s.youngs_modulus_pa * scale)
-     << fmt::format("fix m2 all property/global poissonsRatio peratomtype {} {}\n", p.poisson_ratio,
-                    s.poisson_ratio)
-     << fmt::format(
-            "fix m3 all property/global coefficientRestitution peratomtypepair 2 {} {} {} {}\n",
-            pp.restitution, ps.restitution, ps.restitution, ss.restitution)
-     << fmt::format(
-            "fix m4 all property/global coefficientFriction peratomtypepair 2 {} {} {} {}\n",
-            pp.static_friction, ps.static_friction, ps.static_friction, ss.static_friction)
-     << fmt::format(
-            "fix m5 all property/global coefficientRollingFriction peratomtypepair 2 {} {} {} {}\n",
-            pp.rolling_friction, ps.rolling_friction, ps.rolling_friction, ss.rolling_friction)
-     << "pair_style gran model hertz tangential history rolling_friction epsd2\npair_coeff * *\n"
-     << fmt::format("timestep {:.9g}\n", dt_s)
+     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
      << fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z())
      << "fix plate all wall/gran model hertz tangential history rolling_friction epsd2 primitive "
         "type 2 zplane 0.0\n"
@@ -154,6 +166,118 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
   const auto path = std::filesystem::path(dir) / "in.bed";
   io::WriteFileAtomic(path, in.str());
   return path.string();
+}
+
+namespace {
+// ASCII STL of the frustum between (z0, r0) and (z1, r1) about the z axis, `segments` facets
+// around (the chord error r (1 − cos(π/segments)) is 0.05 % of r at 96).
+void AppendFrustum(std::ostringstream& stl, double z0, double r0, double z1, double r1,
+                   int segments) {
+  const double kPi = 3.14159265358979323846;
+  auto vertex = [&](double r, double a, double z) {
+    stl << fmt::format("      vertex {:.9g} {:.9g} {:.9g}\n", r * std::cos(a), r * std::sin(a), z);
+  };
+  for (int k = 0; k < segments; ++k) {
+    const double a0 = 2 * kPi * k / segments, a1 = 2 * kPi * (k + 1) / segments;
+    const double am = 0.5 * (a0 + a1);
+    for (int tri = 0; tri < 2; ++tri) {
+      stl << fmt::format("  facet normal {:.6g} {:.6g} 0\n    outer loop\n", std::cos(am),
+                         std::sin(am));
+      if (tri == 0)
+        vertex(r0, a0, z0), vertex(r0, a1, z0), vertex(r1, a1, z1);
+      else
+        vertex(r0, a0, z0), vertex(r1, a1, z1), vertex(r1, a0, z1);
+      stl << "    endloop\n  endfacet\n";
+    }
+  }
+}
+}  // namespace
+
+std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  const HeapResult& heap, const std::string& dir) {
+  if (heap.shape != "sphere")
+    throw InputError(card.file(),
+                     "the LIGGGHTS heap deck is written for spheres only (the "
+                     "particle material's shape is " +
+                         heap.shape + ")");
+  const HeapGeometry& g = heap.geometry;
+  const double d = DiameterOf(card, o);
+  const Material& p = card.material(o.material);
+  const long settle = std::lround(heap.gate_open_s / heap.dt_s);
+  const long flow = std::max(1L, heap.steps - settle);
+  const double top = g.z_orifice + g.funnel_height + g.tube_height;
+  // The table is infinite for us; LIGGGHTS needs a box: wide enough for the heap's foot.
+  const double half = std::max(0.4, 40 * d);
+  std::ostringstream stl;
+  stl << "solid funnel\n";
+  AppendFrustum(stl, g.z_orifice, g.r_orifice, g.z_orifice + g.funnel_height, g.r_hopper, 96);
+  AppendFrustum(stl, g.z_orifice + g.funnel_height, g.r_hopper, top, g.r_hopper, 96);
+  stl << "endsolid funnel\n";
+  std::ostringstream data;
+  data << "burdencal heap filling\n\n"
+       << heap.initial_x.size() << " atoms\n2 atom types\n\n"
+       << fmt::format(
+              "{:.9g} {:.9g} xlo xhi\n{:.9g} {:.9g} ylo yhi\n{:.9g} {:.9g} zlo zhi\n\nAtoms\n\n",
+              -half, half, -half, half, -0.01, top + 0.05);
+  for (size_t i = 0; i < heap.initial_x.size(); ++i)
+    data << fmt::format("{} 1 {:.9g} {:.9g} {:.12g} {:.12g} {:.12g}\n", i + 1, d, p.density_kgm3,
+                        heap.initial_x[i].x(), heap.initial_x[i].y(), heap.initial_x[i].z());
+  std::ostringstream in;
+  in << "# burdencal: fixed-funnel heap (thesis Fig. 26) of " << heap.initial_x.size() << " "
+     << p.name << " spheres, the same filling, time step and step counts as burdencal's run\n"
+     << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
+     << "communicate single vel yes\nunits si\nhard_particles yes\n"
+     << "read_data heap.data\n"
+     << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * d)
+     << "thermo_modify lost ignore norm no\n"
+     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", heap.dt_s)
+     << fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z())
+     << "fix funnel all mesh/surface file funnel.stl type 2\n"
+     << "fix walls all " << kWallModel << " mesh n_meshes 1 meshes funnel\n"
+     << "fix table all " << kWallModel << " primitive type 2 zplane 0.0\n"
+     << "fix gate all " << kWallModel
+     << fmt::format(" primitive type 2 zplane {:.9g}\n", g.z_orifice)
+     << "fix integr all nve/sphere\nthermo 20000\n"
+     << fmt::format("run {}\n", settle) << "unfix gate\n"
+     << fmt::format("run {}\n", flow)
+     << "dump final all custom 1 final.dump id type x y z radius\nrun 0\n";
+  std::filesystem::create_directories(dir);
+  io::WriteFileAtomic(std::filesystem::path(dir) / "funnel.stl", stl.str());
+  io::WriteFileAtomic(std::filesystem::path(dir) / "heap.data", data.str());
+  const auto path = std::filesystem::path(dir) / "in.heap";
+  io::WriteFileAtomic(path, in.str());
+  return path.string();
+}
+
+HeapResult ReadLiggghtsHeap(const std::string& dir) {
+  const auto path = std::filesystem::path(dir) / "final.dump";
+  std::ifstream in(path);
+  if (!in) throw InputError(path.string(), "LIGGGHTS wrote no final dump");
+  HeapResult r;
+  std::string line;
+  bool atoms = false;
+  while (std::getline(in, line)) {
+    if (line.rfind("ITEM: ATOMS", 0) == 0) {
+      atoms = true;
+      continue;
+    }
+    if (line.rfind("ITEM:", 0) == 0) {
+      atoms = false;
+      continue;
+    }
+    if (!atoms) continue;
+    std::istringstream ls(line);
+    long id;
+    int type;
+    double x, y, z, rad;
+    if (!(ls >> id >> type >> x >> y >> z >> rad))
+      throw InputError(path.string(), "bad atom line: " + line);
+    r.x.emplace_back(x, y, z);
+    r.radius.push_back(rad);
+  }
+  if (r.x.empty()) throw InputError(path.string(), "final dump holds no atoms");
+  r.n_particles = static_cast<int>(r.x.size());
+  return r;
 }
 
 double LiggghtsLoopTime(const std::string& log_path) {

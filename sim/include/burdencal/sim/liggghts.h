@@ -32,6 +32,16 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
                                  double radius_m, double half_m, double dt_s, long steps,
                                  const std::string& dir);
 
+// The fixed-funnel heap of `heap` (a finished SimulateHeap of spheres): its filling as a data
+// file, the funnel and hopper tube as an STL mesh (96 facets around), the table and the gate as
+// z-planes; the same time step, the same settling steps before `unfix gate` and the same
+// number of steps after. Writes DIR/in.heap, heap.data, funnel.stl; LIGGGHTS writes
+// DIR/final.dump with the spheres at the end.
+std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  const HeapResult& heap, const std::string& dir);
+// The spheres of DIR/final.dump (x and radius filled).
+HeapResult ReadLiggghtsHeap(const std::string& dir);
+
 // "Loop time of T on P procs for N steps" from a LIGGGHTS log (seconds; the last run).
 double LiggghtsLoopTime(const std::string& log_path);
 
