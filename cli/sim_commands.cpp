@@ -20,6 +20,7 @@
 #include "burdencal/io/h5_table.h"
 #include "burdencal/sim/liggghts.h"
 #include "burdencal/sim/scenarios.h"
+#include "burdencal/sim/vtk.h"
 
 namespace burdencal::cli {
 
@@ -220,6 +221,9 @@ void RunSim(const SimArgs& a) {
     tab.columns = {{"x_m", "m", px},      {"y_m", "m", py},      {"z_m", "m", pz},
                    {"radius_m", "m", pr}, {"contacts", "1", pc}, {"particle", "1", pp}};
     io::WriteH5Tables((std::filesystem::path(a.out) / "particles.h5").string(), {tab});
+    sim::WriteVtkSpheres((std::filesystem::path(a.out) / "particles.vtk").string(), hr.x, hr.radius,
+                         {{"particle", pp}, {"contacts", pc}});
+    summary["vtk"] = "particles.vtk";
   } else {
     const double mu = card.Pair(o.material, o.surface).static_friction;
     const double onset = std::atan(mu) * 180 / M_PI;
@@ -232,8 +236,15 @@ void RunSim(const SimArgs& a) {
     traj = tr.trajectory;
   }
   summary["wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!traj.empty())
+  if (!traj.empty()) {
     WriteTrajectory((std::filesystem::path(a.out) / "trajectory.h5").string(), traj);
+    std::vector<sim::Vec3> pts;
+    std::vector<double> t, speed;
+    for (const auto& q : traj) pts.push_back(q.x), t.push_back(q.t_s), speed.push_back(q.v.norm());
+    sim::WriteVtkPolyline((std::filesystem::path(a.out) / "trajectory.vtk").string(), pts,
+                          {{"t_s", t}, {"speed_mps", speed}});
+    summary["vtk"] = "trajectory.vtk";
+  }
   io::WriteJsonAtomic(std::filesystem::path(a.out) / "summary.json", summary);
   std::cout << summary.dump(2) << "\n";
 }

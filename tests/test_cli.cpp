@@ -117,6 +117,22 @@ TEST_CASE("sim: summary.json keys, HDF5 trajectory, and card errors naming the f
   CHECK(std::abs(s["cor_measured"].get<double>() - s["cor"].get<double>()) <= 0.01);
   CHECK(s["impacts"][0].contains("v_in_mps"));
   CHECK(std::filesystem::exists(dir / "d" / "trajectory.h5"));
+  // The VTK polyline: a legacy POLYDATA file with one point per trajectory sample.
+  {
+    std::ifstream vtk(dir / "d" / "trajectory.vtk");
+    std::string l1, l2, l3, l4, points;
+    std::getline(vtk, l1), std::getline(vtk, l2), std::getline(vtk, l3), std::getline(vtk, l4);
+    size_t n = 0;
+    vtk >> points >> n;
+    CHECK(l1 == "# vtk DataFile Version 3.0");
+    CHECK(l4 == "DATASET POLYDATA");
+    CHECK(points == "POINTS");
+    CHECK(n > 100);
+    double x, y, z;
+    std::string type;
+    vtk >> type >> x >> y >> z;
+    CHECK(z == Approx(0.3 + 0.007).margin(1e-3));  // the first sample: released at 0.3 m
+  }
   const auto roll = test::RunCli("sim roll --params " + (dir / "card.json").string() + " --out " +
                                  (dir / "r").string());
   REQUIRE(roll.exit_code == 0);
@@ -132,4 +148,30 @@ TEST_CASE("sim: summary.json keys, HDF5 trajectory, and card errors naming the f
   ExpectOneLineError(test::RunCli("sim drop --params " + (dir / "bad.json").string() + " --out " +
                                   (dir / "y").string()),
                      "bad.json: materials.p.density_kgm3 = -1");
+}
+
+TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck", "[cli]") {
+  const auto dir = test::ScratchDir("sim-heap-cli");
+  std::ofstream(dir / "card.json") << test::PelletSteelCard(0.42, 0.4, 0.2).dump();
+  const auto r = test::RunCli("sim heap --params " + (dir / "card.json").string() + " --out " +
+                              (dir / "h").string() + " --surface steel --n 400 --threads 2" +
+                              " --emit-liggghts " + (dir / "lig").string());
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  const auto s = nlohmann::json::parse(test::Slurp(dir / "h" / "summary.json"));
+  for (const char* k :
+       {"angle_deg", "angle_left_deg", "angle_right_deg", "height_mm", "porosity_mean", "bpd",
+        "coordination_mean", "n_particles", "wall_s", "gate_to_rest_wall_s"})
+    CHECK(s.contains(k));
+  CHECK(s["n_particles"] == 400);
+  CHECK(s["bpd"].size() == 5);
+  CHECK(s["angle_deg"].get<double>() > 5);
+  std::ifstream vtk(dir / "h" / "particles.vtk");
+  std::string line;
+  size_t points = 0;
+  while (std::getline(vtk, line))
+    if (line.rfind("POINTS ", 0) == 0) points = std::stoul(line.substr(7));
+  CHECK(points == 400);
+  for (const char* f : {"in.heap", "heap.data", "funnel.stl"})
+    CHECK(std::filesystem::exists(dir / "lig" / f));
 }

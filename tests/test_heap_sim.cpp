@@ -106,3 +106,22 @@ TEST_CASE("a heap of cylinder clumps comes to rest with rigid, union-counted par
   CHECK(p > 0.25);
   CHECK(p < 0.6);
 }
+
+// The reduced Young's modulus is a choice (it sets the time step); the heap must not depend on
+// it: 5e7 Pa (the cards' value) against ten times that.
+TEST_CASE("heap angle changes by less than 1 deg between the reduced Y and 10 Y", "[physics]") {
+  ScenarioOptions o;
+  o.sim.rayleigh_fraction = 0.15;
+  HeapOptions h;
+  h.n_particles = 1500;
+  h.threads = 2;
+  const HeapResult soft = SimulateHeap(PelletCard(0.4, 0.2), o, h);
+  o.sim.youngs_scale = 10;
+  const HeapResult stiff = SimulateHeap(PelletCard(0.4, 0.2), o, h);
+  CHECK(soft.at_rest);
+  CHECK(stiff.at_rest);
+  CHECK(stiff.dt_s == Approx(soft.dt_s / std::sqrt(10.0)).epsilon(1e-6));
+  const double a = HeapAngle(soft, "heap-y1"), b = HeapAngle(stiff, "heap-y10");
+  INFO("angle at Y: " << a << " deg, at 10 Y: " << b << " deg");
+  CHECK(std::abs(a - b) < 1.0);
+}

@@ -75,13 +75,19 @@ struct ContactState {
 };
 
 // Keeps a history vector in the tangent plane without changing its length (the contact rotates).
+// The rescale factor 1/√(1 − x), x = (h·n)²/|h|², is taken from its series when x is small —
+// the normal turns little in one step, so x ~ 1e-6 and the series is good to 1e-12 — and
+// from the square root otherwise.
 inline void ProjectKeepingLength(Vec3& h, const Vec3& n) {
   const double len2 = h.squaredNorm();
   if (len2 == 0) return;
   const double hn = h.dot(n);
   h -= hn * n;
-  const double rest2 = len2 - hn * hn;
-  if (rest2 > 1e-12 * len2) h *= std::sqrt(len2 / rest2);
+  const double x = hn * hn / len2;
+  if (x < 1e-4)
+    h *= 1 + x * (0.5 + 0.375 * x);
+  else if (x < 1 - 1e-12)
+    h *= 1 / std::sqrt(1 - x);
 }
 
 struct NormalHertz {
