@@ -52,7 +52,7 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
   cmd->add_option("--max-time-s", a.max_time_s, "heap: longest run after the gate opens")
       ->capture_default_str();
   cmd->add_option("--emit-liggghts", a.emit_liggghts,
-                  "also write the equivalent LIGGGHTS deck here (drop; heap of spheres)");
+                  "also write the equivalent LIGGGHTS deck here (drop, roll, heap of spheres)");
   return cmd;
 }
 
@@ -141,6 +141,9 @@ void RunSim(const SimArgs& a) {
           card, o, a.height_m, d.dt_s, d.impacts[0].t_s + 0.05, a.emit_liggghts);
   } else if (a.experiment == "roll") {
     const sim::RollResult rr = sim::SimulateRoll(card, o, a.slope_deg, 0.4);
+    if (!a.emit_liggghts.empty())
+      summary["liggghts_deck"] =
+          sim::WriteLiggghtsRollDeck(card, o, a.slope_deg, rr.dt_s, 0.4, a.emit_liggghts);
     summary["accel_mps2"] = rr.accel_mps2;
     summary["rolls"] = rr.rolls;
     summary["slope_deg"] = a.slope_deg;

@@ -67,3 +67,19 @@ TEST_CASE("heap angle of repose agrees with LIGGGHTS within 1.5 deg (Table 2: mu
   CHECK(std::abs(a_ours - a_lig) <= 1.5);
   CHECK(a_ours > 15);
 }
+
+TEST_CASE("rolling acceleration (EPSD2) agrees with LIGGGHTS within 1%", "[physics][liggghts]") {
+  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.65, 0.24), "card");
+  ScenarioOptions o;
+  const RollResult ours = SimulateRoll(card, o, 30, 0.4);
+  const auto dir = test::ScratchDir("liggghts-roll");
+  WriteLiggghtsRollDeck(card, o, 30, ours.dt_s, 0.4, dir.string());
+  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.roll > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const RollResult lig = ReadLiggghtsRoll(dir.string(), 0.007);
+  INFO("accel ours " << ours.accel_mps2 << ", LIGGGHTS " << lig.accel_mps2);
+  CHECK(std::abs(ours.accel_mps2 - lig.accel_mps2) < 0.01 * lig.accel_mps2);
+  // Both against (5/7) g (sin θ − μr cos θ).
+  const double want = 5.0 / 7.0 * 9.80665 * (0.5 - 0.24 * std::sqrt(3.0) / 2);
+  CHECK(std::abs(lig.accel_mps2 - want) < 0.03 * want);
+}

@@ -103,3 +103,28 @@ TEST_CASE("with e = 1 and no friction, total energy drifts < 1e-4 over 1e5 steps
   CHECK(contacts_seen > 1000);  // the spheres really collided, with the floor and each other
   CHECK(worst < 1e-4);
 }
+
+TEST_CASE("a bottom lowered at a set speed carries a resting sphere down and stops", "[physics]") {
+  const MaterialCard card = Card(0.5, 0.5, 0.1);
+  World w(card, FineSimOptions());
+  PlaneWall bottom;
+  bottom.material = 1;
+  w.AddPlane(bottom);
+  w.AddSphere({Vec3(0, 0, 0.007), Vec3::Zero(), Vec3::Zero(), 0.007, 0});
+  w.Advance(0.05);  // settle on the plate
+  const double z0 = w.x(0).z();
+  // The same sphere at its resting height on a plate lowered at 0.05 m/s for 0.4 s (2 cm).
+  World m(card, FineSimOptions());
+  bottom.velocity = Vec3(0, 0, -0.05);
+  bottom.move_until = 0.4;
+  m.AddPlane(bottom);
+  m.AddSphere({Vec3(0, 0, z0), Vec3::Zero(), Vec3::Zero(), 0.007, 0});
+  m.Advance(0.2);
+  // Lowered slower than free fall: the sphere rides the plate, at the plate's speed.
+  CHECK(m.v(0).z() == Approx(-0.05).margin(0.002));
+  CHECK(m.contact_count() == 1);
+  m.Advance(0.4);
+  CHECK(m.WallAt(0, m.time()).point.z() == Approx(-0.02).margin(1e-9));
+  CHECK(m.x(0).z() == Approx(z0 - 0.02).margin(1e-5));
+  CHECK(std::abs(m.v(0).z()) < 1e-3);
+}

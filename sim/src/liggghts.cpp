@@ -78,6 +78,60 @@ std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOption
   return path.string();
 }
 
+std::string WriteLiggghtsRollDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  double slope_deg, double dt_s, double duration_s,
+                                  const std::string& dir) {
+  const Material& p = card.material(o.material);
+  const double d = DiameterOf(card, o);
+  const double th = slope_deg * 3.14159265358979323846 / 180, g = -o.sim.gravity.z();
+  const long every = std::max(1L, std::lround(1.0 / (o.sample_fps * dt_s)));
+  std::ostringstream in;
+  in << "# burdencal: one " << p.name << " sphere rolling down a " << slope_deg << " deg "
+     << card.material(o.surface).name << " slope (gravity tilted, slope = the plane z = 0)\n"
+     << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
+     << "communicate single vel yes\nunits si\n"
+     << "region reg block -0.05 2.0 -0.05 0.05 -0.01 0.1 units box\n"
+     << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
+     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
+     << fmt::format("fix gravi all gravity {} vector {:.12g} 0.0 {:.12g}\n", g, std::sin(th),
+                    -std::cos(th))
+     << "fix slope all " << kWallModel << " primitive type 2 zplane 0.0\n"
+     << fmt::format("create_atoms 1 single 0 0 {:.9g} units box\n", 0.5 * d)
+     << fmt::format("set atom 1 diameter {:.9g} density {:.9g}\n", d, p.density_kgm3)
+     << "velocity all set 0 0 0\nfix integr all nve/sphere\n"
+     << "variable t equal time\nvariable x equal x[1]\nvariable z equal z[1]\n"
+     << "variable vx equal vx[1]\n"
+     << fmt::format(
+            "fix out all print {} \"${{t}} ${{x}} ${{z}} ${{vx}}\" file traj.txt screen no\n",
+            every)
+     << "thermo 100000\n"
+     << fmt::format("run {}\n", static_cast<long>(std::ceil(duration_s / dt_s)));
+  std::filesystem::create_directories(dir);
+  const auto path = std::filesystem::path(dir) / "in.roll";
+  io::WriteFileAtomic(path, in.str());
+  return path.string();
+}
+
+RollResult ReadLiggghtsRoll(const std::string& dir, double radius_m) {
+  const auto path = std::filesystem::path(dir) / "traj.txt";
+  std::ifstream in(path);
+  if (!in) throw InputError(path.string(), "LIGGGHTS wrote no trajectory");
+  RollResult r;
+  std::string line;
+  double t, x, z, vx;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    if (!(ls >> t >> x >> z >> vx)) continue;
+    r.trajectory.push_back({t, Vec3(x, 0, z), Vec3(vx, 0, 0)});
+    r.s_m.push_back(x);
+  }
+  if (r.trajectory.size() < 8) throw InputError(path.string(), "LIGGGHTS trajectory too short");
+  r.rolls = r.s_m.back() > radius_m;
+  r.accel_mps2 = RollAcceleration(r);
+  return r;
+}
+
 DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m) {
   const auto path = std::filesystem::path(dir) / "traj.txt";
   std::ifstream in(path);

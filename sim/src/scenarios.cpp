@@ -85,17 +85,23 @@ RollResult SimulateRoll(const MaterialCard& card, const ScenarioOptions& o, doub
     ++out.steps;
   }
   out.rolls = out.s_m.back() > r;
-  // Fit s = s0 + v0 t + a t²/2 on the second half (after the contact settles).
-  const size_t n0 = out.s_m.size() / 4;
-  Eigen::MatrixXd A(out.s_m.size() - n0, 3);
-  Eigen::VectorXd b(out.s_m.size() - n0);
-  for (size_t i = n0; i < out.s_m.size(); ++i) {
-    const double t = out.trajectory[i].t_s;
-    A.row(i - n0) << 1, t, 0.5 * t * t;
-    b(i - n0) = out.s_m[i];
-  }
-  out.accel_mps2 = A.colPivHouseholderQr().solve(b)[2];
+  out.accel_mps2 = RollAcceleration(out);
   return out;
+}
+
+double RollAcceleration(const RollResult& r) {
+  // Fit s = s0 + v0 t + a t²/2 on the last three quarters (after the contact settles).
+  const size_t n0 = r.s_m.size() / 4;
+  if (r.s_m.size() < n0 + 3 || r.trajectory.size() != r.s_m.size())
+    throw std::invalid_argument("roll: too few samples to fit an acceleration");
+  Eigen::MatrixXd A(r.s_m.size() - n0, 3);
+  Eigen::VectorXd b(r.s_m.size() - n0);
+  for (size_t i = n0; i < r.s_m.size(); ++i) {
+    const double t = r.trajectory[i].t_s;
+    A.row(i - n0) << 1, t, 0.5 * t * t;
+    b(i - n0) = r.s_m[i];
+  }
+  return A.colPivHouseholderQr().solve(b)[2];
 }
 
 TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,

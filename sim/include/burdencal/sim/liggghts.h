@@ -21,6 +21,15 @@ std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOption
 // Parses DIR/traj.txt written by that deck.
 DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m);
 
+// The roll of SimulateRoll: the slope is the plane z = 0 with gravity tilted by slope_deg, the
+// sphere starts touching it at rest; t, x, z, vx are printed at o.sample_fps to DIR/traj.txt.
+// Writes DIR/in.roll.
+std::string WriteLiggghtsRollDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  double slope_deg, double dt_s, double duration_s,
+                                  const std::string& dir);
+// Parses that trajectory (s = x down the slope) and fits the acceleration as ours.
+RollResult ReadLiggghtsRoll(const std::string& dir, double radius_m);
+
 }  // namespace burdencal::sim
 
 namespace burdencal::sim {

@@ -56,6 +56,8 @@ struct RollResult {
 };
 RollResult SimulateRoll(const MaterialCard& card, const ScenarioOptions& o, double slope_deg,
                         double duration_s = 0.4);
+// The least-squares a of s = s0 + v0 t + a t²/2 over the last three quarters of the samples.
+double RollAcceleration(const RollResult& r);
 
 struct TiltResult {
   std::vector<Sample> trajectory;
