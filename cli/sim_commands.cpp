@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/drop.h"
@@ -177,7 +178,15 @@ void RunSim(const SimArgs& a) {
     datasets::RenderHeapSideView(hr.x, hr.radius, vo, view);
     imaging::HeapOptions hopt;
     hopt.mm_per_px = vo.mm_per_px;
-    const imaging::HeapSummary hs = imaging::MeasureHeap(view, hopt);
+    // A heap the operator cannot read (too flat for the 20–80 % flank rule, say) still keeps
+    // every other result: the angles are null and the reason is in angle_error.
+    std::optional<imaging::HeapSummary> hs;
+    try {
+      hs = imaging::MeasureHeap(view, hopt);
+    } catch (const InputError& e) {
+      summary["angle_error"] = e.what();
+      std::cerr << "burdencal: warning: no angle of repose: " << e.what() << "\n";
+    }
     // Mean coordination of the particles on the table (below the orifice), each particle
     // counted once by its first sphere.
     double cn = 0;
@@ -195,11 +204,32 @@ void RunSim(const SimArgs& a) {
         sim::BottomPorosity(hr.x, hr.radius, 2 * r, hr.shape == "cone" ? 0.5 : 1.0);
     double pm = 0;
     for (double p : bpd) pm += p;
-    summary["angle_deg"] = hs.angle_deg;
-    summary["angle_u_deg"] = hs.angle_u_deg;
-    summary["angle_left_deg"] = hs.angle_left_deg;
-    summary["angle_right_deg"] = hs.angle_right_deg;
-    summary["height_mm"] = hs.height_px * vo.mm_per_px;
+    auto or_null = [&](double v) { return hs ? json(v) : json(nullptr); };
+    summary["angle_deg"] = or_null(hs ? hs->angle_deg : 0);
+    summary["angle_u_deg"] = or_null(hs ? hs->angle_u_deg : 0);
+    summary["angle_left_deg"] = or_null(hs ? hs->angle_left_deg : 0);
+    summary["angle_right_deg"] = or_null(hs ? hs->angle_right_deg : 0);
+    double top = 0;
+    for (size_t i = 0; i < hr.x.size(); ++i)
+      if (hr.x[i].z() < hr.orifice_height_m) top = std::max(top, hr.x[i].z() + hr.radius[i]);
+    summary["height_mm"] = hs ? hs->height_px * vo.mm_per_px : 1000 * top;
+    // A second, cruder reading that works for flat heaps too: atan(H / R) with H the top of
+    // the spheres within 1.5 d of the axis and R the radius holding 95 % of the spheres.
+    {
+      double h_axis = 0;
+      std::vector<double> rho;
+      for (size_t i = 0; i < hr.x.size(); ++i) {
+        if (hr.x[i].z() < 0 || hr.x[i].z() > hr.orifice_height_m) continue;
+        const double q = std::hypot(hr.x[i].x(), hr.x[i].y());
+        rho.push_back(q + hr.radius[i]);
+        if (q < 3 * r) h_axis = std::max(h_axis, hr.x[i].z() + hr.radius[i]);
+      }
+      if (!rho.empty()) {
+        const size_t k = static_cast<size_t>(0.95 * (rho.size() - 1));
+        std::nth_element(rho.begin(), rho.begin() + k, rho.end());
+        summary["angle_height_base_deg"] = std::atan2(h_axis, rho[k]) * 180 / M_PI;
+      }
+    }
     summary["porosity_mean"] = pm / bpd.size();
     summary["bpd"] = bpd;
     summary["coordination_mean"] = on_table ? cn / on_table : 0.0;

@@ -14,13 +14,27 @@ namespace burdencal::datasets {
 
 void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector<double>& r,
                         const SideViewOptions& o, const std::string& path) {
-  double xmin = 1e300, xmax = -1e300, zmax = 0;
+  std::vector<double> xs;
+  double zmax = 0, rmax = 0;
   for (size_t i = 0; i < x.size(); ++i) {
     if (x[i].z() < 0) continue;
-    xmin = std::min(xmin, x[i].x() - r[i]), xmax = std::max(xmax, x[i].x() + r[i]);
+    xs.push_back(x[i].x());
     zmax = std::max(zmax, x[i].z() + r[i]);
+    rmax = std::max(rmax, r[i]);
   }
-  if (!(xmax > xmin)) throw InputError(path, "no sphere on the table to render");
+  if (xs.empty()) throw InputError(path, "no sphere on the table to render");
+  // The frame: the central range holding view_fraction of the spheres (by distance from the
+  // median), so that the few that slid far across the table leave the picture as they would
+  // leave a lab photo, instead of stretching it.
+  std::vector<double> sorted = xs;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double xmed = sorted[sorted.size() / 2];
+  for (double& v : sorted) v = std::abs(v - xmed);
+  const size_t q = std::min(sorted.size() - 1,
+                            static_cast<size_t>(std::ceil(o.view_fraction * sorted.size())) - 1);
+  std::nth_element(sorted.begin(), sorted.begin() + q, sorted.end());
+  const double half = sorted[q] + rmax;
+  const double xmin = xmed - half, xmax = xmed + half;
   const int ss = 3;
   const double px_per_m = 1000.0 / o.mm_per_px;
   const double width_m = (xmax - xmin) * (1 + 2 * o.margin_fraction);

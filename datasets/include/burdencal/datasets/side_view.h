@@ -14,11 +14,13 @@ struct SideViewOptions {
   double mm_per_px = 1.0;
   double margin_fraction = 0.3;  // free table on each side, as a fraction of the heap width
   int min_width = 400;
+  double view_fraction = 0.99;  // the frame holds this fraction of the spheres (see the .cpp)
   unsigned seed = 1;
 };
 
 // Renders the spheres (centres x, radii r, metres) and writes a PNG to `path` (atomically).
-// Spheres below the table (fallen off) are ignored.
+// Spheres below the table (fallen off) are ignored; the frame centres on the median sphere and
+// spans the range of view_fraction of them (plus the margins).
 void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector<double>& r,
                         const SideViewOptions& o, const std::string& path);
 
