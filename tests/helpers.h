@@ -16,7 +16,7 @@
 
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/heap.h"
-#include "burdencal/sim/contact.h"
+#include "burdencal/sim/scenarios.h"
 
 namespace burdencal::test {
 
@@ -71,6 +71,20 @@ inline nlohmann::json PelletSteelCard(double e, double mu_s, double mu_r) {
           {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
         {"steel", {{"density_kgm3", 7850}, {"youngs_modulus_pa", 2e11}, {"poisson_ratio", 0.3}}}}},
       {"pairs", {{"pellet-pellet", pair}, {"steel-pellet", pair}}}};
+}
+
+// Heap runs of the tests: the heap time step (0.15 t_R; ScenarioOptions defaults to the fine
+// single-particle step) and two threads.
+inline sim::ScenarioOptions HeapScenario() {
+  sim::ScenarioOptions o;
+  o.sim.rayleigh_fraction = 0.15;
+  return o;
+}
+inline sim::HeapOptions HeapRun(int n) {
+  sim::HeapOptions h;
+  h.n_particles = n;
+  h.threads = 2;
+  return h;
 }
 
 // The angle of repose of a simulated heap through the lab operator: rendered side view (a

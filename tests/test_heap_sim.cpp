@@ -33,11 +33,8 @@ TEST_CASE("box porosity counts whole and partial spheres (Eq. 15)", "[unit]") {
 }
 
 TEST_CASE("a heap repeats bit for bit for a fixed seed and thread count", "[physics]") {
-  ScenarioOptions o;
-  o.sim.rayleigh_fraction = 0.15;
-  HeapOptions h;
-  h.n_particles = 300;
-  h.threads = 2;
+  ScenarioOptions o = test::HeapScenario();
+  HeapOptions h = test::HeapRun(300);
   h.max_time_s = 1.0;
   const HeapResult a = SimulateHeap(PelletCard(0.4, 0.2), o, h);
   const HeapResult b = SimulateHeap(PelletCard(0.4, 0.2), o, h);
@@ -54,11 +51,8 @@ TEST_CASE("a heap repeats bit for bit for a fixed seed and thread count", "[phys
 // the 20-80 % rule cannot fit; the trend is checked from 0.2 to 0.4.
 TEST_CASE("raising mu_s from 0.2 to 0.4 at mu_r = 0.2 steepens the sphere heap (thesis Fig. 27)",
           "[physics]") {
-  ScenarioOptions o;
-  o.sim.rayleigh_fraction = 0.15;
-  HeapOptions h;
-  h.n_particles = 1500;
-  h.threads = 2;
+  ScenarioOptions o = test::HeapScenario();
+  HeapOptions h = test::HeapRun(1500);
   const HeapResult low = SimulateHeap(PelletCard(0.2, 0.2), o, h);
   const HeapResult high = SimulateHeap(PelletCard(0.4, 0.2), o, h);
   CHECK(high.at_rest);
@@ -75,11 +69,8 @@ TEST_CASE("a heap of cylinder clumps comes to rest with rigid, union-counted par
   j["materials"]["pellet"]["shape"] = {
       {"kind", "cylinder"}, {"diameter_m", 0.014}, {"height_m", 0.010}};
   const MaterialCard card = MaterialCard::FromJson(j, "card");
-  ScenarioOptions o;
-  o.sim.rayleigh_fraction = 0.15;
-  HeapOptions h;
-  h.n_particles = 250;
-  h.threads = 2;
+  ScenarioOptions o = test::HeapScenario();
+  HeapOptions h = test::HeapRun(250);
   const HeapResult r = SimulateHeap(card, o, h);
   CHECK(r.at_rest);
   REQUIRE(r.n_particles == 250);
@@ -110,11 +101,8 @@ TEST_CASE("a heap of cylinder clumps comes to rest with rigid, union-counted par
 // The reduced Young's modulus is a choice (it sets the time step); the heap must not depend on
 // it: 5e7 Pa (the cards' value) against ten times that.
 TEST_CASE("heap angle changes by less than 1 deg between the reduced Y and 10 Y", "[physics]") {
-  ScenarioOptions o;
-  o.sim.rayleigh_fraction = 0.15;
-  HeapOptions h;
-  h.n_particles = 1500;
-  h.threads = 2;
+  ScenarioOptions o = test::HeapScenario();
+  HeapOptions h = test::HeapRun(1500);
   const HeapResult soft = SimulateHeap(PelletCard(0.4, 0.2), o, h);
   o.sim.youngs_scale = 10;
   const HeapResult stiff = SimulateHeap(PelletCard(0.4, 0.2), o, h);

@@ -44,12 +44,9 @@ TEST_CASE("drop COR agrees with LIGGGHTS within 0.01 (same deck, same time step)
 TEST_CASE("heap angle of repose agrees with LIGGGHTS within 1.5 deg (Table 2: mu_s 0.4, mu_r 0.2)",
           "[physics][liggghts]") {
   const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.4, 0.2), "card");
-  ScenarioOptions o;
+  ScenarioOptions o = test::HeapScenario();
   o.surface = 1;  // steel funnel and table
-  o.sim.rayleigh_fraction = 0.15;
-  HeapOptions h;
-  h.n_particles = 1500;
-  h.threads = 2;
+  HeapOptions h = test::HeapRun(1500);
   const HeapResult ours = SimulateHeap(card, o, h);
   REQUIRE(ours.at_rest);
   const auto dir = test::ScratchDir("liggghts-heap");

@@ -19,7 +19,9 @@ struct Sample {
   double t, z, v;  // bottom height above the plate (m), vertical velocity (m/s, up)
 };
 
-// Vertical flight under gravity and quadratic drag: z'' = −g − k|v|v.
+// Vertical flight under gravity and quadratic drag: z'' = −g − k|v|v. Written apart from the
+// imaging fit's integrator on purpose: the virtual lab is the truth the fit is tested against,
+// and a shared kernel would hide its own bug in every identity test.
 void Rk4(double& z, double& v, double k, double h) {
   auto acc = [&](double vv) { return -kG - k * std::abs(vv) * vv; };
   const double k1z = v, k1v = acc(v);

@@ -78,7 +78,7 @@ struct ContactState {
 // The rescale factor 1/√(1 − x), x = (h·n)²/|h|², is taken from its series when x is small —
 // the normal turns little in one step, so x ~ 1e-6 and the series is good to 1e-12 — and
 // from the square root otherwise.
-inline void ProjectKeepingLength(Vec3& h, const Vec3& n) {
+[[gnu::always_inline]] inline void ProjectKeepingLength(Vec3& h, const Vec3& n) {
   const double len2 = h.squaredNorm();
   if (len2 == 0) return;
   const double hn = h.dot(n);
@@ -93,8 +93,9 @@ inline void ProjectKeepingLength(Vec3& h, const Vec3& n) {
 struct NormalHertz {
   // Returns Fₙ (may be slightly negative at the end of a damped contact, as in LIGGGHTS without
   // limitForce); sets kt and gamma_t for the tangential piece.
-  static double Calculate(const ContactConstants& c, const ContactState& s, double* kt,
-                          double* gamma_t) {
+  [[gnu::always_inline]] static double Calculate(const ContactConstants& c,
+                                                 const ContactState& s, double* kt,
+                                                 double* gamma_t) {
     const double q = std::sqrt(s.sqrt_delta);  // δ^¼
     *kt = c.kt0 * s.sqrt_delta;
     *gamma_t = c.gt0 * q;
@@ -108,8 +109,9 @@ struct NormalHertz {
 
 struct TangentialHistory {
   // Updates the spring (projected onto the current tangent plane), returns Fₜ on i.
-  static Vec3 Calculate(const ContactConstants& c, const ContactState& s, double fn, double kt,
-                        double gamma_t, double dt, ContactHistory& h) {
+  [[gnu::always_inline]] static Vec3 Calculate(const ContactConstants& c, const ContactState& s,
+                                               double fn, double kt, double gamma_t, double dt,
+                                               ContactHistory& h) {
     ProjectKeepingLength(h.shear, s.n);
     h.shear += s.vt * dt;
     const Vec3 spring = -kt * h.shear;
@@ -127,8 +129,9 @@ struct TangentialHistory {
 
 struct RollingEpsd2 {
   // Returns the rolling torque on i (j receives its negative).
-  static Vec3 Calculate(const ContactConstants& c, const ContactState& s, double fn, double kt,
-                        double dt, ContactHistory& h) {
+  [[gnu::always_inline]] static Vec3 Calculate(const ContactConstants& c, const ContactState& s,
+                                               double fn, double kt, double dt,
+                                               ContactHistory& h) {
     // Torsion (rotation about the normal) does not contribute (LIGGGHTS torsionTorque off).
     const Vec3 wr = s.w_rel - s.w_rel.dot(s.n) * s.n;
     ProjectKeepingLength(h.rolling, s.n);
