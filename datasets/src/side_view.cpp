@@ -25,7 +25,7 @@ void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector
   if (xs.empty()) throw InputError(path, "no sphere on the table to render");
   // The frame: the central range holding view_fraction of the spheres (by distance from the
   // median), so that the few that slid far across the table leave the picture as they would
-  // leave a lab photo, instead of stretching it.
+  // leave a lab photo, instead of stretching it (they are not drawn).
   std::vector<double> sorted = xs;
   std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
   const double xmed = sorted[sorted.size() / 2];
@@ -53,11 +53,14 @@ void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector
   const int shift = 4;  // sub-pixel circle centres
   for (size_t i : order) {
     if (x[i].z() < 0) continue;
+    const float grey = shade(rng);
+    // Strays beyond the framed range are left out, so the margins show free table.
+    if (std::abs(x[i].x() - xmed) > half) continue;
     const double cx = (x[i].x() - x0) * px_per_m * ss, cy = (table_row - x[i].z() * px_per_m) * ss;
     cv::circle(canvas,
                cv::Point(static_cast<int>(cx * (1 << shift)), static_cast<int>(cy * (1 << shift))),
-               static_cast<int>(r[i] * px_per_m * ss * (1 << shift)), shade(rng), cv::FILLED,
-               cv::LINE_AA, shift);
+               static_cast<int>(r[i] * px_per_m * ss * (1 << shift)), grey, cv::FILLED, cv::LINE_AA,
+               shift);
   }
   cv::Mat small, u8;
   cv::resize(canvas, small, cv::Size(W, H), 0, 0, cv::INTER_AREA);

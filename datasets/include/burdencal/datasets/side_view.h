@@ -20,7 +20,8 @@ struct SideViewOptions {
 
 // Renders the spheres (centres x, radii r, metres) and writes a PNG to `path` (atomically).
 // Spheres below the table (fallen off) are ignored; the frame centres on the median sphere and
-// spans the range of view_fraction of them (plus the margins).
+// spans the range of view_fraction of them (plus the margins); spheres beyond that range are
+// not drawn.
 void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector<double>& r,
                         const SideViewOptions& o, const std::string& path);
 
