@@ -88,17 +88,27 @@ inline sim::HeapOptions HeapRun(int n) {
 }
 
 // The angle of repose of a simulated heap through the lab operator: rendered side view (a
-// 14 mm sphere spans 12 px), then the imaging module's heap measurement.
+// 14 mm sphere spans 12 px), then the imaging module's heap measurement — averaged over side
+// views from four azimuths (0°, 45°, 90°, 135°: eight flanks), as one would photograph a lab
+// heap from several sides. A single view's two flanks differ by ~2–3° on a 1 500-sphere heap.
 inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<double>& r,
                           const std::string& name) {
   const auto dir = ScratchDir(name);
-  datasets::SideViewOptions vo;
-  vo.mm_per_px = 14.0 / 12;
-  const std::string view = (dir / "side.png").string();
-  datasets::RenderHeapSideView(x, r, vo, view);
-  imaging::HeapOptions ho;
-  ho.mm_per_px = vo.mm_per_px;
-  return imaging::MeasureHeap(view, ho).angle_deg;
+  double sum = 0;
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Matrix3d rot =
+        Eigen::AngleAxisd(k * 3.14159265358979323846 / 4, sim::Vec3::UnitZ()).toRotationMatrix();
+    std::vector<sim::Vec3> xr;
+    for (const auto& p : x) xr.push_back(rot * p);
+    datasets::SideViewOptions vo;
+    vo.mm_per_px = 14.0 / 12;
+    const std::string view = (dir / fmt::format("side{}.png", k)).string();
+    datasets::RenderHeapSideView(xr, r, vo, view);
+    imaging::HeapOptions ho;
+    ho.mm_per_px = vo.mm_per_px;
+    sum += imaging::MeasureHeap(view, ho).angle_deg;
+  }
+  return sum / 4;
 }
 
 }  // namespace burdencal::test
