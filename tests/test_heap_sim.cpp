@@ -99,21 +99,25 @@ TEST_CASE("a heap of cylinder clumps comes to rest with rigid, union-counted par
 }
 
 // The reduced Young's modulus is a choice (it sets the time step); the heap must not depend on
-// it: 5e7 Pa (the cards' value) against ten times that. Tagged [slow] and left out of CI: with
-// one 1 500-sphere heap per stiffness the claim is not settled — one build gave 23.2° / 22.8°,
-// the current one 22.0° / 24.0° (four-view means), while heap-to-heap spread is about 1°; a
-// multi-seed comparison is the open work (issue #3).
-TEST_CASE("heap angle changes by less than 1 deg between the reduced Y and 10 Y",
-          "[physics][slow]") {
-  ScenarioOptions o = test::HeapScenario();
-  HeapOptions h = test::HeapRun(1500);
-  const HeapResult soft = SimulateHeap(PelletCard(0.4, 0.2), o, h);
-  o.sim.youngs_scale = 10;
-  const HeapResult stiff = SimulateHeap(PelletCard(0.4, 0.2), o, h);
-  CHECK(soft.at_rest);
-  CHECK(stiff.at_rest);
-  CHECK(stiff.dt_s == Approx(soft.dt_s / std::sqrt(10.0)).epsilon(1e-6));
-  const double a = HeapAngle(soft, "heap-y1"), b = HeapAngle(stiff, "heap-y10");
-  INFO("angle at Y: " << a << " deg, at 10 Y: " << b << " deg");
-  CHECK(std::abs(a - b) < 1.0);
+// it: 5e7 Pa (the cards' value) against ten times that. One heap per stiffness cannot show it —
+// 1 500-sphere heaps of different fillings spread by ~0.6° (four-view means) and a single pair
+// has differed by 2° — so each stiffness is the mean over three seeded fillings.
+TEST_CASE("heap angle changes by less than 1 deg between the reduced Y and 10 Y", "[physics]") {
+  double mean[2] = {0, 0}, dt[2] = {0, 0};
+  for (const int k : {0, 1}) {
+    ScenarioOptions o = test::HeapScenario();
+    o.sim.youngs_scale = k == 0 ? 1 : 10;
+    for (const uint64_t seed : {1, 2, 3}) {
+      HeapOptions h = test::HeapRun(1500);
+      h.seed = seed;
+      const HeapResult r = SimulateHeap(PelletCard(0.4, 0.2), o, h);
+      CHECK(r.at_rest);
+      dt[k] = r.dt_s;
+      mean[k] += HeapAngle(r, fmt::format("heap-y{}-{}", k, seed)) / 3;
+    }
+  }
+  INFO("mean angle at Y: " << mean[0] << " deg, at 10 Y: " << mean[1] << " deg");
+  CHECK(std::abs(mean[0] - mean[1]) < 1.0);
+  CHECK(mean[0] > 15);
+  CHECK(dt[1] == Approx(dt[0] / std::sqrt(10.0)).epsilon(1e-6));  // t_R ∝ Y^-½
 }
