@@ -44,6 +44,10 @@ std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o) {
          "pair_style gran model hertz tangential history rolling_friction epsd2\npair_coeff * *\n";
 }
 
+// Every deck: granular atoms with a map, fixed boundaries, SI units.
+constexpr const char* kDeckPreamble =
+    "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
+    "communicate single vel yes\nunits si\n";
 constexpr const char* kWallModel =
     "wall/gran model hertz tangential history rolling_friction epsd2";
 }  // namespace
@@ -56,8 +60,7 @@ std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOption
   const double d = DiameterOf(card, o);
   std::ostringstream in;
   in << "# burdencal: drop of one " << p.name << " sphere onto a " << s.name << " plate\n"
-     << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
-     << "communicate single vel yes\nunits si\n"
+     << kDeckPreamble
      << fmt::format("region reg block -0.1 0.1 -0.1 0.1 -0.01 {} units box\n", height_m + d + 0.1)
      << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\n"
      << "hard_particles yes\n"
@@ -88,9 +91,7 @@ std::string WriteLiggghtsRollDeck(const MaterialCard& card, const ScenarioOption
   std::ostringstream in;
   in << "# burdencal: one " << p.name << " sphere rolling down a " << slope_deg << " deg "
      << card.material(o.surface).name << " slope (gravity tilted, slope = the plane z = 0)\n"
-     << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
-     << "communicate single vel yes\nunits si\n"
-     << "region reg block -0.05 2.0 -0.05 0.05 -0.01 0.1 units box\n"
+     << kDeckPreamble << "region reg block -0.05 2.0 -0.05 0.05 -0.01 0.1 units box\n"
      << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
      << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
      << fmt::format("fix gravi all gravity {} vector {:.12g} 0.0 {:.12g}\n", g, std::sin(th),
@@ -179,8 +180,7 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
                         m.density_kgm3, x[i].x(), x[i].y(), x[i].z());
   std::ostringstream in;
   in << "# burdencal bench: settled bed, same contact model\n"
-     << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
-     << "communicate single vel yes\nunits si\nhard_particles yes\n"
+     << kDeckPreamble << "hard_particles yes\n"
      << "read_data bed.data\n"
      << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * 2 * radius_m)
      << fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g}\n",
@@ -279,8 +279,7 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
   std::ostringstream in;
   in << "# burdencal: fixed-funnel heap (thesis Fig. 26) of " << heap.initial_x.size() << " "
      << p.name << " spheres, the same filling, time step and step counts as burdencal's run\n"
-     << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
-     << "communicate single vel yes\nunits si\nhard_particles yes\n"
+     << kDeckPreamble << "hard_particles yes\n"
      << "read_data heap.data\n"
      << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * d)
      << "thermo_modify lost ignore norm no\n"

@@ -462,7 +462,8 @@ void World::ComputeForces() {
   // Per sphere: the fixed-order reduction of the thread buffers (the same sums for the same
   // thread count), then its wall contacts — each sphere writes only its own force and torque,
   // so spheres split over threads freely.
-  std::vector<PlaneWall> planes;
+  std::vector<PlaneWall>& planes = planes_now_;  // reused: no allocation per step
+  planes.clear();
   for (int k = 0; k < static_cast<int>(walls_.size()); ++k) planes.push_back(WallAt(k, time_));
   const int nplanes = static_cast<int>(planes.size()), nfun = static_cast<int>(funnels_.size());
   int wall_touching = 0;

@@ -184,7 +184,8 @@ class World {
   std::vector<ContactConstants> wall_constants_;  // [si * materials + wall material]
   std::vector<PlaneWall> walls_;
   std::vector<FunnelWall> funnels_;
-  std::vector<PairSlot> pairs_;                         // sorted by (i, j)
+  std::vector<PlaneWall> planes_now_;  // the planes at the current time (ComputeForces)
+  std::vector<PairSlot> pairs_;        // sorted by (i, j)
   std::vector<std::vector<ContactHistory>> wall_hist_;  // [plane, then funnel][sphere]
   std::vector<std::vector<uint8_t>> wall_touch_;
   std::vector<std::vector<Vec3>> fbuf_, tbuf_;  // per-thread accumulators
