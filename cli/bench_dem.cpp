@@ -32,6 +32,8 @@ CLI::App* AddBenchCommand(CLI::App& app, BenchArgs& a) {
   dem->add_option("--steps", a.steps, "timed steps")->capture_default_str();
   dem->add_option("--settle-s", a.settle_s, "settling time before timing (s)")
       ->capture_default_str();
+  dem->add_flag("--skip-liggghts", a.skip_liggghts,
+                "time our engine only; the LIGGGHTS figures and ratios are null");
   dem->add_option("--work", a.work_dir, "folder for the LIGGGHTS run (default: a temporary one)");
   return dem;
 }
@@ -117,8 +119,9 @@ void RunBenchDem(const BenchArgs& a) {
   const std::string work =
       a.work_dir.empty() ? (std::filesystem::temp_directory_path() / "burdencal-bench-dem").string()
                          : a.work_dir;
-  sim::WriteLiggghtsBedDeck(card, bed, r, half, dt, a.steps, work);
+  if (!a.skip_liggghts) sim::WriteLiggghtsBedDeck(card, bed, r, half, dt, a.steps, work);
   auto run = [&](const std::string& launcher, const std::string& log) -> double {
+    if (a.skip_liggghts) return -1;
     const std::string cmd =
         "cd " + work + " && " + launcher + "liggghts -in in.bed -log " + log + " > /dev/null 2>&1";
     if (std::system(cmd.c_str()) != 0) return -1;

@@ -11,6 +11,7 @@ struct BenchArgs {
   int n = 10000;
   long steps = 20000;
   double settle_s = 0.3;
+  bool skip_liggghts = false;  // our engine only (LIGGGHTS figures null)
 };
 
 CLI::App* AddBenchCommand(CLI::App& app, BenchArgs& args);

@@ -72,9 +72,9 @@ int World::AddSphere(const SphereSpec& s) {
   if (!(s.radius > 0)) throw InputError(card_.file(), "sphere radius must be > 0");
   const Material& m = card_.material(s.material);
   const double mass = 4.0 / 3.0 * kPi * std::pow(s.radius, 3) * m.density_kgm3;
-  x_.push_back(s.x), v_.push_back(s.v), w_.push_back(s.w);
-  f_.push_back(Vec3::Zero()), t_.push_back(Vec3::Zero());
-  r_.push_back(s.radius);
+  place_.push_back({s.x, s.radius});
+  motion_.push_back({s.v, s.w});
+  load_.push_back({Vec3::Zero(), Vec3::Zero()});
   m_.push_back(mass);
   inertia_.push_back(0.4 * mass * s.radius * s.radius);
   mat_.push_back(s.material);
@@ -120,9 +120,9 @@ int World::AddClump(const ClumpTemplate& t, const ClumpSpec& s) {
   const int body = static_cast<int>(clumps_.size());
   clumps_.push_back(c);
   for (const auto& sp : t.spheres) {
-    x_.push_back(Vec3::Zero()), v_.push_back(Vec3::Zero()), w_.push_back(Vec3::Zero());
-    f_.push_back(Vec3::Zero()), t_.push_back(Vec3::Zero());
-    r_.push_back(sp.radius);
+    place_.push_back({Vec3::Zero(), sp.radius});
+    motion_.push_back({Vec3::Zero(), Vec3::Zero()});
+    load_.push_back({Vec3::Zero(), Vec3::Zero()});
     m_.push_back(c.mass);  // a member's contacts see the whole body's mass
     inertia_.push_back(0);
     mat_.push_back(s.material);
@@ -142,9 +142,9 @@ void World::PlaceClumpSpheres(int k) {
   const Vec3 omega = rot * c.l_body.cwiseQuotient(c.inertia);
   for (int i = c.first; i < c.first + c.count; ++i) {
     const Vec3 arm = rot * offset_[i];
-    x_[i] = c.x + arm;
-    v_[i] = c.v + omega.cross(arm);
-    w_[i] = omega;
+    place_[i].x = c.x + arm;
+    motion_[i].v = c.v + omega.cross(arm);
+    motion_[i].w = omega;
   }
 }
 
@@ -195,12 +195,13 @@ int World::AddFunnel(const FunnelWall& w) {
 
 void World::RebuildNeighbours() {
   const int n = size();
-  std::vector<PairSlot> fresh;
+  std::vector<PairIndex> fresh;
   if (n >= 2) {
-    const double rmax = *std::max_element(r_.begin(), r_.end());
+    double rmax = 0;
+    for (const auto& p : place_) rmax = std::max(rmax, p.r);
     const double cell = 2 * rmax + skin_;
-    Vec3 lo = x_[0], hi = x_[0];
-    for (const auto& p : x_) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+    Vec3 lo = place_[0].x, hi = place_[0].x;
+    for (const auto& p : place_) lo = lo.cwiseMin(p.x), hi = hi.cwiseMax(p.x);
     const int nx = static_cast<int>((hi.x() - lo.x()) / cell) + 1;
     const int ny = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
     const int nz = static_cast<int>((hi.z() - lo.z()) / cell) + 1;
@@ -208,9 +209,9 @@ void World::RebuildNeighbours() {
     std::vector<int> head(static_cast<size_t>(nx) * ny * nz, -1), next(n, -1), cidx(n);
     std::vector<int> tail(head.size(), -1);
     for (int i = 0; i < n; ++i) {
-      const int cx = std::min(nx - 1, static_cast<int>((x_[i].x() - lo.x()) / cell));
-      const int cy = std::min(ny - 1, static_cast<int>((x_[i].y() - lo.y()) / cell));
-      const int cz = std::min(nz - 1, static_cast<int>((x_[i].z() - lo.z()) / cell));
+      const int cx = std::min(nx - 1, static_cast<int>((place_[i].x.x() - lo.x()) / cell));
+      const int cy = std::min(ny - 1, static_cast<int>((place_[i].x.y() - lo.y()) / cell));
+      const int cz = std::min(nz - 1, static_cast<int>((place_[i].x.z() - lo.z()) / cell));
       const int c = (cz * ny + cy) * nx + cx;
       cidx[i] = c;
       if (head[c] < 0)
@@ -235,28 +236,35 @@ void World::RebuildNeighbours() {
             if (xq < 0 || xq >= nx) continue;
             for (int j = head[(z * ny + y) * nx + xq]; j >= 0; j = next[j]) {
               if (j <= i || (body_[i] >= 0 && body_[i] == body_[j])) continue;
-              const double cut = r_[i] + r_[j] + skin_;
-              if ((x_[i] - x_[j]).squaredNorm() < cut * cut) js.push_back(j);
+              const double cut = place_[i].r + place_[j].r + skin_;
+              if ((place_[i].x - place_[j].x).squaredNorm() < cut * cut) js.push_back(j);
             }
           }
         }
       }
       std::sort(js.begin(), js.end());
-      for (int j : js) fresh.push_back({i, j, ContactHistory{}, false});
+      const int ns = static_cast<int>(species_list_.size());
+      for (int j : js) fresh.push_back({i, j, species_[i] * ns + species_[j]});
     }
   }
   // Carry the histories of pairs that stay neighbours (both lists sorted by (i, j)).
+  std::vector<ContactHistory> hist(fresh.size());
+  std::vector<uint8_t> touch(fresh.size(), 0);
   size_t k = 0;
-  for (auto& p : fresh) {
+  for (size_t q = 0; q < fresh.size(); ++q) {
+    const PairIndex& p = fresh[q];
     while (k < pairs_.size() && (pairs_[k].i < p.i || (pairs_[k].i == p.i && pairs_[k].j < p.j)))
       ++k;
     if (k < pairs_.size() && pairs_[k].i == p.i && pairs_[k].j == p.j) {
-      p.h = pairs_[k].h;
-      p.touching = pairs_[k].touching;
+      hist[q] = pair_hist_[k];
+      touch[q] = pair_touch_[k];
     }
   }
   pairs_.swap(fresh);
-  x_at_build_ = x_;
+  pair_hist_.swap(hist);
+  pair_touch_.swap(touch);
+  x_at_build_.resize(n);
+  for (int i = 0; i < n; ++i) x_at_build_[i] = place_[i].x;
   dirty_ = false;
 }
 
@@ -301,53 +309,102 @@ void World::CheckPairs() {
   pairs_checked_ = true;
 }
 
-bool World::PairForce(PairSlot& p, Vec3* f, Vec3* t) {
-  const int i = p.i, j = p.j;
-  const Vec3 d = x_[i] - x_[j];
-  const double rs = r_[i] + r_[j];
-  const double dist2 = d.squaredNorm();
-  if (dist2 >= rs * rs) {
-    if (p.touching) p.h = ContactHistory{}, p.touching = false;  // history ends with the contact
-    return false;
+void World::TouchList::Resize(size_t n) {
+  for (auto* a : {&dx, &dy, &dz, &dist2, &rs, &inv_dist, &delta, &sqrt_delta, &root4_delta})
+    a->resize(n);
+  pair.resize(n);
+}
+
+void World::FindTouching(long begin, long end, TouchList* list) {
+  list->Resize(end - begin);
+  long count = 0;
+  for (long k = begin; k < end; ++k) {
+    const PairIndex& p = pairs_[k];
+    const Place& a = place_[p.i];
+    const Place& b = place_[p.j];
+    const Vec3 d = a.x - b.x;
+    const double rs = a.r + b.r, dist2 = d.squaredNorm();
+    const bool touch = dist2 < rs * rs;
+    if (touch != static_cast<bool>(pair_touch_[k])) {
+      // A contact begins with a fresh history or ends and loses it.
+      pair_hist_[k] = ContactHistory{};
+      pair_touch_[k] = touch;
+    }
+    // Branch-free append: whether a neighbour pair touches is close to a coin toss in a
+    // packed bed, so a branch here would be mispredicted about half the time.
+    list->pair[count] = static_cast<int>(k);
+    list->dx[count] = d.x(), list->dy[count] = d.y(), list->dz[count] = d.z();
+    list->dist2[count] = dist2, list->rs[count] = rs;
+    count += touch;
   }
-  const double dist = std::sqrt(dist2);
-  const ContactConstants& c = Constants(species_[i], species_[j]);
+  list->count = count;
+}
+
+void World::ContactGeometry(TouchList* list) {
+  // The three square roots and the division of every contact, one after the other, form a
+  // long latency chain; done here for all contacts at once they overlap (and vectorise).
+  const long n = list->count;
+  const double* dist2 = list->dist2.data();
+  const double* rs = list->rs.data();
+  double* inv = list->inv_dist.data();
+  double* delta = list->delta.data();
+  double* sd = list->sqrt_delta.data();
+  double* q = list->root4_delta.data();
+#pragma omp simd
+  for (long m = 0; m < n; ++m) {
+    const double dist = std::sqrt(dist2[m]);
+    inv[m] = 1.0 / dist;
+    delta[m] = rs[m] - dist;
+    sd[m] = std::sqrt(delta[m]);
+    q[m] = std::sqrt(sd[m]);
+  }
+}
+
+void World::PairForce(const TouchList& list, long m, Load* load) {
+  const PairIndex& p = pairs_[list.pair[m]];
+  const Place& a = place_[p.i];
+  const Place& b = place_[p.j];
+  const Motion& ma = motion_[p.i];
+  const Motion& mb = motion_[p.j];
+  const ContactConstants& c = pair_constants_[p.constants];
   ContactState s;
-  s.delta = rs - dist;
-  s.sqrt_delta = std::sqrt(s.delta);
-  s.n = d * (1.0 / dist);
-  const double cri = r_[i] - 0.5 * s.delta, crj = r_[j] - 0.5 * s.delta;
-  const Vec3 vrel = v_[i] - v_[j] - (cri * w_[i] + crj * w_[j]).cross(s.n);
+  s.delta = list.delta[m];
+  s.sqrt_delta = list.sqrt_delta[m];
+  s.root4_delta = list.root4_delta[m];
+  s.n = Vec3(list.dx[m], list.dy[m], list.dz[m]) * list.inv_dist[m];
+  const double cri = a.r - 0.5 * s.delta, crj = b.r - 0.5 * s.delta;
+  const Vec3 vrel = ma.v - mb.v - (cri * ma.w + crj * mb.w).cross(s.n);
   s.vn = vrel.dot(s.n);
   s.vt = vrel - s.vn * s.n;
-  s.w_rel = w_[i] - w_[j];
-  p.touching = true;
+  s.w_rel = ma.w - mb.w;
+  ContactHistory& h = pair_hist_[list.pair[m]];
+  Load& li = load[p.i];
+  Load& lj = load[p.j];
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
   if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
   Vec3 force = fn * s.n;
   if (use_tangential_) {
-    const Vec3 ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, p.h);
+    const Vec3 ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
     force += ft;
     const Vec3 tq = -s.n.cross(ft);
-    t[i] += cri * tq;
-    t[j] += crj * tq;
+    li.t += cri * tq;
+    lj.t += crj * tq;
   }
-  f[i] += force;
-  f[j] -= force;
+  li.f += force;
+  lj.f -= force;
   if (use_rolling_ && c.mu_r > 0) {
-    const Vec3 mr = RollingEpsd2::Calculate(c, s, fn, kt, dt_, p.h);
-    t[i] += mr;
-    t[j] -= mr;
+    const Vec3 mr = RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
+    li.t += mr;
+    lj.t -= mr;
   }
-  return true;
 }
 
 bool World::WallContact(int k, int i, const PlaneWall& w) {
-  const Vec3 rel = x_[i] - w.point;
+  const Vec3 rel = place_[i].x - w.point;
   const double dist = rel.dot(w.normal);
-  const double delta = r_[i] - dist;
-  bool inside = delta > 0 && dist > -r_[i] && time_ < w.active_until;
+  const double delta = place_[i].r - dist;
+  bool inside = delta > 0 && dist > -place_[i].r && time_ < w.active_until;
   if (inside && (w.half_u > 0 || w.half_v > 0)) {
     const Vec3 av = w.normal.cross(w.axis_u);
     inside = std::abs(rel.dot(w.axis_u)) <= w.half_u && std::abs(rel.dot(av)) <= w.half_v;
@@ -362,23 +419,24 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
   ContactState s;
   s.delta = delta;
   s.sqrt_delta = std::sqrt(delta);
+  s.root4_delta = std::sqrt(s.sqrt_delta);
   s.n = w.normal;
-  const double cri = r_[i] - 0.5 * delta;
-  const Vec3 contact = x_[i] - cri * s.n;
+  const double cri = place_[i].r - 0.5 * delta;
+  const Vec3 contact = place_[i].x - cri * s.n;
   Vec3 vwall = time_ < w.move_until ? w.velocity : Vec3::Zero();
   if (w.omega != 0) vwall += w.omega * w.rot_axis.cross(contact - w.pivot);
-  const Vec3 vrel = v_[i] - vwall - (cri * w_[i]).cross(s.n);
+  const Vec3 vrel = motion_[i].v - vwall - (cri * motion_[i].w).cross(s.n);
   s.vn = vrel.dot(s.n);
   s.vt = vrel - s.vn * s.n;
-  s.w_rel = w_[i] - w.omega * w.rot_axis;
+  s.w_rel = motion_[i].w - w.omega * w.rot_axis;
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
   if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
   Vec3 ft = Vec3::Zero();
   if (use_tangential_) ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
-  f_[i] += fn * s.n + ft;
-  t_[i] += cri * (-s.n.cross(ft));
-  if (use_rolling_ && c.mu_r > 0) t_[i] += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
+  load_[i].f += fn * s.n + ft;
+  load_[i].t += cri * (-s.n.cross(ft));
+  if (use_rolling_ && c.mu_r > 0) load_[i].t += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
   return true;
 }
 
@@ -387,15 +445,15 @@ bool World::FunnelContact(int k, int i) {
   const int slot = static_cast<int>(walls_.size()) + k;
   ContactHistory& h = wall_hist_[slot][i];
   // Cheap rejections first: most spheres are far from the funnel most of the time.
-  const double zi = x_[i].z();
-  const bool near_z = zi > w.z0 - r_[i] && zi < w.z1 + r_[i];
-  const double dx = x_[i].x() - w.x, dy = x_[i].y() - w.y;
+  const double zi = place_[i].x.z();
+  const bool near_z = zi > w.z0 - place_[i].r && zi < w.z1 + place_[i].r;
+  const double dx = place_[i].x.x() - w.x, dy = place_[i].x.y() - w.y;
   const double rho2 = dx * dx + dy * dy;
   // Inside this radius the sphere is farther than r from the surface: the distance to the
   // generating line is at least (min radius − ρ)·cos α, α the funnel's angle from the axis.
   const double cos_a =
       (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
-  const double rin = std::min(w.r0, w.r1) - r_[i] / cos_a;
+  const double rin = std::min(w.r0, w.r1) - place_[i].r / cos_a;
   if (!near_z || (rin > 0 && rho2 < rin * rin)) {
     if (wall_touch_[slot][i]) h = ContactHistory{}, wall_touch_[slot][i] = 0;
     return false;
@@ -403,13 +461,13 @@ bool World::FunnelContact(int k, int i) {
   // Closest point of the generating segment in the (ρ, z) half-plane of the sphere.
   const double rho = std::sqrt(rho2);
   const double sz = w.z1 - w.z0, sr = w.r1 - w.r0;
-  double u = ((rho - w.r0) * sr + (x_[i].z() - w.z0) * sz) / (sr * sr + sz * sz);
+  double u = ((rho - w.r0) * sr + (place_[i].x.z() - w.z0) * sz) / (sr * sr + sz * sz);
   u = std::clamp(u, 0.0, 1.0);
   const double qr = w.r0 + u * sr, qz = w.z0 + u * sz;
-  const double er = qr - rho, ez = qz - x_[i].z();  // from the sphere centre to the surface
+  const double er = qr - rho, ez = qz - place_[i].x.z();  // from the sphere centre to the surface
   const double dist = std::sqrt(er * er + ez * ez);
   const bool inside_side = rho < qr + 1e-12;
-  if (!(dist < r_[i]) || !inside_side || rho < 1e-12) {
+  if (!(dist < place_[i].r) || !inside_side || rho < 1e-12) {
     if (wall_touch_[slot][i]) h = ContactHistory{}, wall_touch_[slot][i] = 0;
     return false;
   }
@@ -417,7 +475,7 @@ bool World::FunnelContact(int k, int i) {
   const Vec3 to_wall = (er * radial + Vec3(0, 0, ez)) / dist;
   PlaneWall tangent;
   tangent.normal = -to_wall;
-  tangent.point = x_[i] + dist * to_wall;
+  tangent.point = place_[i].x + dist * to_wall;
   tangent.material = w.material;
   // Same contact law as a plane tangent to the funnel at the closest point (R* = r, m* = m).
   return WallContact(slot, i, tangent);
@@ -431,18 +489,21 @@ void World::ComputeForces() {
   const int nt = EffectiveThreads();
   int touching = 0;
   const long np = static_cast<long>(pairs_.size());
+  if (static_cast<int>(touch_lists_.size()) != nt) touch_lists_.assign(nt, {});
   if (nt == 1) {
     // One thread: pair forces go straight into the spheres' sums.
     for (int i = 0; i < n; ++i) {
-      f_[i] = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero();
-      t_[i] = Vec3::Zero();
+      load_[i].f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero();
+      load_[i].t = Vec3::Zero();
     }
-    for (long p = 0; p < np; ++p) touching += PairForce(pairs_[p], f_.data(), t_.data());
+    TouchList& list = touch_lists_[0];
+    FindTouching(0, np, &list);
+    ContactGeometry(&list);
+    for (long m = 0; m < list.count; ++m) PairForce(list, m, load_.data());
+    touching = static_cast<int>(list.count);
   } else {
-    if (static_cast<int>(fbuf_.size()) != nt || static_cast<int>(fbuf_[0].size()) != n) {
-      fbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
-      tbuf_.assign(nt, std::vector<Vec3>(n, Vec3::Zero()));
-    }
+    if (static_cast<int>(load_buf_.size()) != nt || static_cast<int>(load_buf_[0].size()) != n)
+      load_buf_.assign(nt, std::vector<Load>(n));
 #pragma omp parallel num_threads(nt) reduction(+ : touching)
     {
 #ifdef _OPENMP
@@ -450,12 +511,15 @@ void World::ComputeForces() {
 #else
       const int tid = 0;
 #endif
-      std::vector<Vec3>& fb = fbuf_[tid];
-      std::vector<Vec3>& tb = tbuf_[tid];
-      std::fill(fb.begin(), fb.end(), Vec3::Zero());
-      std::fill(tb.begin(), tb.end(), Vec3::Zero());
-#pragma omp for schedule(static)
-      for (long p = 0; p < np; ++p) touching += PairForce(pairs_[p], fb.data(), tb.data());
+      std::vector<Load>& lb = load_buf_[tid];
+      std::fill(lb.begin(), lb.end(), Load{Vec3::Zero(), Vec3::Zero()});
+      // Each thread takes one fixed contiguous block of pairs: the same sums for the same count.
+      const long begin = np * tid / nt, end = np * (tid + 1) / nt;
+      TouchList& list = touch_lists_[tid];
+      FindTouching(begin, end, &list);
+      ContactGeometry(&list);
+      for (long m = 0; m < list.count; ++m) PairForce(list, m, lb.data());
+      touching += static_cast<int>(list.count);
     }
   }
   pair_contacts_ = touching;
@@ -471,15 +535,15 @@ void World::ComputeForces() {
   for (int i = 0; i < n; ++i) {
     if (nt > 1) {
       Vec3 f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero(), t = Vec3::Zero();
-      for (int k = 0; k < nt; ++k) f += fbuf_[k][i], t += tbuf_[k][i];
-      f_[i] = f;
-      t_[i] = t;
+      for (int k = 0; k < nt; ++k) f += load_buf_[k][i].f, t += load_buf_[k][i].t;
+      load_[i].f = f;
+      load_[i].t = t;
     }
     for (int k = 0; k < nplanes; ++k) {
       // Most spheres are far from most walls: only those within reach or still marked as
       // touching (their history must be reset) go through the contact.
       const PlaneWall& w = planes[k];
-      if ((x_[i] - w.point).dot(w.normal) >= r_[i] && !wall_touch_[k][i]) continue;
+      if ((place_[i].x - w.point).dot(w.normal) >= place_[i].r && !wall_touch_[k][i]) continue;
       wall_touching += WallContact(k, i, w);
     }
     for (int k = 0; k < nfun; ++k) wall_touching += FunnelContact(k, i);
@@ -495,8 +559,8 @@ void World::ClumpForces(int nt) {
     Clump& c = clumps_[k];
     Vec3 f = c.mass * opt_.gravity, t = Vec3::Zero();
     for (int i = c.first; i < c.first + c.count; ++i) {
-      f += f_[i];
-      t += (x_[i] - c.x).cross(f_[i]) + t_[i];
+      f += load_[i].f;
+      t += (place_[i].x - c.x).cross(load_[i].f) + load_[i].t;
     }
     c.f = f;
     c.t = t;
@@ -539,8 +603,8 @@ void World::IntegrateClumpsFirstHalf(int nt) {
 
 std::vector<int> World::Coordination() const {
   std::vector<int> c(size(), 0);
-  for (const auto& p : pairs_)
-    if (p.touching) ++c[p.i], ++c[p.j];
+  for (size_t k = 0; k < pairs_.size(); ++k)
+    if (pair_touch_[k]) ++c[pairs_[k].i], ++c[pairs_[k].j];
   return c;
 }
 
@@ -563,8 +627,9 @@ std::vector<int> World::ParticleIndex() const {
 std::vector<int> World::ParticleCoordination() const {
   const std::vector<int> index = ParticleIndex();
   std::vector<std::pair<int, int>> touching;
-  for (const auto& p : pairs_)
-    if (p.touching) {
+  for (size_t k = 0; k < pairs_.size(); ++k)
+    if (pair_touch_[k]) {
+      const PairIndex& p = pairs_[k];
       const int a = index[p.i], b = index[p.j];
       touching.emplace_back(std::min(a, b), std::max(a, b));
     }
@@ -577,7 +642,7 @@ std::vector<int> World::ParticleCoordination() const {
 
 double World::MaxSpeed() const {
   double m = 0;
-  for (const auto& v : v_) m = std::max(m, v.squaredNorm());
+  for (const auto& s : motion_) m = std::max(m, s.v.squaredNorm());
   return std::sqrt(m);
 }
 
@@ -590,16 +655,16 @@ void World::Step() {
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
   for (int i = 0; i < n; ++i) {
     if (body_[i] >= 0) continue;
-    v_[i] += h * f_[i] / m_[i];
-    if (!lock_[i]) w_[i] += h * t_[i] / inertia_[i];
-    x_[i] += dt_ * v_[i];
+    motion_[i].v += h * load_[i].f / m_[i];
+    if (!lock_[i]) motion_[i].w += h * load_[i].t / inertia_[i];
+    place_[i].x += dt_ * motion_[i].v;
   }
   IntegrateClumpsFirstHalf(nt);
   if (!x_at_build_.empty()) {
     double max_disp2 = 0;
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
     for (int i = 0; i < n; ++i)
-      max_disp2 = std::max(max_disp2, (x_[i] - x_at_build_[i]).squaredNorm());
+      max_disp2 = std::max(max_disp2, (place_[i].x - x_at_build_[i]).squaredNorm());
     if (4 * max_disp2 > skin_ * skin_) dirty_ = true;
   }
   time_ += dt_;
@@ -607,8 +672,8 @@ void World::Step() {
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
   for (int i = 0; i < n; ++i) {
     if (body_[i] >= 0) continue;
-    v_[i] += h * f_[i] / m_[i];
-    if (!lock_[i]) w_[i] += h * t_[i] / inertia_[i];
+    motion_[i].v += h * load_[i].f / m_[i];
+    if (!lock_[i]) motion_[i].w += h * load_[i].t / inertia_[i];
   }
   const int nc = clump_count();
 #pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
@@ -629,7 +694,8 @@ double World::KineticEnergy() const {
   double e = 0;
   for (int i = 0; i < size(); ++i)
     if (body_[i] < 0)
-      e += 0.5 * m_[i] * v_[i].squaredNorm() + 0.5 * inertia_[i] * w_[i].squaredNorm();
+      e +=
+          0.5 * m_[i] * motion_[i].v.squaredNorm() + 0.5 * inertia_[i] * motion_[i].w.squaredNorm();
   for (const Clump& c : clumps_)
     e += 0.5 * c.mass * c.v.squaredNorm() + 0.5 * c.l_body.dot(c.l_body.cwiseQuotient(c.inertia));
   return e;
@@ -638,7 +704,7 @@ double World::KineticEnergy() const {
 double World::PotentialEnergy() const {
   double e = 0;
   for (int i = 0; i < size(); ++i)
-    if (body_[i] < 0) e -= m_[i] * opt_.gravity.dot(x_[i]);
+    if (body_[i] < 0) e -= m_[i] * opt_.gravity.dot(place_[i].x);
   for (const Clump& c : clumps_) e -= c.mass * opt_.gravity.dot(c.x);
   return e;
 }
@@ -647,16 +713,17 @@ double World::ElasticEnergy() const {
   double e = 0;
   for (const auto& p : pairs_) {
     const int i = p.i, j = p.j;
-    const double delta = r_[i] + r_[j] - (x_[i] - x_[j]).norm();
+    const double delta = place_[i].r + place_[j].r - (place_[i].x - place_[j].x).norm();
     if (delta > 0 && table_.has(mat_[i], mat_[j]))
-      e += NormalHertz::Energy(table_(mat_[i], mat_[j]), r_[i] * r_[j] / (r_[i] + r_[j]), delta);
+      e += NormalHertz::Energy(table_(mat_[i], mat_[j]),
+                               place_[i].r * place_[j].r / (place_[i].r + place_[j].r), delta);
   }
   for (int k = 0; k < static_cast<int>(walls_.size()); ++k) {
     const PlaneWall w = WallAt(k, time_);
     for (int i = 0; i < size(); ++i) {
-      const double delta = r_[i] - (x_[i] - w.point).dot(w.normal);
+      const double delta = place_[i].r - (place_[i].x - w.point).dot(w.normal);
       if (delta > 0 && table_.has(mat_[i], w.material))
-        e += NormalHertz::Energy(table_(mat_[i], w.material), r_[i], delta);
+        e += NormalHertz::Energy(table_(mat_[i], w.material), place_[i].r, delta);
     }
   }
   return e;

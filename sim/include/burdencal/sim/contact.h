@@ -68,6 +68,7 @@ struct ContactHistory {
 struct ContactState {
   double delta = 0;           // overlap (m), > 0
   double sqrt_delta = 0;      // √δ
+  double root4_delta = 0;     // δ^¼ (the damping's power)
   Vec3 n = Vec3::UnitZ();     // unit normal, from j to i
   double vn = 0;              // relative normal velocity (v_i − v_j)·n
   Vec3 vt = Vec3::Zero();     // relative tangential velocity at the contact point
@@ -96,7 +97,7 @@ struct NormalHertz {
   [[gnu::always_inline]] static double Calculate(const ContactConstants& c,
                                                  const ContactState& s, double* kt,
                                                  double* gamma_t) {
-    const double q = std::sqrt(s.sqrt_delta);  // δ^¼
+    const double q = s.root4_delta;
     *kt = c.kt0 * s.sqrt_delta;
     *gamma_t = c.gt0 * q;
     return c.kn0 * s.sqrt_delta * s.delta - c.gn0 * q * s.vn;

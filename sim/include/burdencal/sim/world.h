@@ -91,11 +91,11 @@ class World {
 
   double time() const { return time_; }
   double dt() const { return dt_; }
-  int size() const { return static_cast<int>(x_.size()); }
-  const Vec3& x(int i) const { return x_[i]; }
-  const Vec3& v(int i) const { return v_[i]; }
-  const Vec3& w(int i) const { return w_[i]; }
-  double radius(int i) const { return r_[i]; }
+  int size() const { return static_cast<int>(place_.size()); }
+  const Vec3& x(int i) const { return place_[i].x; }
+  const Vec3& v(int i) const { return motion_[i].v; }
+  const Vec3& w(int i) const { return motion_[i].w; }
+  double radius(int i) const { return place_[i].r; }
   double mass(int i) const { return m_[i]; }
   // The clump sphere i belongs to, -1 for a free sphere.
   int body_of(int i) const { return body_[i]; }
@@ -133,6 +133,18 @@ class World {
   double ElasticEnergy() const;    // stored in the Hertz springs
 
  private:
+  // Sphere state grouped by what the pair loop reads together: the touch test reads Place
+  // (one 32-byte load per sphere), the contact Motion, and it adds into Load.
+  struct alignas(32) Place {
+    Vec3 x;
+    double r;
+  };
+  struct Motion {
+    Vec3 v, w;
+  };
+  struct Load {
+    Vec3 f, t;
+  };
   void ComputeForces();
   void RebuildNeighbours();
   void CheckPairs();
@@ -149,10 +161,9 @@ class World {
   void ClumpForces(int nt);
   void PlaceClumpSpheres(int c);
   void NoteRadius(double radius, const Material& m);
-  struct PairSlot {
+  struct PairIndex {
     int i, j;
-    ContactHistory h;
-    bool touching;
+    int constants;  // index into pair_constants_
   };
   struct Species {
     int material;
@@ -166,15 +177,29 @@ class World {
     double mass;
     int first, count;  // member spheres first … first + count − 1
   };
-  // Force on i from one pair (adds to fi/ti and fj/tj).
-  bool PairForce(PairSlot& p, Vec3* f, Vec3* t);
+  // One thread's touching pairs of this step with their geometry, as arrays: the separation
+  // d = xᵢ − xⱼ, |d|², rᵢ + rⱼ (FindTouching), then 1/|d|, δ, √δ, δ^¼ (ContactGeometry).
+  struct TouchList {
+    long count = 0;
+    std::vector<int> pair;  // index into pairs_
+    std::vector<double> dx, dy, dz, dist2, rs, inv_dist, delta, sqrt_delta, root4_delta;
+    void Resize(size_t n);
+  };
+  // The pairs begin … end−1 that touch now; contacts that begin or end get a fresh history.
+  void FindTouching(long begin, long end, TouchList* list);
+  void ContactGeometry(TouchList* list);
+  // Force and torque of the list's contact m (adds to load[i] and load[j]).
+  void PairForce(const TouchList& list, long m, Load* load);
 
   const MaterialCard& card_;
   SimOptions opt_;
   PairTable table_;
   double dt_ = 0, time_ = 0;
-  std::vector<Vec3> x_, v_, w_, f_, t_, x_at_build_;
-  std::vector<double> r_, m_, inertia_;
+  std::vector<Place> place_;
+  std::vector<Motion> motion_;
+  std::vector<Load> load_;
+  std::vector<Vec3> x_at_build_;
+  std::vector<double> m_, inertia_;
   std::vector<int> mat_, species_, body_;
   std::vector<uint8_t> lock_;
   std::vector<Vec3> offset_;  // member sphere's position in its clump's principal frame
@@ -185,10 +210,15 @@ class World {
   std::vector<PlaneWall> walls_;
   std::vector<FunnelWall> funnels_;
   std::vector<PlaneWall> planes_now_;  // the planes at the current time (ComputeForces)
-  std::vector<PairSlot> pairs_;        // sorted by (i, j)
+  // Neighbour pairs sorted by (i, j); each pair's history and touching flag in parallel arrays
+  // so that the touch test streams only the indices.
+  std::vector<PairIndex> pairs_;
+  std::vector<ContactHistory> pair_hist_;
+  std::vector<uint8_t> pair_touch_;
+  std::vector<TouchList> touch_lists_;                  // per thread: its touching pairs this step
   std::vector<std::vector<ContactHistory>> wall_hist_;  // [plane, then funnel][sphere]
   std::vector<std::vector<uint8_t>> wall_touch_;
-  std::vector<std::vector<Vec3>> fbuf_, tbuf_;  // per-thread accumulators
+  std::vector<std::vector<Load>> load_buf_;  // per-thread accumulators
   int pair_contacts_ = 0, wall_contacts_ = 0, threads_ = 1;
   bool pairs_checked_ = false;
   bool use_tangential_ = true, use_rolling_ = true, use_cohesion_ = false;
