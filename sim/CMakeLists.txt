@@ -3,5 +3,12 @@ find_package(OpenMP REQUIRED)
 add_library(burdencal_sim src/card.cpp src/clump.cpp src/contact.cpp src/world.cpp src/scenarios.cpp src/liggghts.cpp src/heap.cpp src/vtk.cpp)
 target_include_directories(burdencal_sim PUBLIC include)
 target_link_libraries(burdencal_sim PUBLIC burdencal_io Eigen3::Eigen PRIVATE OpenMP::OpenMP_CXX NLopt::nlopt)
-# sqrt needs no errno in the contact kernels: lets the compiler emit the bare instruction.
-target_compile_options(burdencal_sim PRIVATE -fno-math-errno)
+# The pair kernel (World::PairKernel) is a loop over contacts that must vectorise, one contact
+# per SIMD lane:
+#  -fno-math-errno     sqrt sets no errno, so it is the bare instruction;
+#  -fno-trapping-math  no FP traps are used, so both sides of a choice may be computed;
+#  -fvect-cost-model=dynamic  -O3's cost model (-O2's refuses loops that need an epilogue);
+#  -ffp-contract=off   no contraction into FMA, so the kernel's clones (AVX-512, AVX2,
+#                      baseline) and machines with and without FMA give the same bits.
+target_compile_options(burdencal_sim PRIVATE -fno-math-errno -fno-trapping-math
+                       -fvect-cost-model=dynamic -ffp-contract=off)

@@ -309,22 +309,16 @@ void World::CheckPairs() {
   pairs_checked_ = true;
 }
 
-void World::TouchList::Resize(size_t n) {
-  for (auto* a : {&dx, &dy, &dz, &dist2, &rs, &inv_dist, &delta, &sqrt_delta, &root4_delta})
-    a->resize(n);
-  pair.resize(n);
-}
-
-void World::FindTouching(long begin, long end, TouchList* list) {
-  list->Resize(end - begin);
+void World::FindTouching(long begin, long end, std::vector<int>* touching) {
+  touching->resize(end - begin);
+  int* out = touching->data();
   long count = 0;
   for (long k = begin; k < end; ++k) {
     const PairIndex& p = pairs_[k];
     const Place& a = place_[p.i];
     const Place& b = place_[p.j];
-    const Vec3 d = a.x - b.x;
-    const double rs = a.r + b.r, dist2 = d.squaredNorm();
-    const bool touch = dist2 < rs * rs;
+    const double rs = a.r + b.r;
+    const bool touch = (a.x - b.x).squaredNorm() < rs * rs;
     if (touch != static_cast<bool>(pair_touch_[k])) {
       // A contact begins with a fresh history or ends and loses it.
       pair_hist_[k] = ContactHistory{};
@@ -332,71 +326,112 @@ void World::FindTouching(long begin, long end, TouchList* list) {
     }
     // Branch-free append: whether a neighbour pair touches is close to a coin toss in a
     // packed bed, so a branch here would be mispredicted about half the time.
-    list->pair[count] = static_cast<int>(k);
-    list->dx[count] = d.x(), list->dy[count] = d.y(), list->dz[count] = d.z();
-    list->dist2[count] = dist2, list->rs[count] = rs;
+    out[count] = static_cast<int>(k);
     count += touch;
   }
-  list->count = count;
+  touching->resize(count);
 }
 
-void World::ContactGeometry(TouchList* list) {
-  // The three square roots and the division of every contact, one after the other, form a
-  // long latency chain; done here for all contacts at once they overlap (and vectorise).
-  const long n = list->count;
-  const double* dist2 = list->dist2.data();
-  const double* rs = list->rs.data();
-  double* inv = list->inv_dist.data();
-  double* delta = list->delta.data();
-  double* sd = list->sqrt_delta.data();
-  double* q = list->root4_delta.data();
-#pragma omp simd
-  for (long m = 0; m < n; ++m) {
-    const double dist = std::sqrt(dist2[m]);
-    inv[m] = 1.0 / dist;
-    delta[m] = rs[m] - dist;
-    sd[m] = std::sqrt(delta[m]);
-    q[m] = std::sqrt(sd[m]);
+// One clone per instruction set, picked at load time; the loop runs one contact per SIMD lane
+// (with AVX-512, eight) over the block's arrays. Contraction into FMA is off for the sim
+// library, so every clone gives the same bits.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void World::PairKernel(
+    int count, double dt, bool tangential, bool rolling, bool cohesion, ContactBlock* b) {
+  // The switches as factors 1 or 0: the switched-off pieces are computed and then dropped
+  // (arithmetic, not branches, inside a vectorised loop).
+  const double on_t = tangential ? 1.0 : 0.0, on_r = rolling ? 1.0 : 0.0;
+  const double on_c = cohesion ? 1.0 : 0.0;
+  // Each contact reads and writes only its own column: no dependences between iterations.
+#pragma GCC ivdep
+  for (int m = 0; m < count; ++m) {
+    const V3 d = {b->d[0][m], b->d[1][m], b->d[2][m]};
+    const double dist = std::sqrt(Dot(d, d));
+    ContactState s;
+    s.delta = b->ri[m] + b->rj[m] - dist;
+    s.sqrt_delta = std::sqrt(s.delta);
+    s.root4_delta = std::sqrt(s.sqrt_delta);
+    s.n = (1.0 / dist) * d;
+    const double cri = b->ri[m] - 0.5 * s.delta, crj = b->rj[m] - 0.5 * s.delta;
+    const V3 wi = {b->wi[0][m], b->wi[1][m], b->wi[2][m]};
+    const V3 wj = {b->wj[0][m], b->wj[1][m], b->wj[2][m]};
+    const V3 dv = {b->dv[0][m], b->dv[1][m], b->dv[2][m]};
+    const V3 vrel = dv - Cross(cri * wi + crj * wj, s.n);
+    s.vn = Dot(vrel, s.n);
+    s.vt = vrel - s.vn * s.n;
+    s.w_rel = wi - wj;
+    ContactConstants c;
+    c.kn0 = b->kn0[m], c.gn0 = b->gn0[m], c.kt0 = b->kt0[m], c.gt0 = b->gt0[m];
+    c.mu_s = b->mu_s[m], c.mu_r = b->mu_r[m], c.r_star = b->r_star[m];
+    c.cohesion_area = b->cohesion_area[m];
+    ContactHistory h;
+    h.shear = {b->shear[0][m], b->shear[1][m], b->shear[2][m]};
+    h.rolling = {b->roll[0][m], b->roll[1][m], b->roll[2][m]};
+    double kt = 0, gt = 0;
+    const double fn_hertz = NormalHertz::Calculate(c, s, &kt, &gt);
+    const double fn = fn_hertz + on_c * CohesionSjkr::Calculate(c, s);
+    // With μr = 0 the rolling torque and its history stay zero (the cap is zero).
+    const V3 ft = on_t * TangentialHistory::Calculate(c, s, fn, kt, gt, dt, h);
+    const V3 mr = on_r * RollingEpsd2::Calculate(c, s, fn, kt, dt, h);
+    const V3 force = fn * s.n + ft;
+    const V3 tq = Cross(-1.0 * s.n, ft);
+    const V3 ti = cri * tq, tj = crj * tq;
+    const V3 shear = on_t * h.shear, roll = on_r * h.rolling;
+    b->shear[0][m] = shear.x, b->shear[1][m] = shear.y, b->shear[2][m] = shear.z;
+    b->roll[0][m] = roll.x, b->roll[1][m] = roll.y, b->roll[2][m] = roll.z;
+    b->force[0][m] = force.x, b->force[1][m] = force.y, b->force[2][m] = force.z;
+    b->torque_i[0][m] = ti.x, b->torque_i[1][m] = ti.y, b->torque_i[2][m] = ti.z;
+    b->torque_j[0][m] = tj.x, b->torque_j[1][m] = tj.y, b->torque_j[2][m] = tj.z;
+    b->rolling[0][m] = mr.x, b->rolling[1][m] = mr.y, b->rolling[2][m] = mr.z;
   }
 }
 
-void World::PairForce(const TouchList& list, long m, Load* load) {
-  const PairIndex& p = pairs_[list.pair[m]];
-  const Place& a = place_[p.i];
-  const Place& b = place_[p.j];
-  const Motion& ma = motion_[p.i];
-  const Motion& mb = motion_[p.j];
-  const ContactConstants& c = pair_constants_[p.constants];
-  ContactState s;
-  s.delta = list.delta[m];
-  s.sqrt_delta = list.sqrt_delta[m];
-  s.root4_delta = list.root4_delta[m];
-  s.n = Vec3(list.dx[m], list.dy[m], list.dz[m]) * list.inv_dist[m];
-  const double cri = a.r - 0.5 * s.delta, crj = b.r - 0.5 * s.delta;
-  const Vec3 vrel = ma.v - mb.v - (cri * ma.w + crj * mb.w).cross(s.n);
-  s.vn = vrel.dot(s.n);
-  s.vt = vrel - s.vn * s.n;
-  s.w_rel = ma.w - mb.w;
-  ContactHistory& h = pair_hist_[list.pair[m]];
-  Load& li = load[p.i];
-  Load& lj = load[p.j];
-  double kt = 0, gt = 0;
-  double fn = NormalHertz::Calculate(c, s, &kt, &gt);
-  if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
-  Vec3 force = fn * s.n;
-  if (use_tangential_) {
-    const Vec3 ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
-    force += ft;
-    const Vec3 tq = -s.n.cross(ft);
-    li.t += cri * tq;
-    lj.t += crj * tq;
-  }
-  li.f += force;
-  lj.f -= force;
-  if (use_rolling_ && c.mu_r > 0) {
-    const Vec3 mr = RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
-    li.t += mr;
-    lj.t -= mr;
+void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* load) {
+  const long n = static_cast<long>(touching.size());
+  for (long first = 0; first < n; first += ContactBlock::kSize) {
+    const int count = static_cast<int>(std::min<long>(ContactBlock::kSize, n - first));
+    // Gather: the block's contacts into columns (the kernel then reads only contiguous data).
+    for (int m = 0; m < count; ++m) {
+      const int k = touching[first + m];
+      const PairIndex& p = pairs_[k];
+      const Place& pa = place_[p.i];
+      const Place& pb = place_[p.j];
+      const Motion& ma = motion_[p.i];
+      const Motion& mb = motion_[p.j];
+      const ContactConstants& c = pair_constants_[p.constants];
+      const ContactHistory& h = pair_hist_[k];
+      for (int q = 0; q < 3; ++q) {
+        b->d[q][m] = pa.x[q] - pb.x[q];
+        b->dv[q][m] = ma.v[q] - mb.v[q];
+        b->wi[q][m] = ma.w[q];
+        b->wj[q][m] = mb.w[q];
+      }
+      b->shear[0][m] = h.shear.x, b->shear[1][m] = h.shear.y, b->shear[2][m] = h.shear.z;
+      b->roll[0][m] = h.rolling.x, b->roll[1][m] = h.rolling.y, b->roll[2][m] = h.rolling.z;
+      b->ri[m] = pa.r, b->rj[m] = pb.r;
+      b->kn0[m] = c.kn0, b->gn0[m] = c.gn0, b->kt0[m] = c.kt0, b->gt0[m] = c.gt0;
+      b->mu_s[m] = c.mu_s, b->mu_r[m] = c.mu_r, b->r_star[m] = c.r_star;
+      b->cohesion_area[m] = c.cohesion_area;
+    }
+    PairKernel(count, dt_, use_tangential_, use_rolling_, use_cohesion_, b);
+    // Scatter: histories back, and the sums onto the spheres in contact order (the same sums
+    // for the same thread count).
+    for (int m = 0; m < count; ++m) {
+      const int k = touching[first + m];
+      const PairIndex& p = pairs_[k];
+      ContactHistory& h = pair_hist_[k];
+      h.shear = {b->shear[0][m], b->shear[1][m], b->shear[2][m]};
+      h.rolling = {b->roll[0][m], b->roll[1][m], b->roll[2][m]};
+      Load& li = load[p.i];
+      Load& lj = load[p.j];
+      const Vec3 f(b->force[0][m], b->force[1][m], b->force[2][m]);
+      const Vec3 mr(b->rolling[0][m], b->rolling[1][m], b->rolling[2][m]);
+      li.t += Vec3(b->torque_i[0][m], b->torque_i[1][m], b->torque_i[2][m]);
+      lj.t += Vec3(b->torque_j[0][m], b->torque_j[1][m], b->torque_j[2][m]);
+      li.f += f;
+      lj.f -= f;
+      li.t += mr;
+      lj.t -= mr;
+    }
   }
 }
 
@@ -420,23 +455,25 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
   s.delta = delta;
   s.sqrt_delta = std::sqrt(delta);
   s.root4_delta = std::sqrt(s.sqrt_delta);
-  s.n = w.normal;
+  const Vec3& n = w.normal;
+  s.n = ToV3(n);
   const double cri = place_[i].r - 0.5 * delta;
-  const Vec3 contact = place_[i].x - cri * s.n;
+  const Vec3 contact = place_[i].x - cri * n;
   Vec3 vwall = time_ < w.move_until ? w.velocity : Vec3::Zero();
   if (w.omega != 0) vwall += w.omega * w.rot_axis.cross(contact - w.pivot);
-  const Vec3 vrel = motion_[i].v - vwall - (cri * motion_[i].w).cross(s.n);
-  s.vn = vrel.dot(s.n);
-  s.vt = vrel - s.vn * s.n;
-  s.w_rel = motion_[i].w - w.omega * w.rot_axis;
+  const Vec3 vrel = motion_[i].v - vwall - (cri * motion_[i].w).cross(n);
+  s.vn = vrel.dot(n);
+  s.vt = ToV3(vrel - s.vn * n);
+  s.w_rel = ToV3(motion_[i].w - w.omega * w.rot_axis);
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
   if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
   Vec3 ft = Vec3::Zero();
-  if (use_tangential_) ft = TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h);
-  load_[i].f += fn * s.n + ft;
-  load_[i].t += cri * (-s.n.cross(ft));
-  if (use_rolling_ && c.mu_r > 0) load_[i].t += RollingEpsd2::Calculate(c, s, fn, kt, dt_, h);
+  if (use_tangential_) ft = ToVec3(TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h));
+  load_[i].f += fn * n + ft;
+  load_[i].t += cri * (-n.cross(ft));
+  if (use_rolling_ && c.mu_r > 0)
+    load_[i].t += ToVec3(RollingEpsd2::Calculate(c, s, fn, kt, dt_, h));
   return true;
 }
 
@@ -489,18 +526,17 @@ void World::ComputeForces() {
   const int nt = EffectiveThreads();
   int touching = 0;
   const long np = static_cast<long>(pairs_.size());
-  if (static_cast<int>(touch_lists_.size()) != nt) touch_lists_.assign(nt, {});
+  if (static_cast<int>(touching_.size()) != nt) touching_.assign(nt, {}), blocks_.resize(nt);
   if (nt == 1) {
     // One thread: pair forces go straight into the spheres' sums.
     for (int i = 0; i < n; ++i) {
       load_[i].f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero();
       load_[i].t = Vec3::Zero();
     }
-    TouchList& list = touch_lists_[0];
+    std::vector<int>& list = touching_[0];
     FindTouching(0, np, &list);
-    ContactGeometry(&list);
-    for (long m = 0; m < list.count; ++m) PairForce(list, m, load_.data());
-    touching = static_cast<int>(list.count);
+    PairForces(list, &blocks_[0], load_.data());
+    touching = static_cast<int>(list.size());
   } else {
     if (static_cast<int>(load_buf_.size()) != nt || static_cast<int>(load_buf_[0].size()) != n)
       load_buf_.assign(nt, std::vector<Load>(n));
@@ -515,11 +551,10 @@ void World::ComputeForces() {
       std::fill(lb.begin(), lb.end(), Load{Vec3::Zero(), Vec3::Zero()});
       // Each thread takes one fixed contiguous block of pairs: the same sums for the same count.
       const long begin = np * tid / nt, end = np * (tid + 1) / nt;
-      TouchList& list = touch_lists_[tid];
+      std::vector<int>& list = touching_[tid];
       FindTouching(begin, end, &list);
-      ContactGeometry(&list);
-      for (long m = 0; m < list.count; ++m) PairForce(list, m, lb.data());
-      touching += static_cast<int>(list.count);
+      PairForces(list, &blocks_[tid], lb.data());
+      touching += static_cast<int>(list.size());
     }
   }
   pair_contacts_ = touching;

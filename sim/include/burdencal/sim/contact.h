@@ -17,6 +17,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -58,45 +59,68 @@ struct ContactConstants {
   static ContactConstants From(const PairCoefficients& c, double r_star, double m_star);
 };
 
+// A 3-vector of plain doubles for the contact kernels. It holds no SIMD intrinsics (Eigen's
+// Vec3 does), so a loop over contacts vectorises across contacts, one contact per SIMD lane.
+struct V3 {
+  double x = 0, y = 0, z = 0;
+};
+#define BURDENCAL_LANE [[gnu::always_inline]] inline
+BURDENCAL_LANE V3 operator+(const V3& a, const V3& b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+BURDENCAL_LANE V3 operator-(const V3& a, const V3& b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+BURDENCAL_LANE V3 operator*(double s, const V3& a) { return {s * a.x, s * a.y, s * a.z}; }
+BURDENCAL_LANE double Dot(const V3& a, const V3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+BURDENCAL_LANE V3 Cross(const V3& a, const V3& b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+// Component-wise choice, written so that it compiles to a blend inside a vectorised loop.
+BURDENCAL_LANE V3 Select(bool c, const V3& a, const V3& b) {
+  return {c ? a.x : b.x, c ? a.y : b.y, c ? a.z : b.z};
+}
+inline V3 ToV3(const Vec3& v) { return {v.x(), v.y(), v.z()}; }
+inline Vec3 ToVec3(const V3& v) { return Vec3(v.x, v.y, v.z); }
+
 // Per-contact state: named history slots (LIGGGHTS style), reset when the contact ends.
 struct ContactHistory {
-  Vec3 shear = Vec3::Zero();    // tangential spring elongation δₜ (m)
-  Vec3 rolling = Vec3::Zero();  // EPSD2 rolling torque (N m)
+  V3 shear;    // tangential spring elongation δₜ (m)
+  V3 rolling;  // EPSD2 rolling torque (N m)
 };
 
 // Geometry and kinematics of one contact, filled by the caller.
 struct ContactState {
-  double delta = 0;           // overlap (m), > 0
-  double sqrt_delta = 0;      // √δ
-  double root4_delta = 0;     // δ^¼ (the damping's power)
-  Vec3 n = Vec3::UnitZ();     // unit normal, from j to i
-  double vn = 0;              // relative normal velocity (v_i − v_j)·n
-  Vec3 vt = Vec3::Zero();     // relative tangential velocity at the contact point
-  Vec3 w_rel = Vec3::Zero();  // ω_i − ω_j
+  double delta = 0;        // overlap (m), > 0
+  double sqrt_delta = 0;   // √δ
+  double root4_delta = 0;  // δ^¼ (the damping's power)
+  V3 n = {0, 0, 1};        // unit normal, from j to i
+  double vn = 0;           // relative normal velocity (v_i − v_j)·n
+  V3 vt;                   // relative tangential velocity at the contact point
+  V3 w_rel;                // ω_i − ω_j
 };
+
+// The kernels below are branch-free (choices are blends): they run in vectorised loops.
 
 // Keeps a history vector in the tangent plane without changing its length (the contact rotates).
 // The rescale factor 1/√(1 − x), x = (h·n)²/|h|², is taken from its series when x is small —
 // the normal turns little in one step, so x ~ 1e-6 and the series is good to 1e-12 — and
 // from the square root otherwise.
-[[gnu::always_inline]] inline void ProjectKeepingLength(Vec3& h, const Vec3& n) {
-  const double len2 = h.squaredNorm();
-  if (len2 == 0) return;
-  const double hn = h.dot(n);
-  h -= hn * n;
-  const double x = hn * hn / len2;
-  if (x < 1e-4)
-    h *= 1 + x * (0.5 + 0.375 * x);
-  else if (x < 1 - 1e-12)
-    h *= 1 / std::sqrt(1 - x);
+BURDENCAL_LANE void ProjectKeepingLength(V3& h, const V3& n) {
+  const double len2 = Dot(h, h);
+  const double hn = Dot(h, n);
+  h = h - hn * n;
+  // Every expression is evaluated and then chosen from, so the compiler may vectorise (a
+  // division under a condition would stay a branch); unused results may be inf or NaN.
+  const double x_any = hn * hn / len2;
+  const double x = len2 > 0 ? x_any : 0.0;
+  const double series = 1 + x * (0.5 + 0.375 * x);
+  const double exact = 1 / std::sqrt(1 - x);  // unused (blended away) when x is small or ~1
+  const double scale = x < 1e-4 ? series : (x < 1 - 1e-12 ? exact : 1.0);
+  h = scale * h;
 }
 
 struct NormalHertz {
   // Returns Fₙ (may be slightly negative at the end of a damped contact, as in LIGGGHTS without
   // limitForce); sets kt and gamma_t for the tangential piece.
-  [[gnu::always_inline]] static double Calculate(const ContactConstants& c,
-                                                 const ContactState& s, double* kt,
-                                                 double* gamma_t) {
+  BURDENCAL_LANE static double Calculate(const ContactConstants& c, const ContactState& s,
+                                         double* kt, double* gamma_t) {
     const double q = s.root4_delta;
     *kt = c.kt0 * s.sqrt_delta;
     *gamma_t = c.gt0 * q;
@@ -110,44 +134,44 @@ struct NormalHertz {
 
 struct TangentialHistory {
   // Updates the spring (projected onto the current tangent plane), returns Fₜ on i.
-  [[gnu::always_inline]] static Vec3 Calculate(const ContactConstants& c, const ContactState& s,
-                                               double fn, double kt, double gamma_t, double dt,
-                                               ContactHistory& h) {
+  BURDENCAL_LANE static V3 Calculate(const ContactConstants& c, const ContactState& s, double fn,
+                                     double kt, double gamma_t, double dt, ContactHistory& h) {
     ProjectKeepingLength(h.shear, s.n);
-    h.shear += s.vt * dt;
-    const Vec3 spring = -kt * h.shear;
+    h.shear = h.shear + dt * s.vt;
+    const V3 spring = -kt * h.shear;
     const double cap = c.mu_s * std::max(fn, 0.0);
-    const double f2 = spring.squaredNorm();
-    if (f2 > cap * cap) {
-      // Coulomb (Eq. 13): the spring is truncated to the friction limit; sliding, no damping.
-      const double ratio = cap / std::sqrt(f2);
-      h.shear *= ratio;
-      return spring * ratio;
-    }
-    return spring - gamma_t * s.vt;
+    const double f2 = Dot(spring, spring);
+    // Coulomb (Eq. 13): beyond the friction limit the spring is truncated to it; sliding, no
+    // damping.
+    const bool slide = f2 > cap * cap;
+    const double ratio = cap / std::sqrt(f2);  // used only when sliding (then f2 > 0)
+    h.shear = Select(slide, ratio * h.shear, h.shear);
+    return Select(slide, ratio * spring, spring - gamma_t * s.vt);
   }
 };
 
 struct RollingEpsd2 {
   // Returns the rolling torque on i (j receives its negative).
-  [[gnu::always_inline]] static Vec3 Calculate(const ContactConstants& c, const ContactState& s,
-                                               double fn, double kt, double dt,
-                                               ContactHistory& h) {
+  BURDENCAL_LANE static V3 Calculate(const ContactConstants& c, const ContactState& s, double fn,
+                                     double kt, double dt, ContactHistory& h) {
     // Torsion (rotation about the normal) does not contribute (LIGGGHTS torsionTorque off).
-    const Vec3 wr = s.w_rel - s.w_rel.dot(s.n) * s.n;
+    const V3 wr = s.w_rel - Dot(s.w_rel, s.n) * s.n;
     ProjectKeepingLength(h.rolling, s.n);
     const double kr = kt * c.r_star * c.r_star;
-    h.rolling -= kr * dt * wr;
+    h.rolling = h.rolling - (kr * dt) * wr;
     const double cap = c.mu_r * c.r_star * std::max(fn, 0.0);
-    const double m2 = h.rolling.squaredNorm();
-    if (m2 > cap * cap) h.rolling *= cap / std::sqrt(m2);
-    return h.rolling;
+    const double m2 = Dot(h.rolling, h.rolling);
+    const double ratio = cap / std::sqrt(m2);  // used only when capped (then m2 > 0)
+    const double scale = m2 > cap * cap ? ratio : 1.0;
+    const V3 torque = scale * h.rolling;
+    h.rolling = torque;
+    return torque;
   }
 };
 
 struct CohesionSjkr {
   // Contact area of two spheres of effective radius R* at overlap δ: π·(2R*δ).
-  static double Calculate(const ContactConstants& c, const ContactState& s) {
+  BURDENCAL_LANE static double Calculate(const ContactConstants& c, const ContactState& s) {
     return -c.cohesion_area * s.delta;
   }
 };

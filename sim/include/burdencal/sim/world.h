@@ -177,19 +177,26 @@ class World {
     double mass;
     int first, count;  // member spheres first … first + count − 1
   };
-  // One thread's touching pairs of this step with their geometry, as arrays: the separation
-  // d = xᵢ − xⱼ, |d|², rᵢ + rⱼ (FindTouching), then 1/|d|, δ, √δ, δ^¼ (ContactGeometry).
-  struct TouchList {
-    long count = 0;
-    std::vector<int> pair;  // index into pairs_
-    std::vector<double> dx, dy, dz, dist2, rs, inv_dist, delta, sqrt_delta, root4_delta;
-    void Resize(size_t n);
+  // The pairs begin … end−1 that touch now (indices into pairs_); contacts that begin or end
+  // get a fresh history.
+  void FindTouching(long begin, long end, std::vector<int>* touching);
+  // Up to kSize contacts as columns, small enough to stay in L1. In: separation d = xᵢ − xⱼ,
+  // radii, relative velocity, spins, the pair's constants and the histories. Out: the updated
+  // histories, the force on i, the tangential force's torques on i and j, and the rolling
+  // torque on i (j receives the opposite force and rolling torque).
+  struct ContactBlock {
+    static constexpr int kSize = 64;
+    using Column = double[kSize];
+    alignas(64) Column d[3], dv[3], wi[3], wj[3], ri, rj;
+    alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_r, r_star, cohesion_area;
+    alignas(64) Column shear[3], roll[3];
+    alignas(64) Column force[3], torque_i[3], torque_j[3], rolling[3];
   };
-  // The pairs begin … end−1 that touch now; contacts that begin or end get a fresh history.
-  void FindTouching(long begin, long end, TouchList* list);
-  void ContactGeometry(TouchList* list);
-  // Force and torque of the list's contact m (adds to load[i] and load[j]).
-  void PairForce(const TouchList& list, long m, Load* load);
+  // The contact laws (contact.h) for the block's first count contacts.
+  static void PairKernel(int count, double dt, bool tangential, bool rolling, bool cohesion,
+                         ContactBlock* b);
+  // All touching contacts, block by block, added onto load.
+  void PairForces(const std::vector<int>& touching, ContactBlock* block, Load* load);
 
   const MaterialCard& card_;
   SimOptions opt_;
@@ -215,7 +222,8 @@ class World {
   std::vector<PairIndex> pairs_;
   std::vector<ContactHistory> pair_hist_;
   std::vector<uint8_t> pair_touch_;
-  std::vector<TouchList> touch_lists_;                  // per thread: its touching pairs this step
+  std::vector<std::vector<int>> touching_;              // per thread: its touching pairs this step
+  std::vector<ContactBlock> blocks_;                    // per thread
   std::vector<std::vector<ContactHistory>> wall_hist_;  // [plane, then funnel][sphere]
   std::vector<std::vector<uint8_t>> wall_touch_;
   std::vector<std::vector<Load>> load_buf_;  // per-thread accumulators
