@@ -374,14 +374,13 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void World::PairKer
     const V3 mr = on_r * RollingEpsd2::Calculate(c, s, fn, kt, dt, h);
     const V3 force = fn * s.n + ft;
     const V3 tq = Cross(-1.0 * s.n, ft);
-    const V3 ti = cri * tq, tj = crj * tq;
+    const V3 ti = cri * tq + mr, tj = crj * tq - mr;
     const V3 shear = on_t * h.shear, roll = on_r * h.rolling;
     b->shear[0][m] = shear.x, b->shear[1][m] = shear.y, b->shear[2][m] = shear.z;
     b->roll[0][m] = roll.x, b->roll[1][m] = roll.y, b->roll[2][m] = roll.z;
     b->force[0][m] = force.x, b->force[1][m] = force.y, b->force[2][m] = force.z;
     b->torque_i[0][m] = ti.x, b->torque_i[1][m] = ti.y, b->torque_i[2][m] = ti.z;
     b->torque_j[0][m] = tj.x, b->torque_j[1][m] = tj.y, b->torque_j[2][m] = tj.z;
-    b->rolling[0][m] = mr.x, b->rolling[1][m] = mr.y, b->rolling[2][m] = mr.z;
   }
 }
 
@@ -424,13 +423,10 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       Load& li = load[p.i];
       Load& lj = load[p.j];
       const Vec3 f(b->force[0][m], b->force[1][m], b->force[2][m]);
-      const Vec3 mr(b->rolling[0][m], b->rolling[1][m], b->rolling[2][m]);
-      li.t += Vec3(b->torque_i[0][m], b->torque_i[1][m], b->torque_i[2][m]);
-      lj.t += Vec3(b->torque_j[0][m], b->torque_j[1][m], b->torque_j[2][m]);
       li.f += f;
       lj.f -= f;
-      li.t += mr;
-      lj.t -= mr;
+      li.t += Vec3(b->torque_i[0][m], b->torque_i[1][m], b->torque_i[2][m]);
+      lj.t += Vec3(b->torque_j[0][m], b->torque_j[1][m], b->torque_j[2][m]);
     }
   }
 }
@@ -566,22 +562,35 @@ void World::ComputeForces() {
   for (int k = 0; k < static_cast<int>(walls_.size()); ++k) planes.push_back(WallAt(k, time_));
   const int nplanes = static_cast<int>(planes.size()), nfun = static_cast<int>(funnels_.size());
   int wall_touching = 0;
-#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(+ : wall_touching)
-  for (int i = 0; i < n; ++i) {
+  // Static schedules over the same range give each thread the same spheres in every loop, so
+  // the loops need no barriers between them.
+#pragma omp parallel num_threads(nt) if (nt > 1) reduction(+ : wall_touching)
+  {
     if (nt > 1) {
-      Vec3 f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero(), t = Vec3::Zero();
-      for (int k = 0; k < nt; ++k) f += load_buf_[k][i].f, t += load_buf_[k][i].t;
-      load_[i].f = f;
-      load_[i].t = t;
+#pragma omp for schedule(static) nowait
+      for (int i = 0; i < n; ++i) {
+        Vec3 f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero(), t = Vec3::Zero();
+        for (int k = 0; k < nt; ++k) f += load_buf_[k][i].f, t += load_buf_[k][i].t;
+        load_[i].f = f;
+        load_[i].t = t;
+      }
     }
     for (int k = 0; k < nplanes; ++k) {
       // Most spheres are far from most walls: only those within reach or still marked as
       // touching (their history must be reset) go through the contact.
       const PlaneWall& w = planes[k];
-      if ((place_[i].x - w.point).dot(w.normal) >= place_[i].r && !wall_touch_[k][i]) continue;
-      wall_touching += WallContact(k, i, w);
+      const Vec3 p = w.point, nrm = w.normal;
+      const uint8_t* touch = wall_touch_[k].data();
+#pragma omp for schedule(static) nowait
+      for (int i = 0; i < n; ++i) {
+        if ((place_[i].x - p).dot(nrm) >= place_[i].r && !touch[i]) continue;
+        wall_touching += WallContact(k, i, w);
+      }
     }
-    for (int k = 0; k < nfun; ++k) wall_touching += FunnelContact(k, i);
+    for (int k = 0; k < nfun; ++k) {
+#pragma omp for schedule(static) nowait
+      for (int i = 0; i < n; ++i) wall_touching += FunnelContact(k, i);
+    }
   }
   wall_contacts_ = wall_touching;
   ClumpForces(nt);
@@ -687,21 +696,25 @@ void World::Step() {
   const double h = 0.5 * dt_;
   const int n = size();
   const int nt = EffectiveThreads();
-#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
+  // The largest displacement since the last neighbour build, taken in the same pass.
+  const bool track = !x_at_build_.empty();
+  double max_disp2 = 0;
+#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
   for (int i = 0; i < n; ++i) {
     if (body_[i] >= 0) continue;
     motion_[i].v += h * load_[i].f / m_[i];
     if (!lock_[i]) motion_[i].w += h * load_[i].t / inertia_[i];
     place_[i].x += dt_ * motion_[i].v;
+    if (track) max_disp2 = std::max(max_disp2, (place_[i].x - x_at_build_[i]).squaredNorm());
   }
   IntegrateClumpsFirstHalf(nt);
-  if (!x_at_build_.empty()) {
-    double max_disp2 = 0;
+  if (track && clump_count() > 0) {
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
     for (int i = 0; i < n; ++i)
-      max_disp2 = std::max(max_disp2, (place_[i].x - x_at_build_[i]).squaredNorm());
-    if (4 * max_disp2 > skin_ * skin_) dirty_ = true;
+      if (body_[i] >= 0)
+        max_disp2 = std::max(max_disp2, (place_[i].x - x_at_build_[i]).squaredNorm());
   }
+  if (4 * max_disp2 > skin_ * skin_) dirty_ = true;
   time_ += dt_;
   ComputeForces();
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)

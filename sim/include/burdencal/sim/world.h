@@ -182,15 +182,15 @@ class World {
   void FindTouching(long begin, long end, std::vector<int>* touching);
   // Up to kSize contacts as columns, small enough to stay in L1. In: separation d = xᵢ − xⱼ,
   // radii, relative velocity, spins, the pair's constants and the histories. Out: the updated
-  // histories, the force on i, the tangential force's torques on i and j, and the rolling
-  // torque on i (j receives the opposite force and rolling torque).
+  // histories, the force on i (j receives its opposite) and the torques on i and j (from the
+  // tangential force and the rolling torque).
   struct ContactBlock {
     static constexpr int kSize = 64;
     using Column = double[kSize];
     alignas(64) Column d[3], dv[3], wi[3], wj[3], ri, rj;
     alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_r, r_star, cohesion_area;
     alignas(64) Column shear[3], roll[3];
-    alignas(64) Column force[3], torque_i[3], torque_j[3], rolling[3];
+    alignas(64) Column force[3], torque_i[3], torque_j[3];
   };
   // The contact laws (contact.h) for the block's first count contacts.
   static void PairKernel(int count, double dt, bool tangential, bool rolling, bool cohesion,
