@@ -133,6 +133,58 @@ RollResult ReadLiggghtsRoll(const std::string& dir, double radius_m) {
   return r;
 }
 
+std::string WriteLiggghtsTiltDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  double start_deg, double rate_deg_s, double dt_s,
+                                  double duration_s, const std::string& dir) {
+  const Material& p = card.material(o.material);
+  const double d = DiameterOf(card, o), g = -o.sim.gravity.z();
+  std::ostringstream in;
+  in << "# burdencal: one glued " << p.name << " particle on a "
+     << card.material(o.surface).name << " plane tilting from " << start_deg << " deg at "
+     << rate_deg_s << " deg/s (gravity turns, the plane is z = 0)\n"
+     << kDeckPreamble << "region reg block -0.05 1.0 -0.05 0.05 -0.01 0.1 units box\n"
+     << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
+     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
+     << fmt::format("variable tilt equal {:.12g}+{:.12g}*time\n", start_deg, rate_deg_s)
+     << fmt::format("fix gravi all gravity {} chute v_tilt\n", g)
+     << "fix plane all " << kWallModel << " primitive type 2 zplane 0.0\n"
+     << fmt::format("create_atoms 1 single 0 0 {:.9g} units box\n", 0.5 * d)
+     << fmt::format("set atom 1 diameter {:.9g} density {:.9g}\n", d, p.density_kgm3)
+     << "velocity all set 0 0 0\n"
+     << "# translation only: the particle is glued to its plate and cannot roll\n"
+     << "fix integr all nve\n"
+     << "variable t equal time\nvariable x equal x[1]\nvariable vx equal vx[1]\n"
+     << "fix out all print 10 \"${t} ${x} ${vx}\" file traj.txt screen no\n"
+     << "thermo 100000\n"
+     << fmt::format("run {}\n", static_cast<long>(std::ceil(duration_s / dt_s)));
+  std::filesystem::create_directories(dir);
+  const auto path = std::filesystem::path(dir) / "in.tilt";
+  io::WriteFileAtomic(path, in.str());
+  return path.string();
+}
+
+TiltResult ReadLiggghtsTilt(const std::string& dir, double start_deg, double rate_deg_s) {
+  const auto path = std::filesystem::path(dir) / "traj.txt";
+  std::ifstream in(path);
+  if (!in) throw InputError(path.string(), "LIGGGHTS wrote no trajectory");
+  TiltResult r;
+  SlideOnset onset;
+  std::string line;
+  double t, x, vx;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    if (!(ls >> t >> x >> vx)) continue;
+    r.trajectory.push_back({t, Vec3(x, 0, 0), Vec3(vx, 0, 0)});
+    r.plane_deg.push_back(start_deg + rate_deg_s * t);
+    r.slide_m.push_back(x);
+    if (onset.Add(t, std::abs(vx)) && r.onset_angle_deg < 0)
+      r.onset_angle_deg = start_deg + rate_deg_s * onset.time_s();
+  }
+  if (r.trajectory.size() < 8) throw InputError(path.string(), "LIGGGHTS trajectory too short");
+  return r;
+}
+
 DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m) {
   const auto path = std::filesystem::path(dir) / "traj.txt";
   std::ifstream in(path);

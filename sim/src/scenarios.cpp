@@ -104,6 +104,18 @@ double RollAcceleration(const RollResult& r) {
   return A.colPivHouseholderQr().solve(b)[2];
 }
 
+bool SlideOnset::Add(double t, double v) {
+  if (t0_ >= 0) return true;
+  if (t <= 0.05) return false;
+  if (t_quarter_ < 0 && v > 2.5e-4) t_quarter_ = t, v_quarter_ = v;
+  if (t_quarter_ >= 0 && v > 1e-3) {
+    const double a = std::sqrt(v_quarter_), b = std::sqrt(v);
+    t0_ = t_quarter_ - (t - t_quarter_) * a / std::max(b - a, 1e-12);
+    return true;
+  }
+  return false;
+}
+
 TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,
                         double rate_deg_s, double max_deg) {
   if (!(rate_deg_s > 0)) throw InputError(card.file(), "tilt rate must be > 0");
@@ -126,10 +138,10 @@ TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, doub
   const double t_max = (max_deg - start_deg) / rate_deg_s;
   double next_sample = 0;
   // Position s along the plane in the plane's frame: constant while the particle sticks (up to
-  // µm of elastic creep). With μk = μs the sliding speed grows as (t − t₀)² after onset, so t₀
-  // is back-extrapolated from the first instants at 0.25 and 1 mm/s, where √v is linear in t.
-  double s_prev = 0, t_quarter = -1, v_quarter = 0;
+  // µm of elastic creep).
+  double s_prev = 0;
   bool have_prev = false;
+  SlideOnset onset;
   while (world.time() < t_max) {
     const PlaneWall w = world.WallAt(0, world.time());
     const Vec3 dir = w.normal.cross(w.rot_axis).normalized();  // along the plane
@@ -141,15 +153,9 @@ TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, doub
       out.slide_m.push_back(s);
       next_sample += 1.0 / o.sample_fps;
     }
-    if (have_prev && world.time() > 0.05) {
-      const double v = std::abs(s - s_prev) / world.dt();
-      if (t_quarter < 0 && v > 2.5e-4) t_quarter = world.time(), v_quarter = v;
-      if (t_quarter >= 0 && v > 1e-3) {
-        const double a = std::sqrt(v_quarter), b = std::sqrt(v);
-        const double t0 = t_quarter - (world.time() - t_quarter) * a / std::max(b - a, 1e-12);
-        out.onset_angle_deg = start_deg + rate_deg_s * t0;
-        break;
-      }
+    if (have_prev && onset.Add(world.time(), std::abs(s - s_prev) / world.dt())) {
+      out.onset_angle_deg = start_deg + rate_deg_s * onset.time_s();
+      break;
     }
     s_prev = s;
     have_prev = true;

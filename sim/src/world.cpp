@@ -332,55 +332,69 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
   touching->resize(count);
 }
 
-// One clone per instruction set, picked at load time; the loop runs one contact per SIMD lane
+// One contact of a ContactBlock (column m) with constants c; the switches as factors 1 or 0.
+[[gnu::always_inline]] inline void World::ContactLane(int m, const ContactConstants& c, double dt,
+                                                      double on_t, double on_r, double on_c,
+                                                      ContactBlock* b) {
+  const V3 d = {b->d[0][m], b->d[1][m], b->d[2][m]};
+  const double dist = std::sqrt(Dot(d, d));
+  ContactState s;
+  s.delta = b->ri[m] + b->rj[m] - dist;
+  s.sqrt_delta = std::sqrt(s.delta);
+  s.root4_delta = std::sqrt(s.sqrt_delta);
+  s.n = (1.0 / dist) * d;
+  const double cri = b->ri[m] - 0.5 * s.delta, crj = b->rj[m] - 0.5 * s.delta;
+  const V3 wi = {b->wi[0][m], b->wi[1][m], b->wi[2][m]};
+  const V3 wj = {b->wj[0][m], b->wj[1][m], b->wj[2][m]};
+  const V3 dv = {b->dv[0][m], b->dv[1][m], b->dv[2][m]};
+  const V3 vrel = dv - Cross(cri * wi + crj * wj, s.n);
+  s.vn = Dot(vrel, s.n);
+  s.vt = vrel - s.vn * s.n;
+  s.w_rel = wi - wj;
+  ContactHistory h;
+  h.shear = {b->shear[0][m], b->shear[1][m], b->shear[2][m]};
+  h.rolling = {b->roll[0][m], b->roll[1][m], b->roll[2][m]};
+  double kt = 0, gt = 0;
+  const double fn_hertz = NormalHertz::Calculate(c, s, &kt, &gt);
+  const double fn = fn_hertz + on_c * CohesionSjkr::Calculate(c, s);
+  // With μr = 0 the rolling torque and its history stay zero (the cap is zero).
+  const V3 ft = on_t * TangentialHistory::Calculate(c, s, fn, kt, gt, dt, h);
+  const V3 mr = on_r * RollingEpsd2::Calculate(c, s, fn, kt, dt, h);
+  const V3 force = fn * s.n + ft;
+  const V3 tq = Cross(-1.0 * s.n, ft);
+  const V3 ti = cri * tq + mr, tj = crj * tq - mr;
+  const V3 shear = on_t * h.shear, roll = on_r * h.rolling;
+  b->shear[0][m] = shear.x, b->shear[1][m] = shear.y, b->shear[2][m] = shear.z;
+  b->roll[0][m] = roll.x, b->roll[1][m] = roll.y, b->roll[2][m] = roll.z;
+  b->force[0][m] = force.x, b->force[1][m] = force.y, b->force[2][m] = force.z;
+  b->torque_i[0][m] = ti.x, b->torque_i[1][m] = ti.y, b->torque_i[2][m] = ti.z;
+  b->torque_j[0][m] = tj.x, b->torque_j[1][m] = tj.y, b->torque_j[2][m] = tj.z;
+}
+
+// One clone per instruction set, picked at load time; the loops run one contact per SIMD lane
 // (with AVX-512, eight) over the block's arrays. Contraction into FMA is off for the sim
 // library, so every clone gives the same bits.
 __attribute__((target_clones("avx512f", "avx2", "default"))) void World::PairKernel(
-    int count, double dt, bool tangential, bool rolling, bool cohesion, ContactBlock* b) {
+    int count, double dt, bool tangential, bool rolling, bool cohesion,
+    const ContactConstants* uniform, ContactBlock* b) {
   // The switches as factors 1 or 0: the switched-off pieces are computed and then dropped
   // (arithmetic, not branches, inside a vectorised loop).
   const double on_t = tangential ? 1.0 : 0.0, on_r = rolling ? 1.0 : 0.0;
   const double on_c = cohesion ? 1.0 : 0.0;
   // Each contact reads and writes only its own column: no dependences between iterations.
+  if (uniform) {
+    const ContactConstants c = *uniform;  // one kind pair for the whole block: broadcast
 #pragma GCC ivdep
-  for (int m = 0; m < count; ++m) {
-    const V3 d = {b->d[0][m], b->d[1][m], b->d[2][m]};
-    const double dist = std::sqrt(Dot(d, d));
-    ContactState s;
-    s.delta = b->ri[m] + b->rj[m] - dist;
-    s.sqrt_delta = std::sqrt(s.delta);
-    s.root4_delta = std::sqrt(s.sqrt_delta);
-    s.n = (1.0 / dist) * d;
-    const double cri = b->ri[m] - 0.5 * s.delta, crj = b->rj[m] - 0.5 * s.delta;
-    const V3 wi = {b->wi[0][m], b->wi[1][m], b->wi[2][m]};
-    const V3 wj = {b->wj[0][m], b->wj[1][m], b->wj[2][m]};
-    const V3 dv = {b->dv[0][m], b->dv[1][m], b->dv[2][m]};
-    const V3 vrel = dv - Cross(cri * wi + crj * wj, s.n);
-    s.vn = Dot(vrel, s.n);
-    s.vt = vrel - s.vn * s.n;
-    s.w_rel = wi - wj;
-    ContactConstants c;
-    c.kn0 = b->kn0[m], c.gn0 = b->gn0[m], c.kt0 = b->kt0[m], c.gt0 = b->gt0[m];
-    c.mu_s = b->mu_s[m], c.mu_r = b->mu_r[m], c.r_star = b->r_star[m];
-    c.cohesion_area = b->cohesion_area[m];
-    ContactHistory h;
-    h.shear = {b->shear[0][m], b->shear[1][m], b->shear[2][m]};
-    h.rolling = {b->roll[0][m], b->roll[1][m], b->roll[2][m]};
-    double kt = 0, gt = 0;
-    const double fn_hertz = NormalHertz::Calculate(c, s, &kt, &gt);
-    const double fn = fn_hertz + on_c * CohesionSjkr::Calculate(c, s);
-    // With μr = 0 the rolling torque and its history stay zero (the cap is zero).
-    const V3 ft = on_t * TangentialHistory::Calculate(c, s, fn, kt, gt, dt, h);
-    const V3 mr = on_r * RollingEpsd2::Calculate(c, s, fn, kt, dt, h);
-    const V3 force = fn * s.n + ft;
-    const V3 tq = Cross(-1.0 * s.n, ft);
-    const V3 ti = cri * tq + mr, tj = crj * tq - mr;
-    const V3 shear = on_t * h.shear, roll = on_r * h.rolling;
-    b->shear[0][m] = shear.x, b->shear[1][m] = shear.y, b->shear[2][m] = shear.z;
-    b->roll[0][m] = roll.x, b->roll[1][m] = roll.y, b->roll[2][m] = roll.z;
-    b->force[0][m] = force.x, b->force[1][m] = force.y, b->force[2][m] = force.z;
-    b->torque_i[0][m] = ti.x, b->torque_i[1][m] = ti.y, b->torque_i[2][m] = ti.z;
-    b->torque_j[0][m] = tj.x, b->torque_j[1][m] = tj.y, b->torque_j[2][m] = tj.z;
+    for (int m = 0; m < count; ++m) ContactLane(m, c, dt, on_t, on_r, on_c, b);
+  } else {
+#pragma GCC ivdep
+    for (int m = 0; m < count; ++m) {
+      ContactConstants c;
+      c.kn0 = b->kn0[m], c.gn0 = b->gn0[m], c.kt0 = b->kt0[m], c.gt0 = b->gt0[m];
+      c.mu_s = b->mu_s[m], c.mu_r = b->mu_r[m], c.r_star = b->r_star[m];
+      c.cohesion_area = b->cohesion_area[m];
+      ContactLane(m, c, dt, on_t, on_r, on_c, b);
+    }
   }
 }
 
@@ -389,6 +403,7 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
   for (long first = 0; first < n; first += ContactBlock::kSize) {
     const int count = static_cast<int>(std::min<long>(ContactBlock::kSize, n - first));
     // Gather: the block's contacts into columns (the kernel then reads only contiguous data).
+    bool uniform = true;
     for (int m = 0; m < count; ++m) {
       const int k = touching[first + m];
       const PairIndex& p = pairs_[k];
@@ -396,7 +411,6 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       const Place& pb = place_[p.j];
       const Motion& ma = motion_[p.i];
       const Motion& mb = motion_[p.j];
-      const ContactConstants& c = pair_constants_[p.constants];
       const ContactHistory& h = pair_hist_[k];
       for (int q = 0; q < 3; ++q) {
         b->d[q][m] = pa.x[q] - pb.x[q];
@@ -407,11 +421,20 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       b->shear[0][m] = h.shear.x, b->shear[1][m] = h.shear.y, b->shear[2][m] = h.shear.z;
       b->roll[0][m] = h.rolling.x, b->roll[1][m] = h.rolling.y, b->roll[2][m] = h.rolling.z;
       b->ri[m] = pa.r, b->rj[m] = pb.r;
-      b->kn0[m] = c.kn0, b->gn0[m] = c.gn0, b->kt0[m] = c.kt0, b->gt0[m] = c.gt0;
-      b->mu_s[m] = c.mu_s, b->mu_r[m] = c.mu_r, b->r_star[m] = c.r_star;
-      b->cohesion_area[m] = c.cohesion_area;
+      b->kind[m] = p.constants;
+      uniform = uniform && p.constants == b->kind[0];
     }
-    PairKernel(count, dt_, use_tangential_, use_rolling_, use_cohesion_, b);
+    // Mostly one kind pair fills a block (one species, or its first row): the kernel then
+    // broadcasts its constants instead of reading a column of each.
+    if (!uniform)
+      for (int m = 0; m < count; ++m) {
+        const ContactConstants& c = pair_constants_[b->kind[m]];
+        b->kn0[m] = c.kn0, b->gn0[m] = c.gn0, b->kt0[m] = c.kt0, b->gt0[m] = c.gt0;
+        b->mu_s[m] = c.mu_s, b->mu_r[m] = c.mu_r, b->r_star[m] = c.r_star;
+        b->cohesion_area[m] = c.cohesion_area;
+      }
+    PairKernel(count, dt_, use_tangential_, use_rolling_, use_cohesion_,
+               uniform ? &pair_constants_[b->kind[0]] : nullptr, b);
     // Scatter: histories back, and the sums onto the spheres in contact order (the same sums
     // for the same thread count).
     for (int m = 0; m < count; ++m) {

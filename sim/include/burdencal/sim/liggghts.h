@@ -30,6 +30,16 @@ std::string WriteLiggghtsRollDeck(const MaterialCard& card, const ScenarioOption
 // Parses that trajectory (s = x down the slope) and fits the acceleration as ours.
 RollResult ReadLiggghtsRoll(const std::string& dir, double radius_m);
 
+// The tilt of SimulateTilt: the plane is z = 0 and gravity turns instead (LIGGGHTS `gravity
+// chute` with the angle start_deg + rate·t), the same in the quasi-static limit. The glued
+// particle is integrated by `fix nve`, which moves it and never turns it (no rolling). t, x, vx
+// are printed every 10 steps to DIR/traj.txt. Writes DIR/in.tilt.
+std::string WriteLiggghtsTiltDeck(const MaterialCard& card, const ScenarioOptions& o,
+                                  double start_deg, double rate_deg_s, double dt_s,
+                                  double duration_s, const std::string& dir);
+// Parses that trajectory and finds the onset as ours does (SlideOnset).
+TiltResult ReadLiggghtsTilt(const std::string& dir, double start_deg, double rate_deg_s);
+
 }  // namespace burdencal::sim
 
 namespace burdencal::sim {

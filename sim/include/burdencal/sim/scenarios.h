@@ -69,6 +69,20 @@ struct TiltResult {
 TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,
                         double rate_deg_s, double max_deg = 80);
 
+// The instant sliding starts on a tilting plane, from the speed along the plane. With μk = μs
+// the speed grows as (t − t₀)² after onset, so t₀ is back-extrapolated from the first instants
+// at 0.25 and 1 mm/s, where √v is linear in t. Samples before t = 0.05 s (the particle
+// settling onto the plane) are ignored. Used on our trajectories and on LIGGGHTS's.
+class SlideOnset {
+ public:
+  // Feeds the speed along the plane at time t; returns true once the onset is known.
+  bool Add(double t_s, double speed_mps);
+  double time_s() const { return t0_; }  // -1 until known
+
+ private:
+  double t_quarter_ = -1, v_quarter_ = 0, t0_ = -1;
+};
+
 double DiameterOf(const MaterialCard& card, const ScenarioOptions& o);
 
 }  // namespace burdencal::sim

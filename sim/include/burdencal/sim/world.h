@@ -188,13 +188,17 @@ class World {
     static constexpr int kSize = 64;
     using Column = double[kSize];
     alignas(64) Column d[3], dv[3], wi[3], wj[3], ri, rj;
+    alignas(64) int kind[kSize];  // index into pair_constants_
     alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_r, r_star, cohesion_area;
     alignas(64) Column shear[3], roll[3];
     alignas(64) Column force[3], torque_i[3], torque_j[3];
   };
-  // The contact laws (contact.h) for the block's first count contacts.
+  // The contact laws (contact.h) for the block's first count contacts, with the constants
+  // `uniform` for all of them, or (nullptr) each its own from the block's columns.
   static void PairKernel(int count, double dt, bool tangential, bool rolling, bool cohesion,
-                         ContactBlock* b);
+                         const ContactConstants* uniform, ContactBlock* b);
+  static void ContactLane(int m, const ContactConstants& c, double dt, double on_t, double on_r,
+                          double on_c, ContactBlock* b);
   // All touching contacts, block by block, added onto load.
   void PairForces(const std::vector<int>& touching, ContactBlock* block, Load* load);
 
