@@ -52,8 +52,9 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
   cmd->add_option("--seed", a.seed, "heap: filling seed")->capture_default_str();
   cmd->add_option("--max-time-s", a.max_time_s, "heap: longest run after the gate opens")
       ->capture_default_str();
-  cmd->add_option("--emit-liggghts", a.emit_liggghts,
-                  "also write the equivalent LIGGGHTS deck here (drop, roll, heap of spheres)");
+  cmd->add_option(
+      "--emit-liggghts", a.emit_liggghts,
+      "also write the equivalent LIGGGHTS deck here (drop, roll, tilt, heap of spheres)");
   return cmd;
 }
 
@@ -262,6 +263,9 @@ void RunSim(const SimArgs& a) {
     const double onset = std::atan(mu) * 180 / M_PI;
     const double start = a.tilt_start_deg >= 0 ? a.tilt_start_deg : std::max(0.0, onset - 3);
     const sim::TiltResult tr = sim::SimulateTilt(card, o, start, a.tilt_rate_deg_s);
+    if (!a.emit_liggghts.empty())
+      summary["liggghts_deck"] = sim::WriteLiggghtsTiltDeck(
+          card, o, start, a.tilt_rate_deg_s, tr.dt_s, tr.steps * tr.dt_s + 0.3, a.emit_liggghts);
     summary["onset_angle_deg"] = tr.onset_angle_deg >= 0 ? json(tr.onset_angle_deg) : json(nullptr);
     summary["mu_s_input"] = mu;
     summary["dt_s"] = tr.dt_s;

@@ -150,6 +150,22 @@ TEST_CASE("sim: summary.json keys, HDF5 trajectory, and card errors naming the f
                      "bad.json: materials.p.density_kgm3 = -1");
 }
 
+TEST_CASE("sim tilt: onset at atan(mu_s), trajectory, LIGGGHTS deck", "[cli]") {
+  const auto dir = test::ScratchDir("sim-tilt-cli");
+  std::ofstream(dir / "card.json") << test::PelletSteelCard(0.5, 0.65, 0.0).dump();
+  const auto r = test::RunCli("sim tilt --params " + (dir / "card.json").string() + " --out " +
+                              (dir / "t").string() + " --surface steel --emit-liggghts " +
+                              (dir / "lig").string());
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  const auto s = nlohmann::json::parse(test::Slurp(dir / "t" / "summary.json"));
+  CHECK(std::abs(s["onset_angle_deg"].get<double>() - std::atan(0.65) * 180 / M_PI) < 0.5);
+  CHECK(std::filesystem::exists(dir / "t" / "trajectory.h5"));
+  const std::string deck = test::Slurp(dir / "lig" / "in.tilt");
+  CHECK(deck.find("gravity 9.80665 chute v_tilt") != std::string::npos);
+  CHECK(deck.find("fix integr all nve\n") != std::string::npos);
+}
+
 TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck", "[cli]") {
   const auto dir = test::ScratchDir("sim-heap-cli");
   std::ofstream(dir / "card.json") << test::PelletSteelCard(0.42, 0.4, 0.2).dump();

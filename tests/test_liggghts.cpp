@@ -80,3 +80,25 @@ TEST_CASE("rolling acceleration (EPSD2) agrees with LIGGGHTS within 1%", "[physi
   const double want = 5.0 / 7.0 * 9.80665 * (0.5 - 0.24 * std::sqrt(3.0) / 2);
   CHECK(std::abs(lig.accel_mps2 - want) < 0.03 * want);
 }
+
+TEST_CASE("tilt: sliding onset agrees with LIGGGHTS within 0.1 deg, both at atan(mu_s)",
+          "[physics][liggghts]") {
+  // A glued pellet on steel, μs 0.5: onset at atan 0.5 = 26.57°. Our plane turns; in the
+  // LIGGGHTS deck gravity turns (same quasi-static physics) and `fix nve` keeps it from rolling.
+  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.5, 0.5, 0.0), "card");
+  ScenarioOptions o;
+  o.surface = 1;
+  const double truth = std::atan(0.5) * 180 / M_PI, start = truth - 2, rate = 4;
+  const TiltResult ours = SimulateTilt(card, o, start, rate);
+  const auto dir = test::ScratchDir("liggghts-tilt");
+  WriteLiggghtsTiltDeck(card, o, start, rate, ours.dt_s, ours.steps * ours.dt_s + 0.3,
+                        dir.string());
+  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.tilt > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const TiltResult lig = ReadLiggghtsTilt(dir.string(), start, rate);
+  INFO("onset ours " << ours.onset_angle_deg << ", LIGGGHTS " << lig.onset_angle_deg << ", truth "
+                     << truth);
+  REQUIRE(lig.onset_angle_deg > 0);
+  CHECK(std::abs(ours.onset_angle_deg - lig.onset_angle_deg) < 0.1);
+  CHECK(std::abs(lig.onset_angle_deg - truth) < 0.5);
+}

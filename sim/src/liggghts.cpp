@@ -139,15 +139,15 @@ std::string WriteLiggghtsTiltDeck(const MaterialCard& card, const ScenarioOption
   const Material& p = card.material(o.material);
   const double d = DiameterOf(card, o), g = -o.sim.gravity.z();
   std::ostringstream in;
-  in << "# burdencal: one glued " << p.name << " particle on a "
-     << card.material(o.surface).name << " plane tilting from " << start_deg << " deg at "
-     << rate_deg_s << " deg/s (gravity turns, the plane is z = 0)\n"
+  in << "# burdencal: one glued " << p.name << " particle on a " << card.material(o.surface).name
+     << " plane tilting from " << start_deg << " deg at " << rate_deg_s
+     << " deg/s (gravity turns, the plane is z = 0)\n"
      << kDeckPreamble << "region reg block -0.05 1.0 -0.05 0.05 -0.01 0.1 units box\n"
      << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
      << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
      << fmt::format("variable tilt equal {:.12g}+{:.12g}*time\n", start_deg, rate_deg_s)
-     << fmt::format("fix gravi all gravity {} chute v_tilt\n", g)
-     << "fix plane all " << kWallModel << " primitive type 2 zplane 0.0\n"
+     << fmt::format("fix gravi all gravity {} chute v_tilt\n", g) << "fix plane all " << kWallModel
+     << " primitive type 2 zplane 0.0\n"
      << fmt::format("create_atoms 1 single 0 0 {:.9g} units box\n", 0.5 * d)
      << fmt::format("set atom 1 diameter {:.9g} density {:.9g}\n", d, p.density_kgm3)
      << "velocity all set 0 0 0\n"

@@ -122,16 +122,19 @@ TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, doub
   World world(card, o.sim);
   const double r = 0.5 * DiameterOf(card, o);
   // Plane through the origin tilted by start_deg about y (descending along +x), turning at
-  // rate about the y axis through the origin; the particle is glued (no rolling).
-  const double th0 = start_deg * kDeg;
-  const Vec3 n(std::sin(th0), 0, std::cos(th0)), along(std::cos(th0), 0, -std::sin(th0));
-  const Vec3 start = 0.2 * -along + r * n;
-  world.AddSphere({start, Vec3::Zero(), Vec3::Zero(), r, o.material, true});
+  // rate about the y axis through the origin. The particle is glued to its plate: it turns
+  // with the plane (spin locked at the plane's rate, so the contact point moves with the
+  // plane; a particle held at zero spin would slip by r·ω at the contact all along) and starts
+  // with the plane's velocity at its centre.
+  const double th0 = start_deg * kDeg, omega = rate_deg_s * kDeg;
+  const Vec3 n(std::sin(th0), 0, std::cos(th0)), axis(0, 1, 0);
+  const Vec3 start = r * n;
+  world.AddSphere({start, omega * axis.cross(start), omega * axis, r, o.material, true});
   PlaneWall plane;
   plane.normal = n;
   plane.material = o.surface;
-  plane.rot_axis = Vec3(0, 1, 0);  // right-handed about +y: increases the tilt
-  plane.omega = rate_deg_s * kDeg;
+  plane.rot_axis = axis;  // right-handed about +y: increases the tilt
+  plane.omega = omega;
   world.AddPlane(plane);
   TiltResult out;
   out.dt_s = world.dt();
