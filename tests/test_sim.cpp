@@ -128,3 +128,43 @@ TEST_CASE("a bottom lowered at a set speed carries a resting sphere down and sto
   CHECK(m.x(0).z() == Approx(z0 - 0.02).margin(1e-5));
   CHECK(std::abs(m.v(0).z()) < 1e-3);
 }
+
+TEST_CASE("sphere-sphere impacts through the pair kernel: COR = e, momenta conserved",
+          "[physics]") {
+  // Two equal pellets, no gravity. Head on: the relative rebound speed over the approach speed
+  // is e. Oblique, with friction and rolling resistance: the tangential force and the rolling
+  // torque act in equal and opposite pairs, so linear momentum and the angular momentum about
+  // the origin (orbital + spin) are conserved, while spin is produced.
+  SimOptions so;
+  so.gravity = Vec3::Zero();
+  so.rayleigh_fraction = 0.02;
+  const double r = 0.007;
+  for (const double e : {0.2, 0.5, 0.9}) {
+    const MaterialCard card = Card(e, 0.5, 0.2);
+    World w(card, so);
+    w.AddSphere({Vec3(-0.0071, 0, 0), Vec3(0.5, 0, 0), Vec3::Zero(), r, 0});
+    w.AddSphere({Vec3(0.0071, 0, 0), Vec3(-0.5, 0, 0), Vec3::Zero(), r, 0});
+    w.Advance(0.01);
+    const double cor = (w.v(1).x() - w.v(0).x()) / 1.0;
+    INFO("e " << e << ": COR " << cor);
+    CHECK(std::abs(cor - e) < 0.01);
+    CHECK(std::abs(w.v(0).x() + w.v(1).x()) < 1e-12);
+  }
+  const MaterialCard card = Card(0.5, 0.5, 0.2);
+  World w(card, so);
+  w.AddSphere({Vec3(-0.0071, 0.004, 0), Vec3(0.5, 0, 0.1), Vec3(0, 0, 20), r, 0});
+  w.AddSphere({Vec3(0.0071, -0.004, 0.001), Vec3(-0.5, 0, 0), Vec3(5, 0, 0), r, 0});
+  auto momentum = [&] { return Vec3(w.mass(0) * w.v(0) + w.mass(1) * w.v(1)); };
+  auto angular = [&] {
+    Vec3 l = Vec3::Zero();
+    for (int i = 0; i < 2; ++i)
+      l += w.mass(i) * w.x(i).cross(w.v(i)) + 0.4 * w.mass(i) * r * r * w.w(i);
+    return l;
+  };
+  const Vec3 p0 = momentum(), l0 = angular(), w0 = w.w(0);
+  w.Advance(0.01);
+  INFO("L before " << l0.transpose() << ", after " << angular().transpose());
+  CHECK((momentum() - p0).norm() < 1e-12 * p0.norm() + 1e-15);
+  CHECK((angular() - l0).norm() < 1e-9 * l0.norm());
+  CHECK((w.w(0) - w0).norm() > 1);  // the contact did turn the spheres
+}

@@ -15,6 +15,12 @@
 // (hopper, funnel). Neighbours come from a cell list rebuilt when any sphere has moved more than
 // half the skin. The time step defaults to a fraction of the Rayleigh time
 // t_R = π R √(ρ/G) / (0.1631 ν + 0.8766) of the smallest sphere.
+//
+// The pair forces take three passes per step: a branch-free touch test over the neighbour
+// pairs (FindTouching), then blocks of 64 touching contacts gathered into columns, the contact
+// laws of contact.h run over a block with one contact per SIMD lane (PairKernel, cloned for
+// AVX-512, AVX2 and the baseline), and the results scattered onto the spheres in contact order.
+// The sums, and so the results, are the same for a fixed thread count on any of the clones.
 #pragma once
 
 #include <string>
