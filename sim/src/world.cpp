@@ -725,8 +725,8 @@ void World::Step() {
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
   for (int i = 0; i < n; ++i) {
     if (body_[i] >= 0) continue;
-    motion_[i].v += h * load_[i].f / m_[i];
-    if (!lock_[i]) motion_[i].w += h * load_[i].t / inertia_[i];
+    motion_[i].v += (h / m_[i]) * load_[i].f;
+    if (!lock_[i]) motion_[i].w += (h / inertia_[i]) * load_[i].t;
     place_[i].x += dt_ * motion_[i].v;
     if (track) max_disp2 = std::max(max_disp2, (place_[i].x - x_at_build_[i]).squaredNorm());
   }
@@ -743,8 +743,8 @@ void World::Step() {
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
   for (int i = 0; i < n; ++i) {
     if (body_[i] >= 0) continue;
-    motion_[i].v += h * load_[i].f / m_[i];
-    if (!lock_[i]) motion_[i].w += h * load_[i].t / inertia_[i];
+    motion_[i].v += (h / m_[i]) * load_[i].f;
+    if (!lock_[i]) motion_[i].w += (h / inertia_[i]) * load_[i].t;
   }
   const int nc = clump_count();
 #pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
