@@ -220,44 +220,72 @@ void World::RebuildNeighbours() {
         next[tail[c]] = i;
       tail[c] = i;
     }
-    std::vector<int> js;
-    for (int i = 0; i < n; ++i) {
-      const int c = cidx[i];
-      const int cx = c % nx, cy = (c / nx) % ny, cz = c / (nx * ny);
-      js.clear();
-      for (int dz = -1; dz <= 1; ++dz) {
-        const int z = cz + dz;
-        if (z < 0 || z >= nz) continue;
-        for (int dy = -1; dy <= 1; ++dy) {
-          const int y = cy + dy;
-          if (y < 0 || y >= ny) continue;
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int xq = cx + dx;
-            if (xq < 0 || xq >= nx) continue;
-            for (int j = head[(z * ny + y) * nx + xq]; j >= 0; j = next[j]) {
-              if (j <= i || (body_[i] >= 0 && body_[i] == body_[j])) continue;
-              const double cut = place_[i].r + place_[j].r + skin_;
-              if ((place_[i].x - place_[j].x).squaredNorm() < cut * cut) js.push_back(j);
+    // Each thread searches one contiguous range of i into its own list; the lists joined in
+    // thread order are the serial list (sorted by (i, j)) for any thread count.
+    const int nt = EffectiveThreads();
+    std::vector<std::vector<PairIndex>> part(nt);
+    const int ns = static_cast<int>(species_list_.size());
+#pragma omp parallel num_threads(nt) if (nt > 1)
+    {
+#ifdef _OPENMP
+      const int tid = omp_get_thread_num();
+#else
+      const int tid = 0;
+#endif
+      std::vector<PairIndex>& mine = part[tid];
+      std::vector<int> js;
+      const int i0 = static_cast<int>(static_cast<long>(n) * tid / nt);
+      const int i1 = static_cast<int>(static_cast<long>(n) * (tid + 1) / nt);
+      for (int i = i0; i < i1; ++i) {
+        const int c = cidx[i];
+        const int cx = c % nx, cy = (c / nx) % ny, cz = c / (nx * ny);
+        js.clear();
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int z = cz + dz;
+          if (z < 0 || z >= nz) continue;
+          for (int dy = -1; dy <= 1; ++dy) {
+            const int y = cy + dy;
+            if (y < 0 || y >= ny) continue;
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int xq = cx + dx;
+              if (xq < 0 || xq >= nx) continue;
+              for (int j = head[(z * ny + y) * nx + xq]; j >= 0; j = next[j]) {
+                if (j <= i || (body_[i] >= 0 && body_[i] == body_[j])) continue;
+                const double cut = place_[i].r + place_[j].r + skin_;
+                if ((place_[i].x - place_[j].x).squaredNorm() < cut * cut) js.push_back(j);
+              }
             }
           }
         }
+        std::sort(js.begin(), js.end());
+        for (int j : js) mine.push_back({i, j, species_[i] * ns + species_[j]});
       }
-      std::sort(js.begin(), js.end());
-      const int ns = static_cast<int>(species_list_.size());
-      for (int j : js) fresh.push_back({i, j, species_[i] * ns + species_[j]});
     }
+    size_t total = 0;
+    for (const auto& v : part) total += v.size();
+    fresh.reserve(total);
+    for (const auto& v : part) fresh.insert(fresh.end(), v.begin(), v.end());
   }
   // Carry the histories of pairs that stay neighbours (both lists sorted by (i, j)).
   std::vector<ContactHistory> hist(fresh.size());
   std::vector<uint8_t> touch(fresh.size(), 0);
-  size_t k = 0;
-  for (size_t q = 0; q < fresh.size(); ++q) {
-    const PairIndex& p = fresh[q];
-    while (k < pairs_.size() && (pairs_[k].i < p.i || (pairs_[k].i == p.i && pairs_[k].j < p.j)))
-      ++k;
-    if (k < pairs_.size() && pairs_[k].i == p.i && pairs_[k].j == p.j) {
-      hist[q] = pair_hist_[k];
-      touch[q] = pair_touch_[k];
+  auto before = [](const PairIndex& a, const PairIndex& b) {
+    return a.i < b.i || (a.i == b.i && a.j < b.j);
+  };
+  const long nf = static_cast<long>(fresh.size());
+  const int nt = EffectiveThreads();
+#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
+  for (int t = 0; t < nt; ++t) {
+    const long q0 = nf * t / nt, q1 = nf * (t + 1) / nt;
+    if (q0 >= q1) continue;
+    size_t k = std::lower_bound(pairs_.begin(), pairs_.end(), fresh[q0], before) - pairs_.begin();
+    for (long q = q0; q < q1; ++q) {
+      const PairIndex& p = fresh[q];
+      while (k < pairs_.size() && before(pairs_[k], p)) ++k;
+      if (k < pairs_.size() && pairs_[k].i == p.i && pairs_[k].j == p.j) {
+        hist[q] = pair_hist_[k];
+        touch[q] = pair_touch_[k];
+      }
     }
   }
   pairs_.swap(fresh);
@@ -395,6 +423,24 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void World::PairKer
       c.cohesion_area = b->cohesion_area[m];
       ContactLane(m, c, dt, on_t, on_r, on_c, b);
     }
+  }
+}
+
+void World::SplitPairs(int nt) {
+  // A pair costs about one unit for its touch test and nine more when it touches (measured:
+  // touch test vs gather, kernel and scatter). Blocks of equal cost by the touching of the
+  // last step keep both threads busy while a heap's contacts crowd into one end of the list.
+  // The split is a function of the state, so a run still repeats for a fixed thread count.
+  const long np = static_cast<long>(pairs_.size());
+  long total = 0;
+  for (long k = 0; k < np; ++k) total += 1 + 9 * pair_touch_[k];
+  split_.assign(nt + 1, np);
+  split_[0] = 0;
+  long acc = 0;
+  int t = 1;
+  for (long k = 0; k < np && t < nt; ++k) {
+    acc += 1 + 9 * pair_touch_[k];
+    while (t < nt && acc * nt >= total * t) split_[t++] = k + 1;
   }
 }
 
@@ -559,6 +605,7 @@ void World::ComputeForces() {
   } else {
     if (static_cast<int>(load_buf_.size()) != nt || static_cast<int>(load_buf_[0].size()) != n)
       load_buf_.assign(nt, std::vector<Load>(n));
+    SplitPairs(nt);
 #pragma omp parallel num_threads(nt) reduction(+ : touching)
     {
 #ifdef _OPENMP
@@ -568,8 +615,8 @@ void World::ComputeForces() {
 #endif
       std::vector<Load>& lb = load_buf_[tid];
       std::fill(lb.begin(), lb.end(), Load{Vec3::Zero(), Vec3::Zero()});
-      // Each thread takes one fixed contiguous block of pairs: the same sums for the same count.
-      const long begin = np * tid / nt, end = np * (tid + 1) / nt;
+      // Each thread takes one contiguous block of pairs (see SplitPairs).
+      const long begin = split_[tid], end = split_[tid + 1];
       std::vector<int>& list = touching_[tid];
       FindTouching(begin, end, &list);
       PairForces(list, &blocks_[tid], lb.data());

@@ -205,6 +205,8 @@ class World {
                          const ContactConstants* uniform, ContactBlock* b);
   static void ContactLane(int m, const ContactConstants& c, double dt, double on_t, double on_r,
                           double on_c, ContactBlock* b);
+  // split_[t] … split_[t+1]−1: the pairs of thread t, of about equal cost.
+  void SplitPairs(int nt);
   // All touching contacts, block by block, added onto load.
   void PairForces(const std::vector<int>& touching, ContactBlock* block, Load* load);
 
@@ -232,6 +234,7 @@ class World {
   std::vector<PairIndex> pairs_;
   std::vector<ContactHistory> pair_hist_;
   std::vector<uint8_t> pair_touch_;
+  std::vector<long> split_;                             // see SplitPairs
   std::vector<std::vector<int>> touching_;              // per thread: its touching pairs this step
   std::vector<ContactBlock> blocks_;                    // per thread
   std::vector<std::vector<ContactHistory>> wall_hist_;  // [plane, then funnel][sphere]
