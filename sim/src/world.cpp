@@ -17,6 +17,15 @@ namespace burdencal::sim {
 namespace {
 constexpr double kPi = 3.14159265358979323846;
 
+// This thread's number in the current OpenMP team (0 outside one, or without OpenMP).
+int ThreadId() {
+#ifdef _OPENMP
+  return omp_get_thread_num();
+#else
+  return 0;
+#endif
+}
+
 // Rodrigues rotation of v about unit axis k by angle a.
 Vec3 Rotate(const Vec3& v, const Vec3& k, double a) {
   return v * std::cos(a) + k.cross(v) * std::sin(a) + k * k.dot(v) * (1 - std::cos(a));
@@ -227,11 +236,7 @@ void World::RebuildNeighbours() {
     const int ns = static_cast<int>(species_list_.size());
 #pragma omp parallel num_threads(nt) if (nt > 1)
     {
-#ifdef _OPENMP
-      const int tid = omp_get_thread_num();
-#else
-      const int tid = 0;
-#endif
+      const int tid = ThreadId();
       std::vector<PairIndex>& mine = part[tid];
       std::vector<int> js;
       const int i0 = static_cast<int>(static_cast<long>(n) * tid / nt);
@@ -608,11 +613,7 @@ void World::ComputeForces() {
     SplitPairs(nt);
 #pragma omp parallel num_threads(nt) reduction(+ : touching)
     {
-#ifdef _OPENMP
-      const int tid = omp_get_thread_num();
-#else
-      const int tid = 0;
-#endif
+      const int tid = ThreadId();
       std::vector<Load>& lb = load_buf_[tid];
       std::fill(lb.begin(), lb.end(), Load{Vec3::Zero(), Vec3::Zero()});
       // Each thread takes one contiguous block of pairs (see SplitPairs).
