@@ -50,84 +50,106 @@ constexpr const char* kDeckPreamble =
     "communicate single vel yes\nunits si\n";
 constexpr const char* kWallModel =
     "wall/gran model hertz tangential history rolling_friction epsd2";
+
+// The part every one-particle deck (drop, roll, tilt) shares: the box `region_block` (the
+// arguments of `region reg block`), neighbour settings, materials, time step.
+std::string OneParticleHead(const MaterialCard& card, const ScenarioOptions& o,
+                            const std::string& region_block, double dt_s) {
+  return std::string(kDeckPreamble) + "region reg block " + region_block + " units box\n" +
+         "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n" +
+         MaterialBlock(card, o) + fmt::format("timestep {:.9g}\n", dt_s);
+}
+
+// The particle of a one-particle deck, at rest with its centre at height z.
+std::string OneParticleAt(const MaterialCard& card, const ScenarioOptions& o, double z) {
+  const double d = DiameterOf(card, o);
+  return fmt::format("create_atoms 1 single 0 0 {:.9g} units box\n", z) +
+         fmt::format("set atom 1 diameter {:.9g} density {:.9g}\n", d,
+                     card.material(o.material).density_kgm3) +
+         "velocity all set 0 0 0\n";
+}
+
+// The deck's run of duration_s, then the deck written atomically as DIR/name.
+std::string WriteDeck(std::ostringstream& in, double duration_s, double dt_s,
+                      const std::string& dir, const char* name) {
+  in << fmt::format("run {}\n", static_cast<long>(std::ceil(duration_s / dt_s)));
+  std::filesystem::create_directories(dir);
+  const auto path = std::filesystem::path(dir) / name;
+  io::WriteFileAtomic(path, in.str());
+  return path.string();
+}
+
+// The rows of DIR/traj.txt (written by a deck's `fix print`) with at least `columns` numbers;
+// comment lines and shorter lines are skipped. `path` receives the file's name for errors.
+std::vector<std::vector<double>> ReadTrajectoryRows(const std::string& dir, int columns,
+                                                    std::string* path) {
+  *path = (std::filesystem::path(dir) / "traj.txt").string();
+  std::ifstream in(*path);
+  if (!in) throw InputError(*path, "LIGGGHTS wrote no trajectory");
+  std::vector<std::vector<double>> rows;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::vector<double> row(columns);
+    bool ok = true;
+    for (double& v : row) ok = ok && static_cast<bool>(ls >> v);
+    if (ok) rows.push_back(std::move(row));
+  }
+  return rows;
+}
 }  // namespace
 
 std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOptions& o,
                                   double height_m, double dt_s, double duration_s,
                                   const std::string& dir) {
-  const Material& p = card.material(o.material);
-  const Material& s = card.material(o.surface);
   const double d = DiameterOf(card, o);
   std::ostringstream in;
-  in << "# burdencal: drop of one " << p.name << " sphere onto a " << s.name << " plate\n"
-     << kDeckPreamble
-     << fmt::format("region reg block -0.1 0.1 -0.1 0.1 -0.01 {} units box\n", height_m + d + 0.1)
-     << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\n"
-     << "hard_particles yes\n"
-     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
+  in << "# burdencal: drop of one " << card.material(o.material).name << " sphere onto a "
+     << card.material(o.surface).name << " plate\n"
+     << OneParticleHead(card, o, fmt::format("-0.1 0.1 -0.1 0.1 -0.01 {}", height_m + d + 0.1),
+                        dt_s)
      << fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z())
-     << "fix plate all wall/gran model hertz tangential history rolling_friction epsd2 primitive "
-        "type 2 zplane 0.0\n"
-     << fmt::format("create_atoms 1 single 0 0 {:.9g} units box\n", height_m + 0.5 * d)
-     << fmt::format("set atom 1 diameter {:.9g} density {:.9g}\n", d, p.density_kgm3)
-     << "velocity all set 0 0 0\nfix integr all nve/sphere\n"
+     << "fix plate all " << kWallModel << " primitive type 2 zplane 0.0\n"
+     << OneParticleAt(card, o, height_m + 0.5 * d) << "fix integr all nve/sphere\n"
      << "variable t equal time\nvariable z equal z[1]\nvariable vz equal vz[1]\n"
      << "fix out all print 1 \"${t} ${z} ${vz}\" file traj.txt screen no\n"
-     << "thermo 10000\n"
-     << fmt::format("run {}\n", static_cast<long>(std::ceil(duration_s / dt_s)));
-  std::filesystem::create_directories(dir);
-  const auto path = std::filesystem::path(dir) / "in.drop";
-  io::WriteFileAtomic(path, in.str());
-  return path.string();
+     << "thermo 10000\n";
+  return WriteDeck(in, duration_s, dt_s, dir, "in.drop");
 }
 
 std::string WriteLiggghtsRollDeck(const MaterialCard& card, const ScenarioOptions& o,
                                   double slope_deg, double dt_s, double duration_s,
                                   const std::string& dir) {
-  const Material& p = card.material(o.material);
   const double d = DiameterOf(card, o);
   const double th = slope_deg * 3.14159265358979323846 / 180, g = -o.sim.gravity.z();
   const long every = std::max(1L, std::lround(1.0 / (o.sample_fps * dt_s)));
   std::ostringstream in;
-  in << "# burdencal: one " << p.name << " sphere rolling down a " << slope_deg << " deg "
-     << card.material(o.surface).name << " slope (gravity tilted, slope = the plane z = 0)\n"
-     << kDeckPreamble << "region reg block -0.05 2.0 -0.05 0.05 -0.01 0.1 units box\n"
-     << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
-     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
+  in << "# burdencal: one " << card.material(o.material).name << " sphere rolling down a "
+     << slope_deg << " deg " << card.material(o.surface).name
+     << " slope (gravity tilted, slope = the plane z = 0)\n"
+     << OneParticleHead(card, o, "-0.05 2.0 -0.05 0.05 -0.01 0.1", dt_s)
      << fmt::format("fix gravi all gravity {} vector {:.12g} 0.0 {:.12g}\n", g, std::sin(th),
                     -std::cos(th))
      << "fix slope all " << kWallModel << " primitive type 2 zplane 0.0\n"
-     << fmt::format("create_atoms 1 single 0 0 {:.9g} units box\n", 0.5 * d)
-     << fmt::format("set atom 1 diameter {:.9g} density {:.9g}\n", d, p.density_kgm3)
-     << "velocity all set 0 0 0\nfix integr all nve/sphere\n"
+     << OneParticleAt(card, o, 0.5 * d) << "fix integr all nve/sphere\n"
      << "variable t equal time\nvariable x equal x[1]\nvariable z equal z[1]\n"
      << "variable vx equal vx[1]\n"
      << fmt::format(
             "fix out all print {} \"${{t}} ${{x}} ${{z}} ${{vx}}\" file traj.txt screen no\n",
             every)
-     << "thermo 100000\n"
-     << fmt::format("run {}\n", static_cast<long>(std::ceil(duration_s / dt_s)));
-  std::filesystem::create_directories(dir);
-  const auto path = std::filesystem::path(dir) / "in.roll";
-  io::WriteFileAtomic(path, in.str());
-  return path.string();
+     << "thermo 100000\n";
+  return WriteDeck(in, duration_s, dt_s, dir, "in.roll");
 }
 
 RollResult ReadLiggghtsRoll(const std::string& dir, double radius_m) {
-  const auto path = std::filesystem::path(dir) / "traj.txt";
-  std::ifstream in(path);
-  if (!in) throw InputError(path.string(), "LIGGGHTS wrote no trajectory");
+  std::string path;
   RollResult r;
-  std::string line;
-  double t, x, z, vx;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream ls(line);
-    if (!(ls >> t >> x >> z >> vx)) continue;
-    r.trajectory.push_back({t, Vec3(x, 0, z), Vec3(vx, 0, 0)});
-    r.s_m.push_back(x);
+  for (const auto& row : ReadTrajectoryRows(dir, 4, &path)) {  // t x z vx
+    r.trajectory.push_back({row[0], Vec3(row[1], 0, row[2]), Vec3(row[3], 0, 0)});
+    r.s_m.push_back(row[1]);
   }
-  if (r.trajectory.size() < 8) throw InputError(path.string(), "LIGGGHTS trajectory too short");
+  if (r.trajectory.size() < 8) throw InputError(path, "LIGGGHTS trajectory too short");
   r.rolls = r.s_m.back() > radius_m;
   r.accel_mps2 = RollAcceleration(r);
   return r;
@@ -136,68 +158,47 @@ RollResult ReadLiggghtsRoll(const std::string& dir, double radius_m) {
 std::string WriteLiggghtsTiltDeck(const MaterialCard& card, const ScenarioOptions& o,
                                   double start_deg, double rate_deg_s, double dt_s,
                                   double duration_s, const std::string& dir) {
-  const Material& p = card.material(o.material);
   const double d = DiameterOf(card, o), g = -o.sim.gravity.z();
   std::ostringstream in;
-  in << "# burdencal: one glued " << p.name << " particle on a " << card.material(o.surface).name
-     << " plane tilting from " << start_deg << " deg at " << rate_deg_s
-     << " deg/s (gravity turns, the plane is z = 0)\n"
-     << kDeckPreamble << "region reg block -0.05 1.0 -0.05 0.05 -0.01 0.1 units box\n"
-     << "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
-     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", dt_s)
+  in << "# burdencal: one glued " << card.material(o.material).name << " particle on a "
+     << card.material(o.surface).name << " plane tilting from " << start_deg << " deg at "
+     << rate_deg_s << " deg/s (gravity turns, the plane is z = 0)\n"
+     << OneParticleHead(card, o, "-0.05 1.0 -0.05 0.05 -0.01 0.1", dt_s)
      << fmt::format("variable tilt equal {:.12g}+{:.12g}*time\n", start_deg, rate_deg_s)
      << fmt::format("fix gravi all gravity {} chute v_tilt\n", g) << "fix plane all " << kWallModel
      << " primitive type 2 zplane 0.0\n"
-     << fmt::format("create_atoms 1 single 0 0 {:.9g} units box\n", 0.5 * d)
-     << fmt::format("set atom 1 diameter {:.9g} density {:.9g}\n", d, p.density_kgm3)
-     << "velocity all set 0 0 0\n"
+     << OneParticleAt(card, o, 0.5 * d)
      << "# translation only: the particle is glued to its plate and cannot roll\n"
      << "fix integr all nve\n"
      << "variable t equal time\nvariable x equal x[1]\nvariable vx equal vx[1]\n"
      << "fix out all print 10 \"${t} ${x} ${vx}\" file traj.txt screen no\n"
-     << "thermo 100000\n"
-     << fmt::format("run {}\n", static_cast<long>(std::ceil(duration_s / dt_s)));
-  std::filesystem::create_directories(dir);
-  const auto path = std::filesystem::path(dir) / "in.tilt";
-  io::WriteFileAtomic(path, in.str());
-  return path.string();
+     << "thermo 100000\n";
+  return WriteDeck(in, duration_s, dt_s, dir, "in.tilt");
 }
 
 TiltResult ReadLiggghtsTilt(const std::string& dir, double start_deg, double rate_deg_s) {
-  const auto path = std::filesystem::path(dir) / "traj.txt";
-  std::ifstream in(path);
-  if (!in) throw InputError(path.string(), "LIGGGHTS wrote no trajectory");
+  std::string path;
   TiltResult r;
   SlideOnset onset;
-  std::string line;
-  double t, x, vx;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream ls(line);
-    if (!(ls >> t >> x >> vx)) continue;
-    r.trajectory.push_back({t, Vec3(x, 0, 0), Vec3(vx, 0, 0)});
+  for (const auto& row : ReadTrajectoryRows(dir, 3, &path)) {  // t x vx
+    const double t = row[0];
+    r.trajectory.push_back({t, Vec3(row[1], 0, 0), Vec3(row[2], 0, 0)});
     r.plane_deg.push_back(start_deg + rate_deg_s * t);
-    r.slide_m.push_back(x);
-    if (onset.Add(t, std::abs(vx)) && r.onset_angle_deg < 0)
+    r.slide_m.push_back(row[1]);
+    if (onset.Add(t, std::abs(row[2])) && r.onset_angle_deg < 0)
       r.onset_angle_deg = start_deg + rate_deg_s * onset.time_s();
   }
-  if (r.trajectory.size() < 8) throw InputError(path.string(), "LIGGGHTS trajectory too short");
+  if (r.trajectory.size() < 8) throw InputError(path, "LIGGGHTS trajectory too short");
   return r;
 }
 
 DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m) {
-  const auto path = std::filesystem::path(dir) / "traj.txt";
-  std::ifstream in(path);
-  if (!in) throw InputError(path.string(), "LIGGGHTS wrote no trajectory");
+  std::string path;
   DropResult r;
-  std::string line;
-  double t, z, vz;
   bool in_contact = false;
   double v_prev = 0, v_in = 0, t_in = 0;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream ls(line);
-    if (!(ls >> t >> z >> vz)) continue;
+  for (const auto& row : ReadTrajectoryRows(dir, 3, &path)) {  // t z vz
+    const double t = row[0], z = row[1], vz = row[2];
     ++r.steps;
     const bool touching = z < radius_m;
     if (touching && !in_contact) v_in = std::abs(v_prev), t_in = t;
@@ -206,7 +207,7 @@ DropResult ReadLiggghtsDrop(const std::string& dir, double radius_m) {
     v_prev = vz;
     r.trajectory.push_back({t, Vec3(0, 0, z), Vec3(0, 0, vz)});
   }
-  if (r.trajectory.empty()) throw InputError(path.string(), "LIGGGHTS trajectory is empty");
+  if (r.trajectory.empty()) throw InputError(path, "LIGGGHTS trajectory is empty");
   return r;
 }
 

@@ -157,9 +157,6 @@ class World {
   bool WallContact(int k, int i, const PlaneWall& w);
   bool FunnelContact(int k, int i);
   int SpeciesOf(int material, double radius, double mass);
-  const ContactConstants& Constants(int si, int sj) const {
-    return pair_constants_[si * species_list_.size() + sj];
-  }
   const ContactConstants& WallConstants(int si, int wall_material) const {
     return wall_constants_[si * card_.material_count() + wall_material];
   }
