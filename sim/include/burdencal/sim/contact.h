@@ -186,3 +186,5 @@ struct ContactModelOptions {
 };
 
 }  // namespace burdencal::sim
+
+#undef BURDENCAL_LANE  // the kernels' inlining marker stays inside this header
