@@ -298,7 +298,38 @@ void World::RebuildNeighbours() {
   pair_touch_.swap(touch);
   x_at_build_.resize(n);
   for (int i = 0; i < n; ++i) x_at_build_[i] = place_[i].x;
+  BuildWallLists();
   dirty_ = false;
+}
+
+void World::BuildWallLists() {
+  // A sphere moves less than half the skin between builds (Step), so one farther than r + skin
+  // from a fixed wall now cannot touch it before the next build.
+  const int n = size(), np = static_cast<int>(walls_.size());
+  wall_near_.assign(walls_.size() + funnels_.size(), {});
+  for (int k = 0; k < np; ++k) {
+    const PlaneWall& w = walls_[k];
+    const bool moves = w.omega != 0 || w.velocity.squaredNorm() > 0;
+    std::vector<int>& near = wall_near_[k];
+    for (int i = 0; i < n; ++i)
+      if (moves || (place_[i].x - w.point).dot(w.normal) < place_[i].r + skin_ || wall_touch_[k][i])
+        near.push_back(i);
+  }
+  for (int k = 0; k < static_cast<int>(funnels_.size()); ++k) {
+    // FunnelContact's rejections with the reach r + skin for r.
+    const FunnelWall& w = funnels_[k];
+    const double cos_a =
+        (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
+    std::vector<int>& near = wall_near_[np + k];
+    for (int i = 0; i < n; ++i) {
+      const double reach = place_[i].r + skin_, zi = place_[i].x.z();
+      const double dx = place_[i].x.x() - w.x, dy = place_[i].x.y() - w.y;
+      const double rin = std::min(w.r0, w.r1) - reach / cos_a;
+      const bool far =
+          zi <= w.z0 - reach || zi >= w.z1 + reach || (rin > 0 && dx * dx + dy * dy < rin * rin);
+      if (!far || wall_touch_[np + k][i]) near.push_back(i);
+    }
+  }
 }
 
 void World::CheckPairs() {
@@ -340,6 +371,7 @@ void World::CheckPairs() {
   wall_hist_.assign(nw, std::vector<ContactHistory>(size()));
   wall_touch_.assign(nw, std::vector<uint8_t>(size(), 0));
   pairs_checked_ = true;
+  dirty_ = true;  // the wall lists (BuildWallLists) follow the walls
 }
 
 void World::FindTouching(long begin, long end, std::vector<int>* touching) {
@@ -633,34 +665,43 @@ void World::ComputeForces() {
   for (int k = 0; k < static_cast<int>(walls_.size()); ++k) planes.push_back(WallAt(k, time_));
   const int nplanes = static_cast<int>(planes.size()), nfun = static_cast<int>(funnels_.size());
   int wall_touching = 0;
-  // Static schedules over the same range give each thread the same spheres in every loop, so
-  // the loops need no barriers between them.
+  // Each thread owns one contiguous range of spheres in every loop, so the loops need no
+  // barriers between them.
 #pragma omp parallel num_threads(nt) if (nt > 1) reduction(+ : wall_touching)
   {
+    const int tid = ThreadId();
+    const int i0 = static_cast<int>(static_cast<long>(n) * tid / nt);
+    const int i1 = static_cast<int>(static_cast<long>(n) * (tid + 1) / nt);
     if (nt > 1) {
-#pragma omp for schedule(static) nowait
-      for (int i = 0; i < n; ++i) {
+      for (int i = i0; i < i1; ++i) {
         Vec3 f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero(), t = Vec3::Zero();
         for (int k = 0; k < nt; ++k) f += load_buf_[k][i].f, t += load_buf_[k][i].t;
         load_[i].f = f;
         load_[i].t = t;
       }
     }
+    // Only the spheres within reach of a wall (wall_near_) are tested: most spheres are far
+    // from most walls.
+    auto mine = [&](int slot) {
+      const std::vector<int>& near = wall_near_[slot];
+      return std::make_pair(std::lower_bound(near.begin(), near.end(), i0),
+                            std::lower_bound(near.begin(), near.end(), i1));
+    };
     for (int k = 0; k < nplanes; ++k) {
-      // Most spheres are far from most walls: only those within reach or still marked as
-      // touching (their history must be reset) go through the contact.
+      // Those still marked as touching go through the contact too: their history must reset.
       const PlaneWall& w = planes[k];
       const Vec3 p = w.point, nrm = w.normal;
       const uint8_t* touch = wall_touch_[k].data();
-#pragma omp for schedule(static) nowait
-      for (int i = 0; i < n; ++i) {
+      const auto [first, last] = mine(k);
+      for (auto it = first; it != last; ++it) {
+        const int i = *it;
         if ((place_[i].x - p).dot(nrm) >= place_[i].r && !touch[i]) continue;
         wall_touching += WallContact(k, i, w);
       }
     }
     for (int k = 0; k < nfun; ++k) {
-#pragma omp for schedule(static) nowait
-      for (int i = 0; i < n; ++i) wall_touching += FunnelContact(k, i);
+      const auto [first, last] = mine(nplanes + k);
+      for (auto it = first; it != last; ++it) wall_touching += FunnelContact(k, *it);
     }
   }
   wall_contacts_ = wall_touching;

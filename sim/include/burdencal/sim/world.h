@@ -153,6 +153,8 @@ class World {
   };
   void ComputeForces();
   void RebuildNeighbours();
+  // Per wall, the spheres that can reach it before the next neighbour build (see wall_near_).
+  void BuildWallLists();
   void CheckPairs();
   bool WallContact(int k, int i, const PlaneWall& w);
   bool FunnelContact(int k, int i);
@@ -236,6 +238,9 @@ class World {
   std::vector<ContactBlock> blocks_;                    // per thread
   std::vector<std::vector<ContactHistory>> wall_hist_;  // [plane, then funnel][sphere]
   std::vector<std::vector<uint8_t>> wall_touch_;
+  // [plane, then funnel]: ascending indices of the spheres within reach of a fixed wall at the
+  // last neighbour build (closer than r + skin, or touching); a moving plane lists every sphere.
+  std::vector<std::vector<int>> wall_near_;
   std::vector<std::vector<Load>> load_buf_;  // per-thread accumulators
   int pair_contacts_ = 0, wall_contacts_ = 0, threads_ = 1;
   bool pairs_checked_ = false;
