@@ -2,6 +2,7 @@
 // in the test itself (issue #3: drop COR within 0.01 of LIGGGHTS; heap angle within 1.5°).
 #include <catch2/catch.hpp>
 
+#include "burdencal/sim/clump.h"
 #include "burdencal/sim/liggghts.h"
 #include "helpers.h"
 
@@ -118,4 +119,36 @@ TEST_CASE("tilt: sliding onset agrees with LIGGGHTS within 0.1 deg, both at atan
   REQUIRE(lig.onset_angle_deg > 0);
   CHECK(std::abs(ours.onset_angle_deg - lig.onset_angle_deg) < 0.1);
   CHECK(std::abs(lig.onset_angle_deg - truth) < 0.5);
+}
+
+TEST_CASE("clump heap deck runs in LIGGGHTS: the same bodies and mass, a heap on the table",
+          "[physics][liggghts]") {
+  // LIGGGHTS fills the hopper itself (fix insert/pack of the multisphere template): the same
+  // count, template and material; its Monte Carlo mass of the union must match ours.
+  nlohmann::json j = test::PelletSteelCard(0.42, 0.4, 0.2);
+  j["materials"]["pellet"]["shape"] = {{"kind", "cylinder"}, {"diameter_m", 0.014}};
+  const MaterialCard card = MaterialCard::FromJson(j, "card");
+  ScenarioOptions o = test::HeapScenario();
+  o.surface = 1;
+  const int n = 30;
+  const HeapResult ours = SimulateHeap(card, o, test::HeapRun(n));
+  REQUIRE(ours.at_rest);
+  const auto dir = test::ScratchDir("liggghts-clump-heap");
+  WriteLiggghtsHeapDeck(card, o, ours, dir.string());
+  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.heap > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const std::string log = test::Slurp(dir / "log.txt");
+  const auto at = log.find(fmt::format("inserted {} particle templates (mass ", n));
+  REQUIRE(at != std::string::npos);
+  const double mass = std::stod(log.substr(log.find("(mass ", at) + 6));
+  const ClumpTemplate t = TemplateFor(card, 0);
+  const double ours_mass = n * 3990 * t.union_props.volume;
+  INFO("LIGGGHTS mass " << mass << " kg, ours " << ours_mass << " kg");
+  CHECK(mass == Approx(ours_mass).epsilon(0.01));
+  const HeapResult lig = ReadLiggghtsHeap(dir.string());
+  REQUIRE(lig.x.size() == n * t.spheres.size());
+  // Every body has left the hopper and lies on the table.
+  double z_max = 0;
+  for (const Vec3& x : lig.x) z_max = std::max(z_max, x.z());
+  CHECK(z_max < ours.orifice_height_m);
 }

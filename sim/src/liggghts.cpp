@@ -10,6 +10,7 @@
 
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
+#include "burdencal/sim/clump.h"
 
 namespace burdencal::sim {
 
@@ -300,13 +301,82 @@ void AppendFrustum(std::ostringstream& stl, double z0, double r0, double z1, dou
 }
 }  // namespace
 
+namespace {
+// The lines both heap decks share: materials, time step, gravity, the funnel mesh, the table
+// and the gate.
+std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const HeapResult& heap) {
+  return "thermo_modify lost ignore norm no\n" + MaterialBlock(card, o) +
+         fmt::format("timestep {:.9g}\n", heap.dt_s) +
+         fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z()) +
+         "fix funnel all mesh/surface file funnel.stl type 2\n" + "fix walls all " + kWallModel +
+         " mesh n_meshes 1 meshes funnel\n" + "fix table all " + kWallModel +
+         " primitive type 2 zplane 0.0\n" + "fix gate all " + kWallModel +
+         fmt::format(" primitive type 2 zplane {:.9g}\n", heap.geometry.z_orifice);
+}
+
+// The clump-heap deck: LIGGGHTS cannot read rigid bodies from a data file, so it fills the
+// hopper itself: `fix insert/pack` puts the same number of bodies of the same template
+// (`particletemplate/multisphere`, mass and inertia by its Monte Carlo integration), in random
+// positions and orientations, into a cylinder above the funnel at a bounding-sphere volume
+// fraction of 0.2; the tube of the mesh is extended to hold it. The bodies move by
+// `fix multisphere`. Settling lasts until they have fallen onto the gate, and at least as
+// long as ours; the flow runs our number of steps. Appends the tube to `stl`.
+std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
+                          const HeapResult& heap, double half, std::ostringstream* stl) {
+  const HeapGeometry& g = heap.geometry;
+  const ClumpTemplate t = TemplateFor(card, o.material);
+  const Material& p = card.material(o.material);
+  const double kPi = 3.14159265358979323846, grav = -o.sim.gravity.z();
+  const double fill_d = 2 * BoundingRadius(t);
+  const long n = heap.n_particles;
+  double r_min = 1e300;
+  for (const auto& s : t.spheres) r_min = std::min(r_min, s.radius);
+  const double z_funnel_top = g.z_orifice + g.funnel_height;
+  const double r_fill = g.r_hopper - 0.6 * fill_d;
+  const double h_fill = n * (kPi / 6 * fill_d * fill_d * fill_d) / (0.2 * kPi * r_fill * r_fill);
+  const double z_fill1 = z_funnel_top + h_fill + fill_d, top = z_fill1 + fill_d;
+  AppendFrustum(*stl, z_funnel_top, g.r_hopper, top, g.r_hopper, 96);
+  const long ours_settle = std::lround(heap.gate_open_s / heap.dt_s);
+  const double fall_s = std::sqrt(2 * (z_fill1 - g.z_orifice) / grav) + 0.3;
+  const long settle = std::max(ours_settle, std::lround(fall_s / heap.dt_s));
+  const long flow = std::max(1L, heap.steps - ours_settle);
+  std::string spheres;
+  for (const auto& s : t.spheres)
+    spheres += fmt::format(" {:.9g} {:.9g} {:.9g} {:.9g}", s.center.x(), s.center.y(), s.center.z(),
+                           s.radius);
+  std::ostringstream in;
+  in << "# burdencal: fixed-funnel heap (thesis Fig. 26) of " << n << " " << p.name << " "
+     << heap.shape << "s (" << t.spheres.size()
+     << "-sphere clumps); LIGGGHTS fills the hopper itself (random positions and "
+        "orientations); the same time step and flow steps as burdencal's run\n"
+     << kDeckPreamble << "hard_particles yes\n"
+     << fmt::format("region reg block {:.9g} {:.9g} {:.9g} {:.9g} -0.01 {:.9g} units box\n", -half,
+                    half, -half, half, top + 0.05)
+     << "create_box 2 reg\n"
+     << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.6 * r_min)
+     << HeapWalls(card, o, heap)
+     << fmt::format(
+            "fix pts1 all particletemplate/multisphere 15485863 atom_type 1 density constant {} "
+            "nspheres {} ntry 1000000 spheres{} type 1\n",
+            p.density_kgm3, t.spheres.size(), spheres)
+     << "fix pdd1 all particledistribution/discrete 32452843 1 pts1 1.0\n"
+     << "fix ms all multisphere\n"
+     << fmt::format("region fill cylinder z 0 0 {:.9g} {:.9g} {:.9g} units box\n", r_fill,
+                    z_funnel_top, z_fill1)
+     << fmt::format(
+            "fix ins all insert/pack seed 49979687 distributiontemplate pdd1 vel constant 0 0 0 "
+            "insert_every once overlapcheck yes all_in yes particles_in_region {} region fill\n",
+            n)
+     << "thermo 20000\n"
+     << fmt::format("run {}\n", settle) << "unfix gate\n"
+     << fmt::format("run {}\n", flow)
+     << "dump final all custom 1 final.dump id type x y z radius\nrun 0\n";
+  return in.str();
+}
+}  // namespace
+
 std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
                                   const HeapResult& heap, const std::string& dir) {
-  if (heap.shape != "sphere")
-    throw InputError(card.file(),
-                     "the LIGGGHTS heap deck is written for spheres only (the "
-                     "particle material's shape is " +
-                         heap.shape + ")");
   const HeapGeometry& g = heap.geometry;
   const double d = DiameterOf(card, o);
   const Material& p = card.material(o.material);
@@ -318,6 +388,15 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
   std::ostringstream stl;
   stl << "solid funnel\n";
   AppendFrustum(stl, g.z_orifice, g.r_orifice, g.z_orifice + g.funnel_height, g.r_hopper, 96);
+  const auto path = std::filesystem::path(dir) / "in.heap";
+  if (heap.shape != "sphere") {
+    const std::string deck = ClumpHeapDeck(card, o, heap, half, &stl);
+    stl << "endsolid funnel\n";
+    std::filesystem::create_directories(dir);
+    io::WriteFileAtomic(std::filesystem::path(dir) / "funnel.stl", stl.str());
+    io::WriteFileAtomic(path, deck);
+    return path.string();
+  }
   AppendFrustum(stl, g.z_orifice + g.funnel_height, g.r_hopper, top, g.r_hopper, 96);
   stl << "endsolid funnel\n";
   std::ostringstream data;
@@ -335,22 +414,13 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
      << kDeckPreamble << "hard_particles yes\n"
      << "read_data heap.data\n"
      << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * d)
-     << "thermo_modify lost ignore norm no\n"
-     << MaterialBlock(card, o) << fmt::format("timestep {:.9g}\n", heap.dt_s)
-     << fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z())
-     << "fix funnel all mesh/surface file funnel.stl type 2\n"
-     << "fix walls all " << kWallModel << " mesh n_meshes 1 meshes funnel\n"
-     << "fix table all " << kWallModel << " primitive type 2 zplane 0.0\n"
-     << "fix gate all " << kWallModel
-     << fmt::format(" primitive type 2 zplane {:.9g}\n", g.z_orifice)
-     << "fix integr all nve/sphere\nthermo 20000\n"
+     << HeapWalls(card, o, heap) << "fix integr all nve/sphere\nthermo 20000\n"
      << fmt::format("run {}\n", settle) << "unfix gate\n"
      << fmt::format("run {}\n", flow)
      << "dump final all custom 1 final.dump id type x y z radius\nrun 0\n";
   std::filesystem::create_directories(dir);
   io::WriteFileAtomic(std::filesystem::path(dir) / "funnel.stl", stl.str());
   io::WriteFileAtomic(std::filesystem::path(dir) / "heap.data", data.str());
-  const auto path = std::filesystem::path(dir) / "in.heap";
   io::WriteFileAtomic(path, in.str());
   return path.string();
 }

@@ -51,11 +51,15 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
                                  double radius_m, double half_m, double dt_s, long steps,
                                  const std::string& dir);
 
-// The fixed-funnel heap of `heap` (a finished SimulateHeap of spheres): its filling as a data
-// file, the funnel and hopper tube as an STL mesh (96 facets around), the table and the gate as
-// z-planes; the same time step, the same settling steps before `unfix gate` and the same
-// number of steps after. Writes DIR/in.heap, heap.data, funnel.stl; LIGGGHTS writes
-// DIR/final.dump with the spheres at the end.
+// The fixed-funnel heap of `heap` (a finished SimulateHeap): the funnel and hopper tube as an
+// STL mesh (96 facets around), the table and the gate as z-planes, the same time step, the
+// same settling steps before `unfix gate` and the same number of steps after. Spheres: the
+// same filling, as a data file (DIR/heap.data). Clumps (cylinder, cone, clump): the template
+// as `particletemplate/multisphere`, bodies moved by `fix multisphere`; LIGGGHTS fills the
+// hopper itself (`fix insert/pack`, the same count in random positions and orientations, the
+// tube raised to hold them at a volume fraction 0.2) and settles at least until they have
+// fallen. Writes DIR/in.heap and funnel.stl; LIGGGHTS writes DIR/final.dump with the spheres
+// (a clump's members) at the end.
 std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
                                   const HeapResult& heap, const std::string& dir);
 // The spheres of DIR/final.dump (x and radius filled).
