@@ -39,14 +39,16 @@ CLI::App* AddBenchCommand(CLI::App& app, BenchArgs& a) {
 }
 
 namespace {
-sim::MaterialCard BenchCard() {
+sim::MaterialCard BenchCard(double rolling_friction) {
   return sim::MaterialCard::FromJson(
       {{"format", "burdencal.card/1"},
        {"materials",
         {{"bead", {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.24}}}}},
        {"pairs",
         {{"bead-bead",
-          {{"restitution", 0.5}, {"static_friction", 0.5}, {"rolling_friction", 0.1}}}}}},
+          {{"restitution", 0.5},
+           {"static_friction", 0.5},
+           {"rolling_friction", rolling_friction}}}}}},
       "bench card");
 }
 
@@ -91,7 +93,7 @@ OursTiming TimeOurs(const sim::MaterialCard& card, const std::vector<Vec3>& x, d
 
 void RunBenchDem(const BenchArgs& a) {
   if (a.n < 10 || a.steps < 1) throw InputError("bench", "--n must be >= 10 and --steps >= 1");
-  const sim::MaterialCard card = BenchCard();
+  const sim::MaterialCard card = BenchCard(0.1);
   const double d = 0.008, r = 0.5 * d, half = 0.1;
   // Pour on a lattice and settle (2 threads; not timed).
   sim::SimOptions so;
@@ -119,18 +121,27 @@ void RunBenchDem(const BenchArgs& a) {
   const std::string work =
       a.work_dir.empty() ? (std::filesystem::temp_directory_path() / "burdencal-bench-dem").string()
                          : a.work_dir;
-  if (!a.skip_liggghts) sim::WriteLiggghtsBedDeck(card, bed, r, half, dt, a.steps, work);
-  auto run = [&](const std::string& launcher, const std::string& log) -> double {
+  auto run = [&](const std::string& dir, const std::string& launcher,
+                 const std::string& log) -> double {
     if (a.skip_liggghts) return -1;
     const std::string cmd =
-        "cd " + work + " && " + launcher + "liggghts -in in.bed -log " + log + " > /dev/null 2>&1";
+        "cd " + dir + " && " + launcher + "liggghts -in in.bed -log " + log + " > /dev/null 2>&1";
     if (std::system(cmd.c_str()) != 0) return -1;
-    return sim::LiggghtsLoopTime((std::filesystem::path(work) / log).string());
+    return sim::LiggghtsLoopTime((std::filesystem::path(dir) / log).string());
   };
-  const double lig1 = run("", "log.serial");
-  const double lig2 = std::system("command -v mpirun > /dev/null 2>&1") == 0
-                          ? run("mpirun --allow-run-as-root --oversubscribe -np 2 ", "log.mpi2")
-                          : -1;
+  if (!a.skip_liggghts) sim::WriteLiggghtsBedDeck(card, bed, r, half, dt, a.steps, work);
+  const double lig1 = run(work, "", "log.serial");
+  const double lig2 =
+      std::system("command -v mpirun > /dev/null 2>&1") == 0
+          ? run(work, "mpirun --allow-run-as-root --oversubscribe -np 2 ", "log.mpi2")
+          : -1;
+  // The same bed with μr = 0 (Hertz–Mindlin alone), one thread: LIGGGHTS's build runs EPSD2
+  // unoptimised (it warns that the model is in no whitelist), this pair it optimises.
+  const sim::MaterialCard card_hm = BenchCard(0.0);
+  const double ours_hm = TimeOurs(card_hm, bed, r, half, dt, a.steps, 1).seconds;
+  const std::string work_hm = (std::filesystem::path(work) / "no-rolling").string();
+  if (!a.skip_liggghts) sim::WriteLiggghtsBedDeck(card_hm, bed, r, half, dt, a.steps, work_hm);
+  const double lig_hm = run(work_hm, "", "log.serial");
   const double ps = static_cast<double>(a.n) * a.steps;
   json j = {{"n", a.n},
             {"steps", a.steps},
@@ -138,6 +149,7 @@ void RunBenchDem(const BenchArgs& a) {
             {"threads", 1},
             {"ours_psteps_per_s", ps / ours1},
             {"ours_2threads_psteps_per_s", ps / ours2},
+            {"ours_no_rolling_psteps_per_s", ps / ours_hm},
             {"neighbour_pairs_per_sphere", t1.pairs_per_sphere},
             {"contacts_per_sphere", t1.contacts_per_sphere}};
   // LIGGGHTS figures are null when its run failed (or mpirun is missing).
@@ -147,6 +159,7 @@ void RunBenchDem(const BenchArgs& a) {
   };
   put("liggghts_psteps_per_s", "ratio", lig1, ours1);
   put("liggghts_2procs_psteps_per_s", "ratio_2", lig2, ours2);
+  put("liggghts_no_rolling_psteps_per_s", "ratio_no_rolling", lig_hm, ours_hm);
   if (!a.json_out.empty()) io::WriteJsonAtomic(a.json_out, j);
   std::cout << j.dump(2) << "\n";
 }

@@ -191,3 +191,26 @@ TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck", "[cli
   for (const char* f : {"in.heap", "heap.data", "funnel.stl"})
     CHECK(std::filesystem::exists(dir / "lig" / f));
 }
+
+TEST_CASE("bench dem: both engines on the same bed, rates and ratios, the no-rolling pair",
+          "[cli][liggghts]") {
+  // A throughput benchmark asserts no speed: this checks that every figure is measured (both
+  // engines ran) and that the ratios are the rates' quotients.
+  const auto dir = test::ScratchDir("bench-dem-cli");
+  const auto r = test::RunCli("bench dem --n 1500 --steps 100 --settle-s 0.2 --json " +
+                              (dir / "b.json").string() + " --work " + (dir / "w").string());
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  const auto j = nlohmann::json::parse(test::Slurp(dir / "b.json"));
+  for (const char* k : {"ours_psteps_per_s", "liggghts_psteps_per_s", "ours_2threads_psteps_per_s",
+                        "ours_no_rolling_psteps_per_s", "liggghts_no_rolling_psteps_per_s"})
+    CHECK(j.at(k).get<double>() > 0);
+  CHECK(j["ratio"].get<double>() ==
+        Approx(j["ours_psteps_per_s"].get<double>() / j["liggghts_psteps_per_s"].get<double>()));
+  CHECK(j["ratio_no_rolling"].get<double>() ==
+        Approx(j["ours_no_rolling_psteps_per_s"].get<double>() /
+               j["liggghts_no_rolling_psteps_per_s"].get<double>()));
+  CHECK(j["contacts_per_sphere"].get<double>() > 0.5);  // a bed of 2.4 layers
+  CHECK(test::Slurp(dir / "w" / "in.bed").find("rolling_friction epsd2") != std::string::npos);
+  CHECK(test::Slurp(dir / "w" / "no-rolling" / "in.bed").find("rolling") == std::string::npos);
+}

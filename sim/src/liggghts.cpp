@@ -233,6 +233,11 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
     data << fmt::format("{} 1 {:.9g} {:.9g} {:.12g} {:.12g} {:.12g}\n", i + 1, 2 * radius_m,
                         m.density_kgm3, x[i].x(), x[i].y(), x[i].z());
   std::ostringstream in;
+  // μr = 0: Hertz–Mindlin alone (EPSD2 with a zero cap acts nothing), the model combination
+  // LIGGGHTS's build optimises; it warns that it runs EPSD2 unoptimised.
+  const bool rolling = p.rolling_friction > 0;
+  const std::string model =
+      std::string("model hertz tangential history") + (rolling ? " rolling_friction epsd2" : "");
   in << "# burdencal bench: settled bed, same contact model\n"
      << kDeckPreamble << "hard_particles yes\n"
      << "read_data bed.data\n"
@@ -243,30 +248,19 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
      << fmt::format("fix m3 all property/global coefficientRestitution peratomtypepair 1 {}\n",
                     p.restitution)
      << fmt::format("fix m4 all property/global coefficientFriction peratomtypepair 1 {}\n",
-                    p.static_friction)
-     << fmt::format("fix m5 all property/global coefficientRollingFriction peratomtypepair 1 {}\n",
-                    p.rolling_friction)
-     << "pair_style gran model hertz tangential history rolling_friction epsd2\npair_coeff * *\n"
+                    p.static_friction);
+  if (rolling)
+    in << fmt::format(
+        "fix m5 all property/global coefficientRollingFriction peratomtypepair 1 {}\n",
+        p.rolling_friction);
+  in << "pair_style gran " << model << "\npair_coeff * *\n"
      << fmt::format("timestep {:.9g}\n", dt_s)
      << "fix gravi all gravity 9.80665 vector 0.0 0.0 -1.0\n"
-     << "fix wz all wall/gran model hertz tangential history rolling_friction epsd2 primitive type "
-        "1 zplane 0.0\n"
-     << fmt::format(
-            "fix wx1 all wall/gran model hertz tangential history rolling_friction epsd2 primitive "
-            "type 1 xplane {:.9g}\n",
-            -half_m)
-     << fmt::format(
-            "fix wx2 all wall/gran model hertz tangential history rolling_friction epsd2 primitive "
-            "type 1 xplane {:.9g}\n",
-            half_m)
-     << fmt::format(
-            "fix wy1 all wall/gran model hertz tangential history rolling_friction epsd2 primitive "
-            "type 1 yplane {:.9g}\n",
-            -half_m)
-     << fmt::format(
-            "fix wy2 all wall/gran model hertz tangential history rolling_friction epsd2 primitive "
-            "type 1 yplane {:.9g}\n",
-            half_m)
+     << "fix wz all wall/gran " << model << " primitive type 1 zplane 0.0\n"
+     << fmt::format("fix wx1 all wall/gran {} primitive type 1 xplane {:.9g}\n", model, -half_m)
+     << fmt::format("fix wx2 all wall/gran {} primitive type 1 xplane {:.9g}\n", model, half_m)
+     << fmt::format("fix wy1 all wall/gran {} primitive type 1 yplane {:.9g}\n", model, -half_m)
+     << fmt::format("fix wy2 all wall/gran {} primitive type 1 yplane {:.9g}\n", model, half_m)
      << "fix integr all nve/sphere\nthermo 5000\n"
      << fmt::format("run {}\n", steps);
   std::filesystem::create_directories(dir);

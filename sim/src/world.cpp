@@ -810,13 +810,25 @@ void World::Step() {
   const int nt = EffectiveThreads();
   // The largest displacement since the last neighbour build, taken in the same pass.
   const bool track = !x_at_build_.empty();
+  if (kick_h_ != h || static_cast<int>(kick_.size()) != n) {
+    // Per sphere the factors of the kick and the drift, zero where a sphere does not move on
+    // its own (a clump's member, placed by its clump) or cannot turn: the loops below then
+    // have no branches, and the same bits as dividing each step.
+    kick_.resize(n);
+    for (int i = 0; i < n; ++i) {
+      const bool free = body_[i] < 0;
+      kick_[i] = {free ? h / m_[i] : 0.0, free && !lock_[i] ? h / inertia_[i] : 0.0,
+                  free ? dt_ : 0.0};
+    }
+    kick_h_ = h;
+  }
   double max_disp2 = 0;
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
   for (int i = 0; i < n; ++i) {
-    if (body_[i] >= 0) continue;
-    motion_[i].v += (h / m_[i]) * load_[i].f;
-    if (!lock_[i]) motion_[i].w += (h / inertia_[i]) * load_[i].t;
-    place_[i].x += dt_ * motion_[i].v;
+    const Kick& k = kick_[i];
+    motion_[i].v += k.v * load_[i].f;
+    motion_[i].w += k.w * load_[i].t;
+    place_[i].x += k.x * motion_[i].v;
     if (track) max_disp2 = std::max(max_disp2, (place_[i].x - x_at_build_[i]).squaredNorm());
   }
   IntegrateClumpsFirstHalf(nt);
@@ -831,9 +843,8 @@ void World::Step() {
   ComputeForces();
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
   for (int i = 0; i < n; ++i) {
-    if (body_[i] >= 0) continue;
-    motion_[i].v += (h / m_[i]) * load_[i].f;
-    if (!lock_[i]) motion_[i].w += (h / inertia_[i]) * load_[i].t;
+    motion_[i].v += kick_[i].v * load_[i].f;
+    motion_[i].w += kick_[i].w * load_[i].t;
   }
   const int nc = clump_count();
 #pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)

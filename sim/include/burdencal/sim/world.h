@@ -217,6 +217,11 @@ class World {
   std::vector<Motion> motion_;
   std::vector<Load> load_;
   std::vector<Vec3> x_at_build_;
+  struct Kick {
+    double v, w, x;  // h/m, h/I (0 if locked), dt; all 0 for a clump's member
+  };
+  std::vector<Kick> kick_;  // built in Step for the half step kick_h_
+  double kick_h_ = 0;
   std::vector<double> m_, inertia_;
   std::vector<int> mat_, species_, body_;
   std::vector<uint8_t> lock_;
