@@ -52,9 +52,10 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
   cmd->add_option("--seed", a.seed, "heap: filling seed")->capture_default_str();
   cmd->add_option("--max-time-s", a.max_time_s, "heap: longest run after the gate opens")
       ->capture_default_str();
-  cmd->add_option(
-      "--emit-liggghts", a.emit_liggghts,
-      "also write the equivalent LIGGGHTS deck here (drop, roll, tilt, heap of spheres)");
+  cmd->add_option("--emit-liggghts", a.emit_liggghts,
+                  "also write the equivalent LIGGGHTS deck here (drop, roll, tilt, heap)");
+  cmd->add_flag("--progress", a.progress,
+                "heap: a line on stderr every 0.1 s simulated (phase, time, largest speed)");
   return cmd;
 }
 
@@ -170,6 +171,11 @@ void RunSim(const SimArgs& a) {
     ho.threads = a.threads;
     ho.seed = a.seed;
     ho.max_time_s = a.max_time_s;
+    if (a.progress)
+      ho.progress = [](const char* phase, double t, double v) {
+        std::cerr << fmt::format("burdencal: heap {} t {:.2f} s, largest speed {:.3f} m/s\n", phase,
+                                 t, v);
+      };
     const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
     if (!a.emit_liggghts.empty())
       summary["liggghts_deck"] = sim::WriteLiggghtsHeapDeck(card, o, hr, a.emit_liggghts);

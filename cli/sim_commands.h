@@ -12,6 +12,7 @@ struct SimArgs {
       sample_fps = 800;
   int n = 5000, threads = 1;
   uint64_t seed = 1;
+  bool progress = false;  // heap: progress lines on stderr
   double max_time_s = 12.0;
 };
 

@@ -166,14 +166,17 @@ TEST_CASE("sim tilt: onset at atan(mu_s), trajectory, LIGGGHTS deck", "[cli]") {
   CHECK(deck.find("fix integr all nve\n") != std::string::npos);
 }
 
-TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck", "[cli]") {
+TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck, progress", "[cli]") {
   const auto dir = test::ScratchDir("sim-heap-cli");
   std::ofstream(dir / "card.json") << test::PelletSteelCard(0.42, 0.4, 0.2).dump();
   const auto r = test::RunCli("sim heap --params " + (dir / "card.json").string() + " --out " +
                               (dir / "h").string() + " --surface steel --n 400 --threads 2" +
-                              " --emit-liggghts " + (dir / "lig").string());
+                              " --emit-liggghts " + (dir / "lig").string() + " --progress");
   INFO(r.err);
   REQUIRE(r.exit_code == 0);
+  // --progress: settle and flow lines on stderr, about every 0.1 s simulated.
+  CHECK(r.err.find("burdencal: heap settle t 0.10 s, largest speed ") != std::string::npos);
+  CHECK(r.err.find("burdencal: heap flow t ") != std::string::npos);
   const auto s = nlohmann::json::parse(test::Slurp(dir / "h" / "summary.json"));
   for (const char* k :
        {"angle_deg", "angle_left_deg", "angle_right_deg", "height_mm", "porosity_mean", "bpd",

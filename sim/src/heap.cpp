@@ -167,9 +167,16 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   out.dt_s = world.dt();
   out.orifice_height_m = g.z_orifice;
   // Settle on the gate.
+  double next_report = 0.1;
+  auto report = [&](const char* phase) {
+    if (!h.progress || world.time() < next_report) return;
+    h.progress(phase, world.time(), world.MaxSpeed());
+    next_report = world.time() + 0.1;
+  };
   while (world.time() < 3.0) {
     for (int k = 0; k < 200; ++k) world.Step(), ++out.steps;
     if (world.time() > 0.3 && world.MaxSpeed() < 0.05) break;
+    report("settle");
   }
   // Open the gate.
   out.gate_open_s = world.time();
@@ -181,6 +188,7 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
       out.at_rest = true;
       break;
     }
+    report("flow");
   }
   out.end_s = world.time();
   out.gate_to_rest_wall_s =

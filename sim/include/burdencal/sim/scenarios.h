@@ -5,6 +5,7 @@
 // video can be applied by the caller and compared with the engine's own numbers.
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -100,6 +101,9 @@ struct HeapOptions {
   double max_time_s = 12.0;
   uint64_t seed = 1;
   int threads = 1;
+  // Called about every 0.1 s of simulated time (long heaps take hours): the phase ("settle" or
+  // "flow"), the simulated time (s) and the largest sphere speed (m/s).
+  std::function<void(const char* phase, double t_s, double max_speed_mps)> progress;
 };
 
 // Funnel geometry for n spheres of diameter d, and the seeded lattice filling of it.
