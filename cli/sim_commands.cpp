@@ -54,6 +54,14 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
       ->capture_default_str();
   cmd->add_option("--emit-liggghts", a.emit_liggghts,
                   "also write the equivalent LIGGGHTS deck here (drop, roll, tilt, heap)");
+  cmd->add_option("--checkpoint", a.checkpoint,
+                  "heap: write the run's state to FILE as it goes; a run that finds FILE "
+                  "continues from it (to the same bits)");
+  cmd->add_option("--checkpoint-every-s", a.checkpoint_every_s,
+                  "heap: simulated seconds between checkpoints")
+      ->capture_default_str();
+  cmd->add_option("--stop-at-s", a.stop_at_s,
+                  "heap: stop at this simulated time with a checkpoint (needs --checkpoint)");
   cmd->add_flag("--progress", a.progress,
                 "heap: a line on stderr every 0.1 s simulated (phase, time, largest speed)");
   return cmd;
@@ -176,7 +184,21 @@ void RunSim(const SimArgs& a) {
         std::cerr << fmt::format("burdencal: heap {} t {:.2f} s, largest speed {:.3f} m/s\n", phase,
                                  t, v);
       };
+    if (a.stop_at_s > 0 && a.checkpoint.empty())
+      throw InputError(a.params, "--stop-at-s needs --checkpoint FILE to continue from");
+    if (!(a.checkpoint_every_s > 0)) throw InputError(a.params, "--checkpoint-every-s must be > 0");
+    ho.checkpoint = a.checkpoint;
+    ho.checkpoint_every_s = a.checkpoint_every_s;
+    ho.stop_at_s = a.stop_at_s;
     const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
+    if (hr.stopped) {
+      // Nothing else is written: the outputs of a finished heap only.
+      std::cerr << fmt::format(
+          "burdencal: heap stopped at t {:.3f} s; state in {} (run the same command without "
+          "--stop-at-s, or with a later one, to continue)\n",
+          hr.end_s, a.checkpoint);
+      return;
+    }
     if (!a.emit_liggghts.empty())
       summary["liggghts_deck"] = sim::WriteLiggghtsHeapDeck(card, o, hr, a.emit_liggghts);
     const std::string view = (std::filesystem::path(a.out) / "side_view.png").string();

@@ -73,6 +73,13 @@ inline nlohmann::json PelletSteelCard(double e, double mu_s, double mu_r) {
       {"pairs", {{"pellet-pellet", pair}, {"steel-pellet", pair}}}};
 }
 
+// The same card with the pellets as the thesis's 14 × 10 mm cylinders (18-sphere clumps).
+inline nlohmann::json PelletCylinderSteelCard(double e, double mu_s, double mu_r) {
+  nlohmann::json j = PelletSteelCard(e, mu_s, mu_r);
+  j["materials"]["pellet"]["shape"] = {{"kind", "cylinder"}, {"diameter_m", 0.014}};
+  return j;
+}
+
 // Heap runs of the tests: the heap time step (0.15 t_R; ScenarioOptions defaults to the fine
 // single-particle step) and two threads.
 inline sim::ScenarioOptions HeapScenario() {

@@ -217,3 +217,31 @@ TEST_CASE("bench dem: both engines on the same bed, rates and ratios, the no-rol
   CHECK(test::Slurp(dir / "w" / "in.bed").find("rolling_friction epsd2") != std::string::npos);
   CHECK(test::Slurp(dir / "w" / "no-rolling" / "in.bed").find("rolling") == std::string::npos);
 }
+
+TEST_CASE("sim heap --checkpoint: stop, continue, the same heap; bad uses refused", "[cli]") {
+  const auto dir = test::ScratchDir("sim-heap-checkpoint");
+  std::ofstream(dir / "card.json") << test::PelletSteelCard(0.42, 0.4, 0.2).dump();
+  const std::string base =
+      "sim heap --params " + (dir / "card.json").string() + " --surface steel --n 100 --threads 2";
+  const std::string ck = " --checkpoint " + (dir / "heap.ckpt").string();
+  std::filesystem::remove(dir / "heap.ckpt");
+  const auto stop = test::RunCli(base + " --out " + (dir / "a").string() + ck + " --stop-at-s 0.4");
+  INFO(stop.err);
+  REQUIRE(stop.exit_code == 0);
+  CHECK(stop.err.find("burdencal: heap stopped at t 0.4") != std::string::npos);
+  CHECK(!std::filesystem::exists(dir / "a" / "summary.json"));
+  REQUIRE(test::RunCli(base + " --out " + (dir / "a").string() + ck).exit_code == 0);
+  REQUIRE(test::RunCli(base + " --out " + (dir / "b").string()).exit_code == 0);
+  const auto a = nlohmann::json::parse(test::Slurp(dir / "a" / "summary.json"));
+  const auto b = nlohmann::json::parse(test::Slurp(dir / "b" / "summary.json"));
+  CHECK(a["steps"] == b["steps"]);
+  CHECK(a["angle_height_base_deg"].get<double>() == b["angle_height_base_deg"].get<double>());
+  CHECK(a["porosity_mean"].get<double>() == b["porosity_mean"].get<double>());
+  const auto other = test::RunCli("sim heap --params " + (dir / "card.json").string() +
+                                  " --surface steel --n 101 --out " + (dir / "c").string() + ck);
+  CHECK(other.exit_code != 0);
+  CHECK(other.err.find("checkpoint is not of this heap") != std::string::npos);
+  const auto lone = test::RunCli(base + " --out " + (dir / "c").string() + " --stop-at-s 0.4");
+  CHECK(lone.exit_code != 0);
+  CHECK(lone.err.find("--stop-at-s needs --checkpoint") != std::string::npos);
+}

@@ -1,6 +1,7 @@
 // sim/ heaps: porosity boxes, repeatability, and the thesis's μs trend (Fig. 27).
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <filesystem>
 
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/heap.h"
@@ -120,4 +121,48 @@ TEST_CASE("heap angle changes by less than 1 deg between the reduced Y and 10 Y"
   CHECK(std::abs(mean[0] - mean[1]) < 1.0);
   CHECK(mean[0] > 15);
   CHECK(dt[1] == Approx(dt[0] / std::sqrt(10.0)).epsilon(1e-6));  // t_R ∝ Y^-½
+}
+
+TEST_CASE("heap checkpoint: stopped while settling and while flowing, continued to the same bits",
+          "[physics]") {
+  // Clumps, so the bodies' orientations and momenta go through the checkpoint too.
+  const nlohmann::json j = test::PelletCylinderSteelCard(0.42, 0.4, 0.2);
+  const MaterialCard card = MaterialCard::FromJson(j, "card");
+  ScenarioOptions o = test::HeapScenario();
+  o.surface = 1;
+  const HeapOptions h = test::HeapRun(40);
+  const HeapResult full = SimulateHeap(card, o, h);
+  REQUIRE(full.at_rest);
+  const auto path = test::ScratchDir("heap-checkpoint") / "heap.ckpt";
+  std::filesystem::remove(path);
+  HeapOptions part = h;
+  part.checkpoint = path.string();
+  part.checkpoint_every_s = 0.1;
+  part.stop_at_s = 0.5 * full.gate_open_s;
+  const HeapResult settling = SimulateHeap(card, o, part);
+  CHECK(settling.stopped);
+  part.stop_at_s = full.gate_open_s + 0.2;
+  const HeapResult flowing = SimulateHeap(card, o, part);
+  CHECK(flowing.stopped);
+  CHECK(flowing.gate_open_s == full.gate_open_s);
+  part.stop_at_s = 0;
+  const HeapResult rest = SimulateHeap(card, o, part);
+  REQUIRE(!rest.stopped);
+  CHECK(rest.at_rest);
+  CHECK(rest.steps == full.steps);
+  REQUIRE(rest.x.size() == full.x.size());
+  double worst = 0;
+  for (size_t i = 0; i < full.x.size(); ++i)
+    worst = std::max(worst, (rest.x[i] - full.x[i]).norm());
+  CHECK(worst == 0.0);
+  // The checkpoint belongs to this heap only.
+  HeapOptions other = part;
+  other.n_particles = 41;
+  CHECK_THROWS_WITH(SimulateHeap(card, o, other),
+                    Catch::Contains("checkpoint is not of this heap"));
+  nlohmann::json j2 = j;
+  j2["pairs"]["pellet-pellet"]["static_friction"] = 0.41;
+  const MaterialCard card2 = MaterialCard::FromJson(j2, "card");
+  CHECK_THROWS_WITH(SimulateHeap(card2, o, part),
+                    Catch::Contains("checkpoint is not of this heap"));
 }

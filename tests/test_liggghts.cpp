@@ -125,8 +125,7 @@ TEST_CASE("clump heap deck runs in LIGGGHTS: the same bodies and mass, a heap on
           "[physics][liggghts]") {
   // LIGGGHTS fills the hopper itself (fix insert/pack of the multisphere template): the same
   // count, template and material; its Monte Carlo mass of the union must match ours.
-  nlohmann::json j = test::PelletSteelCard(0.42, 0.4, 0.2);
-  j["materials"]["pellet"]["shape"] = {{"kind", "cylinder"}, {"diameter_m", 0.014}};
+  const nlohmann::json j = test::PelletCylinderSteelCard(0.42, 0.4, 0.2);
   const MaterialCard card = MaterialCard::FromJson(j, "card");
   ScenarioOptions o = test::HeapScenario();
   o.surface = 1;

@@ -1,9 +1,16 @@
 // Fixed-funnel heap scenario and porosity boxes: see scenarios.h.
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <random>
+#include <sstream>
 
+#include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/clump.h"
 #include "burdencal/sim/scenarios.h"
@@ -118,6 +125,33 @@ std::vector<Vec3> FillHopper(const HeapGeometry& g, int n, double d, uint64_t se
   return out;
 }
 
+namespace {
+// FNV-1a over every value of the card the heap uses, and the particle and surface materials:
+// a checkpoint continues only the run it came from.
+uint64_t CardFingerprint(const MaterialCard& card, const ScenarioOptions& o) {
+  std::string text = fmt::format("{} {}", o.material, o.surface);
+  for (int a = 0; a < card.material_count(); ++a) {
+    const Material& m = card.material(a);
+    text += fmt::format(" {} {:a} {:a} {:a} {} {:a} {:a} {}", m.name, m.density_kgm3,
+                        m.youngs_modulus_pa, m.poisson_ratio, m.shape, m.diameter_m, m.height_m,
+                        m.n_spheres);
+    for (const auto& q : m.clump_spheres)
+      text += fmt::format(" {:a} {:a} {:a} {:a}", q[0], q[1], q[2], q[3]);
+    for (int b = a; b < card.material_count(); ++b) {
+      try {
+        const PairParameters& p = card.Pair(a, b);
+        text += fmt::format(" {:a} {:a} {:a} {:a}", p.restitution, p.static_friction,
+                            p.rolling_friction, p.cohesion_energy_density_jm3);
+      } catch (const InputError&) {
+      }
+    }
+  }
+  uint64_t hash = 1469598103934665603ull;
+  for (unsigned char c : text) hash = (hash ^ c) * 1099511628211ull;
+  return hash;
+}
+}  // namespace
+
 HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, const HeapOptions& h) {
   if (h.n_particles < 10 || h.n_particles > 200000)
     throw InputError(card.file(), "--n must be in [10, 200000]");
@@ -173,26 +207,81 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
     h.progress(phase, world.time(), world.MaxSpeed());
     next_report = world.time() + 0.1;
   };
-  while (world.time() < 3.0) {
-    for (int k = 0; k < 200; ++k) world.Step(), ++out.steps;
-    if (world.time() > 0.3 && world.MaxSpeed() < 0.05) break;
-    report("settle");
+  // The run's own state beside the world's, for a checkpoint: which phase, when the gate
+  // opened, the steps so far and the wall time spent flowing before this process.
+  bool flowing = false;
+  double flow_wall_before = 0;
+  const std::string tag =
+      fmt::format("burdencal-heap-checkpoint/1 n {} seed {} dt {:a} card {:016x}", h.n_particles,
+                  h.seed, out.dt_s, CardFingerprint(card, o));
+  if (!h.checkpoint.empty() && std::filesystem::exists(h.checkpoint)) {
+    std::ifstream in(h.checkpoint, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t eol = bytes.find('\n');
+    if (eol == std::string::npos || bytes.compare(0, eol, tag) != 0)
+      throw InputError(h.checkpoint, "checkpoint is not of this heap (expected \"" + tag + "\")");
+    // The run's state: phase, then hexadecimal floats (exact), which strtod reads.
+    std::istringstream head(bytes.substr(eol + 1, bytes.find('\n', eol + 1) - eol - 1));
+    std::string phase, gate, steps, wall, report_at;
+    if (!(head >> phase >> gate >> steps >> wall >> report_at) || (phase != "0" && phase != "1"))
+      throw InputError(h.checkpoint, "checkpoint header is damaged");
+    flowing = phase == "1";
+    out.gate_open_s = std::strtod(gate.c_str(), nullptr);
+    out.steps = std::strtol(steps.c_str(), nullptr, 10);
+    flow_wall_before = std::strtod(wall.c_str(), nullptr);
+    next_report = std::strtod(report_at.c_str(), nullptr);
+    world.LoadState(bytes.substr(bytes.find('\n', eol + 1) + 1), h.checkpoint);
   }
-  // Open the gate.
-  out.gate_open_s = world.time();
-  world.RemovePlaneAt(gate_index, world.time());
-  const auto wall0 = std::chrono::steady_clock::now();
-  while (world.time() < out.gate_open_s + h.max_time_s) {
-    for (int k = 0; k < 400; ++k) world.Step(), ++out.steps;
-    if (world.time() > out.gate_open_s + 0.5 && world.MaxSpeed() < h.rest_speed_mps) {
-      out.at_rest = true;
-      break;
+  auto wall0 = std::chrono::steady_clock::now();
+  auto flow_wall = [&] {
+    return flow_wall_before +
+           (flowing
+                ? std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()
+                : 0.0);
+  };
+  auto save = [&] {
+    io::WriteFileAtomic(h.checkpoint,
+                        tag + "\n" +
+                            fmt::format("{} {:a} {} {:a} {:a}\n", flowing ? 1 : 0, out.gate_open_s,
+                                        out.steps, flow_wall(), next_report) +
+                            world.SaveState());
+  };
+  double next_checkpoint = world.time() + h.checkpoint_every_s;
+  while (true) {
+    if (!flowing) {
+      // Settle on the gate, then open it.
+      for (int k = 0; k < 200; ++k) world.Step(), ++out.steps;
+      if (world.time() >= 3.0 || (world.time() > 0.3 && world.MaxSpeed() < 0.05)) {
+        out.gate_open_s = world.time();
+        world.RemovePlaneAt(gate_index, world.time());
+        flowing = true;
+        wall0 = std::chrono::steady_clock::now();
+      } else {
+        report("settle");
+      }
+    } else {
+      if (world.time() >= out.gate_open_s + h.max_time_s) break;
+      for (int k = 0; k < 400; ++k) world.Step(), ++out.steps;
+      if (world.time() > out.gate_open_s + 0.5 && world.MaxSpeed() < h.rest_speed_mps) {
+        out.at_rest = true;
+        break;
+      }
+      report("flow");
     }
-    report("flow");
+    if (h.checkpoint.empty()) continue;
+    if (h.stop_at_s > 0 && world.time() >= h.stop_at_s) {
+      save();
+      out.stopped = true;
+      out.end_s = world.time();
+      return out;
+    }
+    if (world.time() >= next_checkpoint) {
+      save();
+      next_checkpoint = world.time() + h.checkpoint_every_s;
+    }
   }
   out.end_s = world.time();
-  out.gate_to_rest_wall_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  out.gate_to_rest_wall_s = flow_wall();
   out.coordination = world.ParticleCoordination();
   out.particle = world.ParticleIndex();
   out.n_particles = world.particle_count();

@@ -104,6 +104,13 @@ struct HeapOptions {
   // Called about every 0.1 s of simulated time (long heaps take hours): the phase ("settle" or
   // "flow"), the simulated time (s) and the largest sphere speed (m/s).
   std::function<void(const char* phase, double t_s, double max_speed_mps)> progress;
+  // Non-empty: the run's state is written here (atomically) every checkpoint_every_s of
+  // simulated time, and a run that finds the file continues from it, to the same bits as a run
+  // never stopped (for the same card, options and threads). stop_at_s > 0: write the
+  // checkpoint at that simulated time and return with `stopped` set (split a long heap).
+  std::string checkpoint;
+  double checkpoint_every_s = 0.5;
+  double stop_at_s = 0;
 };
 
 // Funnel geometry for n spheres of diameter d, and the seeded lattice filling of it.
@@ -130,6 +137,7 @@ struct HeapResult {
   double gate_open_s = 0, end_s = 0;
   double gate_to_rest_wall_s = 0;  // wall-clock time from the gate opening to rest
   bool at_rest = false;
+  bool stopped = false;  // at HeapOptions::stop_at_s, with a checkpoint to continue from
   double dt_s = 0;
   long steps = 0;
   double orifice_height_m = 0;

@@ -131,6 +131,13 @@ class World {
   void SetThreads(int n) { threads_ = std::max(1, n); }
   // Small worlds (single-particle scenarios) run on one thread: a team costs more than it saves.
   int EffectiveThreads() const { return size() > 256 ? threads_ : 1; }
+  // The dynamic state (positions, velocities, forces, clump bodies, neighbour pairs, contact
+  // histories, walls removed, time) as bytes, and back into a world built the same way (same
+  // card, options, particles and walls, added in the same order): it then steps to the same
+  // bits as the world saved. LoadState throws InputError naming `file` on a state that does
+  // not fit this world.
+  std::string SaveState() const;
+  void LoadState(const std::string& bytes, const std::string& file);
   // Current orientation of a (rotating) wall.
   PlaneWall WallAt(int k, double t) const;
 
