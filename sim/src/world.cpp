@@ -157,6 +157,17 @@ void World::PlaceClumpSpheres(int k) {
   }
 }
 
+void World::MoveClumpSpheres(int k) {
+  // After the closing kick only the body's velocities have changed: the members keep their
+  // places, and their arms are read back from them.
+  const Clump& c = clumps_[k];
+  const Vec3 omega = c.q.toRotationMatrix() * c.l_body.cwiseQuotient(c.inertia);
+  for (int i = c.first; i < c.first + c.count; ++i) {
+    motion_[i].v = c.v + omega.cross(place_[i].x - c.x);
+    motion_[i].w = omega;
+  }
+}
+
 Vec3 World::clump_omega(int k) const {
   const Clump& c = clumps_[k];
   return c.q.toRotationMatrix() * c.l_body.cwiseQuotient(c.inertia);
@@ -852,7 +863,7 @@ void World::Step() {
     Clump& c = clumps_[k];
     c.v += h * c.f / c.mass;
     c.l_body += h * (c.q.conjugate() * c.t);
-    PlaceClumpSpheres(k);
+    MoveClumpSpheres(k);
   }
 }
 

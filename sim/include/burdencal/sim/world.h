@@ -171,7 +171,8 @@ class World {
   }
   void IntegrateClumpsFirstHalf(int nt);
   void ClumpForces(int nt);
-  void PlaceClumpSpheres(int c);
+  void PlaceClumpSpheres(int c);  // members' places and velocities from their body
+  void MoveClumpSpheres(int c);   // members' velocities only (the body has not moved)
   void NoteRadius(double radius, const Material& m);
   struct PairIndex {
     int i, j;
