@@ -308,6 +308,14 @@ std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const 
          fmt::format(" primitive type 2 zplane {:.9g}\n", heap.geometry.z_orifice);
 }
 
+// The end both heap decks share: `settle` steps on the gate, then as many steps as our run
+// took after it opened, and the spheres at the end in DIR/final.dump.
+std::string HeapRuns(const HeapResult& heap, long settle) {
+  const long flow = std::max(1L, heap.steps - std::lround(heap.gate_open_s / heap.dt_s));
+  return fmt::format("thermo 20000\nrun {}\nunfix gate\nrun {}\n", settle, flow) +
+         "dump final all custom 1 final.dump id type x y z radius\nrun 0\n";
+}
+
 // The clump-heap deck: LIGGGHTS cannot read rigid bodies from a data file, so it fills the
 // hopper itself: `fix insert/pack` puts the same number of bodies of the same template
 // (`particletemplate/multisphere`, mass and inertia by its Monte Carlo integration), in random
@@ -330,10 +338,9 @@ std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
   const double h_fill = n * (kPi / 6 * fill_d * fill_d * fill_d) / (0.2 * kPi * r_fill * r_fill);
   const double z_fill1 = z_funnel_top + h_fill + fill_d, top = z_fill1 + fill_d;
   AppendFrustum(*stl, z_funnel_top, g.r_hopper, top, g.r_hopper, 96);
-  const long ours_settle = std::lround(heap.gate_open_s / heap.dt_s);
   const double fall_s = std::sqrt(2 * (z_fill1 - g.z_orifice) / grav) + 0.3;
-  const long settle = std::max(ours_settle, std::lround(fall_s / heap.dt_s));
-  const long flow = std::max(1L, heap.steps - ours_settle);
+  const long settle =
+      std::max(std::lround(heap.gate_open_s / heap.dt_s), std::lround(fall_s / heap.dt_s));
   std::string spheres;
   for (const auto& s : t.spheres)
     spheres += fmt::format(" {:.9g} {:.9g} {:.9g} {:.9g}", s.center.x(), s.center.y(), s.center.z(),
@@ -361,10 +368,7 @@ std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
             "fix ins all insert/pack seed 49979687 distributiontemplate pdd1 vel constant 0 0 0 "
             "insert_every once overlapcheck yes all_in yes particles_in_region {} region fill\n",
             n)
-     << "thermo 20000\n"
-     << fmt::format("run {}\n", settle) << "unfix gate\n"
-     << fmt::format("run {}\n", flow)
-     << "dump final all custom 1 final.dump id type x y z radius\nrun 0\n";
+     << HeapRuns(heap, settle);
   return in.str();
 }
 }  // namespace
@@ -374,8 +378,6 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
   const HeapGeometry& g = heap.geometry;
   const double d = DiameterOf(card, o);
   const Material& p = card.material(o.material);
-  const long settle = std::lround(heap.gate_open_s / heap.dt_s);
-  const long flow = std::max(1L, heap.steps - settle);
   const double top = g.z_orifice + g.funnel_height + g.tube_height;
   // The table is infinite for us; LIGGGHTS needs a box: wide enough for the heap's foot.
   const double half = std::max(0.4, 40 * d);
@@ -408,10 +410,8 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
      << kDeckPreamble << "hard_particles yes\n"
      << "read_data heap.data\n"
      << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * d)
-     << HeapWalls(card, o, heap) << "fix integr all nve/sphere\nthermo 20000\n"
-     << fmt::format("run {}\n", settle) << "unfix gate\n"
-     << fmt::format("run {}\n", flow)
-     << "dump final all custom 1 final.dump id type x y z radius\nrun 0\n";
+     << HeapWalls(card, o, heap) << "fix integr all nve/sphere\n"
+     << HeapRuns(heap, std::lround(heap.gate_open_s / heap.dt_s));
   std::filesystem::create_directories(dir);
   io::WriteFileAtomic(std::filesystem::path(dir) / "funnel.stl", stl.str());
   io::WriteFileAtomic(std::filesystem::path(dir) / "heap.data", data.str());
