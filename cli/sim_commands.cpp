@@ -184,9 +184,6 @@ void RunSim(const SimArgs& a) {
         std::cerr << fmt::format("burdencal: heap {} t {:.2f} s, largest speed {:.3f} m/s\n", phase,
                                  t, v);
       };
-    if (a.stop_at_s > 0 && a.checkpoint.empty())
-      throw InputError(a.params, "--stop-at-s needs --checkpoint FILE to continue from");
-    if (!(a.checkpoint_every_s > 0)) throw InputError(a.params, "--checkpoint-every-s must be > 0");
     ho.checkpoint = a.checkpoint;
     ho.checkpoint_every_s = a.checkpoint_every_s;
     ho.stop_at_s = a.stop_at_s;

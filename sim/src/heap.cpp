@@ -9,6 +9,7 @@
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <string_view>
 
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
@@ -155,6 +156,10 @@ uint64_t CardFingerprint(const MaterialCard& card, const ScenarioOptions& o) {
 HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, const HeapOptions& h) {
   if (h.n_particles < 10 || h.n_particles > 200000)
     throw InputError(card.file(), "--n must be in [10, 200000]");
+  if (h.stop_at_s > 0 && h.checkpoint.empty())
+    throw InputError(card.file(), "--stop-at-s needs --checkpoint FILE to continue from");
+  if (!(h.checkpoint_every_s > 0))
+    throw InputError(card.file(), "--checkpoint-every-s must be > 0");
   const double d = DiameterOf(card, o), r = 0.5 * d;
   HeapResult out;
   out.shape = card.material(o.material).shape;
@@ -230,7 +235,7 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
     out.steps = std::strtol(steps.c_str(), nullptr, 10);
     flow_wall_before = std::strtod(wall.c_str(), nullptr);
     next_report = std::strtod(report_at.c_str(), nullptr);
-    world.LoadState(bytes.substr(bytes.find('\n', eol + 1) + 1), h.checkpoint);
+    world.LoadState(std::string_view(bytes).substr(bytes.find('\n', eol + 1) + 1), h.checkpoint);
   }
   auto wall0 = std::chrono::steady_clock::now();
   auto flow_wall = [&] {
@@ -240,11 +245,11 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
                 : 0.0);
   };
   auto save = [&] {
-    io::WriteFileAtomic(h.checkpoint,
-                        tag + "\n" +
-                            fmt::format("{} {:a} {} {:a} {:a}\n", flowing ? 1 : 0, out.gate_open_s,
-                                        out.steps, flow_wall(), next_report) +
-                            world.SaveState());
+    io::WriteFileAtomic(
+        h.checkpoint,
+        world.SaveState(tag + "\n" +
+                        fmt::format("{} {:a} {} {:a} {:a}\n", flowing ? 1 : 0, out.gate_open_s,
+                                    out.steps, flow_wall(), next_report)));
   };
   double next_checkpoint = world.time() + h.checkpoint_every_s;
   while (true) {

@@ -4,6 +4,7 @@
 // by their coefficients). Derived data (contact constants, kick factors, thread splits,
 // scratch) are rebuilt, so a loaded world steps to the same bits as the one saved.
 #include <cstring>
+#include <string_view>
 #include <type_traits>
 
 #include "burdencal/io/error.h"
@@ -16,6 +17,7 @@ constexpr char kTag[] = "burdencal-world-state/1";
 
 class Writer {
  public:
+  explicit Writer(std::string head) : out_(std::move(head)) {}
   template <typename T>
   void Put(const T& v) {
     static_assert(std::is_trivially_copyable_v<T>);
@@ -35,7 +37,7 @@ class Writer {
 
 class Reader {
  public:
-  Reader(const std::string& bytes, const std::string& file) : bytes_(bytes), file_(file) {}
+  Reader(std::string_view bytes, const std::string& file) : bytes_(bytes), file_(file) {}
   template <typename T>
   T Get() {
     static_assert(std::is_trivially_copyable_v<T>);
@@ -59,23 +61,22 @@ class Reader {
     return n;
   }
   void Tag() {
-    const std::string tag(kTag);
-    if (bytes_.compare(0, tag.size(), tag) != 0)
-      throw InputError(file_, "not a burdencal world state (" + tag + ")");
+    const std::string_view tag(kTag);
+    if (bytes_.substr(0, tag.size()) != tag)
+      throw InputError(file_, "not a burdencal world state (" + std::string(tag) + ")");
     at_ = tag.size();
   }
   bool done() const { return at_ == bytes_.size(); }
 
  private:
-  const std::string& bytes_;
+  std::string_view bytes_;
   const std::string& file_;
   size_t at_ = 0;
 };
 }  // namespace
 
-std::string World::SaveState() const {
-  Writer w;
-  std::string out(kTag);
+std::string World::SaveState(std::string head) const {
+  Writer w(std::move(head) + kTag);
   w.Put(time_), w.Put(dt_);
   w.Put(static_cast<uint8_t>(dirty_)), w.Put(static_cast<uint8_t>(forces_ready_));
   w.Put(pair_contacts_), w.Put(wall_contacts_);
@@ -98,10 +99,10 @@ std::string World::SaveState() const {
              [&](const std::vector<uint8_t>& v) { w.PutArray(v, [&](uint8_t t) { w.Put(t); }); });
   w.PutArray(wall_near_,
              [&](const std::vector<int>& v) { w.PutArray(v, [&](int i) { w.Put(i); }); });
-  return out + w.take();
+  return w.take();
 }
 
-void World::LoadState(const std::string& bytes, const std::string& file) {
+void World::LoadState(std::string_view bytes, const std::string& file) {
   // The contact constants and wall slots first: CheckPairs resets the wall histories.
   if (!pairs_checked_) CheckPairs();
   Reader r(bytes, file);

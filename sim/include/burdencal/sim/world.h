@@ -24,6 +24,7 @@
 #pragma once
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "burdencal/sim/card.h"
@@ -135,9 +136,10 @@ class World {
   // histories, walls removed, time) as bytes, and back into a world built the same way (same
   // card, options, particles and walls, added in the same order): it then steps to the same
   // bits as the world saved. LoadState throws InputError naming `file` on a state that does
-  // not fit this world.
-  std::string SaveState() const;
-  void LoadState(const std::string& bytes, const std::string& file);
+  // not fit this world. SaveState's bytes follow `head` (a caller's own header: the state of a
+  // large world is tens of MB, built once rather than copied behind it).
+  std::string SaveState(std::string head = {}) const;
+  void LoadState(std::string_view bytes, const std::string& file);
   // Current orientation of a (rotating) wall.
   PlaneWall WallAt(int k, double t) const;
 
