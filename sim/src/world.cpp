@@ -26,6 +26,19 @@ int ThreadId() {
 #endif
 }
 
+// Whether a sphere centred at x is farther than `reach` from the funnel's surface, by two
+// cheap tests: beyond its height range, or near its axis — inside the radius
+// min(r0, r1) − reach / cos α the distance to the generating line is at least
+// (min radius − ρ)·cos α > reach, α the funnel's angle from the axis.
+bool FarFromFunnel(const FunnelWall& w, const Vec3& x, double reach) {
+  if (x.z() <= w.z0 - reach || x.z() >= w.z1 + reach) return true;
+  const double cos_a =
+      (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
+  const double rin = std::min(w.r0, w.r1) - reach / cos_a;
+  const double dx = x.x() - w.x, dy = x.y() - w.y;
+  return rin > 0 && dx * dx + dy * dy < rin * rin;
+}
+
 // Rodrigues rotation of v about unit axis k by angle a.
 Vec3 Rotate(const Vec3& v, const Vec3& k, double a) {
   return v * std::cos(a) + k.cross(v) * std::sin(a) + k * k.dot(v) * (1 - std::cos(a));
@@ -327,19 +340,11 @@ void World::BuildWallLists() {
         near.push_back(i);
   }
   for (int k = 0; k < static_cast<int>(funnels_.size()); ++k) {
-    // FunnelContact's rejections with the reach r + skin for r.
-    const FunnelWall& w = funnels_[k];
-    const double cos_a =
-        (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
+    // FunnelContact's rejection with the reach r + skin for r.
     std::vector<int>& near = wall_near_[np + k];
-    for (int i = 0; i < n; ++i) {
-      const double reach = place_[i].r + skin_, zi = place_[i].x.z();
-      const double dx = place_[i].x.x() - w.x, dy = place_[i].x.y() - w.y;
-      const double rin = std::min(w.r0, w.r1) - reach / cos_a;
-      const bool far =
-          zi <= w.z0 - reach || zi >= w.z1 + reach || (rin > 0 && dx * dx + dy * dy < rin * rin);
-      if (!far || wall_touch_[np + k][i]) near.push_back(i);
-    }
+    for (int i = 0; i < n; ++i)
+      if (!FarFromFunnel(funnels_[k], place_[i].x, place_[i].r + skin_) || wall_touch_[np + k][i])
+        near.push_back(i);
   }
 }
 
@@ -594,22 +599,14 @@ bool World::FunnelContact(int k, int i) {
   const FunnelWall& w = funnels_[k];
   const int slot = static_cast<int>(walls_.size()) + k;
   ContactHistory& h = wall_hist_[slot][i];
-  // Cheap rejections first: most spheres are far from the funnel most of the time.
-  const double zi = place_[i].x.z();
-  const bool near_z = zi > w.z0 - place_[i].r && zi < w.z1 + place_[i].r;
-  const double dx = place_[i].x.x() - w.x, dy = place_[i].x.y() - w.y;
-  const double rho2 = dx * dx + dy * dy;
-  // Inside this radius the sphere is farther than r from the surface: the distance to the
-  // generating line is at least (min radius − ρ)·cos α, α the funnel's angle from the axis.
-  const double cos_a =
-      (w.z1 - w.z0) / std::sqrt((w.z1 - w.z0) * (w.z1 - w.z0) + (w.r1 - w.r0) * (w.r1 - w.r0));
-  const double rin = std::min(w.r0, w.r1) - place_[i].r / cos_a;
-  if (!near_z || (rin > 0 && rho2 < rin * rin)) {
+  // Cheap rejection first: most spheres are far from the funnel most of the time.
+  if (FarFromFunnel(w, place_[i].x, place_[i].r)) {
     if (wall_touch_[slot][i]) h = ContactHistory{}, wall_touch_[slot][i] = 0;
     return false;
   }
   // Closest point of the generating segment in the (ρ, z) half-plane of the sphere.
-  const double rho = std::sqrt(rho2);
+  const double dx = place_[i].x.x() - w.x, dy = place_[i].x.y() - w.y;
+  const double rho = std::sqrt(dx * dx + dy * dy);
   const double sz = w.z1 - w.z0, sr = w.r1 - w.r0;
   double u = ((rho - w.r0) * sr + (place_[i].x.z() - w.z0) * sz) / (sr * sr + sz * sz);
   u = std::clamp(u, 0.0, 1.0);
