@@ -39,6 +39,12 @@ bool FarFromFunnel(const FunnelWall& w, const Vec3& x, double reach) {
   return rin > 0 && dx * dx + dy * dy < rin * rin;
 }
 
+// Thread tid's contiguous share [begin, end) of n items split over nt threads: the shares
+// joined in thread order are 0 … n−1, so per-thread results join into the serial order.
+std::pair<long, long> ThreadShare(long n, int tid, int nt) {
+  return {n * tid / nt, n * (tid + 1) / nt};
+}
+
 // Rodrigues rotation of v about unit axis k by angle a.
 Vec3 Rotate(const Vec3& v, const Vec3& k, double a) {
   return v * std::cos(a) + k.cross(v) * std::sin(a) + k * k.dot(v) * (1 - std::cos(a));
@@ -263,8 +269,7 @@ void World::RebuildNeighbours() {
       const int tid = ThreadId();
       std::vector<PairIndex>& mine = part[tid];
       std::vector<int> js;
-      const int i0 = static_cast<int>(static_cast<long>(n) * tid / nt);
-      const int i1 = static_cast<int>(static_cast<long>(n) * (tid + 1) / nt);
+      const auto [i0, i1] = ThreadShare(n, tid, nt);
       for (int i = i0; i < i1; ++i) {
         const int c = cidx[i];
         const int cx = c % nx, cy = (c / nx) % ny, cz = c / (nx * ny);
@@ -305,7 +310,7 @@ void World::RebuildNeighbours() {
   const int nt = EffectiveThreads();
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
   for (int t = 0; t < nt; ++t) {
-    const long q0 = nf * t / nt, q1 = nf * (t + 1) / nt;
+    const auto [q0, q1] = ThreadShare(nf, t, nt);
     if (q0 >= q1) continue;
     size_t k = std::lower_bound(pairs_.begin(), pairs_.end(), fresh[q0], before) - pairs_.begin();
     for (long q = q0; q < q1; ++q) {
@@ -678,8 +683,7 @@ void World::ComputeForces() {
 #pragma omp parallel num_threads(nt) if (nt > 1) reduction(+ : wall_touching)
   {
     const int tid = ThreadId();
-    const int i0 = static_cast<int>(static_cast<long>(n) * tid / nt);
-    const int i1 = static_cast<int>(static_cast<long>(n) * (tid + 1) / nt);
+    const auto [i0, i1] = ThreadShare(n, tid, nt);
     if (nt > 1) {
       for (int i = i0; i < i1; ++i) {
         Vec3 f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero(), t = Vec3::Zero();
