@@ -180,7 +180,7 @@ void World::MoveClumpSpheres(int k) {
   // After the closing kick only the body's velocities have changed: the members keep their
   // places, and their arms are read back from them.
   const Clump& c = clumps_[k];
-  const Vec3 omega = c.q.toRotationMatrix() * c.l_body.cwiseQuotient(c.inertia);
+  const Vec3 omega = clump_omega(k);
   for (int i = c.first; i < c.first + c.count; ++i) {
     motion_[i].v = c.v + omega.cross(place_[i].x - c.x);
     motion_[i].w = omega;
