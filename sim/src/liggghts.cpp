@@ -308,10 +308,13 @@ std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const 
          fmt::format(" primitive type 2 zplane {:.9g}\n", heap.geometry.z_orifice);
 }
 
-// The end both heap decks share: `settle` steps on the gate, then as many steps as our run
-// took after it opened, and the spheres at the end in DIR/final.dump.
-std::string HeapRuns(const HeapResult& heap, long settle) {
-  const long flow = std::max(1L, heap.steps - std::lround(heap.gate_open_s / heap.dt_s));
+// The end both heap decks share: the steps our run settled on the gate (at least
+// `min_settle`), then as many steps as our run took after it opened, and the spheres at the
+// end in DIR/final.dump.
+std::string HeapRuns(const HeapResult& heap, long min_settle = 0) {
+  const long ours_settle = std::lround(heap.gate_open_s / heap.dt_s);
+  const long settle = std::max(ours_settle, min_settle);
+  const long flow = std::max(1L, heap.steps - ours_settle);
   return fmt::format("thermo 20000\nrun {}\nunfix gate\nrun {}\n", settle, flow) +
          "dump final all custom 1 final.dump id type x y z radius\nrun 0\n";
 }
@@ -339,8 +342,6 @@ std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
   const double z_fill1 = z_funnel_top + h_fill + fill_d, top = z_fill1 + fill_d;
   AppendFrustum(*stl, z_funnel_top, g.r_hopper, top, g.r_hopper, 96);
   const double fall_s = std::sqrt(2 * (z_fill1 - g.z_orifice) / grav) + 0.3;
-  const long settle =
-      std::max(std::lround(heap.gate_open_s / heap.dt_s), std::lround(fall_s / heap.dt_s));
   std::string spheres;
   for (const auto& s : t.spheres)
     spheres += fmt::format(" {:.9g} {:.9g} {:.9g} {:.9g}", s.center.x(), s.center.y(), s.center.z(),
@@ -368,7 +369,7 @@ std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
             "fix ins all insert/pack seed 49979687 distributiontemplate pdd1 vel constant 0 0 0 "
             "insert_every once overlapcheck yes all_in yes particles_in_region {} region fill\n",
             n)
-     << HeapRuns(heap, settle);
+     << HeapRuns(heap, std::lround(fall_s / heap.dt_s));
   return in.str();
 }
 }  // namespace
@@ -411,7 +412,7 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
      << "read_data heap.data\n"
      << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * d)
      << HeapWalls(card, o, heap) << "fix integr all nve/sphere\n"
-     << HeapRuns(heap, std::lround(heap.gate_open_s / heap.dt_s));
+     << HeapRuns(heap);
   std::filesystem::create_directories(dir);
   io::WriteFileAtomic(std::filesystem::path(dir) / "funnel.stl", stl.str());
   io::WriteFileAtomic(std::filesystem::path(dir) / "heap.data", data.str());
