@@ -35,6 +35,7 @@ add_subdirectory(io)
 add_subdirectory(sim)
 add_subdirectory(imaging)
 add_subdirectory(datasets)
+add_subdirectory(calib)
 add_subdirectory(cli)
 add_subdirectory(bench)
 

@@ -23,6 +23,7 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/io/h5_table.h"
+#include "fit_commands.h"
 #include "sim_commands.h"
 
 using nlohmann::json;
@@ -239,6 +240,10 @@ int main(int argc, char** argv) {
 
   burdencal::cli::SimArgs sim_args;
   auto* simcmd = burdencal::cli::AddSimCommand(app, sim_args);
+  burdencal::cli::FitArgs fit_args;
+  auto* fitcmd = burdencal::cli::AddFitCommand(app, fit_args);
+  burdencal::cli::RunsArgs runs_args;
+  auto* runscmd = burdencal::cli::AddRunsCommand(app, runs_args);
   burdencal::cli::BenchArgs bench_args;
   auto* benchdem = burdencal::cli::AddBenchCommand(app, bench_args);
 
@@ -335,6 +340,10 @@ int main(int argc, char** argv) {
       Emit(s.ToJson(), he.json_out);
     } else if (*benchdem) {
       burdencal::cli::RunBenchDem(bench_args);
+    } else if (*fitcmd) {
+      return burdencal::cli::RunFit(fit_args);
+    } else if (*runscmd) {
+      burdencal::cli::RunRuns(runs_args);
     } else if (*simcmd) {
       burdencal::cli::RunSim(sim_args);
     } else if (*run) {

@@ -12,7 +12,8 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 
-#include "burdencal/datasets/side_view.h"
+#include "burdencal/calib/heap_observables.h"
+#include "burdencal/calib/problem.h"
 #include "burdencal/imaging/drop.h"
 #include "burdencal/imaging/heap.h"
 #include "burdencal/imaging/roll.h"
@@ -62,6 +63,10 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
       ->capture_default_str();
   cmd->add_option("--stop-at-s", a.stop_at_s,
                   "heap: stop at this simulated time with a checkpoint (needs --checkpoint)");
+  cmd->add_option("--session", a.session,
+                  "heap: a session folder; with --experiment, its funnel, count, material and "
+                  "surface");
+  cmd->add_option("--experiment", a.experiment_id, "heap: the experiment id in --session");
   cmd->add_flag("--progress", a.progress,
                 "heap: a line on stderr every 0.1 s simulated (phase, time, largest speed)");
   return cmd;
@@ -114,8 +119,8 @@ void RunSim(const SimArgs& a) {
   o.sample_fps = a.sample_fps;
   std::string err;
   if (!o.sim.IsValid(&err)) throw InputError(a.params, err);
-  card.Pair(o.material, o.surface);  // a missing pair is an error before any work
-  const double r = 0.5 * sim::DiameterOf(card, o);
+  card.Pair(o.material, o.surface);           // a missing pair is an error before any work
+  double r = 0.5 * sim::DiameterOf(card, o);  // a session heap may change the material
   std::filesystem::create_directories(a.out);
   const auto t0 = std::chrono::steady_clock::now();
   json summary = {{"experiment", a.experiment},
@@ -176,6 +181,29 @@ void RunSim(const SimArgs& a) {
   } else if (a.experiment == "heap") {
     sim::HeapOptions ho;
     ho.n_particles = a.n;
+    if (a.session.empty() != a.experiment_id.empty())
+      throw InputError(a.params, "--session and --experiment go together");
+    if (!a.session.empty()) {
+      const auto mf = (std::filesystem::path(a.session) / "manifest.json").string();
+      const json manifest = io::ReadJsonFile(mf);
+      const json* found = nullptr;
+      for (const auto& e : manifest.value("experiments", json::array()))
+        if (e.value("id", "") == a.experiment_id) found = &e;
+      if (!found || found->value("type", "") != "heap")
+        throw InputError(mf, fmt::format("no heap experiment '{}'", a.experiment_id));
+      const calib::HeapExperiment h = calib::ParseHeapExperiment(*found, card, mf, a.session);
+      o.material = card.MaterialIndex(h.material, "experiment material");
+      o.surface = card.MaterialIndex(h.surface, "experiment surface");
+      card.Pair(o.material, o.surface);
+      ho.n_particles = h.n_particles;
+      ho.funnel = h.funnel;
+      summary["material"] = h.material;
+      summary["surface"] = h.surface;
+      summary["session"] = a.session;
+      summary["experiment_id"] = h.id;
+      r = 0.5 * sim::DiameterOf(card, o);
+      summary["diameter_m"] = 2 * r;
+    }
     ho.threads = a.threads;
     ho.seed = a.seed;
     ho.max_time_s = a.max_time_s;
@@ -198,70 +226,34 @@ void RunSim(const SimArgs& a) {
     }
     if (!a.emit_liggghts.empty())
       summary["liggghts_deck"] = sim::WriteLiggghtsHeapDeck(card, o, hr, a.emit_liggghts);
-    const std::string view = (std::filesystem::path(a.out) / "side_view.png").string();
-    datasets::SideViewOptions vo;
-    vo.mm_per_px = std::max(0.25, 2000 * r / 12);  // a sphere spans 12 px
-    datasets::RenderHeapSideView(hr.x, hr.radius, vo, view);
-    imaging::HeapOptions hopt;
-    hopt.mm_per_px = vo.mm_per_px;
-    // A heap the operator cannot read (too flat for the 20–80 % flank rule, say) still keeps
-    // every other result: the angles are null and the reason is in angle_error.
-    std::optional<imaging::HeapSummary> hs;
+    // The heap through the lab's operator, as the calibration reads it: side views from four
+    // azimuths (side_view_000.png ... ), each measured by `measure heap`; angle_deg is their
+    // mean and angle_se_deg its standard error. side_view.png is the 0° view. A heap no view
+    // can read (too flat for the 20–80 % flank rule, say) keeps every other result: the angles
+    // are null and the reason is in angle_error.
+    calib::HeapViewOptions vo;
+    vo.dir = a.out;
+    vo.max_height_m = hr.orifice_height_m;
+    summary.update(calib::HeapBulkJson(hr, 2 * r));
+    summary["height_mm"] = summary["height_particles_mm"];
     try {
-      hs = imaging::MeasureHeap(view, hopt);
+      const calib::HeapObservables hs = calib::MeasureSimulatedHeap(hr.x, hr.radius, 2 * r, vo);
+      const json hj = hs.ToJson();
+      for (const char* k : {"angle_deg", "angle_se_deg", "angle_left_deg", "angle_right_deg",
+                            "views", "profile", "profile_particles", "height_mm", "base_mm"})
+        summary[k] = hj[k];
+      // angle_u_deg: the standard error over the views (the spread of the eight flanks), not
+      // a single view's line-fit covariance.
+      summary["angle_u_deg"] = hs.angle_se_deg;
+      std::filesystem::copy_file(std::filesystem::path(a.out) / hs.views[0].image,
+                                 std::filesystem::path(a.out) / "side_view.png",
+                                 std::filesystem::copy_options::overwrite_existing);
     } catch (const InputError& e) {
       summary["angle_error"] = e.what();
+      for (const char* k : {"angle_deg", "angle_u_deg", "angle_left_deg", "angle_right_deg"})
+        summary[k] = nullptr;
       std::cerr << "burdencal: warning: no angle of repose: " << e.what() << "\n";
     }
-    // Mean coordination of the particles on the table (below the orifice), each particle
-    // counted once by its first sphere.
-    double cn = 0;
-    int on_table = 0;
-    std::vector<uint8_t> seen(hr.n_particles, 0);
-    for (size_t i = 0; i < hr.x.size(); ++i) {
-      const int p = hr.particle[i];
-      if (seen[p]) continue;
-      seen[p] = 1;
-      if (hr.x[i].z() > 0 && hr.x[i].z() < hr.orifice_height_m)
-        cn += hr.coordination[p], ++on_table;
-    }
-    // Thesis §4.1.2: boxes of 5 × 5 × 7 cm, 5 × 2.5 × 7 cm for cones.
-    const std::vector<double> bpd =
-        sim::BottomPorosity(hr.x, hr.radius, 2 * r, hr.shape == "cone" ? 0.5 : 1.0);
-    double pm = 0;
-    for (double p : bpd) pm += p;
-    auto or_null = [&](double v) { return hs ? json(v) : json(nullptr); };
-    summary["angle_deg"] = or_null(hs ? hs->angle_deg : 0);
-    summary["angle_u_deg"] = or_null(hs ? hs->angle_u_deg : 0);
-    summary["angle_left_deg"] = or_null(hs ? hs->angle_left_deg : 0);
-    summary["angle_right_deg"] = or_null(hs ? hs->angle_right_deg : 0);
-    double top = 0;
-    for (size_t i = 0; i < hr.x.size(); ++i)
-      if (hr.x[i].z() < hr.orifice_height_m) top = std::max(top, hr.x[i].z() + hr.radius[i]);
-    summary["height_mm"] = hs ? hs->height_px * vo.mm_per_px : 1000 * top;
-    // A second, cruder reading that works for flat heaps too: atan(H / R) with H the top of
-    // the spheres within 1.5 d of the axis and R the radius holding 95 % of the spheres.
-    {
-      double h_axis = 0;
-      std::vector<double> rho;
-      for (size_t i = 0; i < hr.x.size(); ++i) {
-        if (hr.x[i].z() < 0 || hr.x[i].z() > hr.orifice_height_m) continue;
-        const double q = std::hypot(hr.x[i].x(), hr.x[i].y());
-        rho.push_back(q + hr.radius[i]);
-        if (q < 3 * r) h_axis = std::max(h_axis, hr.x[i].z() + hr.radius[i]);
-      }
-      if (!rho.empty()) {
-        const size_t k = static_cast<size_t>(0.95 * (rho.size() - 1));
-        std::nth_element(rho.begin(), rho.begin() + k, rho.end());
-        summary["angle_height_base_deg"] = std::atan2(h_axis, rho[k]) * 180 / M_PI;
-      }
-    }
-    summary["porosity_mean"] = pm / bpd.size();
-    summary["bpd"] = bpd;
-    summary["coordination_mean"] = on_table ? cn / on_table : 0.0;
-    summary["n_particles"] = hr.n_particles;
-    summary["n_spheres"] = hr.x.size();
-    summary["shape"] = hr.shape;
     summary["gate_to_rest_wall_s"] = hr.gate_to_rest_wall_s;
     summary["at_rest"] = hr.at_rest;
     summary["gate_open_s"] = hr.gate_open_s;

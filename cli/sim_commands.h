@@ -12,8 +12,9 @@ struct SimArgs {
       sample_fps = 800;
   int n = 5000, threads = 1;
   uint64_t seed = 1;
-  bool progress = false;   // heap: progress lines on stderr
-  std::string checkpoint;  // heap: state file to write and to continue from
+  bool progress = false;               // heap: progress lines on stderr
+  std::string checkpoint;              // heap: state file to write and to continue from
+  std::string session, experiment_id;  // heap: simulate exactly this experiment of a session
   double checkpoint_every_s = 0.5, stop_at_s = 0;
   double max_time_s = 12.0;
 };

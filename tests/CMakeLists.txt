@@ -16,7 +16,7 @@ add_executable(burdencal_tests
   test_heap_sim.cpp
   test_clump.cpp
 )
-target_link_libraries(burdencal_tests PRIVATE burdencal_sim burdencal_datasets burdencal_imaging burdencal_io Catch2::Catch2)
+target_link_libraries(burdencal_tests PRIVATE burdencal_calib burdencal_sim burdencal_datasets burdencal_imaging burdencal_io Catch2::Catch2)
 # The real clips of ../shared/data/real are read in place (see its README).
 set(BURDENCAL_REAL_DATA "" CACHE PATH "folder with the real media (shared/data/real)")
 if(NOT BURDENCAL_REAL_DATA)

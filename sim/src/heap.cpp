@@ -79,6 +79,20 @@ std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector
   return out;
 }
 
+namespace {
+void SizeTube(HeapGeometry& g, int n, double fill_d) {
+  // Tube tall enough for the lattice of pitch 1.05 d_fill (packing ≈ 0.45 for spheres).
+  const double pitch = 1.05 * fill_d;
+  const double v_needed = n * pitch * pitch * pitch * 1.15;
+  const double v_funnel =
+      kPi * g.funnel_height / 3 *
+      (g.r_orifice * g.r_orifice + g.r_orifice * g.r_hopper + g.r_hopper * g.r_hopper);
+  const double rr = g.r_hopper - 0.5 * fill_d;
+  g.tube_height = std::max(4 * fill_d, (v_needed - 0.5 * v_funnel) / (kPi * rr * rr) + 4 * fill_d);
+}
+
+}  // namespace
+
 HeapGeometry HeapGeometryFor(int n, double d, double particle_volume, double fill_d) {
   const double vp = particle_volume > 0 ? particle_volume : kPi / 6 * d * d * d;
   if (!(fill_d > 0)) fill_d = d;
@@ -90,14 +104,33 @@ HeapGeometry HeapGeometryFor(int n, double d, double particle_volume, double fil
   g.r_hopper = 9 * d;
   g.z_orifice = std::max(1.15 * r_heap * std::tan(40 * kPi / 180), 4 * d);
   g.funnel_height = (g.r_hopper - g.r_orifice) / std::tan(30 * kPi / 180);
-  // Tube tall enough for the lattice of pitch 1.05 d_fill (packing ≈ 0.45 for spheres).
-  const double pitch = 1.05 * fill_d;
-  const double v_needed = n * pitch * pitch * pitch * 1.15;
-  const double v_funnel =
-      kPi * g.funnel_height / 3 *
-      (g.r_orifice * g.r_orifice + g.r_orifice * g.r_hopper + g.r_hopper * g.r_hopper);
-  const double rr = g.r_hopper - 0.5 * fill_d;
-  g.tube_height = std::max(4 * fill_d, (v_needed - 0.5 * v_funnel) / (kPi * rr * rr) + 4 * fill_d);
+  SizeTube(g, n, fill_d);
+  return g;
+}
+
+bool FunnelSpec::IsValid(std::string* error) const {
+  auto fail = [&](const char* what) {
+    *error = what;
+    return false;
+  };
+  if (!(outlet_radius_m > 0 && outlet_radius_m < 10))
+    return fail("funnel.outlet_diameter_mm must be > 0");
+  if (!(outlet_height_m > 0 && outlet_height_m < 100))
+    return fail("funnel.outlet_height_mm must be > 0");
+  if (!(half_angle_deg > 0 && half_angle_deg < 80))
+    return fail("funnel.half_angle_deg must be in (0, 80)");
+  if (!(top_radius_m > outlet_radius_m && top_radius_m < 10))
+    return fail("funnel.top_diameter_mm must be larger than funnel.outlet_diameter_mm");
+  return true;
+}
+
+HeapGeometry HeapGeometryFor(const FunnelSpec& f, int n, double fill_d) {
+  HeapGeometry g;
+  g.r_orifice = f.outlet_radius_m;
+  g.r_hopper = f.top_radius_m;
+  g.z_orifice = f.outlet_height_m;
+  g.funnel_height = (g.r_hopper - g.r_orifice) / std::tan(f.half_angle_deg * kPi / 180);
+  SizeTube(g, n, fill_d);
   return g;
 }
 
@@ -171,7 +204,19 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
     fill_d = 2 * BoundingRadius(tmpl);
     vp = tmpl.union_props.volume;
   }
-  out.geometry = HeapGeometryFor(h.n_particles, d, vp, fill_d);
+  if (h.funnel) {
+    std::string err;
+    if (!h.funnel->IsValid(&err)) throw InputError(card.file(), err);
+    // Thinner than ~3 particle diameters, a funnel outlet arches and the heap never forms.
+    if (h.funnel->outlet_radius_m < 1.5 * fill_d)
+      throw InputError(card.file(),
+                       fmt::format("funnel.outlet_diameter_mm = {:.1f} is below 3 particle "
+                                   "diameters ({:.1f} mm): the outlet would jam",
+                                   2000 * h.funnel->outlet_radius_m, 3000 * fill_d));
+    out.geometry = HeapGeometryFor(*h.funnel, h.n_particles, fill_d);
+  } else {
+    out.geometry = HeapGeometryFor(h.n_particles, d, vp, fill_d);
+  }
   const HeapGeometry& g = out.geometry;
   out.initial_x = FillHopper(g, h.n_particles, fill_d, h.seed, card.file());
   World world(card, o.sim);
@@ -216,9 +261,11 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   // opened, the steps so far and the wall time spent flowing before this process.
   bool flowing = false;
   double flow_wall_before = 0;
-  const std::string tag =
-      fmt::format("burdencal-heap-checkpoint/1 n {} seed {} dt {:a} card {:016x}", h.n_particles,
-                  h.seed, out.dt_s, CardFingerprint(card, o));
+  const std::string tag = fmt::format(
+      "burdencal-heap-checkpoint/1 n {} seed {} dt {:a} card {:016x} funnel {:a} {:a} "
+      "{:a} {:a}",
+      h.n_particles, h.seed, out.dt_s, CardFingerprint(card, o), g.r_orifice, g.z_orifice,
+      g.r_hopper, g.funnel_height);
   if (!h.checkpoint.empty() && std::filesystem::exists(h.checkpoint)) {
     std::ifstream in(h.checkpoint, std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -95,9 +96,18 @@ namespace burdencal::sim {
 // and the heap forms on the table below until every sphere is at rest. Dimensions scale with the
 // particle diameter d: orifice radius 3.5 d, hopper radius 9 d; the orifice sits above the
 // tallest heap expected for the particle count (angle 40°, porosity 0.4).
+// A lab's own funnel (session manifest "funnel", issue #11): a frustum from the outlet at
+// `outlet_height_m` above the table, `half_angle_deg` from the vertical, up to the top radius,
+// then a cylinder holding the charge (its height is sized to the charge).
+struct FunnelSpec {
+  double outlet_radius_m = 0, outlet_height_m = 0, half_angle_deg = 30, top_radius_m = 0;
+  bool IsValid(std::string* error) const;
+};
+
 struct HeapOptions {
   int n_particles = 5000;
-  double rest_speed_mps = 0.02;  // rest: every sphere slower than this
+  std::optional<FunnelSpec> funnel;  // unset: the default funnel sized by n and d (below)
+  double rest_speed_mps = 0.02;      // rest: every sphere slower than this
   double max_time_s = 12.0;
   uint64_t seed = 1;
   int threads = 1;
@@ -122,6 +132,8 @@ struct HeapGeometry {
 };
 HeapGeometry HeapGeometryFor(int n_particles, double diameter_m, double particle_volume_m3 = 0,
                              double fill_diameter_m = 0);
+// The same with the lab's funnel: only the charge's cylinder is sized (to hold the filling).
+HeapGeometry HeapGeometryFor(const FunnelSpec& f, int n_particles, double fill_diameter_m);
 std::vector<Vec3> FillHopper(const HeapGeometry& g, int n_particles, double fill_diameter_m,
                              uint64_t seed, const std::string& card_file);
 

@@ -1,0 +1,62 @@
+// The heap calibration (issue #11, thesis §4.2.1 automated): finds the free parameters at which
+// our DEM's heaps, seen through the same camera and measurement as the lab photo, match it.
+//
+// 1. Design: a maximin Latin hypercube of `initial_points` (default 2d + 3) plus
+//    `seed_repeats` runs at the centre of the box, whose spread is the seed noise.
+// 2. Surrogate: one Gaussian process per fitted heap (its angle), the seed variance its nugget.
+// 3. Infill: the point of largest expected improvement of the misfit, until the surrogate at
+//    its optimum is sure to within half a seed standard deviation or no run promises a gain.
+// 4. Fit: NLopt DIRECT-L on the surrogate's misfit, then a Ceres polish of the residuals (each
+//    weighted by measurement + seed + surrogate variance) with ceres::Covariance for u.
+// 5. Verify: `verify_seeds` real DEM heaps at the optimum; `converged` when every fitted heap's
+//    mean angle is within max(0.5°, 2 standard errors) of its measured angle. Else the
+//    verification runs join the data and the search goes on, within `budget` DEM runs.
+// Every run goes through the RunDatabase: a run already there is reused, never repeated, so a
+// fit killed at any moment and started again ends as an uninterrupted one.
+#pragma once
+
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "burdencal/calib/problem.h"
+#include "burdencal/calib/run_database.h"
+
+namespace burdencal::calib {
+
+struct FitOptions {
+  int budget = 40;               // DEM heap runs this fit may request (reused ones included)
+  int threads = 1;               // OpenMP threads of each DEM run
+  int verify_seeds = 3;          // seeds of the verification at the optimum (>= 3)
+  int seed_repeats = 3;          // runs at the design centre that measure the seed noise (>= 2)
+  int initial_points = 0;        // Latin-hypercube points; 0: 2d + 3
+  double min_seed_sd_deg = 0.1;  // floor on the measured seed noise
+  std::string scratch;           // folder for the runs' side views
+  // Called after every DEM run and at each stage: one line (runs done of the budget, best so
+  // far, ETA).
+  std::function<void(const std::string&)> progress;
+  bool IsValid(std::string* error) const;
+};
+
+struct FitSummary {
+  std::string status = "failed";  // converged | budget_spent | ambiguous | failed
+  std::string message;
+  nlohmann::json params;      // {name: {value, u, lo, hi, bounds}}
+  int n_dem_runs = 0;         // new runs this call
+  int n_dem_runs_reused = 0;  // found in the database
+  nlohmann::json targets;     // per fitted heap: measured angle left/right/mean and profile
+  nlohmann::json verified;    // per fitted heap: the DEM rerun at the fitted point
+  double seed_noise_deg = 0;
+  nlohmann::json surrogate;  // kind, loo_rmse_deg, loo_q2 (per heap)
+  nlohmann::json identifiability;
+  nlohmann::json validation;  // heaps not fitted: simulated vs measured angle at the card
+  nlohmann::json card;        // burdencal.card/1 at the fitted point, with provenance
+  double wall_s = 0;
+  nlohmann::json ToJson() const;
+  std::string BriefReport() const;
+  int ExitCode() const;  // 0 converged | ambiguous, 3 budget_spent, 4 failed
+};
+
+FitSummary Calibrate(const CalibrationProblem& problem, RunDatabase& db, const FitOptions& o);
+
+}  // namespace burdencal::calib

@@ -1,0 +1,49 @@
+// Where to run the DEM next: a space-filling start and the infill criterion (issue #11).
+//
+// The start is a maximin Latin hypercube in the unit cube (McKay et al. 1979; the best of
+// `tries` seeded hypercubes by the smallest pairwise distance, Morris & Mitchell 1995).
+// Infill maximises the expected improvement of the misfit χ²(x) = Σₖ (fₖ(x) − tₖ)² / sₖ² over the
+// best predicted misfit so far, fₖ ~ N(μₖ(x), σₖ²(x)) from the surrogates: the "expected
+// improvement for a target" generalised to several observables (Ranjan et al. 2008 for one),
+// evaluated with fixed common random numbers so that it is deterministic and smooth in x.
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+namespace burdencal::calib {
+
+// n points in [0, 1]^d, one per stratum of every axis.
+Eigen::MatrixXd LatinHypercube(int n, int d, uint64_t seed, int tries = 64);
+
+// Predictions of every observable at a point: means and latent variances.
+using SurrogatePrediction =
+    std::function<void(const Eigen::VectorXd& x, Eigen::VectorXd* mean, Eigen::VectorXd* var)>;
+
+class MisfitModel {
+ public:
+  // targets tₖ and their noise sₖ² (measurement + seed), without the surrogate's variance.
+  MisfitModel(SurrogatePrediction predict, Eigen::VectorXd targets, Eigen::VectorXd noise_var);
+  // χ² at the surrogate means, the surrogate variance added to the noise: the weighting of
+  // the fit (Kennedy & O'Hagan 2001's "code uncertainty").
+  double MeanMisfit(const Eigen::VectorXd& x) const;
+  // Residuals (μₖ − tₖ) / √(sₖ² + σₖ²) (the Ceres polish's residual block).
+  Eigen::VectorXd Residuals(const Eigen::VectorXd& x) const;
+  // E[max(0, best − χ²(f))], χ² with the noise only.
+  double ExpectedImprovement(const Eigen::VectorXd& x, double best) const;
+  int observables() const { return static_cast<int>(t_.size()); }
+
+ private:
+  SurrogatePrediction predict_;
+  Eigen::VectorXd t_, s2_;
+  Eigen::MatrixXd z_;  // common standard-normal draws, one row per draw
+};
+
+// Minimises f over the unit cube: NLopt DIRECT-L (global), then BOBYQA from its best point.
+// Returns the minimiser; `value` receives f there.
+Eigen::VectorXd MinimiseOnCube(const std::function<double(const Eigen::VectorXd&)>& f, int d,
+                               int max_evals, double* value);
+
+}  // namespace burdencal::calib

@@ -1,0 +1,63 @@
+// Gaussian-process regression of one DEM observable over the free parameters (the surrogate of
+// issue #11), in the shape of scikit-learn's GaussianProcessRegressor / GPyTorch's ExactGP: a
+// kernel object, a Gaussian likelihood with a noise term, Fit() then Predict(mean, variance),
+// and leave-one-out as a first-class report (Rasmussen & Williams 2006, §2.2, §5.4.2).
+//
+// Inputs are scaled to the unit cube by the parameter bounds. The kernel is Matérn 5/2 with one
+// length scale per input (ARD) and a signal variance; the mean is a constant estimated by
+// generalised least squares. The noise variance is at least the measured seed-to-seed variance
+// (the nugget: a DEM heap is chaotic, so the surrogate must not interpolate noise) and may grow
+// above it if the data say so. Hyperparameters maximise the log marginal likelihood (NLopt
+// BOBYQA from a seeded set of starts).
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <string>
+
+namespace burdencal::calib {
+
+struct Matern52Kernel {
+  double signal_variance = 1;
+  Eigen::VectorXd length_scales;  // per input, in unit-cube units
+  double operator()(const Eigen::VectorXd& a, const Eigen::VectorXd& b) const;
+};
+
+struct GaussianProcessOptions {
+  double noise_variance = 0;  // the nugget (seed variance); > 0 required
+  bool learn_noise = true;    // let the noise grow above the nugget
+  int restarts = 8;           // starts of the ML-II search
+  uint64_t seed = 1;
+  double min_length_scale = 0.05, max_length_scale = 20;  // unit-cube units
+  bool IsValid(std::string* error) const;
+};
+
+struct LeaveOneOut {
+  Eigen::VectorXd mean, variance;  // predictive, each point left out in turn
+  double rmse = 0, q2 = 0;         // q2 = 1 − Σ(y − ŷ₋ᵢ)² / Σ(y − ȳ)²
+};
+
+class GaussianProcess {
+ public:
+  // X: one row per run, in unit-cube coordinates; y: the observable.
+  void Fit(const Eigen::MatrixXd& X, const Eigen::VectorXd& y, const GaussianProcessOptions& o);
+  // Latent mean and variance (without the noise) at x (unit cube).
+  void Predict(const Eigen::VectorXd& x, double* mean, double* variance) const;
+  LeaveOneOut LeaveOneOutReport() const;
+  double log_marginal_likelihood() const { return lml_; }
+  double noise_variance() const { return noise_; }
+  double mean_constant() const { return m_; }
+  const Matern52Kernel& kernel() const { return k_; }
+  int size() const { return static_cast<int>(y_.size()); }
+
+ private:
+  // Builds the Cholesky factor and weights for the given hyperparameters; returns the LML.
+  double Condition(const Matern52Kernel& k, double noise);
+  Eigen::MatrixXd X_;
+  Eigen::VectorXd y_, alpha_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+  Matern52Kernel k_;
+  double noise_ = 0, m_ = 0, lml_ = 0;
+};
+
+}  // namespace burdencal::calib

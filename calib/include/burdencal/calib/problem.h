@@ -1,0 +1,85 @@
+// The calibration problem of a lab session (issue #11): the complete material card the DEM
+// runs with, which of its values are free (with bounds), and the heap experiments with their
+// geometry and measured targets. Read from the session's manifest.json (burdencal.session/1):
+//   "materials": {NAME: {density_kgm3, youngs_modulus_pa, poisson_ratio, shape}}  (card form)
+//   "known":     {"A-B": {static_friction, rolling_friction, restitution}}
+//   "fit":       {"free": ["A-B.rolling_friction", "M.shape.aspect", ...],
+//                 "bounds": {NAME: [lo, hi]}}
+//   heap experiments: "material", "surface", "n_particles" | "mass_kg", "funnel" (mm, deg).
+// Values measured by the session's own clips win over `known`; `fit.free` defaults to the
+// rolling friction of every heap material whose self pair has no measured one (bounds [0, 0.8]).
+// Every error is an InputError naming manifest.json and the field.
+#pragma once
+
+#include <Eigen/Dense>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "burdencal/calib/heap_observables.h"
+#include "burdencal/sim/card.h"
+#include "burdencal/sim/scenarios.h"
+
+namespace burdencal::calib {
+
+struct FreeParameter {
+  std::string name;       // as in the manifest: "sinter-sinter.rolling_friction"
+  std::string card_path;  // JSON pointer into the card: "/pairs/sinter-sinter/rolling_friction"
+  double lo = 0, hi = 0;
+  bool aspect = false;   // M.shape.aspect: the card's height_m = aspect × diameter_m
+  std::string material;  // for aspect
+};
+
+struct HeapExperiment {
+  std::string id, media, material, surface;
+  int n_particles = 0;
+  std::optional<sim::FunnelSpec> funnel;
+  double mm_per_px = 0;
+  double diameter_m = 0;  // of the material's particles
+  bool fitted = false;    // a free parameter acts on it; else it validates the card
+  // The photo's measurement (imaging's MeasureHeap), the target of the fit.
+  bool measured = false;
+  std::string error;  // why it could not be measured
+  double angle_deg = 0, angle_u_deg = 0, angle_left_deg = 0, angle_right_deg = 0;
+  RadialProfile profile;
+  nlohmann::json ExperimentJson() const;  // geometry and count: part of a run's inputs
+};
+
+struct CalibrationProblem {
+  std::string manifest;  // path, for errors
+  std::string session_dir;
+  nlohmann::json card;        // burdencal.card/1 with every pair the heaps touch
+  nlohmann::json provenance;  // per card value
+  std::vector<FreeParameter> free;
+  std::vector<HeapExperiment> heaps;
+
+  // Hash of everything the runs depend on except the free values: the card with the free
+  // values blanked, the free parameters and their bounds, each heap's geometry.
+  std::string Fingerprint() const;
+  // Parameter values for a point of the unit cube, and the card there.
+  Eigen::VectorXd Values(const Eigen::VectorXd& unit) const;
+  nlohmann::json CardAt(const Eigen::VectorXd& values) const;
+  nlohmann::json ParamsJson(const Eigen::VectorXd& values) const;  // {name: value}
+};
+
+// One heap experiment of a manifest (`e`), its geometry and count checked against the card's
+// materials (not measured): for `burdencal sim heap --session S --experiment ID`.
+HeapExperiment ParseHeapExperiment(const nlohmann::json& e, const sim::MaterialCard& materials,
+                                   const std::string& manifest, const std::string& session_dir);
+
+// `measured_card`: the partial card of RunSession (pairs measured by the session's clips, with
+// provenance). Heap photos are measured here (profiles included).
+CalibrationProblem LoadProblem(const std::string& session_dir, const nlohmann::json& measured_card);
+
+// The inputs of one heap run, as stored in the run database and hashed into its key.
+nlohmann::json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
+                             const Eigen::VectorXd& values, uint64_t seed);
+
+// Runs the DEM heap of `inputs` (HeapRunInputs) on `threads` threads, renders and measures it.
+// Returns the observables JSON (HeapObservables::ToJson plus bpd, porosity, coordination); a
+// heap that does not come to rest or cannot be measured raises InputError with the reason.
+nlohmann::json SimulateHeapRun(const nlohmann::json& inputs, int threads,
+                               const std::string& scratch_dir);
+
+}  // namespace burdencal::calib

@@ -1,0 +1,532 @@
+// The heap calibration: see calibration.h.
+#include "burdencal/calib/calibration.h"
+
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <map>
+
+#include "burdencal/calib/design.h"
+#include "burdencal/calib/gaussian_process.h"
+#include "burdencal/io/error.h"
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace burdencal::calib {
+
+bool FitOptions::IsValid(std::string* error) const {
+  if (budget < 1) return *error = "--budget must be >= 1", false;
+  if (threads < 1 || threads > 256) return *error = "--threads must be in [1, 256]", false;
+  if (verify_seeds < 3 || verify_seeds > 50) return *error = "--seeds must be in [3, 50]", false;
+  if (seed_repeats < 2) return *error = "seed_repeats must be >= 2", false;
+  if (initial_points < 0) return *error = "initial_points must be >= 0", false;
+  if (scratch.empty()) return *error = "a scratch folder is needed", false;
+  return true;
+}
+
+int FitSummary::ExitCode() const {
+  if (status == "converged" || status == "ambiguous") return 0;
+  return status == "budget_spent" ? 3 : 4;
+}
+
+json FitSummary::ToJson() const {
+  return {{"format", "burdencal.fit/1"},
+          {"status", status},
+          {"message", message},
+          {"params", params},
+          {"n_dem_runs", n_dem_runs},
+          {"n_dem_runs_reused", n_dem_runs_reused},
+          {"targets", targets},
+          {"verified", verified},
+          {"seed_noise_deg", seed_noise_deg},
+          {"surrogate", surrogate},
+          {"identifiability", identifiability},
+          {"validation", validation},
+          {"wall_s", wall_s}};
+}
+
+std::string FitSummary::BriefReport() const {
+  std::string s = fmt::format("fit: {} ({} new DEM runs, {} reused, {:.0f} s): {}\n", status,
+                              n_dem_runs, n_dem_runs_reused, wall_s, message);
+  for (const auto& [name, v] : params.items())
+    s += fmt::format("  {:<34} {:.4f} ± {:.4f}  [{:.4f}, {:.4f}]\n", name, v["value"].get<double>(),
+                     v["u"].is_number() ? v["u"].get<double>() : NAN, v["lo"].get<double>(),
+                     v["hi"].get<double>());
+  for (const auto& [id, v] : verified.items())
+    s += fmt::format("  {:<34} DEM {:.2f} ± {:.2f} deg (n = {}) vs measured {:.2f} deg\n", id,
+                     v["angle_deg_mean"].get<double>(), v["angle_deg_sd"].get<double>(),
+                     v["n_seeds"].get<int>(), targets[id]["angle_deg"].get<double>());
+  return s;
+}
+
+namespace {
+
+// Requests DEM runs through the database and keeps the counts and the progress line.
+class Runner {
+ public:
+  Runner(const CalibrationProblem& p, RunDatabase& db, const FitOptions& o, FitSummary* s)
+      : p_(p), db_(db), o_(o), s_(s), t0_(Clock::now()) {}
+  int requested() const { return requested_; }
+  int remaining() const { return o_.budget - requested_; }
+  std::string best = "none yet";
+
+  RunRecord Run(const HeapExperiment& h, const Eigen::VectorXd& values, uint64_t seed,
+                const char* stage) {
+    const json in = HeapRunInputs(p_, h, values, seed);
+    const std::string key = RunKey(in, kHeapDemVersion);
+    ++requested_;
+    if (const RunRecord* r = db_.Find(key)) {
+      ++s_->n_dem_runs_reused;
+      Report(stage, h, *r, true);
+      return *r;
+    }
+    RunRecord rec;
+    rec.key = key, rec.inputs = in, rec.seed = static_cast<int64_t>(seed);
+    const auto t = Clock::now();
+    try {
+      rec.observables = SimulateHeapRun(
+          in, o_.threads, (std::filesystem::path(o_.scratch) / ("run-" + key)).string());
+    } catch (const InputError& e) {
+      rec.status = "failed", rec.reason = e.what();
+    }
+    rec.wall_s = std::chrono::duration<double>(Clock::now() - t).count();
+    db_.Add(rec);
+    ++s_->n_dem_runs;
+    new_wall_ += rec.wall_s;
+    Report(stage, h, rec, false);
+    return rec;
+  }
+
+  void Say(const std::string& line) const {
+    if (o_.progress) o_.progress(line);
+  }
+
+ private:
+  void Report(const char* stage, const HeapExperiment& h, const RunRecord& r, bool reused) {
+    if (!o_.progress) return;
+    const double per_run = s_->n_dem_runs ? new_wall_ / s_->n_dem_runs : 0;
+    const std::string what =
+        r.ok() ? fmt::format("angle {:.2f} deg", r.observables.value("angle_deg", 0.0))
+               : "failed: " + r.reason;
+    o_.progress(fmt::format(
+        "fit: run {}/{} ({}) {} seed {}: {}{}; best so far {}; {:.0f} s elapsed, ETA ≤ {:.0f} s",
+        requested_, o_.budget, stage, h.id, r.seed, what,
+        reused ? " (reused)" : fmt::format(" ({:.1f} s)", r.wall_s), best,
+        std::chrono::duration<double>(Clock::now() - t0_).count(), per_run * remaining()));
+  }
+  const CalibrationProblem& p_;
+  RunDatabase& db_;
+  const FitOptions& o_;
+  FitSummary* s_;
+  Clock::time_point t0_;
+  int requested_ = 0;
+  double new_wall_ = 0;
+};
+
+Eigen::VectorXd UnitOf(const CalibrationProblem& p, const json& params) {
+  Eigen::VectorXd u(p.free.size());
+  for (size_t i = 0; i < p.free.size(); ++i)
+    u[i] = (params.at(p.free[i].name).get<double>() - p.free[i].lo) / (p.free[i].hi - p.free[i].lo);
+  return u;
+}
+
+struct HeapData {
+  Eigen::MatrixXd X;
+  Eigen::VectorXd y;
+};
+
+// Every finished run of heap `id` in the database (campaign runs included).
+HeapData DataOf(const CalibrationProblem& p, const RunDatabase& db, const std::string& id) {
+  std::vector<Eigen::VectorXd> xs;
+  std::vector<double> ys;
+  for (const auto& r : db.runs())
+    if (r.ok() && r.inputs["experiment"]["id"] == id && r.observables.contains("angle_deg"))
+      xs.push_back(UnitOf(p, r.inputs["params"])), ys.push_back(r.observables["angle_deg"]);
+  HeapData d;
+  d.X.resize(xs.size(), p.free.size());
+  d.y.resize(ys.size());
+  for (size_t i = 0; i < xs.size(); ++i) d.X.row(i) = xs[i].transpose(), d.y[i] = ys[i];
+  return d;
+}
+
+// Pooled seed-to-seed variance of the angle over groups of runs at the same point.
+double SeedVariance(const RunDatabase& db, const std::vector<std::string>& ids, int* dof) {
+  std::map<std::string, std::vector<double>> groups;
+  for (const auto& r : db.runs())
+    if (r.ok() && r.observables.contains("angle_deg"))
+      for (const auto& id : ids)
+        if (r.inputs["experiment"]["id"] == id)
+          groups[id + r.inputs["params"].dump()].push_back(r.observables["angle_deg"]);
+  double ss = 0;
+  *dof = 0;
+  for (const auto& [k, v] : groups) {
+    if (v.size() < 2) continue;
+    double m = 0;
+    for (double a : v) m += a / v.size();
+    for (double a : v) ss += (a - m) * (a - m);
+    *dof += static_cast<int>(v.size()) - 1;
+  }
+  return *dof ? ss / *dof : 0;
+}
+
+// Ceres residual block over the surrogate: the misfit's weighted residuals at x (unit cube).
+struct SurrogateResiduals {
+  const MisfitModel* model;
+  int d;
+  bool operator()(double const* const* x, double* r) const {
+    const Eigen::VectorXd res = model->Residuals(Eigen::Map<const Eigen::VectorXd>(x[0], d));
+    for (int k = 0; k < res.size(); ++k) r[k] = res[k];
+    return true;
+  }
+};
+
+// Polishes x on the surrogate with Ceres; fills the covariance of x (unit cube) when it is
+// computable (full rank).
+Eigen::VectorXd Polish(const MisfitModel& model, const Eigen::VectorXd& x0, Eigen::MatrixXd* cov,
+                       bool* cov_ok) {
+  const int d = static_cast<int>(x0.size()), m = model.observables();
+  std::vector<double> x(x0.data(), x0.data() + d);
+  ceres::Problem problem;
+  auto* dyn = new ceres::DynamicNumericDiffCostFunction<SurrogateResiduals>(
+      new SurrogateResiduals{&model, d});
+  dyn->AddParameterBlock(d);
+  dyn->SetNumResiduals(m);
+  problem.AddResidualBlock(dyn, nullptr, x.data());
+  for (int i = 0; i < d; ++i) {
+    problem.SetParameterLowerBound(x.data(), i, 0.0);
+    problem.SetParameterUpperBound(x.data(), i, 1.0);
+  }
+  ceres::Solver::Options opts;
+  opts.max_num_iterations = 50;
+  opts.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(opts, &problem, &summary);
+  Eigen::VectorXd out = Eigen::Map<Eigen::VectorXd>(x.data(), d);
+  if (model.MeanMisfit(out) > model.MeanMisfit(x0)) out = x0;  // never worse than the start
+  std::copy(out.data(), out.data() + d, x.data());
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::DENSE_SVD;
+  co.null_space_rank = -1;
+  co.min_reciprocal_condition_number = 1e-10;
+  ceres::Covariance covariance(co);
+  std::vector<std::pair<const double*, const double*>> blocks = {{x.data(), x.data()}};
+  *cov_ok = false;
+  // A covariance needs at least as many residuals as parameters.
+  if (m >= d && covariance.Compute(blocks, &problem)) {
+    cov->resize(d, d);
+    *cov_ok = covariance.GetCovarianceBlock(x.data(), x.data(), cov->data());
+    if (*cov_ok) {
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(*cov);
+      *cov_ok = es.eigenvalues().minCoeff() > 0 && es.eigenvalues().maxCoeff() < 1e6;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOptions& o) {
+  const auto t0 = Clock::now();
+  FitSummary s;
+  std::string err;
+  if (!o.IsValid(&err)) throw InputError(p.manifest, err);
+  Runner runner(p, db, o, &s);
+  const int d = static_cast<int>(p.free.size());
+  std::vector<const HeapExperiment*> fitted, validating;
+  for (const auto& h : p.heaps) {
+    if (h.fitted && !h.measured)
+      throw InputError(h.media, "heap '" + h.id + "' cannot be fitted: " + h.error);
+    if (h.fitted)
+      fitted.push_back(&h);
+    else if (h.measured)
+      validating.push_back(&h);
+  }
+  for (const auto* h : fitted)
+    s.targets[h->id] = {{"angle_deg", h->angle_deg},
+                        {"angle_u_deg", h->angle_u_deg},
+                        {"angle_left_deg", h->angle_left_deg},
+                        {"angle_right_deg", h->angle_right_deg},
+                        {"profile", h->profile.ToJson()}};
+  auto finish = [&](const Eigen::VectorXd& values) {
+    s.card = p.CardAt(values);
+    s.card["provenance"] = p.provenance;
+    s.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  };
+  // Runs `verify_seeds` heaps of `h` at `values`; fills the verified entry.
+  auto verify = [&](const HeapExperiment& h, const Eigen::VectorXd& values, uint64_t seed0,
+                    const char* stage) {
+    std::vector<double> a;
+    std::vector<std::vector<double>> prof;
+    for (int j = 0; j < o.verify_seeds; ++j) {
+      const RunRecord r = runner.Run(h, values, seed0 + j, stage);
+      if (!r.ok()) continue;
+      a.push_back(r.observables["angle_deg"]);
+      std::vector<double> hv;
+      for (const auto& v : r.observables["profile"]["h_mm"])
+        hv.push_back(v.is_number() ? v.get<double>() : NAN);
+      prof.push_back(hv);
+    }
+    json v = {{"n_seeds", a.size()}, {"params", p.ParamsJson(values)}};
+    if (a.size() < 2) return v;
+    double m = 0, ss = 0;
+    for (double x : a) m += x / a.size();
+    for (double x : a) ss += (x - m) * (x - m);
+    const double sd = std::sqrt(ss / (a.size() - 1));
+    RadialProfile mean_prof;
+    mean_prof.r_mm = h.profile.r_mm;
+    for (size_t b = 0; b < h.profile.r_mm.size(); ++b) {
+      double sum = 0;
+      int n = 0;
+      for (const auto& pr : prof)
+        if (b < pr.size() && std::isfinite(pr[b])) sum += pr[b], ++n;
+      mean_prof.h_mm.push_back(n ? sum / n : NAN);
+    }
+    const double rms = ProfileRmsMm(mean_prof, h.profile);
+    v.update({{"angle_deg_mean", m},
+              {"angle_deg_sd", sd},
+              {"angle_deg_se", sd / std::sqrt(a.size())},
+              {"angles_deg", a},
+              {"residual_deg", m - h.angle_deg},
+              {"profile_rms_mm", std::isfinite(rms) ? json(rms) : json()},
+              {"profile", mean_prof.ToJson()}});
+    return v;
+  };
+  auto validate = [&](const Eigen::VectorXd& values) {
+    for (const auto* h : validating) {
+      json v = verify(*h, values, 5000, "validation");
+      v["angle_measured_deg"] = h->angle_deg;
+      s.validation[h->id] = v;
+    }
+  };
+
+  if (d == 0 || fitted.empty()) {
+    // Nothing to fit: the card as given is validated on the heaps.
+    const Eigen::VectorXd none = p.Values(Eigen::VectorXd::Constant(d, 0.5));
+    validate(none);
+    s.status = fitted.empty() && d > 0 ? "failed" : "converged";
+    s.message = d == 0 ? "nothing is free: the card was validated on the heaps"
+                       : "no heap experiment depends on the free parameters";
+    finish(none);
+    return s;
+  }
+
+  // 1. Design: Latin hypercube, then repeats at the centre (the seed noise).
+  const int n0 = o.initial_points > 0 ? o.initial_points : 2 * d + 3;
+  const Eigen::MatrixXd design = LatinHypercube(n0, d, 1);
+  std::vector<Eigen::VectorXd> points;
+  std::vector<uint64_t> seeds;
+  for (int i = 0; i < n0; ++i) points.push_back(design.row(i).transpose()), seeds.push_back(1 + i);
+  for (int j = 0; j < o.seed_repeats; ++j)
+    points.push_back(Eigen::VectorXd::Constant(d, 0.5)), seeds.push_back(1000 + j);
+  if (static_cast<int>(points.size() * fitted.size()) > o.budget)
+    throw InputError(
+        p.manifest,
+        fmt::format("--budget {} is below the start design ({} runs: {} points + {} "
+                    "seed repeats, for {} heap(s))",
+                    o.budget, points.size() * fitted.size(), n0, o.seed_repeats, fitted.size()));
+  runner.Say(
+      fmt::format("fit: {} free parameter(s), {} heap(s) to fit, budget {} DEM runs; start "
+                  "design {} points + {} seed repeats",
+                  d, fitted.size(), o.budget, n0, o.seed_repeats));
+  for (size_t i = 0; i < points.size(); ++i)
+    for (const auto* h : fitted) runner.Run(*h, p.Values(points[i]), seeds[i], "design");
+
+  std::vector<std::string> ids;
+  for (const auto* h : fitted) ids.push_back(h->id);
+  Eigen::VectorXd x_star = Eigen::VectorXd::Constant(d, 0.5), last_verified;
+  std::vector<GaussianProcess> gps(fitted.size());
+  Eigen::VectorXd targets(fitted.size()), noise(fitted.size());
+  double seed_var = 0;
+  int seed_dof = 0;
+  bool verified_ok = false;
+  for (int it = 0;; ++it) {
+    // 2. Surrogates.
+    seed_var = std::max(SeedVariance(db, ids, &seed_dof), o.min_seed_sd_deg * o.min_seed_sd_deg);
+    s.seed_noise_deg = std::sqrt(seed_var);
+    s.surrogate = {{"kind", "gaussian_process/matern52-ard, constant mean, seed-noise nugget"}};
+    for (size_t k = 0; k < fitted.size(); ++k) {
+      const HeapData data = DataOf(p, db, fitted[k]->id);
+      if (data.y.size() < 3) {
+        s.status = "failed";
+        s.message = fmt::format("heap '{}': fewer than 3 DEM runs finished (see burdencal runs)",
+                                fitted[k]->id);
+        finish(p.Values(x_star));
+        return s;
+      }
+      GaussianProcessOptions go;
+      go.noise_variance = seed_var;
+      gps[k].Fit(data.X, data.y, go);
+      const LeaveOneOut loo = gps[k].LeaveOneOutReport();
+      s.surrogate["heaps"][fitted[k]->id] = {{"n_runs", data.y.size()},
+                                             {"loo_rmse_deg", loo.rmse},
+                                             {"loo_q2", loo.q2},
+                                             {"noise_sd_deg", std::sqrt(gps[k].noise_variance())}};
+      s.surrogate["loo_rmse_deg"] = loo.rmse;
+      s.surrogate["loo_q2"] = loo.q2;
+      targets[k] = fitted[k]->angle_deg;
+      // One photographed heap is one realisation: its seed noise adds to the measurement's.
+      noise[k] = fitted[k]->angle_u_deg * fitted[k]->angle_u_deg + seed_var;
+    }
+    auto predict = [&](const Eigen::VectorXd& x, Eigen::VectorXd* m, Eigen::VectorXd* v) {
+      m->resize(gps.size()), v->resize(gps.size());
+      for (size_t k = 0; k < gps.size(); ++k) gps[k].Predict(x, &(*m)[k], &(*v)[k]);
+    };
+    const MisfitModel model(predict, targets, noise);
+    // 4. Fit on the surrogate: DIRECT-L, BOBYQA, then Ceres.
+    double chi2 = 0;
+    x_star = MinimiseOnCube([&](const Eigen::VectorXd& x) { return model.MeanMisfit(x); }, d, 400,
+                            &chi2);
+    Eigen::MatrixXd cov;
+    bool cov_ok = false;
+    x_star = Polish(model, x_star, &cov, &cov_ok);
+    chi2 = model.MeanMisfit(x_star);
+    const Eigen::VectorXd values = p.Values(x_star);
+    runner.best = fmt::format("{} (chi2 {:.2f})", p.ParamsJson(values).dump(), chi2);
+    // Uncertainty and identifiability.
+    json params = json::object();
+    Eigen::VectorXd u = Eigen::VectorXd::Constant(d, NAN);
+    if (cov_ok)
+      for (int i = 0; i < d; ++i) u[i] = std::sqrt(cov(i, i)) * (p.free[i].hi - p.free[i].lo);
+    // The valley: points whose surrogate misfit is within 1 of the minimum (Δχ² = 1).
+    const Eigen::MatrixXd probe = LatinHypercube(d == 1 ? 401 : 2000, d, 7, 1);
+    std::vector<std::pair<double, Eigen::VectorXd>> valley;
+    Eigen::VectorXd vlo = x_star, vhi = x_star;
+    for (int i = 0; i < probe.rows(); ++i) {
+      const double c = model.MeanMisfit(probe.row(i).transpose());
+      if (c <= chi2 + 1) {
+        valley.emplace_back(c, probe.row(i).transpose());
+        vlo = vlo.cwiseMin(probe.row(i).transpose());
+        vhi = vhi.cwiseMax(probe.row(i).transpose());
+      }
+    }
+    std::sort(valley.begin(), valley.end(),
+              [](const auto& a, const auto& b) { return a.first < b.first; });
+    json vj = json::array();
+    for (size_t i = 0; i < valley.size() && i < 20; ++i)
+      vj.push_back(
+          {{"params", p.ParamsJson(p.Values(valley[i].second))}, {"chi2", valley[i].first}});
+    json corr = json::array();
+    double max_corr = 0;
+    Eigen::MatrixXd C = Eigen::MatrixXd::Identity(d, d);
+    if (cov_ok) {
+      for (int i = 0; i < d; ++i)
+        for (int j = 0; j < d; ++j) C(i, j) = cov(i, j) / std::sqrt(cov(i, i) * cov(j, j));
+    } else if (valley.size() > 3) {
+      // Without a covariance (fewer observables than parameters) the valley's own correlation.
+      Eigen::MatrixXd V(valley.size(), d);
+      for (size_t i = 0; i < valley.size(); ++i) V.row(i) = valley[i].second.transpose();
+      const Eigen::MatrixXd c = V.rowwise() - V.colwise().mean();
+      const Eigen::MatrixXd S = c.transpose() * c;
+      for (int i = 0; i < d; ++i)
+        for (int j = 0; j < d; ++j) C(i, j) = S(i, j) / std::sqrt(S(i, i) * S(j, j));
+    }
+    for (int i = 0; i < d; ++i) {
+      corr.push_back(json::array());
+      for (int j = 0; j < d; ++j) {
+        corr.back().push_back(C(i, j));
+        if (i != j) max_corr = std::max(max_corr, std::abs(C(i, j)));
+      }
+    }
+    const bool ambiguous = d >= 2 && (!cov_ok || max_corr > 0.9);
+    s.identifiability = {
+        {"correlation", corr},
+        {"valley", vj},
+        {"valley_rule", "surrogate misfit within 1 of its minimum (delta chi2 = 1)"},
+        {"ambiguous", ambiguous}};
+    for (int i = 0; i < d; ++i) {
+      const auto& f = p.free[i];
+      params[f.name] = {{"value", values[i]},
+                        {"u", std::isfinite(u[i]) ? json(u[i]) : json()},
+                        {"lo", f.lo + vlo[i] * (f.hi - f.lo)},
+                        {"hi", f.lo + vhi[i] * (f.hi - f.lo)},
+                        {"bounds", {f.lo, f.hi}}};
+    }
+    s.params = params;
+    if (verified_ok) {
+      s.status = ambiguous ? "ambiguous" : "converged";
+      s.message = ambiguous ? "the heaps cannot separate the free parameters: see identifiability"
+                            : "the DEM at the fitted point reproduces every fitted heap";
+      break;
+    }
+    // 3. Stop rule, else infill.
+    Eigen::VectorXd m, v;
+    predict(x_star, &m, &v);
+    const double sd_star = std::sqrt(v.maxCoeff());
+    double best_data = 1e300;
+    for (size_t k = 0; k < fitted.size(); ++k) {
+      const HeapData data = DataOf(p, db, fitted[k]->id);
+      for (int i = 0; i < data.X.rows(); ++i)
+        best_data = std::min(best_data, model.MeanMisfit(data.X.row(i).transpose()));
+    }
+    double neg_ei = 0;
+    const Eigen::VectorXd x_ei = MinimiseOnCube(
+        [&](const Eigen::VectorXd& x) { return -model.ExpectedImprovement(x, best_data); }, d, 300,
+        &neg_ei);
+    const bool fresh_optimum = last_verified.size() == 0 || (x_star - last_verified).norm() > 1e-3;
+    const bool sure = sd_star < 0.5 * s.seed_noise_deg || -neg_ei < 1e-2;
+    runner.Say(
+        fmt::format("fit: iteration {}: optimum {} chi2 {:.3f}, surrogate sd {:.3f} deg "
+                    "(seed sd {:.3f}), best expected improvement {:.4f}",
+                    it, p.ParamsJson(values).dump(), chi2, sd_star, s.seed_noise_deg, -neg_ei));
+    if (sure && fresh_optimum) {
+      if (runner.remaining() < o.verify_seeds * static_cast<int>(fitted.size())) {
+        s.status = "budget_spent";
+        s.message = "the budget ended before the optimum could be verified in the DEM";
+        break;
+      }
+      bool all = true;
+      for (const auto* h : fitted) {
+        const json vr = verify(*h, values, 2000 + 100 * it, "verify");
+        s.verified[h->id] = vr;
+        if (!vr.contains("angle_deg_mean")) {
+          all = false;
+          continue;
+        }
+        const double tol = std::max(0.5, 2 * vr["angle_deg_se"].get<double>());
+        s.verified[h->id]["tolerance_deg"] = tol;
+        all &= std::abs(vr["residual_deg"].get<double>()) <= tol;
+      }
+      last_verified = x_star;
+      if (all) {
+        verified_ok = true;  // one more pass reports the surrogate with these runs included
+        continue;
+      }
+      runner.Say("fit: the verification missed the target; its runs join the surrogate");
+      continue;
+    }
+    if (runner.remaining() < static_cast<int>(fitted.size())) {
+      s.status = "budget_spent";
+      s.message = "the budget ended before the stop rule held";
+      break;
+    }
+    for (const auto* h : fitted) runner.Run(*h, p.Values(x_ei), 3000 + it, "infill");
+  }
+  const Eigen::VectorXd values = p.Values(x_star);
+  validate(values);
+  finish(values);
+  for (int i = 0; i < d; ++i) {
+    const auto& f = p.free[i];
+    std::string from;
+    for (const auto* h : fitted) from += (from.empty() ? "" : ", ") + h->id;
+    const json prov = {{"source", "fitted"},
+                       {"from", from},
+                       {"u", s.params[f.name]["u"]},
+                       {"method",
+                        "heap calibration: GP surrogate of our DEM heaps, NLopt + Ceres "
+                        "(burdencal fit)"}};
+    if (f.aspect)
+      s.card["provenance"][fmt::format("materials.{}.shape.height_m", f.material)] = prov;
+    else {
+      std::string k = f.card_path.substr(1);  // "/pairs/A-B/field" -> "pairs.A-B.field"
+      std::replace(k.begin(), k.end(), '/', '.');
+      s.card["provenance"][k] = prov;
+    }
+  }
+  return s;
+}
+
+}  // namespace burdencal::calib

@@ -1,0 +1,390 @@
+// The calibration problem of a session: see problem.h.
+#include "burdencal/calib/problem.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <set>
+
+#include "burdencal/calib/run_database.h"
+#include "burdencal/imaging/heap.h"
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+#include "burdencal/sim/card.h"
+#include "burdencal/sim/clump.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace burdencal::calib {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+const std::set<std::string> kPairFields = {"static_friction", "rolling_friction", "restitution"};
+
+double Positive(const json& o, const char* key, const std::string& mf, const std::string& at) {
+  if (!o.contains(key) || !o[key].is_number())
+    throw InputError(mf, fmt::format("{}.{} missing or not a number", at, key));
+  const double v = o[key].get<double>();
+  if (!(v > 0) || !std::isfinite(v))
+    throw InputError(mf, fmt::format("{}.{} must be positive (got {})", at, key, v));
+  return v;
+}
+
+// The card's key for the pair A-B (either order), or "" when the card has neither.
+std::string PairKey(const json& card, const std::string& a, const std::string& b) {
+  for (const std::string& k : {a + "-" + b, b + "-" + a})
+    if (card["pairs"].contains(k)) return k;
+  return "";
+}
+}  // namespace
+
+json HeapExperiment::ExperimentJson() const {
+  json j = {{"id", id}, {"material", material}, {"surface", surface}, {"n_particles", n_particles}};
+  if (funnel)
+    j["funnel"] = {{"outlet_radius_m", funnel->outlet_radius_m},
+                   {"outlet_height_m", funnel->outlet_height_m},
+                   {"half_angle_deg", funnel->half_angle_deg},
+                   {"top_radius_m", funnel->top_radius_m}};
+  return j;
+}
+
+Eigen::VectorXd CalibrationProblem::Values(const Eigen::VectorXd& unit) const {
+  Eigen::VectorXd v(free.size());
+  for (size_t i = 0; i < free.size(); ++i) v[i] = free[i].lo + unit[i] * (free[i].hi - free[i].lo);
+  return v;
+}
+
+json CalibrationProblem::CardAt(const Eigen::VectorXd& values) const {
+  json c = card;
+  for (size_t i = 0; i < free.size(); ++i) {
+    if (free[i].aspect) {
+      auto& shape = c["materials"][free[i].material]["shape"];
+      shape["height_m"] = values[i] * shape["diameter_m"].get<double>();
+    } else {
+      c[json::json_pointer(free[i].card_path)] = values[i];
+    }
+  }
+  return c;
+}
+
+json CalibrationProblem::ParamsJson(const Eigen::VectorXd& values) const {
+  json j = json::object();
+  for (size_t i = 0; i < free.size(); ++i) j[free[i].name] = values[i];
+  return j;
+}
+
+std::string CalibrationProblem::Fingerprint() const {
+  json c = card;
+  for (const auto& f : free) {
+    if (f.aspect)
+      c["materials"][f.material]["shape"].erase("height_m");
+    else
+      c[json::json_pointer(f.card_path)] = nullptr;
+  }
+  json j = {{"card", c}, {"free", json::array()}, {"heaps", json::array()}};
+  for (const auto& f : free) j["free"].push_back({f.name, f.lo, f.hi});
+  for (const auto& h : heaps) j["heaps"].push_back(h.ExperimentJson());
+  return RunKey(j, kHeapDemVersion);
+}
+
+HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& materials,
+                                   const std::string& mf, const std::string& dir) {
+  HeapExperiment h;
+  h.id = e.value("id", "");
+  const std::string at = fmt::format("experiment '{}'", h.id);
+  h.media = (fs::path(dir) / e.value("media", "")).string();
+  if (!e.contains("material") || !e["material"].is_string())
+    throw InputError(mf, at + ": field 'material' is missing (which material the heap is of)");
+  h.material = e["material"].get<std::string>();
+  const int mi = materials.MaterialIndex(h.material, at + ".material");
+  h.surface = e.value("surface", h.material);
+  materials.MaterialIndex(h.surface, at + ".surface");
+  const sim::Material& mat = materials.material(mi);
+  if (!(mat.diameter_m > 0))
+    throw InputError(mf, fmt::format("materials.{}.shape.diameter_m is missing (the heap's "
+                                     "particle size)",
+                                     h.material));
+  h.diameter_m = mat.diameter_m;
+  if (e.contains("n_particles")) {
+    const double n = Positive(e, "n_particles", mf, at);
+    if (n < 10 || n > 200000 || n != std::floor(n))
+      throw InputError(mf, at + ".n_particles must be a whole number in [10, 200000]");
+    h.n_particles = static_cast<int>(n);
+  } else if (e.contains("mass_kg")) {
+    double vp = kPi / 6 * std::pow(mat.diameter_m, 3);
+    if (mat.shape != "sphere") vp = sim::TemplateFor(materials, mi).union_props.volume;
+    h.n_particles =
+        static_cast<int>(std::lround(Positive(e, "mass_kg", mf, at) / (mat.density_kgm3 * vp)));
+    if (h.n_particles < 10 || h.n_particles > 200000)
+      throw InputError(mf, fmt::format("{}.mass_kg gives {} particles (10 to 200000 can be "
+                                       "simulated)",
+                                       at, h.n_particles));
+  } else {
+    throw InputError(mf, at + ": field 'n_particles' (or 'mass_kg') is needed to simulate "
+                              "the heap");
+  }
+  if (e.contains("funnel")) {
+    const json& f = e["funnel"];
+    const std::string fa = at + ".funnel";
+    sim::FunnelSpec s;
+    s.outlet_radius_m = Positive(f, "outlet_diameter_mm", mf, fa) / 2000;
+    s.outlet_height_m = Positive(f, "outlet_height_mm", mf, fa) / 1000;
+    s.half_angle_deg = Positive(f, "half_angle_deg", mf, fa);
+    s.top_radius_m = Positive(f, "top_diameter_mm", mf, fa) / 2000;
+    std::string err;
+    if (!s.IsValid(&err)) throw InputError(mf, at + ": " + err);
+    h.funnel = s;
+  }
+  if (e.contains("mm_per_px")) h.mm_per_px = Positive(e, "mm_per_px", mf, at);
+  return h;
+}
+
+CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
+  CalibrationProblem p;
+  p.session_dir = dir;
+  p.manifest = (fs::path(dir) / "manifest.json").string();
+  const std::string& mf = p.manifest;
+  const json m = io::ReadJsonFile(p.manifest);
+  if (!m.contains("materials") || !m["materials"].is_object() || m["materials"].empty())
+    throw InputError(mf,
+                     "field 'materials' is missing: a heap fit needs each material's "
+                     "density_kgm3, youngs_modulus_pa, poisson_ratio and shape");
+  p.card = {
+      {"format", "burdencal.card/1"}, {"materials", m["materials"]}, {"pairs", json::object()}};
+  p.provenance = json::object();
+  // `known` first, then the session's own measurements over them.
+  if (m.contains("known")) {
+    if (!m["known"].is_object()) throw InputError(mf, "field 'known' must be an object of pairs");
+    for (const auto& [pair, vals] : m["known"].items()) {
+      if (!vals.is_object())
+        throw InputError(mf, fmt::format("known.{} must be an object of values", pair));
+      for (const auto& [field, v] : vals.items()) {
+        if (!kPairFields.count(field))
+          throw InputError(mf, fmt::format("known.{}.{}: unknown field (static_friction, "
+                                           "rolling_friction, restitution)",
+                                           pair, field));
+        p.card["pairs"][pair][field] = v;
+        p.provenance[fmt::format("pairs.{}.{}", pair, field)] = {{"source", "known"},
+                                                                 {"from", "manifest.json"}};
+      }
+    }
+  }
+  if (measured.contains("pairs"))
+    for (const auto& [pair, vals] : measured["pairs"].items()) {
+      const auto dash = pair.find('-');
+      std::string key = dash == std::string::npos
+                            ? pair
+                            : PairKey(p.card, pair.substr(0, dash), pair.substr(dash + 1));
+      if (key.empty()) key = pair;
+      for (const auto& [field, v] : vals.items()) {
+        p.card["pairs"][key][field] = v;
+        const std::string prov = fmt::format("pairs.{}.{}", pair, field);
+        p.provenance[fmt::format("pairs.{}.{}", key, field)] = measured["provenance"].contains(prov)
+                                                                   ? measured["provenance"][prov]
+                                                                   : json{{"source", "measured"}};
+      }
+    }
+  // The materials, validated in card form (errors name the manifest and the field).
+  const sim::MaterialCard materials = sim::MaterialCard::FromJson(
+      {{"format", "burdencal.card/1"}, {"materials", m["materials"]}}, mf);
+
+  // Heap experiments.
+  for (const auto& e : m.value("experiments", json::array())) {
+    if (e.value("type", "") != "heap") continue;
+    HeapExperiment h = ParseHeapExperiment(e, materials, mf, dir);
+    const std::string at = fmt::format("experiment '{}'", h.id);
+    const int mi = materials.MaterialIndex(h.material, at + ".material");
+    const sim::Material& mat = materials.material(mi);
+    try {
+      imaging::HeapOptions ho;
+      ho.mm_per_px = h.mm_per_px;
+      const imaging::HeapSummary s = imaging::MeasureHeap(h.media, ho);
+      if (!(s.mm_per_px > 0))
+        throw InputError(h.media, "the heap photo has no scale (give mm_per_px)");
+      h.angle_deg = s.angle_deg, h.angle_u_deg = s.angle_u_deg;
+      h.angle_left_deg = s.angle_left_deg, h.angle_right_deg = s.angle_right_deg;
+      std::vector<std::pair<double, double>> prof;
+      for (const auto& [x, z] : s.profile_px) prof.emplace_back(x * s.mm_per_px, z * s.mm_per_px);
+      h.profile = BinProfile(prof, 1000 * h.diameter_m, 0.5 * s.base_px * s.mm_per_px);
+      h.measured = true;
+      // The default funnel's outlet sits 15 % above a 40° heap of this count: a taller
+      // photographed heap would have buried it, so that experiment needs its own funnel.
+      if (!h.funnel) {
+        double vp = 0, fill = 0;
+        if (mat.shape != "sphere") {
+          const auto t = sim::TemplateFor(materials, mi);
+          vp = t.union_props.volume, fill = 2 * sim::BoundingRadius(t);
+        }
+        const auto g = sim::HeapGeometryFor(h.n_particles, h.diameter_m, vp, fill);
+        if (s.height_px * s.mm_per_px / 1000 > g.z_orifice)
+          throw InputError(mf, fmt::format("{}: the photographed heap ({:.0f} mm) is taller than "
+                                           "the default funnel's outlet ({:.0f} mm): give its "
+                                           "'funnel'",
+                                           at, s.height_px * s.mm_per_px, 1000 * g.z_orifice));
+      }
+    } catch (const InputError& err) {
+      if (err.file() == mf) throw;
+      h.error = err.what();
+    }
+    p.heaps.push_back(h);
+  }
+
+  // Free parameters.
+  std::vector<std::string> names;
+  const json fit = m.value("fit", json::object());
+  const json bounds = fit.value("bounds", json::object());
+  const bool explicit_free = fit.contains("free");
+  if (explicit_free) {
+    if (!fit["free"].is_array()) throw InputError(mf, "fit.free must be a list of names");
+    for (const auto& n : fit["free"]) {
+      if (!n.is_string()) throw InputError(mf, "fit.free must be a list of names");
+      names.push_back(n.get<std::string>());
+    }
+  } else {
+    for (const auto& h : p.heaps) {
+      const std::string key = PairKey(p.card, h.material, h.material);
+      if (!key.empty() && p.card["pairs"][key].contains("rolling_friction")) continue;
+      const std::string name = h.material + "-" + h.material + ".rolling_friction";
+      if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+    }
+  }
+  for (const auto& name : names) {
+    FreeParameter f;
+    f.name = name;
+    const auto dot = name.find('.');
+    if (dot == std::string::npos)
+      throw InputError(
+          mf, fmt::format("fit.free: '{}' is not PAIR.field or MATERIAL.shape.aspect", name));
+    const std::string head = name.substr(0, dot), field = name.substr(dot + 1);
+    if (field == "shape.aspect") {
+      materials.MaterialIndex(head, "fit.free '" + name + "'");
+      const std::string kind = m["materials"][head]["shape"].value("kind", "sphere");
+      if (kind != "cylinder" && kind != "cone")
+        throw InputError(mf, fmt::format("fit.free '{}': materials.{}.shape.kind is {}; an aspect "
+                                         "needs a cylinder or cone",
+                                         name, head, kind));
+      f.aspect = true, f.material = head;
+    } else if (field == "shape.kind") {
+      throw InputError(mf, fmt::format("fit.free '{}': a free shape kind is not supported yet "
+                                       "(fit each kind with its own manifest)",
+                                       name));
+    } else if (kPairFields.count(field)) {
+      const auto dash = head.find('-');
+      if (dash == std::string::npos)
+        throw InputError(mf, fmt::format("fit.free '{}': '{}' is not a pair A-B", name, head));
+      const std::string a = head.substr(0, dash), b = head.substr(dash + 1);
+      materials.MaterialIndex(a, "fit.free '" + name + "'");
+      materials.MaterialIndex(b, "fit.free '" + name + "'");
+      std::string key = PairKey(p.card, a, b);
+      if (key.empty()) key = head;
+      f.card_path = fmt::format("/pairs/{}/{}", key, field);
+      const std::string prov = fmt::format("pairs.{}.{}", key, field);
+      if (p.provenance.contains(prov) && p.provenance[prov].value("source", "") == "measured")
+        throw InputError(mf, fmt::format("fit.free '{}' was measured by this session ({}); "
+                                         "remove it from fit.free",
+                                         name, p.provenance[prov].dump()));
+    } else {
+      throw InputError(mf, fmt::format("fit.free '{}': unknown parameter '{}' (static_friction, "
+                                       "rolling_friction, restitution, shape.aspect)",
+                                       name, field));
+    }
+    if (bounds.contains(name)) {
+      const json& b = bounds[name];
+      if (!b.is_array() || b.size() != 2 || !b[0].is_number() || !b[1].is_number())
+        throw InputError(mf, fmt::format("fit.bounds.{} must be [lo, hi]", name));
+      f.lo = b[0].get<double>(), f.hi = b[1].get<double>();
+    } else if (!explicit_free && field == "rolling_friction") {
+      f.lo = 0.0, f.hi = 0.8;
+    } else {
+      throw InputError(mf, fmt::format("fit.bounds.{} is missing (every free parameter needs "
+                                       "[lo, hi])",
+                                       name));
+    }
+    const bool restitution = field == "restitution";
+    if (!(f.lo < f.hi) || !std::isfinite(f.lo) || !std::isfinite(f.hi) ||
+        (f.aspect ? f.lo <= 0 : f.lo < 0) || (restitution && (f.lo <= 0 || f.hi > 1)))
+      throw InputError(
+          mf, fmt::format("fit.bounds.{} = [{}, {}] is outside physics ({})", name, f.lo, f.hi,
+                          f.aspect      ? "0 < lo < hi"
+                          : restitution ? "0 < lo < hi <= 1"
+                                        : "0 <= lo < hi"));
+    p.free.push_back(f);
+  }
+  for (auto& h : p.heaps)
+    for (const auto& f : p.free) {
+      const bool touches = f.aspect
+                               ? f.material == h.material
+                               : (f.card_path.find("/" + h.material + "-") != std::string::npos ||
+                                  f.card_path.find("-" + h.material + "/") != std::string::npos);
+      h.fitted |= touches;
+    }
+  // Every pair a heap touches must be in the card once the free values are set.
+  const json full = p.CardAt(p.Values(Eigen::VectorXd::Constant(p.free.size(), 0.5)));
+  for (const auto& h : p.heaps)
+    for (const auto& [a, b] :
+         {std::pair{h.material, h.material}, std::pair{h.material, h.surface}}) {
+      const std::string key = PairKey(full, a, b);
+      if (key.empty())
+        throw InputError(mf, fmt::format("known.{}-{} is missing (heap '{}' needs its restitution, "
+                                         "static and rolling friction)",
+                                         a, b, h.id));
+      for (const std::string field : {"restitution", "static_friction", "rolling_friction"})
+        if (!full["pairs"][key].contains(field))
+          throw InputError(mf, fmt::format("known.{}.{} is missing (needed by heap '{}'; or make "
+                                           "it free)",
+                                           key, field, h.id));
+    }
+  sim::MaterialCard::FromJson(full, mf);  // every value within physics
+  return p;
+}
+
+json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
+                   const Eigen::VectorXd& values, uint64_t seed) {
+  return {{"card", p.CardAt(values)},       {"experiment", h.ExperimentJson()},
+          {"params", p.ParamsJson(values)}, {"seed", seed},
+          {"rayleigh_fraction", 0.15},      {"views", 4},
+          {"px_per_particle", 12}};
+}
+
+json SimulateHeapRun(const json& in, int threads, const std::string& scratch) {
+  const sim::MaterialCard card = sim::MaterialCard::FromJson(in.at("card"), "run card");
+  const json& e = in.at("experiment");
+  sim::ScenarioOptions o;
+  o.material = card.MaterialIndex(e.at("material").get<std::string>(), "experiment.material");
+  o.surface = card.MaterialIndex(e.at("surface").get<std::string>(), "experiment.surface");
+  o.sim.rayleigh_fraction = in.at("rayleigh_fraction").get<double>();
+  sim::HeapOptions ho;
+  ho.n_particles = e.at("n_particles").get<int>();
+  ho.seed = in.at("seed").get<uint64_t>();
+  ho.threads = threads;
+  if (e.contains("funnel")) {
+    sim::FunnelSpec f;
+    f.outlet_radius_m = e["funnel"]["outlet_radius_m"];
+    f.outlet_height_m = e["funnel"]["outlet_height_m"];
+    f.half_angle_deg = e["funnel"]["half_angle_deg"];
+    f.top_radius_m = e["funnel"]["top_radius_m"];
+    ho.funnel = f;
+  }
+  const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
+  if (!hr.at_rest)
+    throw InputError("", fmt::format("the heap did not come to rest within {:.0f} s after the "
+                                     "gate opened",
+                                     ho.max_time_s));
+  const double d = sim::DiameterOf(card, o);
+  HeapViewOptions vo;
+  vo.dir = scratch;
+  vo.views = in.value("views", 4);
+  vo.px_per_particle = in.value("px_per_particle", 12.0);
+  vo.max_height_m = hr.orifice_height_m;
+  json obs = MeasureSimulatedHeap(hr.x, hr.radius, d, vo).ToJson();
+  obs.update(HeapBulkJson(hr, d));
+  obs["gate_to_rest_wall_s"] = hr.gate_to_rest_wall_s;
+  obs["steps"] = hr.steps;
+  obs["dt_s"] = hr.dt_s;
+  obs["threads"] = threads;
+  return obs;
+}
+
+}  // namespace burdencal::calib
