@@ -186,12 +186,12 @@ void RunSim(const SimArgs& a) {
     if (!a.session.empty()) {
       const auto mf = (std::filesystem::path(a.session) / "manifest.json").string();
       const json manifest = io::ReadJsonFile(mf);
-      const json* found = nullptr;
+      json found;
       for (const auto& e : manifest.value("experiments", json::array()))
-        if (e.value("id", "") == a.experiment_id) found = &e;
-      if (!found || found->value("type", "") != "heap")
+        if (e.is_object() && e.value("id", "") == a.experiment_id) found = e;
+      if (!found.is_object() || found.value("type", "") != "heap")
         throw InputError(mf, fmt::format("no heap experiment '{}'", a.experiment_id));
-      const calib::HeapExperiment h = calib::ParseHeapExperiment(*found, card, mf, a.session);
+      const calib::HeapExperiment h = calib::ParseHeapExperiment(found, card, mf, a.session);
       o.material = card.MaterialIndex(h.material, "experiment material");
       o.surface = card.MaterialIndex(h.surface, "experiment surface");
       card.Pair(o.material, o.surface);

@@ -250,7 +250,8 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                         {"angle_u_deg", h->angle_u_deg},
                         {"angle_left_deg", h->angle_left_deg},
                         {"angle_right_deg", h->angle_right_deg},
-                        {"profile", h->profile.ToJson()}};
+                        {"profile", h->profile.ToJson()},
+                        {"photos", h->repeat_ids}};
   auto finish = [&](const Eigen::VectorXd& values) {
     s.card = p.CardAt(values);
     s.card["provenance"] = p.provenance;
@@ -368,8 +369,10 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       s.surrogate["loo_rmse_deg"] = loo.rmse;
       s.surrogate["loo_q2"] = loo.q2;
       targets[k] = fitted[k]->angle_deg;
-      // One photographed heap is one realisation: its seed noise adds to the measurement's.
-      noise[k] = fitted[k]->angle_u_deg * fitted[k]->angle_u_deg + seed_var;
+      // Each photographed heap is one realisation: its seed noise adds to the measurement's,
+      // and n repeats average both.
+      noise[k] = (fitted[k]->angle_u_deg * fitted[k]->angle_u_deg + seed_var) /
+                 fitted[k]->repeat_ids.size();
     }
     auto predict = [&](const Eigen::VectorXd& x, Eigen::VectorXd* m, Eigen::VectorXd* v) {
       m->resize(gps.size()), v->resize(gps.size());

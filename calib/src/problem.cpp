@@ -228,7 +228,30 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       if (err.file() == mf) throw;
       h.error = err.what();
     }
-    p.heaps.push_back(h);
+    h.repeat_ids = {h.id};
+    // A repeat of an earlier condition joins it.
+    HeapExperiment* same = nullptr;
+    for (auto& q : p.heaps) {
+      json a = q.ExperimentJson(), b = h.ExperimentJson();
+      a.erase("id"), b.erase("id");
+      if (a == b && q.measured && h.measured) same = &q;
+    }
+    if (!same) {
+      p.heaps.push_back(h);
+      continue;
+    }
+    const double n = static_cast<double>(same->repeat_ids.size());
+    auto mix = [&](double a, double b) { return (a * n + b) / (n + 1); };
+    same->angle_deg = mix(same->angle_deg, h.angle_deg);
+    same->angle_left_deg = mix(same->angle_left_deg, h.angle_left_deg);
+    same->angle_right_deg = mix(same->angle_right_deg, h.angle_right_deg);
+    same->angle_u_deg = std::sqrt(mix(same->angle_u_deg * same->angle_u_deg,
+                                      h.angle_u_deg * h.angle_u_deg));
+    for (size_t b = 0; b < same->profile.h_mm.size(); ++b) {
+      const double hb = b < h.profile.h_mm.size() ? h.profile.h_mm[b] : NAN;
+      same->profile.h_mm[b] = std::isfinite(hb) ? mix(same->profile.h_mm[b], hb) : same->profile.h_mm[b];
+    }
+    same->repeat_ids.push_back(h.id);
   }
 
   // Free parameters.

@@ -43,6 +43,10 @@ struct HeapExperiment {
   std::string error;  // why it could not be measured
   double angle_deg = 0, angle_u_deg = 0, angle_left_deg = 0, angle_right_deg = 0;
   RadialProfile profile;
+  // Repeats: heap photos of the same material, surface, count and funnel are one condition
+  // (runs are keyed by the first id); the target is their mean angle and mean profile, and
+  // `angle_u_deg` the root-mean-square of their own uncertainties.
+  std::vector<std::string> repeat_ids;
   nlohmann::json ExperimentJson() const;  // geometry and count: part of a run's inputs
 };
 

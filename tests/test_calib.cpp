@@ -1,0 +1,311 @@
+// calib/: the GP surrogate, the run database, the session's calibration problem and the heap
+// fit (issue #11).
+#include <signal.h>
+
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <set>
+#include <thread>
+
+#include "burdencal/calib/calibration.h"
+#include "burdencal/calib/design.h"
+#include "burdencal/calib/gaussian_process.h"
+#include "burdencal/calib/run_database.h"
+#include "burdencal/datasets/side_view.h"
+#include "helpers.h"
+
+using namespace burdencal;
+using nlohmann::json;
+
+TEST_CASE("GP: recovers a smooth function through noise, honest variance, leave-one-out", "[unit]") {
+  // f(x) = 20 + 8 sin(3x) observed with noise sd 0.5 at 25 Latin-hypercube points.
+  const Eigen::MatrixXd X = calib::LatinHypercube(25, 1, 3);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g(0, 0.5);
+  Eigen::VectorXd y(25);
+  auto f = [](double x) { return 20 + 8 * std::sin(3 * x); };
+  for (int i = 0; i < 25; ++i) y[i] = f(X(i, 0)) + g(rng);
+  calib::GaussianProcess gp;
+  calib::GaussianProcessOptions o;
+  o.noise_variance = 0.25;
+  gp.Fit(X, y, o);
+  double worst = 0, z2 = 0;
+  for (int k = 0; k <= 20; ++k) {
+    const double x = 0.05 + 0.045 * k;
+    double m, v;
+    gp.Predict(Eigen::VectorXd::Constant(1, x), &m, &v);
+    worst = std::max(worst, std::abs(m - f(x)));
+    z2 += (m - f(x)) * (m - f(x)) / v / 21;
+  }
+  INFO("largest error " << worst << ", mean z^2 " << z2);
+  CHECK(worst < 0.6);  // the noise sd is 0.5: the mean must not chase it
+  CHECK(z2 < 4);       // the predicted variance covers the errors
+  CHECK(gp.noise_variance() >= 0.25);
+  const calib::LeaveOneOut loo = gp.LeaveOneOutReport();
+  CHECK(loo.rmse > 0.3);  // leave-one-out sees the noise ...
+  CHECK(loo.rmse < 0.9);  // ... and little more
+  CHECK(loo.q2 > 0.9);
+}
+
+TEST_CASE("Latin hypercube: one point per stratum of every axis", "[unit]") {
+  const Eigen::MatrixXd X = calib::LatinHypercube(8, 3, 11);
+  for (int j = 0; j < 3; ++j) {
+    std::vector<int> seen(8, 0);
+    for (int i = 0; i < 8; ++i) ++seen[static_cast<int>(X(i, j) * 8)];
+    for (int c : seen) CHECK(c == 1);
+  }
+}
+
+TEST_CASE("run database: round trip through HDF5, failed runs kept, another problem refused",
+          "[unit]") {
+  const auto dir = test::ScratchDir("runs-db");
+  const std::string path = (dir / "runs.h5").string();
+  {
+    calib::RunDatabase db(path, "problem-a");
+    calib::RunRecord ok;
+    ok.inputs = {{"params", {{"a-a.rolling_friction", 0.3}}}, {"experiment", {{"id", "h"}}}};
+    ok.key = calib::RunKey(ok.inputs, calib::kHeapDemVersion);
+    ok.observables = {{"angle_deg", 23.5}};
+    ok.seed = 7, ok.wall_s = 1.5;
+    db.Add(ok);
+    calib::RunRecord bad = ok;
+    bad.inputs["params"]["a-a.rolling_friction"] = 0.9;
+    bad.key = calib::RunKey(bad.inputs, calib::kHeapDemVersion);
+    bad.status = "failed", bad.reason = "did not come to rest", bad.observables = nullptr;
+    db.Add(bad);
+    CHECK(ok.key != bad.key);
+  }
+  for (const auto& f : std::filesystem::directory_iterator(dir))
+    CHECK(f.path().filename().string().find(".tmp") == std::string::npos);
+  const calib::RunDatabase db(path, "problem-a");
+  REQUIRE(db.runs().size() == 2);
+  CHECK(db.runs()[0].observables["angle_deg"] == 23.5);
+  CHECK(db.runs()[0].seed == 7);
+  CHECK(db.runs()[1].status == "failed");
+  CHECK(db.runs()[1].reason == "did not come to rest");
+  CHECK(db.runs()[1].observables.is_null());
+  CHECK(db.Find(db.runs()[1].key) != nullptr);
+  CHECK_THROWS_WITH(calib::RunDatabase(path, "problem-b"),
+                    Catch::Contains("runs.h5") && Catch::Contains("another calibration problem"));
+  std::ofstream(dir / "junk.h5") << "not hdf5";
+  CHECK_THROWS_WITH(calib::RunDatabase((dir / "junk.h5").string(), "p"),
+                    Catch::Contains("junk.h5: not an HDF5 file"));
+}
+
+namespace {
+// A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
+// (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
+std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos, int n,
+                                      const json& fit_block) {
+  const auto dir = test::ScratchDir(name);
+  json card = test::PelletSteelCard(0.42, 0.4, 0.2);
+  card["pairs"]["pellet-pellet"]["rolling_friction"] = mu_r;
+  const sim::MaterialCard hidden = sim::MaterialCard::FromJson(card, "hidden");
+  json exps = json::array();
+  for (int k = 0; k < photos; ++k) {
+    sim::ScenarioOptions o = test::HeapScenario();
+    o.surface = 1;
+    sim::HeapOptions h = test::HeapRun(n);
+    h.seed = 500 + k;
+    const sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
+    REQUIRE(hr.at_rest);
+    datasets::SideViewOptions vo;
+    vo.mm_per_px = 14.0 / 12;
+    const auto media = fmt::format("heap-{}/heap.png", k);
+    std::filesystem::create_directories(dir / fmt::format("heap-{}", k));
+    std::vector<sim::Vec3> x;
+    std::vector<double> r;
+    for (size_t i = 0; i < hr.x.size(); ++i)
+      if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
+    datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
+    exps.push_back({{"id", fmt::format("heap/p-{}", k)},
+                    {"type", "heap"},
+                    {"media", media},
+                    {"mm_per_px", vo.mm_per_px},
+                    {"material", "pellet"},
+                    {"surface", "steel"},
+                    {"n_particles", n}});
+  }
+  json manifest = {{"format", "burdencal.session/1"},
+                   {"name", name},
+                   {"materials", card["materials"]},
+                   {"known",
+                    {{"pellet-pellet", {{"static_friction", 0.4}, {"restitution", 0.42}}},
+                     {"pellet-steel",
+                      {{"static_friction", 0.4}, {"rolling_friction", 0.2}, {"restitution", 0.42}}}}},
+                   {"experiments", exps}};
+  if (!fit_block.is_null()) manifest["fit"] = fit_block;
+  std::ofstream(dir / "manifest.json") << manifest.dump(1);
+  return dir;
+}
+}  // namespace
+
+TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap photos", "[physics]") {
+  // Four photos (seeds 500-503) of 1000-sphere heaps at mu_r = 0.25. Their mean angle carries
+  // the heaps' own seed noise (about 0.9 deg per heap here), which limits what any fit can
+  // recover: the fit reports it in u. The claim: the fit is within 2.5 u of the truth, u is
+  // small enough to matter (< 0.07), at most 40 DEM runs, and the DEM rerun at the fitted point
+  // is within max(0.5 deg, 2 se) of the photos (status converged).
+  const auto dir = MakeHeapSession("fit-identity", 0.25, 4, 1000, nullptr);
+  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  REQUIRE(p.free.size() == 1);
+  CHECK(p.free[0].name == "pellet-pellet.rolling_friction");  // the default free parameter
+  REQUIRE(p.heaps.size() == 1);                                // four repeats, one condition
+  CHECK(p.heaps[0].repeat_ids.size() == 4);
+  calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
+  calib::FitOptions o;
+  o.threads = 2;
+  o.scratch = (dir / "scratch").string();
+  const calib::FitSummary s = calib::Calibrate(p, db, o);
+  INFO(s.ToJson().dump(1));
+  CHECK(s.status == "converged");
+  const double mu = s.params["pellet-pellet.rolling_friction"]["value"];
+  const double u = s.params["pellet-pellet.rolling_friction"]["u"];
+  CHECK(std::abs(mu - 0.25) <= 2.5 * u);
+  CHECK(u < 0.07);
+  CHECK(s.n_dem_runs <= 40);
+  CHECK(s.card["pairs"]["pellet-pellet"]["rolling_friction"] == mu);
+  CHECK(s.card["provenance"]["pairs.pellet-pellet.rolling_friction"]["source"] == "fitted");
+  CHECK(s.card["provenance"]["pairs.pellet-pellet.static_friction"]["source"] == "known");
+  // The card is a complete burdencal.card/1 that sim accepts.
+  CHECK_NOTHROW(sim::MaterialCard::FromJson(s.card, "fitted card"));
+  // A second fit on the same database reuses every run and runs none.
+  calib::RunDatabase again((dir / "runs.h5").string(), p.Fingerprint());
+  const calib::FitSummary s2 = calib::Calibrate(p, again, o);
+  CHECK(s2.n_dem_runs == 0);
+  CHECK(s2.n_dem_runs_reused == s.n_dem_runs + s.n_dem_runs_reused);
+  CHECK(s2.params["pellet-pellet.rolling_friction"]["value"] == mu);
+}
+
+TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the data)",
+          "[physics]") {
+  // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6.
+  const auto dir = MakeHeapSession("fit-steep", 0.6, 2, 600, nullptr);
+  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
+  calib::FitOptions o;
+  o.threads = 2;
+  o.budget = 25;
+  o.scratch = (dir / "scratch").string();
+  const calib::FitSummary s = calib::Calibrate(p, db, o);
+  INFO(s.ToJson().dump(1));
+  CHECK(s.params["pellet-pellet.rolling_friction"]["value"].get<double>() > 0.4);
+}
+
+TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2", "[cli]") {
+  const auto dir = MakeHeapSession("fit-bad", 0.3, 1, 300, nullptr);
+  const json good = json::parse(test::Slurp(dir / "manifest.json"));
+  auto try_manifest = [&](const json& m) {
+    std::ofstream(dir / "manifest.json") << m.dump();
+    return test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string());
+  };
+  struct Case {
+    std::function<void(json&)> edit;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {[](json& m) { m["fit"] = {{"free", {"pellet-pellet.rolling_friction"}}}; },
+       "fit.bounds.pellet-pellet.rolling_friction is missing"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet-pellet.rolling_friction"}},
+                     {"bounds", {{"pellet-pellet.rolling_friction", {-0.1, 0.5}}}}};
+       },
+       "is outside physics"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet-pellet.stickiness"}},
+                     {"bounds", {{"pellet-pellet.stickiness", {0, 1}}}}};
+       },
+       "unknown parameter 'stickiness'"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet.shape.aspect"}}, {"bounds", {{"pellet.shape.aspect", {0, 1}}}}};
+       },
+       "an aspect needs a cylinder or cone"},
+      {[](json& m) { m["experiments"][0].erase("n_particles"); }, "'n_particles' (or 'mass_kg')"},
+      {[](json& m) { m.erase("materials"); }, "field 'materials' is missing"},
+      {[](json& m) { m["known"].erase("pellet-steel"); }, "known.pellet-steel"},
+      {[](json& m) { m["experiments"][0]["n_particles"] = 30; },
+       "taller than the default funnel's outlet"},
+  };
+  for (const auto& c : cases) {
+    json m = good;
+    c.edit(m);
+    const auto r = try_manifest(m);
+    INFO(m.dump());
+    CHECK(r.exit_code == 2);
+    CHECK(r.err.find("manifest.json") != std::string::npos);
+    CHECK(r.err.find(c.message) != std::string::npos);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+    CHECK_FALSE(std::filesystem::exists(dir / "out" / "fit.json"));
+  }
+  // A database of another problem: refused, nothing overwritten.
+  std::ofstream(dir / "manifest.json") << good.dump();
+  {
+    calib::RunDatabase other((dir / "other.h5").string(), "another-problem");
+    calib::RunRecord r;
+    r.inputs = {{"x", 1}};
+    r.key = "k";
+    other.Add(r);
+  }
+  const auto size = std::filesystem::file_size(dir / "other.h5");
+  const auto r = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
+                              " --db " + (dir / "other.h5").string());
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("another calibration problem") != std::string::npos);
+  CHECK(std::filesystem::file_size(dir / "other.h5") == size);
+  CHECK_FALSE(std::filesystem::exists(dir / "out" / "fit.json"));
+}
+
+TEST_CASE("fit CLI: kill -9 mid-fit, then fit again: finished runs reused, same result as an "
+          "uninterrupted fit; runs lists the database",
+          "[cli]") {
+  const auto dir = MakeHeapSession("fit-kill", 0.3, 1, 300, nullptr);
+  const std::string cli = BURDENCAL_CLI;
+  const auto db = dir / "a" / "runs.h5";
+  const std::string cmd =
+      cli + " fit " + dir.string() + " --out " + (dir / "a").string() + " --threads 2";
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", ("exec " + cmd + " >/dev/null 2>&1").c_str(), nullptr);
+    _exit(127);
+  }
+  // Kill it once the database holds 4 runs (of the 8 the start design needs).
+  for (int i = 0; i < 600; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (std::filesystem::exists(db) && calib::RunDatabase::Open(db.string()).runs().size() >= 4)
+      break;
+  }
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  const size_t done = calib::RunDatabase::Open(db.string()).runs().size();
+  INFO("runs finished before the kill: " << done);
+  CHECK(done >= 4);
+  CHECK_FALSE(std::filesystem::exists(dir / "a" / "fit.json"));
+  const auto resumed = test::RunCli("fit " + dir.string() + " --out " + (dir / "a").string() +
+                                    " --threads 2 --json");
+  const auto fresh = test::RunCli("fit " + dir.string() + " --out " + (dir / "b").string() +
+                                  " --threads 2 --json");
+  INFO(resumed.err);
+  REQUIRE(resumed.exit_code == 0);
+  REQUIRE(fresh.exit_code == 0);
+  const json a = json::parse(resumed.out), b = json::parse(fresh.out);
+  CHECK(a["n_dem_runs_reused"] == done);
+  CHECK(a["n_dem_runs"].get<int>() + a["n_dem_runs_reused"].get<int>() == b["n_dem_runs"]);
+  CHECK(a["params"] == b["params"]);
+  CHECK(a["verified"] == b["verified"]);
+  // No key twice in the database.
+  const calib::RunDatabase dba = calib::RunDatabase::Open(db.string());
+  std::set<std::string> keys;
+  for (const auto& r : dba.runs()) keys.insert(r.key);
+  CHECK(keys.size() == dba.runs().size());
+  const auto runs = test::RunCli("runs " + db.string() + " --json");
+  REQUIRE(runs.exit_code == 0);
+  const json list = json::parse(runs.out);
+  CHECK(list["runs"].size() == dba.runs().size());
+  CHECK(list["runs"][0].contains("params"));
+  CHECK(list["runs"][0]["observables"].contains("angle_deg"));
+}
