@@ -227,8 +227,20 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
       {[](json& m) { m["experiments"][0].erase("n_particles"); }, "'n_particles' (or 'mass_kg')"},
       {[](json& m) { m.erase("materials"); }, "field 'materials' is missing"},
       {[](json& m) { m["known"].erase("pellet-steel"); }, "known.pellet-steel"},
-      {[](json& m) { m["experiments"][0]["n_particles"] = 30; },
-       "taller than the default funnel's outlet"},
+      {[](json& m) {
+         m["experiments"][0]["funnel"] = {{"outlet_diameter_mm", 20},
+                                          {"outlet_height_mm", 300},
+                                          {"half_angle_deg", 30},
+                                          {"top_diameter_mm", 300}};
+       },
+       "below 3 particle diameters"},
+      {[](json& m) {
+         m["experiments"][0]["funnel"] = {{"outlet_diameter_mm", 100},
+                                          {"outlet_height_mm", 20},
+                                          {"half_angle_deg", 30},
+                                          {"top_diameter_mm", 300}};
+       },
+       "taller than the given funnel's outlet"},
   };
   for (const auto& c : cases) {
     json m = good;

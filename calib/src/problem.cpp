@@ -135,6 +135,10 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
     s.top_radius_m = Positive(f, "top_diameter_mm", mf, fa) / 2000;
     std::string err;
     if (!s.IsValid(&err)) throw InputError(mf, at + ": " + err);
+    if (s.outlet_radius_m < 1.5 * mat.diameter_m)
+      throw InputError(mf, fmt::format("{}.funnel.outlet_diameter_mm = {:.0f} is below 3 "
+                                       "particle diameters ({:.0f} mm): the outlet would jam",
+                                       at, 2000 * s.outlet_radius_m, 3000 * mat.diameter_m));
     h.funnel = s;
   }
   if (e.contains("mm_per_px")) h.mm_per_px = Positive(e, "mm_per_px", mf, at);
@@ -209,21 +213,25 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       for (const auto& [x, z] : s.profile_px) prof.emplace_back(x * s.mm_per_px, z * s.mm_per_px);
       h.profile = BinProfile(prof, 1000 * h.diameter_m, 0.5 * s.base_px * s.mm_per_px);
       h.measured = true;
-      // The default funnel's outlet sits 15 % above a 40° heap of this count: a taller
-      // photographed heap would have buried it, so that experiment needs its own funnel.
-      if (!h.funnel) {
+      // A heap taller than the funnel's outlet would have buried it: that photo is not of
+      // this geometry. The default outlet sits 15 % above a 40° heap of this count.
+      double z_outlet = 0;
+      if (h.funnel) {
+        z_outlet = h.funnel->outlet_height_m;
+      } else {
         double vp = 0, fill = 0;
         if (mat.shape != "sphere") {
           const auto t = sim::TemplateFor(materials, mi);
           vp = t.union_props.volume, fill = 2 * sim::BoundingRadius(t);
         }
-        const auto g = sim::HeapGeometryFor(h.n_particles, h.diameter_m, vp, fill);
-        if (s.height_px * s.mm_per_px / 1000 > g.z_orifice)
-          throw InputError(mf, fmt::format("{}: the photographed heap ({:.0f} mm) is taller than "
-                                           "the default funnel's outlet ({:.0f} mm): give its "
-                                           "'funnel'",
-                                           at, s.height_px * s.mm_per_px, 1000 * g.z_orifice));
+        z_outlet = sim::HeapGeometryFor(h.n_particles, h.diameter_m, vp, fill).z_orifice;
       }
+      if (s.height_px * s.mm_per_px / 1000 > z_outlet)
+        throw InputError(mf, fmt::format("{}: the photographed heap ({:.0f} mm) is taller than "
+                                         "the {} funnel's outlet ({:.0f} mm){}",
+                                         at, s.height_px * s.mm_per_px,
+                                         h.funnel ? "given" : "default", 1000 * z_outlet,
+                                         h.funnel ? "" : ": give its 'funnel'"));
     } catch (const InputError& err) {
       if (err.file() == mf) throw;
       h.error = err.what();
