@@ -183,8 +183,9 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
 
 TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the data)",
           "[physics]") {
-  // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6.
-  const auto dir = MakeHeapSession("fit-steep", 0.6, 2, 600, nullptr);
+  // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6
+  // (1000-sphere heaps stand 3-5 deg steeper there than at 0.25).
+  const auto dir = MakeHeapSession("fit-steep", 0.6, 2, 1000, nullptr);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
   calib::FitOptions o;

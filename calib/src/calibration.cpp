@@ -71,6 +71,9 @@ class Runner {
   Runner(const CalibrationProblem& p, RunDatabase& db, const FitOptions& o, FitSummary* s)
       : p_(p), db_(db), o_(o), s_(s), t0_(Clock::now()) {}
   int requested() const { return requested_; }
+  // The runs this fit has requested, in order: the surrogate's data. (Runs of other fits in the
+  // same database are not used, so a resumed fit retraces an uninterrupted one exactly.)
+  const std::vector<RunRecord>& sequence() const { return sequence_; }
   int remaining() const { return o_.budget - requested_; }
   std::string best = "none yet";
 
@@ -81,6 +84,7 @@ class Runner {
     ++requested_;
     if (const RunRecord* r = db_.Find(key)) {
       ++s_->n_dem_runs_reused;
+      sequence_.push_back(*r);
       Report(stage, h, *r, true);
       return *r;
     }
@@ -95,6 +99,7 @@ class Runner {
     }
     rec.wall_s = std::chrono::duration<double>(Clock::now() - t).count();
     db_.Add(rec);
+    sequence_.push_back(rec);
     ++s_->n_dem_runs;
     new_wall_ += rec.wall_s;
     Report(stage, h, rec, false);
@@ -125,6 +130,7 @@ class Runner {
   Clock::time_point t0_;
   int requested_ = 0;
   double new_wall_ = 0;
+  std::vector<RunRecord> sequence_;
 };
 
 Eigen::VectorXd UnitOf(const CalibrationProblem& p, const json& params) {
@@ -139,11 +145,12 @@ struct HeapData {
   Eigen::VectorXd y;
 };
 
-// Every finished run of heap `id` in the database (campaign runs included).
-HeapData DataOf(const CalibrationProblem& p, const RunDatabase& db, const std::string& id) {
+// Every finished run of heap `id` among `runs`.
+HeapData DataOf(const CalibrationProblem& p, const std::vector<RunRecord>& runs,
+                const std::string& id) {
   std::vector<Eigen::VectorXd> xs;
   std::vector<double> ys;
-  for (const auto& r : db.runs())
+  for (const auto& r : runs)
     if (r.ok() && r.inputs["experiment"]["id"] == id && r.observables.contains("angle_deg"))
       xs.push_back(UnitOf(p, r.inputs["params"])), ys.push_back(r.observables["angle_deg"]);
   HeapData d;
@@ -154,9 +161,10 @@ HeapData DataOf(const CalibrationProblem& p, const RunDatabase& db, const std::s
 }
 
 // Pooled seed-to-seed variance of the angle over groups of runs at the same point.
-double SeedVariance(const RunDatabase& db, const std::vector<std::string>& ids, int* dof) {
+double SeedVariance(const std::vector<RunRecord>& runs, const std::vector<std::string>& ids,
+                    int* dof) {
   std::map<std::string, std::vector<double>> groups;
-  for (const auto& r : db.runs())
+  for (const auto& r : runs)
     if (r.ok() && r.observables.contains("angle_deg"))
       for (const auto& id : ids)
         if (r.inputs["experiment"]["id"] == id)
@@ -346,11 +354,11 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   bool verified_ok = false;
   for (int it = 0;; ++it) {
     // 2. Surrogates.
-    seed_var = std::max(SeedVariance(db, ids, &seed_dof), o.min_seed_sd_deg * o.min_seed_sd_deg);
+    seed_var = std::max(SeedVariance(runner.sequence(), ids, &seed_dof), o.min_seed_sd_deg * o.min_seed_sd_deg);
     s.seed_noise_deg = std::sqrt(seed_var);
     s.surrogate = {{"kind", "gaussian_process/matern52-ard, constant mean, seed-noise nugget"}};
     for (size_t k = 0; k < fitted.size(); ++k) {
-      const HeapData data = DataOf(p, db, fitted[k]->id);
+      const HeapData data = DataOf(p, runner.sequence(), fitted[k]->id);
       if (data.y.size() < 3) {
         s.status = "failed";
         s.message = fmt::format("heap '{}': fewer than 3 DEM runs finished (see burdencal runs)",
@@ -461,7 +469,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     const double sd_star = std::sqrt(v.maxCoeff());
     double best_data = 1e300;
     for (size_t k = 0; k < fitted.size(); ++k) {
-      const HeapData data = DataOf(p, db, fitted[k]->id);
+      const HeapData data = DataOf(p, runner.sequence(), fitted[k]->id);
       for (int i = 0; i < data.X.rows(); ++i)
         best_data = std::min(best_data, model.MeanMisfit(data.X.row(i).transpose()));
     }
