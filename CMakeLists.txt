@@ -28,6 +28,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(Catch2 2 REQUIRED)
+find_package(MPI REQUIRED COMPONENTS CXX)
 
 add_compile_options(-Wall -Wextra)
 

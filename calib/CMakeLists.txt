@@ -6,6 +6,7 @@ add_library(burdencal_calib
   src/design.cpp
   src/problem.cpp
   src/calibration.cpp
+  src/campaign.cpp
 )
 target_include_directories(burdencal_calib PUBLIC include)
 target_link_libraries(burdencal_calib PUBLIC burdencal_sim burdencal_imaging burdencal_datasets

@@ -31,34 +31,56 @@ CLI::App* AddFitCommand(CLI::App& app, FitArgs& a) {
   return cmd;
 }
 
-int RunFit(const FitArgs& a) {
+FitStageResult FitStage(const std::string& session, const json& measured_card,
+                        const std::string& out, const std::string& db_arg, int budget, int threads,
+                        int seeds) {
   calib::FitOptions o;
-  o.budget = a.budget, o.threads = a.threads, o.verify_seeds = a.seeds;
-  o.scratch = (fs::path(a.out) / ".runs").string();
+  o.budget = budget, o.threads = threads, o.verify_seeds = seeds;
+  o.scratch = (fs::path(out) / ".runs").string();
   std::string err;
-  if (!o.IsValid(&err)) throw InputError(a.session, err);
-  const json measured = imaging::RunSession(a.session);
-  const calib::CalibrationProblem problem = calib::LoadProblem(a.session, measured["card"]);
-  const std::string db_path = a.db.empty() ? (fs::path(a.out) / "runs.h5").string() : a.db;
+  if (!o.IsValid(&err)) throw InputError(session, err);
+  const calib::CalibrationProblem problem = calib::LoadProblem(session, measured_card);
+  // The database: --db, else OUT/runs.h5, which starts as a copy of the session's shipped
+  // SESSION/runs.h5 when there is one (the shipped session's runs are reused, not redone).
+  std::string db_path = db_arg;
+  if (db_path.empty()) {
+    db_path = (fs::path(out) / "runs.h5").string();
+    const fs::path shipped = fs::path(session) / "runs.h5";
+    if (!fs::exists(db_path) && fs::exists(shipped)) {
+      calib::RunDatabase check(shipped.string(), problem.Fingerprint());  // refuses a stale one
+      fs::create_directories(out);
+      const auto tmp = io::TempPathFor(db_path);
+      fs::copy_file(shipped, tmp, fs::copy_options::overwrite_existing);
+      io::CommitTemp(tmp, db_path);
+    }
+  }
   calib::RunDatabase db(db_path, problem.Fingerprint());
   o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
-  fs::create_directories(a.out);
-  const calib::FitSummary s = calib::Calibrate(problem, db, o);
-  json fit = s.ToJson();
-  fit["session"] = a.session;
-  fit["db"] = db_path;
-  fit["problem"] = problem.Fingerprint();
-  fit["reproduce"] = fmt::format("burdencal fit {} --out {} --budget {} --threads {} --seeds {}",
-                                 a.session, a.out, a.budget, a.threads, a.seeds);
-  io::WriteJsonAtomic(fs::path(a.out) / "card.json", s.card);
-  io::WriteJsonAtomic(fs::path(a.out) / "fit.json", fit);
+  fs::create_directories(out);
+  FitStageResult r{calib::Calibrate(problem, db, o), json()};
+  r.fit = r.summary.ToJson();
+  r.fit["session"] = session;
+  r.fit["db"] = db_path;
+  r.fit["problem"] = problem.Fingerprint();
+  r.fit["reproduce"] = fmt::format("burdencal fit {} --out {} --budget {} --threads {} --seeds {}",
+                                   session, out, budget, threads, seeds);
+  io::WriteJsonAtomic(fs::path(out) / "card.json", r.summary.card);
+  io::WriteJsonAtomic(fs::path(out) / "fit.json", r.fit);
   fs::remove_all(o.scratch);
+  return r;
+}
+
+int RunFit(const FitArgs& a) {
+  if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
+  const json measured = imaging::RunSession(a.session);
+  const FitStageResult r =
+      FitStage(a.session, measured["card"], a.out, a.db, a.budget, a.threads, a.seeds);
   if (a.json)
-    std::cout << fit.dump(2) << "\n";
+    std::cout << r.fit.dump(2) << "\n";
   else
-    std::cout << s.BriefReport() << "wrote " << (fs::path(a.out) / "card.json").string()
+    std::cout << r.summary.BriefReport() << "wrote " << (fs::path(a.out) / "card.json").string()
               << " and fit.json\n";
-  return s.ExitCode();
+  return r.summary.ExitCode();
 }
 
 CLI::App* AddRunsCommand(CLI::App& app, RunsArgs& a) {

@@ -3,7 +3,10 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 #include <string>
+
+#include "burdencal/calib/calibration.h"
 
 namespace burdencal::cli {
 
@@ -13,6 +16,16 @@ struct FitArgs {
   bool json = false;
 };
 CLI::App* AddFitCommand(CLI::App& app, FitArgs& a);
+// The fit of a session (shared by `fit` and `run`): loads the problem, opens the database
+// (--db, or OUT/runs.h5 seeded from SESSION/runs.h5), calibrates, writes OUT/card.json and
+// OUT/fit.json. `measured_card` is RunSession's partial card.
+struct FitStageResult {
+  calib::FitSummary summary;
+  nlohmann::json fit;  // fit.json
+};
+FitStageResult FitStage(const std::string& session, const nlohmann::json& measured_card,
+                        const std::string& out, const std::string& db, int budget, int threads,
+                        int seeds);
 // Returns the exit code: 0 converged | ambiguous, 3 budget_spent, 4 failed.
 int RunFit(const FitArgs& a);
 

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 
 #include "bench_dem.h"
@@ -23,6 +24,7 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/io/h5_table.h"
+#include "campaign_command.h"
 #include "fit_commands.h"
 #include "sim_commands.h"
 
@@ -234,14 +236,25 @@ int main(int argc, char** argv) {
   // --- run ---
   auto* run =
       app.add_subcommand("run", "measure every experiment of a lab session (manifest.json)");
-  std::string run_session, run_out;
+  std::string run_session, run_out, run_db;
+  int run_budget = 40, run_threads = 2, run_seeds = 3;
   run->add_option("SESSION", run_session, "session folder with manifest.json")->required();
-  run->add_option("--out", run_out, "output folder (results.json, card.json)")->required();
+  run->add_option("--out", run_out, "output folder (results.json, card.json, fit.json)")
+      ->required();
+  run->add_option("--budget", run_budget, "fit stage: DEM heap runs it may use")
+      ->capture_default_str();
+  run->add_option("--threads", run_threads, "fit stage: OpenMP threads per DEM run")
+      ->capture_default_str();
+  run->add_option("--seeds", run_seeds, "fit stage: seeds of the DEM verification")
+      ->capture_default_str();
+  run->add_option("--db", run_db, "fit stage: run database (default OUT/runs.h5)");
 
   burdencal::cli::SimArgs sim_args;
   auto* simcmd = burdencal::cli::AddSimCommand(app, sim_args);
   burdencal::cli::FitArgs fit_args;
   auto* fitcmd = burdencal::cli::AddFitCommand(app, fit_args);
+  burdencal::cli::CampaignArgs campaign_args;
+  auto* campaigncmd = burdencal::cli::AddCampaignCommand(app, campaign_args);
   burdencal::cli::RunsArgs runs_args;
   auto* runscmd = burdencal::cli::AddRunsCommand(app, runs_args);
   burdencal::cli::BenchArgs bench_args;
@@ -342,15 +355,27 @@ int main(int argc, char** argv) {
       burdencal::cli::RunBenchDem(bench_args);
     } else if (*fitcmd) {
       return burdencal::cli::RunFit(fit_args);
+    } else if (*campaigncmd) {
+      return burdencal::cli::RunCampaign(campaign_args);
     } else if (*runscmd) {
       burdencal::cli::RunRuns(runs_args);
     } else if (*simcmd) {
       burdencal::cli::RunSim(sim_args);
     } else if (*run) {
-      const json results = im::RunSession(run_session);
+      json results = im::RunSession(run_session);
       std::filesystem::create_directories(run_out);
+      // The fit stage, when the manifest describes the materials a DEM heap needs: heaps of a
+      // material without a measured rolling friction are fitted, the others validate the card.
+      const json manifest = io::ReadJsonFile(std::filesystem::path(run_session) / "manifest.json");
+      std::optional<burdencal::cli::FitStageResult> fit;
+      if (manifest.contains("materials")) {
+        fit = burdencal::cli::FitStage(run_session, results["card"], run_out, run_db, run_budget,
+                                       run_threads, run_seeds);
+        results["fit"] = fit->fit;
+      } else {
+        io::WriteJsonAtomic(std::filesystem::path(run_out) / "card.json", results["card"]);
+      }
       io::WriteJsonAtomic(std::filesystem::path(run_out) / "results.json", results);
-      io::WriteJsonAtomic(std::filesystem::path(run_out) / "card.json", results["card"]);
       int failed = 0;
       for (const auto& e : results["experiments"]) {
         if (e["ok"]) {
@@ -370,9 +395,20 @@ int main(int argc, char** argv) {
         std::cout << fmt::format("{:<16} {:<17} {:.2f} ± {:.2f} deg (n = {})\n", mat,
                                  "angle_of_repose", c["value"].get<double>(), c["u"].get<double>(),
                                  c["n"].get<int>());
+      if (fit) {
+        std::cout << fit->summary.BriefReport();
+        for (const auto& [id, v] : fit->summary.validation.items())
+          if (v.contains("angle_deg_mean"))
+            std::cout << fmt::format(
+                "  validation {:<23} DEM {:.2f} ± {:.2f} deg (n = {}) vs "
+                "measured {:.2f} deg\n",
+                id, v["angle_deg_mean"].get<double>(), v["angle_deg_sd"].get<double>(),
+                v["n_seeds"].get<int>(), v["angle_measured_deg"].get<double>());
+      }
       std::cout << "wrote " << (std::filesystem::path(run_out) / "results.json").string()
-                << " and card.json\n";
+                << (fit ? ", card.json (fitted), fit.json and runs.h5\n" : " and card.json\n");
       if (failed) return 4;
+      if (fit && fit->summary.ExitCode() != 0) return fit->summary.ExitCode();
     } else if (*synth) {
       const json spec = io::ReadJsonFile(synth_truth);
       const json truth = burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);

@@ -119,7 +119,8 @@ void RunSim(const SimArgs& a) {
   o.sample_fps = a.sample_fps;
   std::string err;
   if (!o.sim.IsValid(&err)) throw InputError(a.params, err);
-  card.Pair(o.material, o.surface);           // a missing pair is an error before any work
+  // A missing pair is an error before any work (a session heap checks its own pair).
+  if (a.session.empty()) card.Pair(o.material, o.surface);
   double r = 0.5 * sim::DiameterOf(card, o);  // a session heap may change the material
   std::filesystem::create_directories(a.out);
   const auto t0 = std::chrono::steady_clock::now();
@@ -195,6 +196,10 @@ void RunSim(const SimArgs& a) {
       o.material = card.MaterialIndex(h.material, "experiment material");
       o.surface = card.MaterialIndex(h.surface, "experiment surface");
       card.Pair(o.material, o.surface);
+      if (h.n_particles == 0)
+        throw InputError(mf, fmt::format("experiment '{}': field 'n_particles' (or 'mass_kg') is "
+                                         "needed to simulate the heap",
+                                         h.id));
       ho.n_particles = h.n_particles;
       ho.funnel = h.funnel;
       summary["material"] = h.material;
@@ -236,6 +241,11 @@ void RunSim(const SimArgs& a) {
     vo.max_height_m = hr.orifice_height_m;
     summary.update(calib::HeapBulkJson(hr, 2 * r));
     summary["height_mm"] = summary["height_particles_mm"];
+    if (summary["n_in_funnel"].get<int>() > std::max(2, hr.n_particles / 100))
+      std::cerr << fmt::format(
+          "burdencal: warning: the funnel jammed: {} of {} particles stayed "
+          "above the outlet\n",
+          summary["n_in_funnel"].get<int>(), hr.n_particles);
     try {
       const calib::HeapObservables hs = calib::MeasureSimulatedHeap(hr.x, hr.radius, 2 * r, vo);
       const json hj = hs.ToJson();

@@ -9,3 +9,22 @@ for spec in specs/*.json; do
   name="$(basename "$spec" .json)"
   "$bin" synth "${name%%-*}" --truth "$spec" --out "$name"
 done
+# Heaps from our DEM (specs/dem/*.json: the hidden card, the experiment, the filling seed): the
+# experiment of manifest.json simulated by `sim heap --session`, its 0° side view the photo.
+for spec in specs/dem/*.json; do
+  name="$(basename "$spec" .json)"
+  tmp="$(mktemp -d)"
+  python3 -c "import json,sys; json.dump(json.load(open(sys.argv[1]))['card'], open(sys.argv[2], 'w'))" \
+    "$spec" "$tmp/card.json"
+  exp="$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['experiment'])" "$spec")"
+  seed="$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['seed'])" "$spec")"
+  "$bin" sim heap --params "$tmp/card.json" --session . --experiment "$exp" --seed "$seed" \
+    --threads 2 --out "$tmp/sim" > /dev/null
+  mkdir -p "$name"
+  cp "$tmp/sim/side_view.png" "$name/heap.png"
+  cp "$spec" "$name/truth.json"
+  rm -rf "$tmp"
+done
+# The run database the main job reuses (documented in README.md): the fit of `burdencal run`.
+rm -f runs.h5
+"$bin" fit . --out "$(mktemp -d)" --db runs.h5 --threads 2 > /dev/null

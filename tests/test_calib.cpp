@@ -21,7 +21,8 @@
 using namespace burdencal;
 using nlohmann::json;
 
-TEST_CASE("GP: recovers a smooth function through noise, honest variance, leave-one-out", "[unit]") {
+TEST_CASE("GP: recovers a smooth function through noise, honest variance, leave-one-out",
+          "[unit]") {
   // f(x) = 20 + 8 sin(3x) observed with noise sd 0.5 at 25 Latin-hypercube points.
   const Eigen::MatrixXd X = calib::LatinHypercube(25, 1, 3);
   std::mt19937_64 rng(5);
@@ -130,14 +131,15 @@ std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int 
                     {"surface", "steel"},
                     {"n_particles", n}});
   }
-  json manifest = {{"format", "burdencal.session/1"},
-                   {"name", name},
-                   {"materials", card["materials"]},
-                   {"known",
-                    {{"pellet-pellet", {{"static_friction", 0.4}, {"restitution", 0.42}}},
-                     {"pellet-steel",
-                      {{"static_friction", 0.4}, {"rolling_friction", 0.2}, {"restitution", 0.42}}}}},
-                   {"experiments", exps}};
+  json manifest = {
+      {"format", "burdencal.session/1"},
+      {"name", name},
+      {"materials", card["materials"]},
+      {"known",
+       {{"pellet-pellet", {{"static_friction", 0.4}, {"restitution", 0.42}}},
+        {"pellet-steel",
+         {{"static_friction", 0.4}, {"rolling_friction", 0.2}, {"restitution", 0.42}}}}},
+      {"experiments", exps}};
   if (!fit_block.is_null()) manifest["fit"] = fit_block;
   std::ofstream(dir / "manifest.json") << manifest.dump(1);
   return dir;
@@ -154,7 +156,7 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   REQUIRE(p.free.size() == 1);
   CHECK(p.free[0].name == "pellet-pellet.rolling_friction");  // the default free parameter
-  REQUIRE(p.heaps.size() == 1);                                // four repeats, one condition
+  REQUIRE(p.heaps.size() == 1);                               // four repeats, one condition
   CHECK(p.heaps[0].repeat_ids.size() == 4);
   calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
   calib::FitOptions o;
@@ -209,7 +211,9 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
     std::string message;
   };
   const std::vector<Case> cases = {
-      {[](json& m) { m["fit"] = {{"free", {"pellet-pellet.rolling_friction"}}}; },
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet-pellet.rolling_friction"}}};
+       },
        "fit.bounds.pellet-pellet.rolling_friction is missing"},
       {[](json& m) {
          m["fit"] = {{"free", {"pellet-pellet.rolling_friction"}},
@@ -222,7 +226,8 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
        },
        "unknown parameter 'stickiness'"},
       {[](json& m) {
-         m["fit"] = {{"free", {"pellet.shape.aspect"}}, {"bounds", {{"pellet.shape.aspect", {0, 1}}}}};
+         m["fit"] = {{"free", {"pellet.shape.aspect"}},
+                     {"bounds", {{"pellet.shape.aspect", {0, 1}}}}};
        },
        "an aspect needs a cylinder or cone"},
       {[](json& m) { m["experiments"][0].erase("n_particles"); }, "'n_particles' (or 'mass_kg')"},
@@ -272,9 +277,10 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
   CHECK_FALSE(std::filesystem::exists(dir / "out" / "fit.json"));
 }
 
-TEST_CASE("fit CLI: kill -9 mid-fit, then fit again: finished runs reused, same result as an "
-          "uninterrupted fit; runs lists the database",
-          "[cli]") {
+TEST_CASE(
+    "fit CLI: kill -9 mid-fit, then fit again: finished runs reused, same result as an "
+    "uninterrupted fit; runs lists the database",
+    "[cli]") {
   const auto dir = MakeHeapSession("fit-kill", 0.3, 1, 300, nullptr);
   const std::string cli = BURDENCAL_CLI;
   const auto db = dir / "a" / "runs.h5";
@@ -321,4 +327,39 @@ TEST_CASE("fit CLI: kill -9 mid-fit, then fit again: finished runs reused, same 
   CHECK(list["runs"].size() == dba.runs().size());
   CHECK(list["runs"][0].contains("params"));
   CHECK(list["runs"][0]["observables"].contains("angle_deg"));
+}
+
+TEST_CASE(
+    "run: the shipped session is measured, its sinter heaps fitted from the shipped run "
+    "database (no new DEM run), its pellet heap validated",
+    "[cli]") {
+  const auto out = test::ScratchDir("run-example");
+  const std::string session = std::string(BURDENCAL_SOURCE_DIR) + "/datasets/example-session";
+  const auto r = test::RunCli("run " + session + " --out " + out.string());
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json fit = json::parse(test::Slurp(out / "fit.json"));
+  CHECK(fit["status"] == "converged");
+  CHECK(fit["n_dem_runs"] == 0);  // every run is in the shipped database
+  CHECK(fit["n_dem_runs_reused"].get<int>() >= 11);
+  // The sinter photos are our DEM's heaps at mu_r = 0.38 (specs/dem): the fit is consistent
+  // with it within 2.5 of its own u, and u is well below the spread of the prior (a uniform
+  // [0, 0.8] has sd 0.23): at mu_s 0.76 the angle of spheres rises slowly with mu_r (thesis
+  // Fig. 27c), so three photos pin it only to about ±0.1.
+  const double mu = fit["params"]["sinter-sinter.rolling_friction"]["value"];
+  const double u = fit["params"]["sinter-sinter.rolling_friction"]["u"];
+  CHECK(std::abs(mu - 0.38) <= 2.5 * u);
+  CHECK(u < 0.15);
+  // The reported value is the verified point.
+  CHECK(fit["verified"]["heap/sinter-01"]["params"]["sinter-sinter.rolling_friction"] == mu);
+  CHECK(fit["validation"].contains("heap/pellet-01"));
+  const json card = json::parse(test::Slurp(out / "card.json"));
+  CHECK(card["pairs"]["sinter-sinter"]["rolling_friction"] == mu);
+  CHECK(card["provenance"]["pairs.sinter-sinter.rolling_friction"]["source"] == "fitted");
+  CHECK(card["provenance"]["pairs.pellet-pellet.rolling_friction"]["source"] == "measured");
+  CHECK_NOTHROW(sim::MaterialCard::FromJson(card, "card.json"));
+  const json results = json::parse(test::Slurp(out / "results.json"));
+  CHECK(results.contains("fit"));
+  CHECK(std::filesystem::exists(out / "runs.h5"));
+  CHECK(r.out.find("sinter-sinter.rolling_friction") != std::string::npos);
 }

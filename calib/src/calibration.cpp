@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <map>
 
+#include "burdencal/calib/campaign.h"
 #include "burdencal/calib/design.h"
 #include "burdencal/calib/gaussian_process.h"
 #include "burdencal/io/error.h"
@@ -40,6 +41,7 @@ json FitSummary::ToJson() const {
           {"params", params},
           {"n_dem_runs", n_dem_runs},
           {"n_dem_runs_reused", n_dem_runs_reused},
+          {"n_campaign_runs", n_campaign_runs},
           {"targets", targets},
           {"verified", verified},
           {"seed_noise_deg", seed_noise_deg},
@@ -71,9 +73,15 @@ class Runner {
   Runner(const CalibrationProblem& p, RunDatabase& db, const FitOptions& o, FitSummary* s)
       : p_(p), db_(db), o_(o), s_(s), t0_(Clock::now()) {}
   int requested() const { return requested_; }
-  // The runs this fit has requested, in order: the surrogate's data. (Runs of other fits in the
-  // same database are not used, so a resumed fit retraces an uninterrupted one exactly.)
+  // The surrogate's data: the database's campaign runs, then the runs this fit has requested,
+  // in order. (Runs of other fits in the same database are not used, so a resumed fit retraces
+  // an uninterrupted one exactly.)
   const std::vector<RunRecord>& sequence() const { return sequence_; }
+  void AddCampaignRuns() {
+    for (const auto& r : db_.runs())
+      if (r.inputs.value("origin", "") == "campaign") sequence_.push_back(r), ++campaign_;
+  }
+  int campaign_runs() const { return campaign_; }
   int remaining() const { return o_.budget - requested_; }
   std::string best = "none yet";
 
@@ -88,16 +96,7 @@ class Runner {
       Report(stage, h, *r, true);
       return *r;
     }
-    RunRecord rec;
-    rec.key = key, rec.inputs = in, rec.seed = static_cast<int64_t>(seed);
-    const auto t = Clock::now();
-    try {
-      rec.observables = SimulateHeapRun(
-          in, o_.threads, (std::filesystem::path(o_.scratch) / ("run-" + key)).string());
-    } catch (const InputError& e) {
-      rec.status = "failed", rec.reason = e.what();
-    }
-    rec.wall_s = std::chrono::duration<double>(Clock::now() - t).count();
+    const RunRecord rec = ExecuteRun(in, o_.threads, o_.scratch);
     db_.Add(rec);
     sequence_.push_back(rec);
     ++s_->n_dem_runs;
@@ -131,6 +130,7 @@ class Runner {
   int requested_ = 0;
   double new_wall_ = 0;
   std::vector<RunRecord> sequence_;
+  int campaign_ = 0;
 };
 
 Eigen::VectorXd UnitOf(const CalibrationProblem& p, const json& params) {
@@ -194,8 +194,8 @@ struct SurrogateResiduals {
 
 // Polishes x on the surrogate with Ceres; fills the covariance of x (unit cube) when it is
 // computable (full rank).
-Eigen::VectorXd Polish(const MisfitModel& model, const Eigen::VectorXd& x0, Eigen::MatrixXd* cov,
-                       bool* cov_ok) {
+Eigen::VectorXd Polish(const MisfitModel& model, const Eigen::VectorXd& x0, bool move,
+                       Eigen::MatrixXd* cov, bool* cov_ok) {
   const int d = static_cast<int>(x0.size()), m = model.observables();
   std::vector<double> x(x0.data(), x0.data() + d);
   ceres::Problem problem;
@@ -209,7 +209,7 @@ Eigen::VectorXd Polish(const MisfitModel& model, const Eigen::VectorXd& x0, Eige
     problem.SetParameterUpperBound(x.data(), i, 1.0);
   }
   ceres::Solver::Options opts;
-  opts.max_num_iterations = 50;
+  opts.max_num_iterations = move ? 50 : 0;
   opts.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(opts, &problem, &summary);
@@ -243,6 +243,8 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   std::string err;
   if (!o.IsValid(&err)) throw InputError(p.manifest, err);
   Runner runner(p, db, o, &s);
+  runner.AddCampaignRuns();
+  s.n_campaign_runs = runner.campaign_runs();
   const int d = static_cast<int>(p.free.size());
   std::vector<const HeapExperiment*> fitted, validating;
   for (const auto& h : p.heaps) {
@@ -250,16 +252,14 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       throw InputError(h.media, "heap '" + h.id + "' cannot be fitted: " + h.error);
     if (h.fitted)
       fitted.push_back(&h);
-    else if (h.measured)
+    else if (h.measured && h.n_particles > 0)  // a heap without its count is not simulated
       validating.push_back(&h);
   }
   for (const auto* h : fitted)
-    s.targets[h->id] = {{"angle_deg", h->angle_deg},
-                        {"angle_u_deg", h->angle_u_deg},
-                        {"angle_left_deg", h->angle_left_deg},
-                        {"angle_right_deg", h->angle_right_deg},
-                        {"profile", h->profile.ToJson()},
-                        {"photos", h->repeat_ids}};
+    s.targets[h->id] = {
+        {"angle_deg", h->angle_deg},           {"angle_u_deg", h->angle_u_deg},
+        {"angle_left_deg", h->angle_left_deg}, {"angle_right_deg", h->angle_right_deg},
+        {"profile", h->profile.ToJson()},      {"photos", h->repeat_ids}};
   auto finish = [&](const Eigen::VectorXd& values) {
     s.card = p.CardAt(values);
     s.card["provenance"] = p.provenance;
@@ -354,7 +354,8 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   bool verified_ok = false;
   for (int it = 0;; ++it) {
     // 2. Surrogates.
-    seed_var = std::max(SeedVariance(runner.sequence(), ids, &seed_dof), o.min_seed_sd_deg * o.min_seed_sd_deg);
+    seed_var = std::max(SeedVariance(runner.sequence(), ids, &seed_dof),
+                        o.min_seed_sd_deg * o.min_seed_sd_deg);
     s.seed_noise_deg = std::sqrt(seed_var);
     s.surrogate = {{"kind", "gaussian_process/matern52-ard, constant mean, seed-noise nugget"}};
     for (size_t k = 0; k < fitted.size(); ++k) {
@@ -388,12 +389,15 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     };
     const MisfitModel model(predict, targets, noise);
     // 4. Fit on the surrogate: DIRECT-L, BOBYQA, then Ceres.
+    // Once verified, the result is the verified point: the last pass only adds the
+    // verification runs to the surrogate's report and the uncertainty.
     double chi2 = 0;
-    x_star = MinimiseOnCube([&](const Eigen::VectorXd& x) { return model.MeanMisfit(x); }, d, 400,
-                            &chi2);
+    if (!verified_ok)
+      x_star = MinimiseOnCube([&](const Eigen::VectorXd& x) { return model.MeanMisfit(x); }, d, 400,
+                              &chi2);
     Eigen::MatrixXd cov;
     bool cov_ok = false;
-    x_star = Polish(model, x_star, &cov, &cov_ok);
+    x_star = Polish(model, verified_ok ? last_verified : x_star, !verified_ok, &cov, &cov_ok);
     chi2 = model.MeanMisfit(x_star);
     const Eigen::VectorXd values = p.Values(x_star);
     runner.best = fmt::format("{} (chi2 {:.2f})", p.ParamsJson(values).dump(), chi2);
@@ -448,6 +452,12 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         {"valley", vj},
         {"valley_rule", "surrogate misfit within 1 of its minimum (delta chi2 = 1)"},
         {"ambiguous", ambiguous}};
+    // u: the larger of the local covariance and half the valley's width, so a flat misfit
+    // (the angle insensitive to a parameter there) cannot report a small u from a local slope.
+    for (int i = 0; i < d; ++i) {
+      const double half_valley = 0.5 * (vhi[i] - vlo[i]) * (p.free[i].hi - p.free[i].lo);
+      u[i] = std::isfinite(u[i]) ? std::max(u[i], half_valley) : half_valley;
+    }
     for (int i = 0; i < d; ++i) {
       const auto& f = p.free[i];
       params[f.name] = {{"value", values[i]},

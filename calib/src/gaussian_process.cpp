@@ -48,28 +48,44 @@ double GaussianProcess::Condition(const Matern52Kernel& k, double noise) {
   return -0.5 * r.dot(alpha_) - 0.5 * logdet - 0.5 * n * kLog2Pi;
 }
 
+Eigen::VectorXd GaussianProcess::Warp(const Eigen::VectorXd& x) const {
+  Eigen::VectorXd w(x.size());
+  for (int j = 0; j < x.size(); ++j) {
+    const double u = std::clamp(x[j], 0.0, 1.0);
+    w[j] = 1 - std::pow(1 - std::pow(u, warp_a_[j]), warp_b_[j]);
+  }
+  return w;
+}
+
 void GaussianProcess::Fit(const Eigen::MatrixXd& X, const Eigen::VectorXd& y,
                           const GaussianProcessOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) throw std::invalid_argument(err);
   if (X.rows() != y.size() || X.rows() < 2) throw std::invalid_argument("a GP needs >= 2 points");
-  X_ = X, y_ = y;
+  X_raw_ = X, X_ = X, y_ = y;
   const int d = static_cast<int>(X.cols());
+  warp_a_ = warp_b_ = Eigen::VectorXd::Ones(d);
+  const int nw = o.warp_inputs ? 2 * d : 0;
   double var_y = (y.array() - y.mean()).square().sum() / std::max<Eigen::Index>(1, y.size() - 1);
   var_y = std::max(var_y, o.noise_variance);
-  // θ = (log σf², log ℓ₁..ℓ_d [, log(extra noise / nugget + 1e-6)]).
-  const int np = 1 + d + (o.learn_noise ? 1 : 0);
+  // θ = (log σf², log ℓ₁..ℓ_d [, log(extra noise / nugget)] [, log a₁, log b₁, ...]).
+  const int ni = 1 + d + (o.learn_noise ? 1 : 0);
+  const int np = ni + nw;
   auto unpack = [&](const std::vector<double>& t, Matern52Kernel* k, double* noise) {
     k->signal_variance = std::exp(t[0]);
     k->length_scales.resize(d);
     for (int j = 0; j < d; ++j) k->length_scales[j] = std::exp(t[1 + j]);
     *noise = o.noise_variance * (o.learn_noise ? 1 + std::exp(t[1 + d]) : 1.0);
+    for (int j = 0; j < nw / 2; ++j)
+      warp_a_[j] = std::exp(t[ni + 2 * j]), warp_b_[j] = std::exp(t[ni + 2 * j + 1]);
+    for (int i = 0; i < X_raw_.rows(); ++i) X_.row(i) = Warp(X_raw_.row(i).transpose()).transpose();
   };
   std::vector<double> lo(np), hi(np);
   lo[0] = std::log(var_y * 1e-3), hi[0] = std::log(var_y * 1e2);
   for (int j = 0; j < d; ++j)
     lo[1 + j] = std::log(o.min_length_scale), hi[1 + j] = std::log(o.max_length_scale);
   if (o.learn_noise) lo[1 + d] = std::log(1e-6), hi[1 + d] = std::log(1e2);
+  for (int j = ni; j < np; ++j) lo[j] = std::log(0.25), hi[j] = std::log(4.0);
   auto objective = [&](const std::vector<double>& t) {
     Matern52Kernel k;
     double noise;
@@ -89,6 +105,7 @@ void GaussianProcess::Fit(const Eigen::MatrixXd& X, const Eigen::VectorXd& y,
       t[0] = std::log(var_y);
       for (int j = 0; j < d; ++j) t[1 + j] = std::log(0.3);
       if (o.learn_noise) t[1 + d] = std::log(1e-3);
+      for (int j = ni; j < np; ++j) t[j] = 0;  // no warp
     } else {
       for (int i = 0; i < np; ++i) t[i] = lo[i] + u(rng) * (hi[i] - lo[i]);
     }
@@ -115,7 +132,8 @@ void GaussianProcess::Fit(const Eigen::MatrixXd& X, const Eigen::VectorXd& y,
 void GaussianProcess::Predict(const Eigen::VectorXd& x, double* mean, double* variance) const {
   const int n = static_cast<int>(y_.size());
   Eigen::VectorXd ks(n);
-  for (int i = 0; i < n; ++i) ks[i] = k_(x, X_.row(i).transpose());
+  const Eigen::VectorXd w = Warp(x);
+  for (int i = 0; i < n; ++i) ks[i] = k_(w, X_.row(i).transpose());
   *mean = m_ + ks.dot(alpha_);
   if (variance) {
     const Eigen::VectorXd v = llt_.matrixL().solve(ks);

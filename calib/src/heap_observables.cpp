@@ -193,6 +193,14 @@ nlohmann::json HeapBulkJson(const sim::HeapResult& hr, double d) {
                       {"n_particles", hr.n_particles},
                       {"n_spheres", hr.x.size()},
                       {"shape", hr.shape}};
+  // Particles left above the outlet: a funnel that arched and jammed (high friction, narrow
+  // outlet) leaves a pile of a few dozen that no heap photo shows.
+  int in_funnel = 0;
+  std::vector<uint8_t> counted(hr.n_particles, 0);
+  for (size_t i = 0; i < hr.x.size(); ++i)
+    if (!counted[hr.particle[i]] && hr.x[i].z() > hr.orifice_height_m)
+      counted[hr.particle[i]] = 1, ++in_funnel;
+  j["n_in_funnel"] = in_funnel;
   double h_axis = 0, top = 0;
   std::vector<double> rho;
   for (size_t i = 0; i < hr.x.size(); ++i) {

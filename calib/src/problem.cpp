@@ -121,10 +121,7 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
       throw InputError(mf, fmt::format("{}.mass_kg gives {} particles (10 to 200000 can be "
                                        "simulated)",
                                        at, h.n_particles));
-  } else {
-    throw InputError(mf, at + ": field 'n_particles' (or 'mass_kg') is needed to simulate "
-                              "the heap");
-  }
+  }  // neither: n_particles stays 0, the heap cannot be simulated (LoadProblem decides)
   if (e.contains("funnel")) {
     const json& f = e["funnel"];
     const std::string fa = at + ".funnel";
@@ -215,10 +212,10 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       h.measured = true;
       // A heap taller than the funnel's outlet would have buried it: that photo is not of
       // this geometry. The default outlet sits 15 % above a 40° heap of this count.
-      double z_outlet = 0;
+      double z_outlet = 1e300;
       if (h.funnel) {
         z_outlet = h.funnel->outlet_height_m;
-      } else {
+      } else if (h.n_particles > 0) {
         double vp = 0, fill = 0;
         if (mat.shape != "sphere") {
           const auto t = sim::TemplateFor(materials, mi);
@@ -227,11 +224,11 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
         z_outlet = sim::HeapGeometryFor(h.n_particles, h.diameter_m, vp, fill).z_orifice;
       }
       if (s.height_px * s.mm_per_px / 1000 > z_outlet)
-        throw InputError(mf, fmt::format("{}: the photographed heap ({:.0f} mm) is taller than "
-                                         "the {} funnel's outlet ({:.0f} mm){}",
-                                         at, s.height_px * s.mm_per_px,
-                                         h.funnel ? "given" : "default", 1000 * z_outlet,
-                                         h.funnel ? "" : ": give its 'funnel'"));
+        throw InputError(mf,
+                         fmt::format("{}: the photographed heap ({:.0f} mm) is taller than "
+                                     "the {} funnel's outlet ({:.0f} mm){}",
+                                     at, s.height_px * s.mm_per_px, h.funnel ? "given" : "default",
+                                     1000 * z_outlet, h.funnel ? "" : ": give its 'funnel'"));
     } catch (const InputError& err) {
       if (err.file() == mf) throw;
       h.error = err.what();
@@ -253,11 +250,12 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
     same->angle_deg = mix(same->angle_deg, h.angle_deg);
     same->angle_left_deg = mix(same->angle_left_deg, h.angle_left_deg);
     same->angle_right_deg = mix(same->angle_right_deg, h.angle_right_deg);
-    same->angle_u_deg = std::sqrt(mix(same->angle_u_deg * same->angle_u_deg,
-                                      h.angle_u_deg * h.angle_u_deg));
+    same->angle_u_deg =
+        std::sqrt(mix(same->angle_u_deg * same->angle_u_deg, h.angle_u_deg * h.angle_u_deg));
     for (size_t b = 0; b < same->profile.h_mm.size(); ++b) {
       const double hb = b < h.profile.h_mm.size() ? h.profile.h_mm[b] : NAN;
-      same->profile.h_mm[b] = std::isfinite(hb) ? mix(same->profile.h_mm[b], hb) : same->profile.h_mm[b];
+      same->profile.h_mm[b] =
+          std::isfinite(hb) ? mix(same->profile.h_mm[b], hb) : same->profile.h_mm[b];
     }
     same->repeat_ids.push_back(h.id);
   }
@@ -351,6 +349,11 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
                                   f.card_path.find("-" + h.material + "/") != std::string::npos);
       h.fitted |= touches;
     }
+  for (const auto& h : p.heaps)
+    if (h.fitted && h.n_particles == 0)
+      throw InputError(mf, fmt::format("experiment '{}': field 'n_particles' (or 'mass_kg') is "
+                                       "needed to simulate the heap",
+                                       h.id));
   // Every pair a heap touches must be in the card once the free values are set.
   const json full = p.CardAt(p.Values(Eigen::VectorXd::Constant(p.free.size(), 0.5)));
   for (const auto& h : p.heaps)
@@ -373,9 +376,23 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
 
 json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
                    const Eigen::VectorXd& values, uint64_t seed) {
-  return {{"card", p.CardAt(values)},       {"experiment", h.ExperimentJson()},
-          {"params", p.ParamsJson(values)}, {"seed", seed},
-          {"rayleigh_fraction", 0.15},      {"views", 4},
+  // The card of the run holds the heap's two materials and their pairs only, so a run's key
+  // does not change with values it does not use (another material's, say).
+  const json full = p.CardAt(values);
+  json card = {
+      {"format", "burdencal.card/1"}, {"materials", json::object()}, {"pairs", json::object()}};
+  for (const auto& m : {h.material, h.surface}) card["materials"][m] = full["materials"][m];
+  for (const auto& [key, v] : full["pairs"].items()) {
+    const auto dash = key.find('-');
+    const std::string a = key.substr(0, dash), b = key.substr(dash + 1);
+    if (card["materials"].contains(a) && card["materials"].contains(b)) card["pairs"][key] = v;
+  }
+  return {{"card", card},
+          {"experiment", h.ExperimentJson()},
+          {"params", h.fitted ? p.ParamsJson(values) : json::object()},
+          {"seed", seed},
+          {"rayleigh_fraction", 0.15},
+          {"views", 4},
           {"px_per_particle", 12}};
 }
 
@@ -404,13 +421,19 @@ json SimulateHeapRun(const json& in, int threads, const std::string& scratch) {
                                      "gate opened",
                                      ho.max_time_s));
   const double d = sim::DiameterOf(card, o);
+  const json bulk = HeapBulkJson(hr, d);
+  const int stuck = bulk["n_in_funnel"];
+  if (stuck > std::max(2, hr.n_particles / 100))
+    throw InputError("", fmt::format("the funnel jammed: {} of {} particles stayed above the "
+                                     "outlet (an arch); no heap to compare",
+                                     stuck, hr.n_particles));
   HeapViewOptions vo;
   vo.dir = scratch;
   vo.views = in.value("views", 4);
   vo.px_per_particle = in.value("px_per_particle", 12.0);
   vo.max_height_m = hr.orifice_height_m;
   json obs = MeasureSimulatedHeap(hr.x, hr.radius, d, vo).ToJson();
-  obs.update(HeapBulkJson(hr, d));
+  obs.update(bulk);
   obs["gate_to_rest_wall_s"] = hr.gate_to_rest_wall_s;
   obs["steps"] = hr.steps;
   obs["dt_s"] = hr.dt_s;

@@ -44,6 +44,7 @@ struct FitSummary {
   nlohmann::json params;      // {name: {value, u, lo, hi, bounds}}
   int n_dem_runs = 0;         // new runs this call
   int n_dem_runs_reused = 0;  // found in the database
+  int n_campaign_runs = 0;    // campaign runs of the database used beside them
   nlohmann::json targets;     // per fitted heap: measured angle left/right/mean and profile
   nlohmann::json verified;    // per fitted heap: the DEM rerun at the fitted point
   double seed_noise_deg = 0;
