@@ -281,7 +281,34 @@ void RunSim(const SimArgs& a) {
           pp.push_back(hr.particle[i]);
     tab.columns = {{"x_m", "m", px},      {"y_m", "m", py},      {"z_m", "m", pz},
                    {"radius_m", "m", pr}, {"contacts", "1", pc}, {"particle", "1", pp}};
-    io::WriteH5Tables((std::filesystem::path(a.out) / "particles.h5").string(), {tab});
+    // Beside the particles, what calibration and diagnosis compare: the surface profile
+    // (/profile: from the views and from the particles, NaN where a bin is empty) and the
+    // bottom porosity boxes (/boxes: centre x of each box, its porosity).
+    std::vector<io::H5Table> tables = {tab};
+    auto numbers = [](const json& a) {
+      std::vector<double> v;
+      for (const auto& x : a) v.push_back(x.is_number() ? x.get<double>() : NAN);
+      return v;
+    };
+    if (summary.contains("profile") && summary["profile"].is_object()) {
+      io::H5Table prof;
+      prof.group = "profile";
+      prof.columns = {{"r_mm", "mm", numbers(summary["profile"]["r_mm"])},
+                      {"h_view_mm", "mm", numbers(summary["profile"]["h_mm"])},
+                      {"h_particles_mm", "mm", numbers(summary["profile_particles"]["h_mm"])}};
+      tables.push_back(prof);
+    }
+    {
+      io::H5Table boxes;
+      boxes.group = "boxes";
+      const std::vector<double> bpd = numbers(summary["bpd"]);
+      std::vector<double> xc;
+      const double w = 0.05 * (2 * r) / 0.014;  // the thesis's 5 cm boxes, scaled with d
+      for (size_t b = 0; b < bpd.size(); ++b) xc.push_back((b + 0.5) * w);
+      boxes.columns = {{"x_centre_m", "m", xc}, {"porosity", "1", bpd}};
+      tables.push_back(boxes);
+    }
+    io::WriteH5Tables((std::filesystem::path(a.out) / "particles.h5").string(), tables);
     sim::WriteVtkSpheres((std::filesystem::path(a.out) / "particles.vtk").string(), hr.x, hr.radius,
                          {{"particle", pp}, {"contacts", pc}});
     summary["vtk"] = "particles.vtk";

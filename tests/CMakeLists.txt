@@ -1,4 +1,4 @@
-# burdencal_tests: one Catch2 (v2) binary; tags [unit] [physics] [accuracy] [real] [cli] [slow].
+# burdencal_tests: one Catch2 (v2) binary; tags [unit] [physics] [accuracy] [real] [cli] [calib] [mpi] [slow].
 add_executable(burdencal_tests
   test_main.cpp
   test_io.cpp
@@ -38,3 +38,4 @@ add_test(NAME accuracy COMMAND burdencal_tests "[accuracy]")
 add_test(NAME real COMMAND burdencal_tests "[real]")
 add_test(NAME cli COMMAND burdencal_tests "[cli]")
 add_test(NAME physics COMMAND burdencal_tests "[physics]")
+add_test(NAME calib COMMAND burdencal_tests "[calib]")

@@ -1,10 +1,12 @@
 // calib/: the GP surrogate, the run database, the session's calibration problem and the heap
-// fit (issue #11).
+// fit (issue #11). The CLI tests that run DEM heaps are tagged [calib], not [cli], so that the
+// sanitizer build (which runs [unit] and [cli]) does not run tens of heaps ten times slower.
 #include <signal.h>
 
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -150,8 +152,9 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
   // Four photos (seeds 500-503) of 1000-sphere heaps at mu_r = 0.25. Their mean angle carries
   // the heaps' own seed noise (about 0.9 deg per heap here), which limits what any fit can
   // recover: the fit reports it in u. The claim: the fit is within 2.5 u of the truth, u is
-  // small enough to matter (< 0.07), at most 40 DEM runs, and the DEM rerun at the fitted point
-  // is within max(0.5 deg, 2 se) of the photos (status converged).
+  // small enough to matter (< 0.1; four photos of 1000-sphere heaps leave about 0.65 deg of target
+  // noise, about 0.05 in mu_r), at most 40 DEM runs, and the DEM rerun at the fitted point is
+  // within max(0.5 deg, 2 se) of the photos (status converged).
   const auto dir = MakeHeapSession("fit-identity", 0.25, 4, 1000, nullptr);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   REQUIRE(p.free.size() == 1);
@@ -168,7 +171,7 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
   const double mu = s.params["pellet-pellet.rolling_friction"]["value"];
   const double u = s.params["pellet-pellet.rolling_friction"]["u"];
   CHECK(std::abs(mu - 0.25) <= 2.5 * u);
-  CHECK(u < 0.07);
+  CHECK(u < 0.1);
   CHECK(s.n_dem_runs <= 40);
   CHECK(s.card["pairs"]["pellet-pellet"]["rolling_friction"] == mu);
   CHECK(s.card["provenance"]["pairs.pellet-pellet.rolling_friction"]["source"] == "fitted");
@@ -280,7 +283,7 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
 TEST_CASE(
     "fit CLI: kill -9 mid-fit, then fit again: finished runs reused, same result as an "
     "uninterrupted fit; runs lists the database",
-    "[cli]") {
+    "[calib]") {
   const auto dir = MakeHeapSession("fit-kill", 0.3, 1, 300, nullptr);
   const std::string cli = BURDENCAL_CLI;
   const auto db = dir / "a" / "runs.h5";
@@ -332,7 +335,7 @@ TEST_CASE(
 TEST_CASE(
     "run: the shipped session is measured, its sinter heaps fitted from the shipped run "
     "database (no new DEM run), its pellet heap validated",
-    "[cli]") {
+    "[calib]") {
   const auto out = test::ScratchDir("run-example");
   const std::string session = std::string(BURDENCAL_SOURCE_DIR) + "/datasets/example-session";
   const auto r = test::RunCli("run " + session + " --out " + out.string());
@@ -362,4 +365,43 @@ TEST_CASE(
   CHECK(results.contains("fit"));
   CHECK(std::filesystem::exists(out / "runs.h5"));
   CHECK(r.out.find("sinter-sinter.rolling_friction") != std::string::npos);
+}
+
+TEST_CASE(
+    "campaign under mpirun -np 3: each design point run exactly once, the database "
+    "complete, a second campaign runs nothing, fit uses the runs",
+    "[calib][mpi]") {
+  REQUIRE(std::system("command -v mpirun > /dev/null 2>&1") == 0);
+  const auto dir = MakeHeapSession("campaign", 0.3, 1, 300, nullptr);
+  const auto db = dir / "campaign.h5";
+  const std::string args =
+      " campaign " + dir.string() + " --design 5 --db " + db.string() + " --threads 1";
+  const auto dir_log = dir / "log.txt";
+  const int status =
+      std::system(("mpirun --allow-run-as-root --oversubscribe -np 3 " +
+                   std::string(BURDENCAL_CLI) + args + " > " + dir_log.string() + " 2>&1")
+                      .c_str());
+  INFO(test::Slurp(dir_log));
+  REQUIRE(status == 0);
+  const calib::RunDatabase runs = calib::RunDatabase::Open(db.string());
+  REQUIRE(runs.runs().size() == 5);
+  std::set<std::string> keys;
+  std::set<int64_t> seeds;
+  for (const auto& r : runs.runs()) {
+    keys.insert(r.key), seeds.insert(r.seed);
+    CHECK(r.ok());
+    CHECK(r.inputs["origin"] == "campaign");
+  }
+  CHECK(keys.size() == 5);
+  CHECK(seeds == std::set<int64_t>{10000, 10001, 10002, 10003, 10004});
+  // The log names the two workers' runs; the campaign again (no mpirun) runs nothing.
+  const auto again = test::RunCli(args);
+  CHECK(again.exit_code == 0);
+  CHECK(again.err.find("5 already in") != std::string::npos);
+  CHECK(calib::RunDatabase::Open(db.string()).runs().size() == 5);
+  const auto fit = test::RunCli("fit " + dir.string() + " --out " + (dir / "fit").string() +
+                                " --db " + db.string() + " --threads 2 --json");
+  INFO(fit.err);
+  REQUIRE(fit.exit_code == 0);
+  CHECK(json::parse(fit.out)["n_campaign_runs"] == 5);
 }

@@ -3,6 +3,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "burdencal/datasets/lab.h"
+#include "burdencal/io/h5_table.h"
 #include "helpers.h"
 
 using namespace burdencal;
@@ -185,6 +186,22 @@ TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck, progre
   CHECK(s["n_particles"] == 400);
   CHECK(s["bpd"].size() == 5);
   CHECK(s["angle_deg"].get<double>() > 5);
+  // The angle is the mean of four views, each kept, with its standard error.
+  REQUIRE(s["views"].size() == 4);
+  double mean = 0;
+  for (const auto& v : s["views"]) mean += v["angle_deg"].get<double>() / 4;
+  CHECK(s["angle_deg"].get<double>() == Approx(mean).margin(1e-9));
+  CHECK(s["angle_se_deg"].get<double>() > 0);
+  CHECK(s["profile"]["r_mm"].size() == s["profile"]["h_mm"].size());
+  CHECK(s["profile"]["r_mm"][0].get<double>() == Approx(7.0));  // bins of one 14 mm diameter
+  CHECK(s["n_in_funnel"] == 0);
+  for (const char* f : {"side_view.png", "side_view_000.png", "side_view_045.png",
+                        "side_view_090.png", "side_view_135.png"})
+    CHECK(std::filesystem::exists(dir / "h" / f));
+  const auto h5 = dir / "h" / "particles.h5";
+  CHECK(io::ReadH5Column(h5, "profile", "r_mm").size() == s["profile"]["r_mm"].size());
+  CHECK(io::ReadH5Column(h5, "boxes", "porosity").size() == 5);
+  CHECK(io::ReadH5Column(h5, "boxes", "porosity")[0] == Approx(s["bpd"][0].get<double>()));
   std::ifstream vtk(dir / "h" / "particles.vtk");
   std::string line;
   size_t points = 0;

@@ -375,6 +375,21 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                                              {"loo_rmse_deg", loo.rmse},
                                              {"loo_q2", loo.q2},
                                              {"noise_sd_deg", std::sqrt(gps[k].noise_variance())}};
+      if (d == 1) {
+        // The surrogate along its one parameter (for plots and for judging its fit).
+        json curve = json::array();
+        for (int q = 0; q <= 40; ++q) {
+          double m, v;
+          gps[k].Predict(Eigen::VectorXd::Constant(1, q / 40.0), &m, &v);
+          curve.push_back({{p.free[0].name, p.Values(Eigen::VectorXd::Constant(1, q / 40.0))[0]},
+                           {"angle_deg", m},
+                           {"sd_deg", std::sqrt(v)}});
+        }
+        s.surrogate["heaps"][fitted[k]->id]["curve"] = curve;
+      }
+      s.surrogate["heaps"][fitted[k]->id]["warp_a"] = gps[k].warp_a();
+      s.surrogate["heaps"][fitted[k]->id]["warp_b"] = gps[k].warp_b();
+      s.surrogate["heaps"][fitted[k]->id]["length_scales"] = gps[k].kernel().length_scales;
       s.surrogate["loo_rmse_deg"] = loo.rmse;
       s.surrogate["loo_q2"] = loo.q2;
       targets[k] = fitted[k]->angle_deg;
@@ -452,18 +467,33 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         {"valley", vj},
         {"valley_rule", "surrogate misfit within 1 of its minimum (delta chi2 = 1)"},
         {"ambiguous", ambiguous}};
-    // u: the larger of the local covariance and half the valley's width, so a flat misfit
-    // (the angle insensitive to a parameter there) cannot report a small u from a local slope.
+    // The interval of each parameter: from the optimum along its axis (the others held) to
+    // where the misfit has risen by 1 (Δχ² = 1, a 1σ interval). u is the larger of the local
+    // covariance and half that interval, so a flat misfit (the angle insensitive to the
+    // parameter there) cannot report a small u from a local slope.
+    Eigen::VectorXd ilo = x_star, ihi = x_star;
     for (int i = 0; i < d; ++i) {
-      const double half_valley = 0.5 * (vhi[i] - vlo[i]) * (p.free[i].hi - p.free[i].lo);
-      u[i] = std::isfinite(u[i]) ? std::max(u[i], half_valley) : half_valley;
+      for (int dir : {-1, 1}) {
+        Eigen::VectorXd x = x_star;
+        for (int k = 1; k <= 500; ++k) {
+          const double xi = x_star[i] + dir * k * 0.002;
+          if (xi < 0 || xi > 1) break;
+          x[i] = xi;
+          if (model.MeanMisfit(x) > chi2 + 1) break;
+          (dir < 0 ? ilo : ihi)[i] = xi;
+        }
+      }
+      const double half = 0.5 * (ihi[i] - ilo[i]) * (p.free[i].hi - p.free[i].lo);
+      u[i] = std::isfinite(u[i]) ? std::max(u[i], half) : half;
     }
     for (int i = 0; i < d; ++i) {
       const auto& f = p.free[i];
       params[f.name] = {{"value", values[i]},
                         {"u", std::isfinite(u[i]) ? json(u[i]) : json()},
-                        {"lo", f.lo + vlo[i] * (f.hi - f.lo)},
-                        {"hi", f.lo + vhi[i] * (f.hi - f.lo)},
+                        {"lo", f.lo + ilo[i] * (f.hi - f.lo)},
+                        {"hi", f.lo + ihi[i] * (f.hi - f.lo)},
+                        {"valley_lo", f.lo + vlo[i] * (f.hi - f.lo)},
+                        {"valley_hi", f.lo + vhi[i] * (f.hi - f.lo)},
                         {"bounds", {f.lo, f.hi}}};
     }
     s.params = params;

@@ -85,7 +85,7 @@ void GaussianProcess::Fit(const Eigen::MatrixXd& X, const Eigen::VectorXd& y,
   for (int j = 0; j < d; ++j)
     lo[1 + j] = std::log(o.min_length_scale), hi[1 + j] = std::log(o.max_length_scale);
   if (o.learn_noise) lo[1 + d] = std::log(1e-6), hi[1 + d] = std::log(1e2);
-  for (int j = ni; j < np; ++j) lo[j] = std::log(0.25), hi[j] = std::log(4.0);
+  for (int j = ni; j < np; ++j) lo[j] = std::log(0.5), hi[j] = std::log(2.0);
   auto objective = [&](const std::vector<double>& t) {
     Matern52Kernel k;
     double noise;

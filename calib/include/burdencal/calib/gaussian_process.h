@@ -30,10 +30,12 @@ struct Matern52Kernel {
 struct GaussianProcessOptions {
   double noise_variance = 0;  // the nugget (seed variance); > 0 required
   bool learn_noise = true;    // let the noise grow above the nugget
-  bool warp_inputs = true;    // learn a Kumaraswamy warp per input (a, b in [0.25, 4])
+  bool warp_inputs = true;    // learn a Kumaraswamy warp per input (a, b in [0.5, 2])
   int restarts = 8;           // starts of the ML-II search
   uint64_t seed = 1;
-  double min_length_scale = 0.05, max_length_scale = 20;  // unit-cube units
+  // Length scales in warped unit-cube units: below 0.2 a GP of ten-odd noisy heaps chases the seed
+  // noise (steps and dips no heap physics has).
+  double min_length_scale = 0.2, max_length_scale = 20;
   bool IsValid(std::string* error) const;
 };
 
