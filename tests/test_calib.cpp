@@ -18,6 +18,7 @@
 #include "burdencal/calib/gaussian_process.h"
 #include "burdencal/calib/run_database.h"
 #include "burdencal/datasets/side_view.h"
+#include "burdencal/sim/liggghts.h"
 #include "helpers.h"
 
 using namespace burdencal;
@@ -103,7 +104,7 @@ namespace {
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
 // (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
 std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos, int n,
-                                      const json& fit_block) {
+                                      const json& fit_block, bool liggghts = false) {
   const auto dir = test::ScratchDir(name);
   json card = test::PelletSteelCard(0.42, 0.4, 0.2);
   card["pairs"]["pellet-pellet"]["rolling_friction"] = mu_r;
@@ -114,8 +115,21 @@ std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int 
     o.surface = 1;
     sim::HeapOptions h = test::HeapRun(n);
     h.seed = 500 + k;
-    const sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
+    sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
     REQUIRE(hr.at_rest);
+    if (liggghts) {
+      // The same filling, time step and step counts run by LIGGGHTS (our --emit-liggghts deck
+      // on 2 MPI ranks); its heap is the one photographed.
+      const auto lig = dir / fmt::format("liggghts-{}", k);
+      sim::WriteLiggghtsHeapDeck(hidden, o, hr, lig.string());
+      const std::string cmd = "cd " + lig.string() +
+                              " && mpirun --allow-run-as-root --oversubscribe -np 2 liggghts -in "
+                              "in.heap > log.txt 2>&1";
+      REQUIRE(std::system(cmd.c_str()) == 0);
+      const sim::HeapResult l = sim::ReadLiggghtsHeap(lig.string());
+      REQUIRE(l.x.size() == hr.x.size());
+      hr.x = l.x, hr.radius = l.radius;
+    }
     datasets::SideViewOptions vo;
     vo.mm_per_px = 14.0 / 12;
     const auto media = fmt::format("heap-{}/heap.png", k);
@@ -184,6 +198,28 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
   CHECK(s2.n_dem_runs == 0);
   CHECK(s2.n_dem_runs_reused == s.n_dem_runs + s.n_dem_runs_reused);
   CHECK(s2.params["pellet-pellet.rolling_friction"]["value"] == mu);
+}
+
+TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with our DEM",
+          "[physics][liggghts]") {
+  // Three photos of LIGGGHTS heaps (1000 spheres, mu_r 0.3, from our deck and filling). The
+  // fit runs only our engine. The claim, as for the identity fit: within 2.5 u of the truth
+  // with u < 0.1, and our DEM at the fitted point reproduces the LIGGGHTS photos (converged).
+  const auto dir = MakeHeapSession("fit-liggghts", 0.3, 3, 1000, nullptr, true);
+  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
+  calib::FitOptions o;
+  o.threads = 2;
+  o.scratch = (dir / "scratch").string();
+  const calib::FitSummary s = calib::Calibrate(p, db, o);
+  INFO(s.ToJson().dump(1));
+  CHECK(s.status == "converged");
+  const double mu = s.params["pellet-pellet.rolling_friction"]["value"];
+  const double u = s.params["pellet-pellet.rolling_friction"]["u"];
+  UNSCOPED_INFO("LIGGGHTS heaps at mu_r 0.3 fitted by our DEM: " << mu << " +- " << u);
+  CHECK(std::abs(mu - 0.3) <= 2.5 * u);
+  CHECK(u < 0.1);
+  CHECK(s.n_dem_runs <= 40);
 }
 
 TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the data)",
@@ -404,4 +440,51 @@ TEST_CASE(
   INFO(fit.err);
   REQUIRE(fit.exit_code == 0);
   CHECK(json::parse(fit.out)["n_campaign_runs"] == 5);
+}
+
+TEST_CASE(
+    "identifiability: one angle cannot separate mu_s from mu_r (ambiguous, with its "
+    "valley); a measured mu_s as a prior makes the fit decide",
+    "[physics]") {
+  const json fit = {{"free", {"pellet-pellet.static_friction", "pellet-pellet.rolling_friction"}},
+                    {"bounds",
+                     {{"pellet-pellet.static_friction", {0.2, 0.6}},
+                      {"pellet-pellet.rolling_friction", {0.0, 0.6}}}}};
+  const auto dir = MakeHeapSession("fit-two", 0.3, 2, 600, fit);
+  calib::FitOptions o;
+  o.threads = 2;
+  o.budget = 30;
+  o.scratch = (dir / "scratch").string();
+  {
+    const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+    calib::RunDatabase db((dir / "a.h5").string(), p.Fingerprint());
+    const calib::FitSummary s = calib::Calibrate(p, db, o);
+    INFO(s.ToJson().dump(1));
+    CHECK(s.status == "ambiguous");
+    CHECK(s.ExitCode() == 0);
+    CHECK(s.identifiability["ambiguous"] == true);
+    // The valley holds points far apart in mu_s that fit equally well.
+    double lo = 1, hi = 0;
+    for (const auto& v : s.identifiability["valley"]) {
+      const double mu_s = v["params"]["pellet-pellet.static_friction"];
+      lo = std::min(lo, mu_s), hi = std::max(hi, mu_s);
+    }
+    CHECK(hi - lo > 0.1);
+  }
+  {
+    // The same heaps with mu_s = 0.40 +- 0.02 measured (as a tilt would give it).
+    const json measured = {{"pairs", {{"pellet-pellet", {{"static_friction", 0.40}}}}},
+                           {"provenance",
+                            {{"pairs.pellet-pellet.static_friction",
+                              {{"source", "measured"}, {"from", {"tilt/p-p-01"}}, {"u", 0.02}}}}}};
+    const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), measured);
+    REQUIRE(p.free[0].has_prior);
+    calib::RunDatabase db((dir / "b.h5").string(), p.Fingerprint());
+    const calib::FitSummary s = calib::Calibrate(p, db, o);
+    INFO(s.ToJson().dump(1));
+    CHECK(s.identifiability["ambiguous"] == false);
+    const double mu_s = s.params["pellet-pellet.static_friction"]["value"];
+    CHECK(std::abs(mu_s - 0.40) <= 0.05);
+    CHECK(s.params["pellet-pellet.static_friction"]["prior"]["u"] == 0.02);
+  }
 }

@@ -348,7 +348,18 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   for (const auto* h : fitted) ids.push_back(h->id);
   Eigen::VectorXd x_star = Eigen::VectorXd::Constant(d, 0.5), last_verified;
   std::vector<GaussianProcess> gps(fitted.size());
-  Eigen::VectorXd targets(fitted.size()), noise(fitted.size());
+  // Observables: one angle per fitted heap condition, then one pseudo-observable per measured
+  // prior (its "prediction" is the parameter itself, exactly).
+  std::vector<int> prior_of;
+  for (int i = 0; i < d; ++i)
+    if (p.free[i].has_prior) prior_of.push_back(i);
+  const int n_obs = static_cast<int>(fitted.size() + prior_of.size());
+  Eigen::VectorXd targets(n_obs), noise(n_obs);
+  for (size_t j = 0; j < prior_of.size(); ++j) {
+    const auto& f = p.free[prior_of[j]];
+    targets[fitted.size() + j] = f.prior_value;
+    noise[fitted.size() + j] = f.prior_u * f.prior_u;
+  }
   double seed_var = 0;
   int seed_dof = 0;
   bool verified_ok = false;
@@ -399,8 +410,11 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                  fitted[k]->repeat_ids.size();
     }
     auto predict = [&](const Eigen::VectorXd& x, Eigen::VectorXd* m, Eigen::VectorXd* v) {
-      m->resize(gps.size()), v->resize(gps.size());
+      m->resize(n_obs), v->resize(n_obs);
       for (size_t k = 0; k < gps.size(); ++k) gps[k].Predict(x, &(*m)[k], &(*v)[k]);
+      const Eigen::VectorXd values = p.Values(x);
+      for (size_t j = 0; j < prior_of.size(); ++j)
+        (*m)[gps.size() + j] = values[prior_of[j]], (*v)[gps.size() + j] = 0;
     };
     const MisfitModel model(predict, targets, noise);
     // 4. Fit on the surrogate: DIRECT-L, BOBYQA, then Ceres.
@@ -495,6 +509,9 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                         {"valley_lo", f.lo + vlo[i] * (f.hi - f.lo)},
                         {"valley_hi", f.lo + vhi[i] * (f.hi - f.lo)},
                         {"bounds", {f.lo, f.hi}}};
+      if (f.has_prior)
+        params[f.name]["prior"] = {
+            {"value", f.prior_value}, {"u", f.prior_u}, {"source", "measured by this session"}};
     }
     s.params = params;
     if (verified_ok) {
@@ -506,7 +523,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     // 3. Stop rule, else infill.
     Eigen::VectorXd m, v;
     predict(x_star, &m, &v);
-    const double sd_star = std::sqrt(v.maxCoeff());
+    const double sd_star = std::sqrt(v.head(fitted.size()).maxCoeff());
     double best_data = 1e300;
     for (size_t k = 0; k < fitted.size(); ++k) {
       const HeapData data = DataOf(p, runner.sequence(), fitted[k]->id);

@@ -309,11 +309,17 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       std::string key = PairKey(p.card, a, b);
       if (key.empty()) key = head;
       f.card_path = fmt::format("/pairs/{}/{}", key, field);
+      f.pair_a = a, f.pair_b = b;
       const std::string prov = fmt::format("pairs.{}.{}", key, field);
-      if (p.provenance.contains(prov) && p.provenance[prov].value("source", "") == "measured")
-        throw InputError(mf, fmt::format("fit.free '{}' was measured by this session ({}); "
-                                         "remove it from fit.free",
-                                         name, p.provenance[prov].dump()));
+      if (p.provenance.contains(prov) && p.provenance[prov].value("source", "") == "measured") {
+        f.has_prior = true;
+        f.prior_value = p.card[json::json_pointer(f.card_path)].get<double>();
+        f.prior_u = p.provenance[prov].value("u", 0.0);
+        if (!(f.prior_u > 0))
+          throw InputError(mf, fmt::format("fit.free '{}' was measured by this session without "
+                                           "an uncertainty; it cannot serve as a prior",
+                                           name));
+      }
     } else {
       throw InputError(mf, fmt::format("fit.free '{}': unknown parameter '{}' (static_friction, "
                                        "rolling_friction, restitution, shape.aspect)",
@@ -343,10 +349,10 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
   }
   for (auto& h : p.heaps)
     for (const auto& f : p.free) {
-      const bool touches = f.aspect
-                               ? f.material == h.material
-                               : (f.card_path.find("/" + h.material + "-") != std::string::npos ||
-                                  f.card_path.find("-" + h.material + "/") != std::string::npos);
+      // A pair acts on a heap when both its materials are the heap's (particle or surface).
+      auto of_heap = [&](const std::string& m) { return m == h.material || m == h.surface; };
+      const bool touches =
+          f.aspect ? f.material == h.material : of_heap(f.pair_a) && of_heap(f.pair_b);
       h.fitted |= touches;
     }
   for (const auto& h : p.heaps)

@@ -27,8 +27,14 @@ struct FreeParameter {
   std::string name;       // as in the manifest: "sinter-sinter.rolling_friction"
   std::string card_path;  // JSON pointer into the card: "/pairs/sinter-sinter/rolling_friction"
   double lo = 0, hi = 0;
-  bool aspect = false;   // M.shape.aspect: the card's height_m = aspect × diameter_m
-  std::string material;  // for aspect
+  bool aspect = false;         // M.shape.aspect: the card's height_m = aspect × diameter_m
+  std::string material;        // for aspect
+  std::string pair_a, pair_b;  // for a pair value: its two materials
+  // A free value the session also measured (a tilt's μs, say): the measurement is a Gaussian
+  // prior of the fit (a residual (x − value)/u beside the heaps'), so that one angle does not
+  // have to separate μs from μr alone.
+  bool has_prior = false;
+  double prior_value = 0, prior_u = 0;
 };
 
 struct HeapExperiment {
