@@ -241,7 +241,7 @@ void RunSim(const SimArgs& a) {
     vo.max_height_m = hr.orifice_height_m;
     summary.update(calib::HeapBulkJson(hr, 2 * r));
     summary["height_mm"] = summary["height_particles_mm"];
-    if (summary["n_in_funnel"].get<int>() > std::max(2, hr.n_particles / 100))
+    if (summary["funnel_jammed"])
       std::cerr << fmt::format(
           "burdencal: warning: the funnel jammed: {} of {} particles stayed "
           "above the outlet\n",

@@ -160,6 +160,17 @@ std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int 
   std::ofstream(dir / "manifest.json") << manifest.dump(1);
   return dir;
 }
+
+// The fit of a test session on 2 threads, its database in the session folder.
+calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) {
+  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
+  calib::FitOptions o;
+  o.threads = 2;
+  o.budget = budget;
+  o.scratch = (dir / "scratch").string();
+  return calib::Calibrate(p, db, o);
+}
 }  // namespace
 
 TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap photos", "[physics]") {
@@ -206,12 +217,7 @@ TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with o
   // fit runs only our engine. The claim, as for the identity fit: within 2.5 u of the truth
   // with u < 0.1, and our DEM at the fitted point reproduces the LIGGGHTS photos (converged).
   const auto dir = MakeHeapSession("fit-liggghts", 0.3, 3, 1000, nullptr, true);
-  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
-  calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
-  calib::FitOptions o;
-  o.threads = 2;
-  o.scratch = (dir / "scratch").string();
-  const calib::FitSummary s = calib::Calibrate(p, db, o);
+  const calib::FitSummary s = FitSession(dir);
   INFO(s.ToJson().dump(1));
   CHECK(s.status == "converged");
   const double mu = s.params["pellet-pellet.rolling_friction"]["value"];
@@ -227,13 +233,7 @@ TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the d
   // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6
   // (1000-sphere heaps stand 3-5 deg steeper there than at 0.25).
   const auto dir = MakeHeapSession("fit-steep", 0.6, 2, 1000, nullptr);
-  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
-  calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
-  calib::FitOptions o;
-  o.threads = 2;
-  o.budget = 25;
-  o.scratch = (dir / "scratch").string();
-  const calib::FitSummary s = calib::Calibrate(p, db, o);
+  const calib::FitSummary s = FitSession(dir, 25);
   INFO(s.ToJson().dump(1));
   CHECK(s.params["pellet-pellet.rolling_friction"]["value"].get<double>() > 0.4);
 }

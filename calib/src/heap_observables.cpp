@@ -201,6 +201,7 @@ nlohmann::json HeapBulkJson(const sim::HeapResult& hr, double d) {
     if (!counted[hr.particle[i]] && hr.x[i].z() > hr.orifice_height_m)
       counted[hr.particle[i]] = 1, ++in_funnel;
   j["n_in_funnel"] = in_funnel;
+  j["funnel_jammed"] = in_funnel > std::max(2, hr.n_particles / 100);
   double h_axis = 0, top = 0;
   std::vector<double> rho;
   for (size_t i = 0; i < hr.x.size(); ++i) {

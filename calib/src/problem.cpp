@@ -428,11 +428,10 @@ json SimulateHeapRun(const json& in, int threads, const std::string& scratch) {
                                      ho.max_time_s));
   const double d = sim::DiameterOf(card, o);
   const json bulk = HeapBulkJson(hr, d);
-  const int stuck = bulk["n_in_funnel"];
-  if (stuck > std::max(2, hr.n_particles / 100))
+  if (bulk["funnel_jammed"])
     throw InputError("", fmt::format("the funnel jammed: {} of {} particles stayed above the "
                                      "outlet (an arch); no heap to compare",
-                                     stuck, hr.n_particles));
+                                     bulk["n_in_funnel"].get<int>(), hr.n_particles));
   HeapViewOptions vo;
   vo.dir = scratch;
   vo.views = in.value("views", 4);

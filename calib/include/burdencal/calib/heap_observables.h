@@ -67,7 +67,8 @@ HeapObservables MeasureSimulatedHeap(const std::vector<Eigen::Vector3d>& x,
 // the mean coordination of the particles on the table `coordination_mean`, the crude
 // `angle_height_base_deg` = atan(H / R) that also reads flat heaps (H the top within 1.5 d of
 // the axis, R the radius holding 95 % of the spheres), `height_particles_mm`, `n_particles`,
-// `n_spheres`, `n_in_funnel` (particles left above the outlet: a jammed funnel).
+// `n_spheres`, `n_in_funnel` (particles left above the outlet) and `funnel_jammed` (more than
+// 1 % of them, at least 3: the funnel arched and no heap formed).
 nlohmann::json HeapBulkJson(const sim::HeapResult& hr, double particle_diameter_m);
 
 // RMS of the height difference over the bins both profiles hold (NaN when none).
