@@ -25,6 +25,7 @@
 #include "burdencal/io/error.h"
 #include "burdencal/io/h5_table.h"
 #include "campaign_command.h"
+#include "export_commands.h"
 #include "fit_commands.h"
 #include "sim_commands.h"
 
@@ -255,6 +256,8 @@ int main(int argc, char** argv) {
   auto* fitcmd = burdencal::cli::AddFitCommand(app, fit_args);
   burdencal::cli::CampaignArgs campaign_args;
   auto* campaigncmd = burdencal::cli::AddCampaignCommand(app, campaign_args);
+  burdencal::cli::ExportArgs export_args;
+  auto* exportcmd = burdencal::cli::AddExportCommand(app, export_args);
   burdencal::cli::RunsArgs runs_args;
   auto* runscmd = burdencal::cli::AddRunsCommand(app, runs_args);
   burdencal::cli::BenchArgs bench_args;
@@ -357,6 +360,8 @@ int main(int argc, char** argv) {
       return burdencal::cli::RunFit(fit_args);
     } else if (*campaigncmd) {
       return burdencal::cli::RunCampaign(campaign_args);
+    } else if (*exportcmd) {
+      burdencal::cli::RunExport(export_args);
     } else if (*runscmd) {
       burdencal::cli::RunRuns(runs_args);
     } else if (*simcmd) {

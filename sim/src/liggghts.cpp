@@ -298,14 +298,18 @@ void AppendFrustum(std::ostringstream& stl, double z0, double r0, double z1, dou
 namespace {
 // The lines both heap decks share: materials, time step, gravity, the funnel mesh, the table
 // and the gate.
-std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const HeapResult& heap) {
-  return "thermo_modify lost ignore norm no\n" + MaterialBlock(card, o) +
+std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const HeapResult& heap,
+                      const LiggghtsMaterials& m) {
+  const bool own = m.include_path.empty();
+  const std::string wall = own ? std::string(kWallModel) : "wall/gran ${bc_wall_model}";
+  const std::string materials = own ? MaterialBlock(card, o) : "include " + m.include_path + "\n";
+  return "thermo_modify lost ignore norm no\n" + materials +
          fmt::format("timestep {:.9g}\n", heap.dt_s) +
          fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z()) +
-         "fix funnel all mesh/surface file funnel.stl type 2\n" + "fix walls all " + kWallModel +
-         " mesh n_meshes 1 meshes funnel\n" + "fix table all " + kWallModel +
-         " primitive type 2 zplane 0.0\n" + "fix gate all " + kWallModel +
-         fmt::format(" primitive type 2 zplane {:.9g}\n", heap.geometry.z_orifice);
+         fmt::format("fix funnel all mesh/surface file funnel.stl type {}\n", m.surface_type) +
+         "fix walls all " + wall + " mesh n_meshes 1 meshes funnel\n" + "fix table all " + wall +
+         fmt::format(" primitive type {} zplane 0.0\n", m.surface_type) + "fix gate all " + wall +
+         fmt::format(" primitive type {} zplane {:.9g}\n", m.surface_type, heap.geometry.z_orifice);
 }
 
 // The end both heap decks share: the steps our run settled on the gate (at least
@@ -327,7 +331,8 @@ std::string HeapRuns(const HeapResult& heap, long min_settle = 0) {
 // `fix multisphere`. Settling lasts until they have fallen onto the gate, and at least as
 // long as ours; the flow runs our number of steps. Appends the tube to `stl`.
 std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
-                          const HeapResult& heap, double half, std::ostringstream* stl) {
+                          const HeapResult& heap, double half, const LiggghtsMaterials& m,
+                          std::ostringstream* stl) {
   const HeapGeometry& g = heap.geometry;
   const ClumpTemplate t = TemplateFor(card, o.material);
   const Material& p = card.material(o.material);
@@ -354,13 +359,13 @@ std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
      << kDeckPreamble << "hard_particles yes\n"
      << fmt::format("region reg block {:.9g} {:.9g} {:.9g} {:.9g} -0.01 {:.9g} units box\n", -half,
                     half, -half, half, top + 0.05)
-     << "create_box 2 reg\n"
+     << fmt::format("create_box {} reg\n", m.n_types)
      << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.6 * r_min)
-     << HeapWalls(card, o, heap)
+     << HeapWalls(card, o, heap, m)
      << fmt::format(
-            "fix pts1 all particletemplate/multisphere 15485863 atom_type 1 density constant {} "
+            "fix pts1 all particletemplate/multisphere 15485863 atom_type {} density constant {} "
             "nspheres {} ntry 1000000 spheres{} type 1\n",
-            p.density_kgm3, t.spheres.size(), spheres)
+            m.particle_type, p.density_kgm3, t.spheres.size(), spheres)
      << "fix pdd1 all particledistribution/discrete 32452843 1 pts1 1.0\n"
      << "fix ms all multisphere\n"
      << fmt::format("region fill cylinder z 0 0 {:.9g} {:.9g} {:.9g} units box\n", r_fill,
@@ -375,7 +380,8 @@ std::string ClumpHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
 }  // namespace
 
 std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
-                                  const HeapResult& heap, const std::string& dir) {
+                                  const HeapResult& heap, const std::string& dir,
+                                  const LiggghtsMaterials& materials) {
   const HeapGeometry& g = heap.geometry;
   const double d = DiameterOf(card, o);
   const Material& p = card.material(o.material);
@@ -387,7 +393,7 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
   AppendFrustum(stl, g.z_orifice, g.r_orifice, g.z_orifice + g.funnel_height, g.r_hopper, 96);
   const auto path = std::filesystem::path(dir) / "in.heap";
   if (heap.shape != "sphere") {
-    const std::string deck = ClumpHeapDeck(card, o, heap, half, &stl);
+    const std::string deck = ClumpHeapDeck(card, o, heap, half, materials, &stl);
     stl << "endsolid funnel\n";
     std::filesystem::create_directories(dir);
     io::WriteFileAtomic(std::filesystem::path(dir) / "funnel.stl", stl.str());
@@ -398,20 +404,22 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
   stl << "endsolid funnel\n";
   std::ostringstream data;
   data << "burdencal heap filling\n\n"
-       << heap.initial_x.size() << " atoms\n2 atom types\n\n"
+       << heap.initial_x.size() << " atoms\n"
+       << materials.n_types << " atom types\n\n"
        << fmt::format(
               "{:.9g} {:.9g} xlo xhi\n{:.9g} {:.9g} ylo yhi\n{:.9g} {:.9g} zlo zhi\n\nAtoms\n\n",
               -half, half, -half, half, -0.01, top + 0.05);
   for (size_t i = 0; i < heap.initial_x.size(); ++i)
-    data << fmt::format("{} 1 {:.9g} {:.9g} {:.12g} {:.12g} {:.12g}\n", i + 1, d, p.density_kgm3,
-                        heap.initial_x[i].x(), heap.initial_x[i].y(), heap.initial_x[i].z());
+    data << fmt::format("{} {} {:.9g} {:.9g} {:.12g} {:.12g} {:.12g}\n", i + 1,
+                        materials.particle_type, d, p.density_kgm3, heap.initial_x[i].x(),
+                        heap.initial_x[i].y(), heap.initial_x[i].z());
   std::ostringstream in;
   in << "# burdencal: fixed-funnel heap (thesis Fig. 26) of " << heap.initial_x.size() << " "
      << p.name << " spheres, the same filling, time step and step counts as burdencal's run\n"
      << kDeckPreamble << "hard_particles yes\n"
      << "read_data heap.data\n"
      << fmt::format("neighbor {:.9g} bin\nneigh_modify delay 0\n", 0.3 * d)
-     << HeapWalls(card, o, heap) << "fix integr all nve/sphere\n"
+     << HeapWalls(card, o, heap, materials) << "fix integr all nve/sphere\n"
      << HeapRuns(heap);
   std::filesystem::create_directories(dir);
   io::WriteFileAtomic(std::filesystem::path(dir) / "funnel.stl", stl.str());

@@ -60,8 +60,17 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
 // tube raised to hold them at a volume fraction 0.2) and settles at least until they have
 // fallen. Writes DIR/in.heap and funnel.stl; LIGGGHTS writes DIR/final.dump with the spheres
 // (a clump's members) at the end.
+//
+// `materials`: by default the deck declares its own two atom types; a validation of an exported
+// card passes the exported include instead (`burdencal export --format liggghts`), whose type
+// numbering and model-string variables the deck then uses.
+struct LiggghtsMaterials {
+  std::string include_path;  // empty: the deck's own block (1: particle, 2: surface)
+  int n_types = 2, particle_type = 1, surface_type = 2;
+};
 std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOptions& o,
-                                  const HeapResult& heap, const std::string& dir);
+                                  const HeapResult& heap, const std::string& dir,
+                                  const LiggghtsMaterials& materials = {});
 // The spheres of DIR/final.dump (x and radius filled).
 HeapResult ReadLiggghtsHeap(const std::string& dir);
 

@@ -1,0 +1,77 @@
+// `burdencal export` and `burdencal validate`: see export_commands.h.
+#include "export_commands.h"
+
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <iostream>
+
+#include "burdencal/calib/export.h"
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+
+namespace burdencal::cli {
+
+namespace fs = std::filesystem;
+
+CLI::App* AddExportCommand(CLI::App& app, ExportArgs& a) {
+  auto* cmd = app.add_subcommand(
+      "export", "write a card for furnace runs: LIGGGHTS include + templates, JSON, HDF5");
+  cmd->add_option("CARD", a.card, "burdencal.card/1 (e.g. the card.json of fit or run)")
+      ->required();
+  cmd->add_option("--out", a.out, "output folder")->required();
+  cmd->add_option("--format", a.formats, "liggghts | json | hdf5 (repeat or comma-separate)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"liggghts", "json", "hdf5"}));
+  cmd->add_option("--pair", a.pairs,
+                  "A-B:key=value[,key=value]: a pair value the card lacks or that wins over it");
+  cmd->add_option("--role", a.roles, "NAME=ore|coke|wall|other (types.json; default by name)");
+  cmd->add_flag("--no-derive", a.no_derive,
+                "refuse unlike particle pairs the card lacks instead of deriving them");
+  cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction,
+                  "recommended step as a fraction of the Rayleigh time (default: the heap "
+                  "calibration's 0.15)");
+  return cmd;
+}
+
+void RunExport(const ExportArgs& a) {
+  calib::ExportOptions o;
+  for (const auto& p : a.pairs)
+    for (const auto& v : calib::ParsePairArgument(p)) o.pairs.push_back(v);
+  for (const auto& r : a.roles) {
+    const auto eq = r.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw InputError("--role", fmt::format("'{}' must read NAME=ore|coke|wall|other", r));
+    o.roles[r.substr(0, eq)] = r.substr(eq + 1);
+  }
+  o.derive_unlike_pairs = !a.no_derive;
+  o.rayleigh_fraction = a.rayleigh_fraction;
+  const calib::ExportCard e = calib::PrepareExport(io::ReadJsonFile(a.card), a.card, o);
+  // Every output is composed and checked before the first is written.
+  std::vector<std::string> written;
+  for (const auto& f : a.formats) {
+    if (f == "liggghts") {
+      for (const auto& p : calib::WriteLiggghtsExport(e, a.out)) written.push_back(p);
+    } else if (f == "json") {
+      const auto p = fs::path(a.out) / "card.json";
+      fs::create_directories(a.out);
+      io::WriteJsonAtomic(p, calib::ExportJson(e));
+      written.push_back(p.string());
+    } else {
+      const auto p = fs::path(a.out) / "card.h5";
+      calib::WriteHdf5Export(e, p.string());
+      written.push_back(p.string());
+    }
+  }
+  for (size_t k = 0; k < e.types.size(); ++k)
+    std::cout << fmt::format("type {}  {:<12} {}\n", k + 1, e.types[k], e.roles[k]);
+  for (const auto& p : e.completed)
+    std::cout << "completed " << p << " ("
+              << e.card["provenance"][p + ".restitution"].value("source", "") << ")\n";
+  for (const auto& u : e.unsupported) std::cout << "not in LIGGGHTS: " << u << "\n";
+  std::cout << fmt::format("time step {:.4g} s ({:.3g} x Rayleigh time)\n", e.dt_s,
+                           e.dt_s / e.rayleigh_time_s);
+  for (const auto& p : written) std::cout << "wrote " << p << "\n";
+}
+
+}  // namespace burdencal::cli

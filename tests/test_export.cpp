@@ -1,0 +1,275 @@
+// Export of a card (issue #13): completion of the pair matrix, the LIGGGHTS include run by the
+// real LIGGGHTS (each pair's restitution and each template's mass as the card says), the HDF5
+// file read back by h5dump, and the one-line errors of bad cards.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <functional>
+#include <regex>
+
+#include "burdencal/calib/export.h"
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+#include "burdencal/sim/clump.h"
+#include "helpers.h"
+
+using namespace burdencal;
+using json = nlohmann::json;
+
+namespace {
+
+// Pellets and sinter spheres, cone-shaped coke, a steel wall; pellet–sinter and every coke
+// unlike pair left out (the export derives them), steel–steel left out (unused).
+json FurnaceCard() {
+  auto mat = [](double rho, double nu, json shape) {
+    json m = {{"density_kgm3", rho}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", nu}};
+    if (!shape.is_null()) m["shape"] = shape;
+    return m;
+  };
+  auto pair = [](double e, double mu, double mur) {
+    return json{{"restitution", e}, {"static_friction", mu}, {"rolling_friction", mur}};
+  };
+  return {{"format", "burdencal.card/1"},
+          {"materials",
+           {{"pellet", mat(3990, 0.24, {{"kind", "sphere"}, {"diameter_m", 0.014}})},
+            {"sinter", mat(3400, 0.25, {{"kind", "sphere"}, {"diameter_m", 0.014}})},
+            {"coke", mat(1050, 0.3, {{"kind", "cone"}, {"diameter_m", 0.014}})},
+            {"steel", mat(7850, 0.3, nullptr)}}},
+          {"pairs",
+           {{"pellet-pellet", pair(0.42, 0.65, 0.24)},
+            {"sinter-sinter", pair(0.30, 0.76, 0.40)},
+            {"coke-coke", pair(0.25, 0.60, 0.20)},
+            {"pellet-steel", pair(0.62, 0.36, 0.10)},
+            {"steel-sinter", pair(0.48, 0.52, 0.10)},
+            {"coke-steel", pair(0.40, 0.50, 0.10)}}},
+          {"provenance",
+           {{"pairs.pellet-steel.restitution",
+             {{"source", "measured"}, {"from", "drop/p-steel-01"}, {"u", 0.013}}}}}};
+}
+
+// The number after "key" in an h5dump of one attribute or dataset ("(0): 0.62").
+std::vector<double> H5DumpNumbers(const std::string& args) {
+  const auto dir = test::ScratchDir("h5dump");
+  const std::string cmd = "h5dump " + args + " > " + (dir / "out.txt").string() + " 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const std::string text = test::Slurp(dir / "out.txt");
+  const auto data = text.find("DATA {");
+  REQUIRE(data != std::string::npos);
+  std::vector<double> v;
+  const std::regex number(R"(\(\d+(,\d+)*\):\s*([-+0-9.eE, ]+))");
+  const std::string body = text.substr(data);
+  for (auto it = std::sregex_iterator(body.begin(), body.end(), number);
+       it != std::sregex_iterator(); ++it) {
+    std::stringstream items((*it)[2].str());
+    std::string item;
+    while (std::getline(items, item, ','))
+      if (item.find_first_not_of(' ') != std::string::npos) v.push_back(std::stod(item));
+  }
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("export: --pair arguments", "[unit]") {
+  const auto v = calib::ParsePairArgument("pellet-coke:restitution=0.4,static_friction=0.5");
+  REQUIRE(v.size() == 2);
+  CHECK(v[0].pair == "pellet-coke");
+  CHECK(v[0].key == "restitution");
+  CHECK(v[0].value == 0.4);
+  CHECK(v[1].key == "static_friction");
+  for (const char* bad : {"pellet-coke", "pellet:restitution=0.4", "pellet-coke:e=0.4",
+                          "pellet-coke:restitution=1.4", "pellet-coke:restitution=abc",
+                          "pellet-coke:static_friction=-1", "pellet-coke:restitution"}) {
+    INFO(bad);
+    CHECK_THROWS_AS(calib::ParsePairArgument(bad), InputError);
+  }
+}
+
+TEST_CASE("export: the pair matrix is completed by the rule, --pair, and marked so", "[unit]") {
+  calib::ExportOptions o;
+  o.pairs = calib::ParsePairArgument(
+      "pellet-coke:restitution=0.33,static_friction=0.55,"
+      "rolling_friction=0.15");
+  const calib::ExportCard e = calib::PrepareExport(FurnaceCard(), "card.json", o);
+  // Types: particles first (card order: coke, pellet, sinter), then the wall.
+  REQUIRE(e.types == std::vector<std::string>{"coke", "pellet", "sinter", "steel"});
+  CHECK(e.roles == std::vector<std::string>{"coke", "ore", "ore", "wall"});
+  const json& pairs = e.card["pairs"];
+  const json& prov = e.card["provenance"];
+  // Derived: the mean of the like pairs.
+  CHECK(pairs["pellet-sinter"]["restitution"].get<double>() == Approx(0.36));
+  CHECK(pairs["pellet-sinter"]["static_friction"].get<double>() == Approx(0.705));
+  CHECK(pairs["pellet-sinter"]["rolling_friction"].get<double>() == Approx(0.32));
+  CHECK(prov["pairs.pellet-sinter.rolling_friction"]["source"] == "derived");
+  CHECK(pairs["coke-sinter"]["restitution"].get<double>() == Approx(0.275));
+  // Given on the command line.
+  CHECK(pairs["coke-pellet"]["restitution"].get<double>() == 0.33);
+  CHECK(prov["pairs.coke-pellet.restitution"]["source"] == "given");
+  CHECK(prov["pairs.steel-steel.restitution"]["source"] == "unused");
+  // The card's own values and provenance stay.
+  CHECK(pairs["steel-sinter"]["restitution"].get<double>() == 0.48);
+  CHECK(prov["pairs.pellet-steel.restitution"]["u"].get<double>() == 0.013);
+  CHECK(e.completed.size() == 4);  // coke-pellet, coke-sinter, pellet-sinter, steel-steel
+  // The step: 0.15 of the smallest Rayleigh time, a coke cone's smallest member sphere.
+  CHECK(e.dt_s == Approx(0.15 * e.rayleigh_time_s));
+  CHECK(e.dt_from.rfind("coke", 0) == 0);
+  const json j = calib::ExportJson(e);
+  CHECK(j["values"]["pairs.pellet-steel.restitution"]["u"].get<double>() == 0.013);
+  CHECK(j["values"]["pairs.pellet-sinter.restitution"]["source"] == "derived");
+  CHECK(j["scope"]["particle_diameter_m"]["coke"].get<double>() == 0.014);
+  // The export is itself a card that the DEM accepts.
+  CHECK_NOTHROW(sim::MaterialCard::FromJson(j, "export"));
+}
+
+TEST_CASE("export CLI: bad cards are one-line errors, exit 2, nothing written", "[unit][cli]") {
+  const auto dir = test::ScratchDir("export-bad");
+  struct Case {
+    std::string what, expect, extra;
+    std::function<void(json&)> edit;
+  };
+  const std::vector<Case> cases = {
+      {"a particle-wall pair is missing", "pairs.coke-steel is missing", "",
+       [](json& c) { c["pairs"].erase("coke-steel"); }},
+      {"a like pair is missing", "pairs.coke-coke is missing", "",
+       [](json& c) { c["pairs"].erase("coke-coke"); }},
+      {"unlike pairs not derived", "pairs.coke-pellet is missing", "--no-derive", [](json&) {}},
+      {"a negative modulus", "materials.pellet.youngs_modulus_pa", "",
+       [](json& c) { c["materials"]["pellet"]["youngs_modulus_pa"] = -5e7; }},
+      {"an unknown shape", "materials.coke.shape.kind", "",
+       [](json& c) { c["materials"]["coke"]["shape"]["kind"] = "ellipsoid"; }},
+      {"a pair of an unknown material", "unknown material 'ore'", "",
+       [](json& c) { c["pairs"]["ore-steel"] = c["pairs"]["pellet-steel"]; }},
+      {"--pair of an unknown material", "--pair: pellet-ore: unknown material 'ore'",
+       "--pair pellet-ore:restitution=0.3", [](json&) {}},
+      {"--role unknown", "--role", "--role pellet=slag", [](json&) {}},
+  };
+  for (size_t k = 0; k < cases.size(); ++k) {
+    INFO(cases[k].what);
+    json card = FurnaceCard();
+    cases[k].edit(card);
+    const auto path = dir / fmt::format("card{}.json", k);
+    std::ofstream(path) << card.dump();
+    const auto out = dir / fmt::format("out{}", k);
+    const auto r = test::RunCli(fmt::format("export {} --format liggghts,json,hdf5 --out {} {}",
+                                            path.string(), out.string(), cases[k].extra));
+    CHECK(r.exit_code == 2);
+    CHECK(r.err.find(cases[k].expect) != std::string::npos);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+    CHECK(!std::filesystem::exists(out));
+  }
+}
+
+TEST_CASE("export hdf5: the card's values, provenance and matrices read back by h5dump",
+          "[unit][cli]") {
+  const auto dir = test::ScratchDir("export-h5");
+  std::ofstream(dir / "card.json") << FurnaceCard().dump();
+  const auto r = test::RunCli(fmt::format("export {} --format hdf5,json --out {}",
+                                          (dir / "card.json").string(), (dir / "x").string()));
+  REQUIRE(r.exit_code == 0);
+  const std::string h5 = (dir / "x" / "card.h5").string();
+  CHECK(H5DumpNumbers("-a /pairs/pellet-steel/restitution " + h5) == std::vector<double>{0.62});
+  CHECK(H5DumpNumbers("-a /pairs/pellet-steel/restitution_u " + h5) == std::vector<double>{0.013});
+  CHECK(H5DumpNumbers("-a /materials/coke/atom_type " + h5) == std::vector<double>{1});
+  // The restitution matrix, type-major: coke, pellet, sinter, steel.
+  const auto m = H5DumpNumbers("-d /matrices/restitution " + h5);
+  REQUIRE(m.size() == 16);
+  CHECK(m[0] == 0.25);                  // coke-coke
+  CHECK(m[1 * 4 + 3] == 0.62);          // pellet-steel
+  CHECK(m[3 * 4 + 2] == 0.48);          // steel-sinter
+  CHECK(m[1 * 4 + 2] == Approx(0.36));  // pellet-sinter, derived
+  CHECK(m[1 * 4 + 2] == m[2 * 4 + 1]);  // symmetric
+  const auto spheres = H5DumpNumbers("-d /clumps/coke " + h5);
+  const json card = FurnaceCard();
+  const auto mc = sim::MaterialCard::FromJson(card, "card");
+  CHECK(spheres.size() == 4 * sim::TemplateFor(mc, mc.MaterialIndex("coke", "t")).spheres.size());
+  // The json export carries the same values.
+  const json j = io::ReadJsonFile(dir / "x" / "card.json");
+  CHECK(j["pairs"]["pellet-sinter"]["restitution"].get<double>() == Approx(m[1 * 4 + 2]));
+}
+
+// The include and templates drive Debian's LIGGGHTS: drops onto the steel table and head-on
+// collisions between particles (at a fine step, 0.01 of the spheres' Rayleigh time, where a
+// damped Hertz impact rebounds within 0.003 of its e) give each pair's restitution as the exported
+// card says, the derived pellet–sinter pair included; the multisphere coke template's mass is
+// our clump's volume times the density. A type numbering that were off by one, a transposed
+// matrix or a missing pair would give another pair's e (they differ by ≥ 0.04).
+TEST_CASE("export liggghts: the include runs in LIGGGHTS and acts as the card says",
+          "[physics][liggghts]") {
+  const auto dir = test::ScratchDir("export-liggghts");
+  std::ofstream(dir / "card.json") << FurnaceCard().dump();
+  const auto r = test::RunCli(fmt::format("export {} --format liggghts --out {}",
+                                          (dir / "card.json").string(), (dir / "x").string()));
+  REQUIRE(r.exit_code == 0);
+  const json types = io::ReadJsonFile(dir / "x" / "types.json");
+  CHECK(types["materials"]["steel"] == 4);
+  CHECK(types["types"]["1"]["role"] == "coke");
+  const double g = 9.80665, h = 0.3, rad = 0.007;
+  std::ofstream(dir / "in.check")
+      << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
+         "communicate single vel yes\nunits si\n"
+         "region reg block -0.5 0.5 -0.5 0.5 -0.01 2 units box\ncreate_box 4 reg\n"
+         "neighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
+         "include x/materials.in\ninclude x/templates.in\n"
+         "timestep 3.1e-6\n"
+         "fix gravi all gravity 9.80665 vector 0.0 0.0 -1.0\n"
+         "fix table all wall/gran ${bc_wall_model} primitive type ${bc_type_steel} zplane 0.0\n"
+      << fmt::format("create_atoms ${{bc_type_pellet}} single -0.3 0 {} units box\n", h + rad)
+      << fmt::format("create_atoms ${{bc_type_sinter}} single -0.1 0 {} units box\n", h + rad)
+      << "create_atoms ${bc_type_pellet} single 0.1 0 1.5 units box\n"
+         "create_atoms ${bc_type_sinter} single 0.13 0 1.5 units box\n"
+         "create_atoms ${bc_type_pellet} single 0.1 0.3 1.5 units box\n"
+         "create_atoms ${bc_type_pellet} single 0.13 0.3 1.5 units box\n"
+         "create_atoms ${bc_type_sinter} single 0.1 -0.3 1.5 units box\n"
+         "create_atoms ${bc_type_sinter} single 0.13 -0.3 1.5 units box\n"
+         "set atom * diameter 0.014\nset type ${bc_type_pellet} density 3990\n"
+         "set type ${bc_type_sinter} density 3400\nvelocity all set 0 0 0\n"
+         "set atom 3 vx 1.0\nset atom 5 vx 1.0\nset atom 7 vx 1.0\n"
+         "fix integr all nve/sphere\nthermo 100000\nrun 96000\n"
+         "print \"RESULT $(vz[1]) $(z[1]) $(vz[2]) $(z[2]) $(vx[3]) $(vx[4]) $(vx[5]) $(vx[6]) "
+         "$(vx[7]) $(vx[8]) ${bc_dt}\"\n"
+         "clear\n";
+  REQUIRE(std::system(
+              ("cd " + dir.string() + " && liggghts -in in.check > log.txt 2>&1").c_str()) == 0);
+  const std::string log = test::Slurp(dir / "log.txt");
+  const auto at = log.find("RESULT ");
+  REQUIRE(at != std::string::npos);
+  std::stringstream ss(log.substr(at + 7));
+  std::vector<double> v(11);
+  for (double& x : v) ss >> x;
+  // Drops: v_out from the flight after the bounce, v_in from the fall height.
+  const double v_in = std::sqrt(2 * g * h);
+  auto drop_e = [&](double vz, double z) { return std::sqrt(vz * vz + 2 * g * (z - rad)) / v_in; };
+  CHECK(std::abs(drop_e(v[0], v[1]) - 0.62) <= 0.01);  // pellet-steel
+  CHECK(std::abs(drop_e(v[2], v[3]) - 0.48) <= 0.01);  // sinter-steel
+  // Head-on at 1 m/s: the separation speed is e.
+  CHECK(std::abs((v[5] - v[4]) - 0.36) <= 0.01);  // pellet-sinter (derived)
+  CHECK(std::abs((v[7] - v[6]) - 0.42) <= 0.01);  // pellet-pellet
+  CHECK(std::abs((v[9] - v[8]) - 0.30) <= 0.01);  // sinter-sinter
+  // The recommended step LIGGGHTS read is the export's.
+  const calib::ExportCard e = calib::PrepareExport(FurnaceCard(), "card.json", {});
+  CHECK(v[10] == Approx(e.dt_s).epsilon(1e-5));
+
+  // The multisphere template: LIGGGHTS's own Monte Carlo mass of 20 inserted cones.
+  std::ofstream(dir / "in.ms")
+      << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
+         "communicate single vel yes\nunits si\n"
+         "region reg block -0.2 0.2 -0.2 0.2 -0.01 0.4 units box\ncreate_box 4 reg\n"
+         "neighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
+         "include x/materials.in\ninclude x/templates.in\ntimestep ${bc_dt}\n"
+         "fix gravi all gravity 9.80665 vector 0.0 0.0 -1.0\n"
+         "fix table all wall/gran ${bc_wall_model} primitive type ${bc_type_steel} zplane 0.0\n"
+         "fix ms all multisphere\n"
+         "region fill block -0.1 0.1 -0.1 0.1 0.05 0.3 units box\n"
+         "fix ins all insert/pack seed 49979687 distributiontemplate bc_pdd_coke vel constant 0 "
+         "0 0 insert_every once overlapcheck yes all_in yes particles_in_region 20 region fill\n"
+         "fix integr all nve/sphere\nthermo 1000\nrun 200\n";
+  REQUIRE(std::system(("cd " + dir.string() + " && liggghts -in in.ms > ms.txt 2>&1").c_str()) ==
+          0);
+  const std::string ms = test::Slurp(dir / "ms.txt");
+  std::smatch m;
+  REQUIRE(std::regex_search(
+      ms, m, std::regex(R"(inserted 20 particle templates \(mass ([0-9.eE+-]+)\))")));
+  const auto mc = sim::MaterialCard::FromJson(FurnaceCard(), "card");
+  const double volume = sim::TemplateFor(mc, mc.MaterialIndex("coke", "t")).union_props.volume;
+  INFO("LIGGGHTS mass of 20 cones " << m[1] << " kg, ours " << 20 * 1050 * volume);
+  CHECK(std::stod(m[1]) == Approx(20 * 1050 * volume).epsilon(0.01));
+}
