@@ -8,6 +8,7 @@ add_library(burdencal_calib
   src/calibration.cpp
   src/campaign.cpp
   src/export.cpp
+  src/validate.cpp
 )
 target_include_directories(burdencal_calib PUBLIC include)
 target_link_libraries(burdencal_calib PUBLIC burdencal_sim burdencal_imaging burdencal_datasets

@@ -7,6 +7,7 @@
 #include <iostream>
 
 #include "burdencal/calib/export.h"
+#include "burdencal/calib/validate.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 
@@ -34,17 +35,26 @@ CLI::App* AddExportCommand(CLI::App& app, ExportArgs& a) {
   return cmd;
 }
 
-void RunExport(const ExportArgs& a) {
+namespace {
+// The export options of the command line (--pair, --role, --no-derive).
+calib::ExportOptions ExportOptionsOf(const std::vector<std::string>& pairs,
+                                     const std::vector<std::string>& roles, bool no_derive) {
   calib::ExportOptions o;
-  for (const auto& p : a.pairs)
+  for (const auto& p : pairs)
     for (const auto& v : calib::ParsePairArgument(p)) o.pairs.push_back(v);
-  for (const auto& r : a.roles) {
+  for (const auto& r : roles) {
     const auto eq = r.find('=');
     if (eq == std::string::npos || eq == 0)
       throw InputError("--role", fmt::format("'{}' must read NAME=ore|coke|wall|other", r));
     o.roles[r.substr(0, eq)] = r.substr(eq + 1);
   }
-  o.derive_unlike_pairs = !a.no_derive;
+  o.derive_unlike_pairs = !no_derive;
+  return o;
+}
+}  // namespace
+
+void RunExport(const ExportArgs& a) {
+  calib::ExportOptions o = ExportOptionsOf(a.pairs, a.roles, a.no_derive);
   o.rayleigh_fraction = a.rayleigh_fraction;
   const calib::ExportCard e = calib::PrepareExport(io::ReadJsonFile(a.card), a.card, o);
   // Every output is composed and checked before the first is written.
@@ -72,6 +82,55 @@ void RunExport(const ExportArgs& a) {
   std::cout << fmt::format("time step {:.4g} s ({:.3g} x Rayleigh time)\n", e.dt_s,
                            e.dt_s / e.rayleigh_time_s);
   for (const auto& p : written) std::cout << "wrote " << p << "\n";
+}
+
+CLI::App* AddValidateCommand(CLI::App& app, ValidateArgs& a) {
+  auto* cmd = app.add_subcommand(
+      "validate", "run an exported card in LIGGGHTS (serial or MPI) on every heap of a session");
+  cmd->add_option("CARD", a.card, "burdencal.card/1 (e.g. the card.json of fit or run)")
+      ->required();
+  cmd->add_option("--session", a.session, "the lab session whose heaps are rerun")->required();
+  cmd->add_option("--out", a.out, "output folder (validate.json, export/, runs/)")->required();
+  cmd->add_option("--np", a.np, "LIGGGHTS ranks (mpirun -np N when > 1)");
+  cmd->add_option("--seeds", a.seeds, "fillings per heap condition (default 3)");
+  cmd->add_option("--threads", a.threads, "threads of our DEM");
+  cmd->add_option("--pair", a.pairs, "as for export");
+  cmd->add_flag("--no-derive", a.no_derive, "as for export");
+  cmd->add_flag("--json", a.json, "print validate.json instead of the brief report");
+  return cmd;
+}
+
+int RunValidate(const ValidateArgs& a) {
+  const calib::ExportCard e = calib::PrepareExport(io::ReadJsonFile(a.card), a.card,
+                                                   ExportOptionsOf(a.pairs, {}, a.no_derive));
+  calib::ValidateOptions o;
+  o.np = a.np, o.seeds = a.seeds, o.threads = a.threads;
+  const fs::path out = fs::absolute(a.out);
+  o.work_dir = (out / "runs").string();
+  o.include_path = (out / "export" / "materials.in").string();
+  std::string err;
+  if (!o.IsValid(&err)) throw InputError("burdencal validate", err);
+  o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
+  calib::WriteLiggghtsExport(e, (out / "export").string());
+  try {
+    const calib::ValidateSummary s = calib::ValidateCard(e, a.session, o);
+    nlohmann::json j = s.ToJson();
+    j["card"] = a.card;
+    j["session"] = a.session;
+    j["np"] = a.np;
+    j["export"] = (out / "export").string();
+    j["reproduce"] = fmt::format("burdencal validate {} --session {} --np {} --seeds {} --out {}",
+                                 a.card, a.session, a.np, a.seeds, a.out);
+    io::WriteJsonAtomic(out / "validate.json", j);
+    if (a.json)
+      std::cout << j.dump(2) << "\n";
+    else
+      std::cout << s.BriefReport() << "wrote " << (out / "validate.json").string() << "\n";
+  } catch (const calib::EngineError& x) {
+    std::cerr << "burdencal: " << x.what() << "\n";
+    return 4;
+  }
+  return 0;
 }
 
 }  // namespace burdencal::cli

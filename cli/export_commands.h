@@ -17,4 +17,15 @@ struct ExportArgs {
 CLI::App* AddExportCommand(CLI::App& app, ExportArgs& a);
 void RunExport(const ExportArgs& a);
 
+struct ValidateArgs {
+  std::string card, session, out;
+  std::vector<std::string> pairs;
+  bool no_derive = false;
+  int np = 1, seeds = 3, threads = 1;
+  bool json = false;
+};
+CLI::App* AddValidateCommand(CLI::App& app, ValidateArgs& a);
+// Returns the exit code: 0, or 4 when LIGGGHTS failed (its error line on stderr).
+int RunValidate(const ValidateArgs& a);
+
 }  // namespace burdencal::cli

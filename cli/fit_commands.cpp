@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -31,7 +32,30 @@ CLI::App* AddFitCommand(CLI::App& app, FitArgs& a) {
   return cmd;
 }
 
-FitStageResult FitStage(const std::string& session, const json& measured_card,
+namespace {
+// Where the card was measured and fitted: particle sizes, heaps (count, funnel), drop impact
+// speeds, roll slopes; a furnace run far outside it extrapolates (issue #13's export scope).
+json CardScope(const calib::CalibrationProblem& problem, const json& measured) {
+  json scope = {{"particle_diameter_m", json::object()}, {"heaps", json::array()}};
+  for (const auto& [name, m] : problem.card["materials"].items())
+    if (m.contains("shape") && m["shape"].value("diameter_m", 0.0) > 0)
+      scope["particle_diameter_m"][name] = m["shape"]["diameter_m"];
+  for (const auto& h : problem.heaps) scope["heaps"].push_back(h.ExperimentJson());
+  std::vector<double> v_in, slopes;
+  for (const auto& e : measured["experiments"]) {
+    if (!e.value("ok", false)) continue;
+    if (e.contains("v_in_mps")) v_in.push_back(e["v_in_mps"]);
+    if (e.value("type", "") == "roll" && e.contains("slope_deg")) slopes.push_back(e["slope_deg"]);
+  }
+  if (!v_in.empty())
+    scope["drop_impact_speed_mps"] = {*std::min_element(v_in.begin(), v_in.end()),
+                                      *std::max_element(v_in.begin(), v_in.end())};
+  if (!slopes.empty()) scope["roll_slope_deg"] = slopes;
+  return scope;
+}
+}  // namespace
+
+FitStageResult FitStage(const std::string& session, const json& measured,
                         const std::string& out, const std::string& db_arg, int budget, int threads,
                         int seeds) {
   calib::FitOptions o;
@@ -39,7 +63,7 @@ FitStageResult FitStage(const std::string& session, const json& measured_card,
   o.scratch = (fs::path(out) / ".runs").string();
   std::string err;
   if (!o.IsValid(&err)) throw InputError(session, err);
-  const calib::CalibrationProblem problem = calib::LoadProblem(session, measured_card);
+  const calib::CalibrationProblem problem = calib::LoadProblem(session, measured["card"]);
   // The database: --db, else OUT/runs.h5, which starts as a copy of the session's shipped
   // SESSION/runs.h5 when there is one (the shipped session's runs are reused, not redone).
   std::string db_path = db_arg;
@@ -64,7 +88,10 @@ FitStageResult FitStage(const std::string& session, const json& measured_card,
   r.fit["problem"] = problem.Fingerprint();
   r.fit["reproduce"] = fmt::format("burdencal fit {} --out {} --budget {} --threads {} --seeds {}",
                                    session, out, budget, threads, seeds);
-  io::WriteJsonAtomic(fs::path(out) / "card.json", r.summary.card);
+  json card = r.summary.card;
+  card["scope"] = CardScope(problem, measured);
+  card["reproduce"] = r.fit["reproduce"];
+  io::WriteJsonAtomic(fs::path(out) / "card.json", card);
   io::WriteJsonAtomic(fs::path(out) / "fit.json", r.fit);
   fs::remove_all(o.scratch);
   return r;
@@ -74,7 +101,7 @@ int RunFit(const FitArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
   const json measured = imaging::RunSession(a.session);
   const FitStageResult r =
-      FitStage(a.session, measured["card"], a.out, a.db, a.budget, a.threads, a.seeds);
+      FitStage(a.session, measured, a.out, a.db, a.budget, a.threads, a.seeds);
   if (a.json)
     std::cout << r.fit.dump(2) << "\n";
   else

@@ -18,12 +18,13 @@ struct FitArgs {
 CLI::App* AddFitCommand(CLI::App& app, FitArgs& a);
 // The fit of a session (shared by `fit` and `run`): loads the problem, opens the database
 // (--db, or OUT/runs.h5 seeded from SESSION/runs.h5), calibrates, writes OUT/card.json and
-// OUT/fit.json. `measured_card` is RunSession's partial card.
+// OUT/fit.json. `measured` is RunSession's result (its partial card, and the experiments whose
+// sizes, speeds and slopes become the card's validity `scope`).
 struct FitStageResult {
   calib::FitSummary summary;
   nlohmann::json fit;  // fit.json
 };
-FitStageResult FitStage(const std::string& session, const nlohmann::json& measured_card,
+FitStageResult FitStage(const std::string& session, const nlohmann::json& measured,
                         const std::string& out, const std::string& db, int budget, int threads,
                         int seeds);
 // Returns the exit code: 0 converged | ambiguous, 3 budget_spent, 4 failed.

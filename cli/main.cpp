@@ -258,6 +258,8 @@ int main(int argc, char** argv) {
   auto* campaigncmd = burdencal::cli::AddCampaignCommand(app, campaign_args);
   burdencal::cli::ExportArgs export_args;
   auto* exportcmd = burdencal::cli::AddExportCommand(app, export_args);
+  burdencal::cli::ValidateArgs validate_args;
+  auto* validatecmd = burdencal::cli::AddValidateCommand(app, validate_args);
   burdencal::cli::RunsArgs runs_args;
   auto* runscmd = burdencal::cli::AddRunsCommand(app, runs_args);
   burdencal::cli::BenchArgs bench_args;
@@ -362,6 +364,8 @@ int main(int argc, char** argv) {
       return burdencal::cli::RunCampaign(campaign_args);
     } else if (*exportcmd) {
       burdencal::cli::RunExport(export_args);
+    } else if (*validatecmd) {
+      return burdencal::cli::RunValidate(validate_args);
     } else if (*runscmd) {
       burdencal::cli::RunRuns(runs_args);
     } else if (*simcmd) {
@@ -374,7 +378,7 @@ int main(int argc, char** argv) {
       const json manifest = io::ReadJsonFile(std::filesystem::path(run_session) / "manifest.json");
       std::optional<burdencal::cli::FitStageResult> fit;
       if (manifest.contains("materials")) {
-        fit = burdencal::cli::FitStage(run_session, results["card"], run_out, run_db, run_budget,
+        fit = burdencal::cli::FitStage(run_session, results, run_out, run_db, run_budget,
                                        run_threads, run_seeds);
         results["fit"] = fit->fit;
       } else {

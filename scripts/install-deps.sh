@@ -9,4 +9,4 @@ $SUDO apt-get install -y --no-install-recommends \
   build-essential cmake pkg-config \
   libeigen3-dev libnlopt-cxx-dev libceres-dev libopencv-dev libhdf5-dev catch2 \
   libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev \
-  libopenmpi-dev openmpi-bin ffmpeg liggghts liggghts-doc gnuplot
+  libopenmpi-dev openmpi-bin ffmpeg liggghts liggghts-doc gnuplot hdf5-tools

@@ -142,6 +142,20 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
   return h;
 }
 
+imaging::HeapSummary MeasureHeapPhoto(HeapExperiment* h) {
+  imaging::HeapOptions ho;
+  ho.mm_per_px = h->mm_per_px;
+  const imaging::HeapSummary s = imaging::MeasureHeap(h->media, ho);
+  if (!(s.mm_per_px > 0)) throw InputError(h->media, "the heap photo has no scale (give mm_per_px)");
+  h->angle_deg = s.angle_deg, h->angle_u_deg = s.angle_u_deg;
+  h->angle_left_deg = s.angle_left_deg, h->angle_right_deg = s.angle_right_deg;
+  std::vector<std::pair<double, double>> prof;
+  for (const auto& [x, z] : s.profile_px) prof.emplace_back(x * s.mm_per_px, z * s.mm_per_px);
+  h->profile = BinProfile(prof, 1000 * h->diameter_m, 0.5 * s.base_px * s.mm_per_px);
+  h->measured = true;
+  return s;
+}
+
 CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
   CalibrationProblem p;
   p.session_dir = dir;
@@ -199,17 +213,7 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
     const int mi = materials.MaterialIndex(h.material, at + ".material");
     const sim::Material& mat = materials.material(mi);
     try {
-      imaging::HeapOptions ho;
-      ho.mm_per_px = h.mm_per_px;
-      const imaging::HeapSummary s = imaging::MeasureHeap(h.media, ho);
-      if (!(s.mm_per_px > 0))
-        throw InputError(h.media, "the heap photo has no scale (give mm_per_px)");
-      h.angle_deg = s.angle_deg, h.angle_u_deg = s.angle_u_deg;
-      h.angle_left_deg = s.angle_left_deg, h.angle_right_deg = s.angle_right_deg;
-      std::vector<std::pair<double, double>> prof;
-      for (const auto& [x, z] : s.profile_px) prof.emplace_back(x * s.mm_per_px, z * s.mm_per_px);
-      h.profile = BinProfile(prof, 1000 * h.diameter_m, 0.5 * s.base_px * s.mm_per_px);
-      h.measured = true;
+      const imaging::HeapSummary s = MeasureHeapPhoto(&h);
       // A heap taller than the funnel's outlet would have buried it: that photo is not of
       // this geometry. The default outlet sits 15 % above a 40° heap of this count.
       double z_outlet = 1e300;
@@ -402,10 +406,11 @@ json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
           {"px_per_particle", 12}};
 }
 
-json SimulateHeapRun(const json& in, int threads, const std::string& scratch) {
-  const sim::MaterialCard card = sim::MaterialCard::FromJson(in.at("card"), "run card");
+HeapDemRun SimulateHeapDem(const json& in, int threads) {
+  HeapDemRun r{sim::MaterialCard::FromJson(in.at("card"), "run card"), {}, {}};
+  const sim::MaterialCard& card = r.card;
   const json& e = in.at("experiment");
-  sim::ScenarioOptions o;
+  sim::ScenarioOptions& o = r.options;
   o.material = card.MaterialIndex(e.at("material").get<std::string>(), "experiment.material");
   o.surface = card.MaterialIndex(e.at("surface").get<std::string>(), "experiment.surface");
   o.sim.rayleigh_fraction = in.at("rayleigh_fraction").get<double>();
@@ -421,12 +426,17 @@ json SimulateHeapRun(const json& in, int threads, const std::string& scratch) {
     f.top_radius_m = e["funnel"]["top_radius_m"];
     ho.funnel = f;
   }
-  const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
-  if (!hr.at_rest)
+  r.heap = sim::SimulateHeap(card, o, ho);
+  if (!r.heap.at_rest)
     throw InputError("", fmt::format("the heap did not come to rest within {:.0f} s after the "
                                      "gate opened",
                                      ho.max_time_s));
-  const double d = sim::DiameterOf(card, o);
+  return r;
+}
+
+json MeasureHeapDem(const HeapDemRun& r, const json& in, int threads, const std::string& scratch) {
+  const sim::HeapResult& hr = r.heap;
+  const double d = sim::DiameterOf(r.card, r.options);
   const json bulk = HeapBulkJson(hr, d);
   if (bulk["funnel_jammed"])
     throw InputError("", fmt::format("the funnel jammed: {} of {} particles stayed above the "
@@ -444,6 +454,10 @@ json SimulateHeapRun(const json& in, int threads, const std::string& scratch) {
   obs["dt_s"] = hr.dt_s;
   obs["threads"] = threads;
   return obs;
+}
+
+json SimulateHeapRun(const json& in, int threads, const std::string& scratch) {
+  return MeasureHeapDem(SimulateHeapDem(in, threads), in, threads, scratch);
 }
 
 }  // namespace burdencal::calib

@@ -83,6 +83,7 @@ json RunSession(const std::string& dir) {
         const DropSummary s = MeasureDrop(t, o, media);
         r["cor"] = s.impacts[0].cor;
         r["cor_u"] = s.impacts[0].cor_u;
+        r["v_in_mps"] = s.impacts[0].v_in_mps;
         r["impacts"] = s.impacts.size();
         cor[e.value("pair", "unknown")].values.push_back(s.impacts[0].cor);
         cor[e.value("pair", "unknown")].u.push_back(s.impacts[0].cor_u);

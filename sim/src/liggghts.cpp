@@ -303,7 +303,14 @@ std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const 
   const bool own = m.include_path.empty();
   const std::string wall = own ? std::string(kWallModel) : "wall/gran ${bc_wall_model}";
   const std::string materials = own ? MaterialBlock(card, o) : "include " + m.include_path + "\n";
-  return "thermo_modify lost ignore norm no\n" + materials +
+  // LIGGGHTS refuses a granular run whose types in use do not start at 1 ("Atom types must
+  // start from 1"); when neither of the heap's types is 1, a plane of type 1 below the table
+  // (which no particle passes) puts it in use.
+  const std::string type1 =
+      own || m.particle_type == 1 || m.surface_type == 1
+          ? ""
+          : "fix bc_type1_in_use all " + wall + " primitive type 1 zplane -0.05\n";
+  return "thermo_modify lost ignore norm no\n" + materials + type1 +
          fmt::format("timestep {:.9g}\n", heap.dt_s) +
          fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z()) +
          fmt::format("fix funnel all mesh/surface file funnel.stl type {}\n", m.surface_type) +

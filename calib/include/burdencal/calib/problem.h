@@ -86,6 +86,23 @@ CalibrationProblem LoadProblem(const std::string& session_dir, const nlohmann::j
 nlohmann::json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
                              const Eigen::VectorXd& values, uint64_t seed);
 
+// Measures the heap's photo (imaging's MeasureHeap, the profile binned by a particle diameter)
+// into `h` (angles, profile, measured = true); InputError when it cannot be read.
+imaging::HeapSummary MeasureHeapPhoto(HeapExperiment* h);
+
+// The DEM heap of `inputs` (HeapRunInputs) on `threads` threads: the card, the scenario and the
+// finished heap (InputError when it does not come to rest), then its observables (InputError
+// when the funnel jammed or no view can be measured); a LIGGGHTS rerun of the same filling
+// needs all three (burdencal validate).
+struct HeapDemRun {
+  sim::MaterialCard card;
+  sim::ScenarioOptions options;
+  sim::HeapResult heap;
+};
+HeapDemRun SimulateHeapDem(const nlohmann::json& inputs, int threads);
+nlohmann::json MeasureHeapDem(const HeapDemRun& run, const nlohmann::json& inputs, int threads,
+                              const std::string& scratch_dir);
+
 // Runs the DEM heap of `inputs` (HeapRunInputs) on `threads` threads, renders and measures it.
 // Returns the observables JSON (HeapObservables::ToJson plus bpd, porosity, coordination); a
 // heap that does not come to rest or cannot be measured raises InputError with the reason.

@@ -1,0 +1,266 @@
+// Validation of an exported card in LIGGGHTS: see validate.h.
+#include "burdencal/calib/validate.h"
+
+#include <fmt/format.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "burdencal/calib/heap_observables.h"
+#include "burdencal/calib/problem.h"
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+#include "burdencal/sim/liggghts.h"
+
+namespace burdencal::calib {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Stats {
+  double mean = NAN, sd = NAN, se = NAN;
+};
+Stats StatsOf(const std::vector<double>& v) {
+  Stats s;
+  if (v.empty()) return s;
+  double sum = 0;
+  for (double x : v) sum += x;
+  s.mean = sum / v.size();
+  if (v.size() < 2) return s;
+  double ss = 0;
+  for (double x : v) ss += (x - s.mean) * (x - s.mean);
+  s.sd = std::sqrt(ss / (v.size() - 1));
+  s.se = s.sd / std::sqrt(static_cast<double>(v.size()));
+  return s;
+}
+
+json Number(double x) { return std::isfinite(x) ? json(x) : json(); }
+
+// The first line of a LIGGGHTS log that reports an error (LIGGGHTS prints "ERROR: ..."; an MPI
+// abort or a crash leaves other traces), else the log's last line.
+std::string EngineErrorLine(const fs::path& log) {
+  std::ifstream in(log);
+  std::string line, last;
+  while (std::getline(in, line)) {
+    if (line.find("ERROR") != std::string::npos) return line;
+    if (!line.empty()) last = line;
+  }
+  return last.empty() ? "no output" : last;
+}
+
+std::string Quote(const std::string& s) { return "'" + s + "'"; }
+
+}  // namespace
+
+bool ValidateOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (np < 1 || np > 1024) return fail("--np must be in [1, 1024]");
+  if (seeds < 1 || seeds > 100) return fail("--seeds must be in [1, 100]");
+  if (threads < 1 || threads > 256) return fail("--threads must be in [1, 256]");
+  if (work_dir.empty()) return fail("the work folder is required");
+  if (include_path.empty() || !fs::path(include_path).is_absolute())
+    return fail("the exported materials.in must be given by its absolute path");
+  return true;
+}
+
+json HeapValidation::ToJson() const {
+  const Stats l = StatsOf(angle_liggghts_deg), o = StatsOf(angle_ours_deg),
+              p = StatsOf(profile_rms_mm);
+  std::vector<double> diff;
+  for (size_t k = 0; k < std::min(angle_liggghts_deg.size(), angle_ours_deg.size()); ++k)
+    diff.push_back(angle_liggghts_deg[k] - angle_ours_deg[k]);
+  const Stats d = StatsOf(diff);
+  return {{"id", id},
+          {"condition", condition},
+          {"n_particles", n_particles},
+          {"np", np},
+          {"seeds", angle_liggghts_deg.size()},
+          {"angle_measured_deg", angle_measured_deg},
+          {"angle_measured_u_deg", angle_measured_u_deg},
+          {"angle_liggghts_deg", Number(l.mean)},
+          {"angle_liggghts_sd_deg", Number(l.sd)},
+          {"angle_liggghts_se_deg", Number(l.se)},
+          {"angle_liggghts_seeds_deg", angle_liggghts_deg},
+          {"angle_ours_deg", Number(o.mean)},
+          {"angle_ours_sd_deg", Number(o.sd)},
+          {"angle_ours_seeds_deg", angle_ours_deg},
+          {"residual_liggghts_deg", Number(l.mean - angle_measured_deg)},
+          {"residual_ours_deg", Number(o.mean - angle_measured_deg)},
+          {"liggghts_minus_ours_deg", Number(d.mean)},
+          {"liggghts_minus_ours_se_deg", Number(d.se)},
+          {"within_1deg", std::isfinite(l.mean) && std::abs(l.mean - angle_measured_deg) <= 1},
+          {"profile_rms_mm", Number(p.mean)},
+          {"profile_rms_seeds_mm", profile_rms_mm},
+          {"n_lost_liggghts", n_lost_liggghts},
+          {"wall_s", wall_s},
+          {"wall_ours_s", wall_ours_s}};
+}
+
+json ValidateSummary::ToJson() const {
+  json h = json::array();
+  for (const auto& v : heaps) h.push_back(v.ToJson());
+  return {{"format", "burdencal.validate/1"}, {"heaps", h}, {"wall_s", wall_s}};
+}
+
+std::string ValidateSummary::BriefReport() const {
+  std::string s = fmt::format("validate: {} heap photo(s) in LIGGGHTS and our DEM ({:.0f} s)\n",
+                              heaps.size(), wall_s);
+  for (const auto& v : heaps) {
+    const json j = v.ToJson();
+    auto num = [&](const char* k) {
+      return j[k].is_number() ? fmt::format("{:.2f}", j[k].get<double>()) : std::string("-");
+    };
+    s += fmt::format(
+        "  {:<20} measured {:.2f}  LIGGGHTS {} ± {} (np {}, n = {})  ours {} ± {}  profile "
+        "rms {} mm\n",
+        v.id, v.angle_measured_deg, num("angle_liggghts_deg"), num("angle_liggghts_sd_deg"),
+        v.np, v.angle_liggghts_deg.size(), num("angle_ours_deg"), num("angle_ours_sd_deg"),
+        num("profile_rms_mm"));
+  }
+  return s;
+}
+
+ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
+                             const ValidateOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) throw InputError("burdencal validate", err);
+  const auto t0 = Clock::now();
+  const std::string mf = (fs::path(session) / "manifest.json").string();
+  const json manifest = io::ReadJsonFile(mf);
+  const sim::MaterialCard materials = card.Card();
+
+  // The heap photos, measured, grouped by condition (geometry, count, materials).
+  struct Condition {
+    HeapExperiment h;
+    std::vector<std::pair<size_t, RadialProfile>> photos;  // summary.heaps index, photo profile
+  };
+  std::vector<Condition> conditions;
+  ValidateSummary summary;
+  for (const auto& e : manifest.value("experiments", json::array())) {
+    if (!e.is_object() || e.value("type", "") != "heap") continue;
+    HeapExperiment h = ParseHeapExperiment(e, materials, mf, session);
+    if (h.n_particles == 0)
+      throw InputError(mf, fmt::format("experiment '{}': field 'n_particles' (or 'mass_kg') is "
+                                       "needed to validate the heap",
+                                       h.id));
+    materials.Pair(materials.MaterialIndex(h.material, "material"),
+                   materials.MaterialIndex(h.surface, "surface"));
+    MeasureHeapPhoto(&h);  // a photo that cannot be read is a bad session: InputError
+    HeapValidation v;
+    v.id = h.id;
+    v.angle_measured_deg = h.angle_deg;
+    v.angle_measured_u_deg = h.angle_u_deg;
+    v.n_particles = h.n_particles;
+    v.np = o.np;
+    Condition* same = nullptr;
+    for (auto& c : conditions) {
+      json a = c.h.ExperimentJson(), b = h.ExperimentJson();
+      a.erase("id"), b.erase("id");
+      if (a == b) same = &c;
+    }
+    if (!same) {
+      conditions.push_back({h, {}});
+      same = &conditions.back();
+    }
+    v.condition = same->h.id;
+    same->photos.emplace_back(summary.heaps.size(), h.profile);
+    summary.heaps.push_back(v);
+  }
+  if (summary.heaps.empty())
+    throw InputError(mf, "the session has no heap experiment to validate");
+
+  const int total = static_cast<int>(conditions.size()) * o.seeds;
+  int done = 0;
+  for (const auto& c : conditions) {
+    const HeapExperiment& h = c.h;
+    // The run's card: the heap's two materials and their pairs (as the calibration runs it).
+    json run_card = {
+        {"format", "burdencal.card/1"}, {"materials", json::object()}, {"pairs", json::object()}};
+    for (const auto& m : {h.material, h.surface})
+      run_card["materials"][m] = card.card["materials"][m];
+    for (const auto& [key, v] : card.card["pairs"].items()) {
+      const auto dash = key.find('-');
+      if (run_card["materials"].contains(key.substr(0, dash)) &&
+          run_card["materials"].contains(key.substr(dash + 1)))
+        run_card["pairs"][key] = v;
+    }
+    std::string slug = h.id;
+    for (char& ch : slug)
+      if (ch == '/' || ch == ' ') ch = '-';
+    for (int k = 1; k <= o.seeds; ++k) {
+      const fs::path dir = fs::path(o.work_dir) / slug / fmt::format("seed-{}", k);
+      const json inputs = {{"card", run_card},
+                           {"experiment", h.ExperimentJson()},
+                           {"params", json::object()},
+                           {"seed", k},
+                           {"rayleigh_fraction", 0.15},
+                           {"views", 4},
+                           {"px_per_particle", 12}};
+      const auto t_ours = Clock::now();
+      const HeapDemRun run = SimulateHeapDem(inputs, o.threads);
+      fs::create_directories(dir / "ours");
+      const json ours = MeasureHeapDem(run, inputs, o.threads, (dir / "ours").string());
+      const double wall_ours = std::chrono::duration<double>(Clock::now() - t_ours).count();
+
+      const fs::path lig = dir / "liggghts";
+      sim::LiggghtsMaterials lm;
+      lm.include_path = o.include_path;
+      lm.n_types = static_cast<int>(card.types.size());
+      lm.particle_type = card.TypeOf(h.material);
+      lm.surface_type = card.TypeOf(h.surface);
+      sim::WriteLiggghtsHeapDeck(run.card, run.options, run.heap, lig.string(), lm);
+      std::string cmd = "cd " + Quote(lig.string()) + " && ";
+      if (o.np > 1)
+        cmd += o.mpirun + (::geteuid() == 0 ? " --allow-run-as-root" : "") +
+               fmt::format(" --oversubscribe -np {} ", o.np);
+      cmd += o.liggghts + " -in in.heap > log.liggghts 2>&1";
+      const auto t_lig = Clock::now();
+      const int status = std::system(cmd.c_str());
+      const double wall_lig = std::chrono::duration<double>(Clock::now() - t_lig).count();
+      const fs::path log = lig / "log.liggghts";
+      if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || !fs::exists(lig / "final.dump"))
+        throw EngineError(fmt::format("LIGGGHTS failed on heap '{}' seed {}: {} (log: {})", h.id,
+                                      k, EngineErrorLine(log), log.string()));
+      const sim::HeapResult lr = sim::ReadLiggghtsHeap(lig.string());
+      const int expected = static_cast<int>(run.heap.x.size());
+      HeapViewOptions vo;
+      vo.dir = (lig / "views").string();
+      fs::create_directories(vo.dir);
+      vo.max_height_m = run.heap.orifice_height_m;
+      const double d = sim::DiameterOf(run.card, run.options);
+      const HeapObservables lo = MeasureSimulatedHeap(lr.x, lr.radius, d, vo);
+      for (const auto& [i, photo_profile] : c.photos) {
+        HeapValidation& v = summary.heaps[i];
+        v.angle_liggghts_deg.push_back(lo.angle_deg);
+        v.angle_ours_deg.push_back(ours["angle_deg"].get<double>());
+        v.profile_rms_mm.push_back(ProfileRmsMm(lo.profile, photo_profile));
+        v.n_lost_liggghts += std::max(0, expected - static_cast<int>(lr.x.size()));
+        v.wall_s += wall_lig;
+        v.wall_ours_s += wall_ours;
+      }
+      ++done;
+      if (o.progress) {
+        const double el = std::chrono::duration<double>(Clock::now() - t0).count();
+        o.progress(fmt::format(
+            "validate run {}/{}: {} seed {}: LIGGGHTS {:.2f} deg (np {}, {:.0f} s), ours {:.2f} "
+            "deg ({:.0f} s), measured {:.2f} deg; ETA {:.0f} s",
+            done, total, h.id, k, lo.angle_deg, o.np, wall_lig, ours["angle_deg"].get<double>(),
+            wall_ours, h.angle_deg, el / done * (total - done)));
+      }
+    }
+  }
+  summary.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  return summary;
+}
+
+}  // namespace burdencal::calib
