@@ -107,11 +107,10 @@ int RunValidate(const ValidateArgs& a) {
   o.np = a.np, o.seeds = a.seeds, o.threads = a.threads;
   const fs::path out = fs::absolute(a.out);
   o.work_dir = (out / "runs").string();
-  o.include_path = (out / "export" / "materials.in").string();
+  o.export_dir = (out / "export").string();
   std::string err;
   if (!o.IsValid(&err)) throw InputError("burdencal validate", err);
   o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
-  calib::WriteLiggghtsExport(e, (out / "export").string());
   try {
     const calib::ValidateSummary s = calib::ValidateCard(e, a.session, o);
     nlohmann::json j = s.ToJson();

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <array>
+#include <catch2/catch.hpp>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -16,6 +17,7 @@
 
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/heap.h"
+#include "burdencal/sim/liggghts.h"
 #include "burdencal/sim/scenarios.h"
 
 namespace burdencal::test {
@@ -116,6 +118,66 @@ inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<dou
     sum += imaging::MeasureHeap(view, ho).angle_deg;
   }
   return sum / 4;
+}
+
+// A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
+// (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
+inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos, int n,
+                                      const nlohmann::json& fit_block, bool liggghts = false) {
+  const auto dir = ScratchDir(name);
+  nlohmann::json card = PelletSteelCard(0.42, 0.4, 0.2);
+  card["pairs"]["pellet-pellet"]["rolling_friction"] = mu_r;
+  const sim::MaterialCard hidden = sim::MaterialCard::FromJson(card, "hidden");
+  nlohmann::json exps = nlohmann::json::array();
+  for (int k = 0; k < photos; ++k) {
+    sim::ScenarioOptions o = HeapScenario();
+    o.surface = 1;
+    sim::HeapOptions h = HeapRun(n);
+    h.seed = 500 + k;
+    sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
+    REQUIRE(hr.at_rest);
+    if (liggghts) {
+      // The same filling, time step and step counts run by LIGGGHTS (our --emit-liggghts deck
+      // on 2 MPI ranks); its heap is the one photographed.
+      const auto lig = dir / fmt::format("liggghts-{}", k);
+      sim::WriteLiggghtsHeapDeck(hidden, o, hr, lig.string());
+      const std::string cmd = "cd " + lig.string() +
+                              " && mpirun --allow-run-as-root --oversubscribe -np 2 liggghts -in "
+                              "in.heap > log.txt 2>&1";
+      REQUIRE(std::system(cmd.c_str()) == 0);
+      const sim::HeapResult l = sim::ReadLiggghtsHeap(lig.string());
+      REQUIRE(l.x.size() == hr.x.size());
+      hr.x = l.x, hr.radius = l.radius;
+    }
+    datasets::SideViewOptions vo;
+    vo.mm_per_px = 14.0 / 12;
+    const auto media = fmt::format("heap-{}/heap.png", k);
+    std::filesystem::create_directories(dir / fmt::format("heap-{}", k));
+    std::vector<sim::Vec3> x;
+    std::vector<double> r;
+    for (size_t i = 0; i < hr.x.size(); ++i)
+      if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
+    datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
+    exps.push_back({{"id", fmt::format("heap/p-{}", k)},
+                    {"type", "heap"},
+                    {"media", media},
+                    {"mm_per_px", vo.mm_per_px},
+                    {"material", "pellet"},
+                    {"surface", "steel"},
+                    {"n_particles", n}});
+  }
+  nlohmann::json manifest = {
+      {"format", "burdencal.session/1"},
+      {"name", name},
+      {"materials", card["materials"]},
+      {"known",
+       {{"pellet-pellet", {{"static_friction", 0.4}, {"restitution", 0.42}}},
+        {"pellet-steel",
+         {{"static_friction", 0.4}, {"rolling_friction", 0.2}, {"restitution", 0.42}}}}},
+      {"experiments", exps}};
+  if (!fit_block.is_null()) manifest["fit"] = fit_block;
+  std::ofstream(dir / "manifest.json") << manifest.dump(1);
+  return dir;
 }
 
 }  // namespace burdencal::test

@@ -101,66 +101,6 @@ TEST_CASE("run database: round trip through HDF5, failed runs kept, another prob
 }
 
 namespace {
-// A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
-// (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
-std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos, int n,
-                                      const json& fit_block, bool liggghts = false) {
-  const auto dir = test::ScratchDir(name);
-  json card = test::PelletSteelCard(0.42, 0.4, 0.2);
-  card["pairs"]["pellet-pellet"]["rolling_friction"] = mu_r;
-  const sim::MaterialCard hidden = sim::MaterialCard::FromJson(card, "hidden");
-  json exps = json::array();
-  for (int k = 0; k < photos; ++k) {
-    sim::ScenarioOptions o = test::HeapScenario();
-    o.surface = 1;
-    sim::HeapOptions h = test::HeapRun(n);
-    h.seed = 500 + k;
-    sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
-    REQUIRE(hr.at_rest);
-    if (liggghts) {
-      // The same filling, time step and step counts run by LIGGGHTS (our --emit-liggghts deck
-      // on 2 MPI ranks); its heap is the one photographed.
-      const auto lig = dir / fmt::format("liggghts-{}", k);
-      sim::WriteLiggghtsHeapDeck(hidden, o, hr, lig.string());
-      const std::string cmd = "cd " + lig.string() +
-                              " && mpirun --allow-run-as-root --oversubscribe -np 2 liggghts -in "
-                              "in.heap > log.txt 2>&1";
-      REQUIRE(std::system(cmd.c_str()) == 0);
-      const sim::HeapResult l = sim::ReadLiggghtsHeap(lig.string());
-      REQUIRE(l.x.size() == hr.x.size());
-      hr.x = l.x, hr.radius = l.radius;
-    }
-    datasets::SideViewOptions vo;
-    vo.mm_per_px = 14.0 / 12;
-    const auto media = fmt::format("heap-{}/heap.png", k);
-    std::filesystem::create_directories(dir / fmt::format("heap-{}", k));
-    std::vector<sim::Vec3> x;
-    std::vector<double> r;
-    for (size_t i = 0; i < hr.x.size(); ++i)
-      if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
-    datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
-    exps.push_back({{"id", fmt::format("heap/p-{}", k)},
-                    {"type", "heap"},
-                    {"media", media},
-                    {"mm_per_px", vo.mm_per_px},
-                    {"material", "pellet"},
-                    {"surface", "steel"},
-                    {"n_particles", n}});
-  }
-  json manifest = {
-      {"format", "burdencal.session/1"},
-      {"name", name},
-      {"materials", card["materials"]},
-      {"known",
-       {{"pellet-pellet", {{"static_friction", 0.4}, {"restitution", 0.42}}},
-        {"pellet-steel",
-         {{"static_friction", 0.4}, {"rolling_friction", 0.2}, {"restitution", 0.42}}}}},
-      {"experiments", exps}};
-  if (!fit_block.is_null()) manifest["fit"] = fit_block;
-  std::ofstream(dir / "manifest.json") << manifest.dump(1);
-  return dir;
-}
-
 // The fit of a test session on 2 threads, its database in the session folder.
 calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) {
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
@@ -180,7 +120,7 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
   // small enough to matter (< 0.1; four photos of 1000-sphere heaps leave about 0.65 deg of target
   // noise, about 0.05 in mu_r), at most 40 DEM runs, and the DEM rerun at the fitted point is
   // within max(0.5 deg, 2 se) of the photos (status converged).
-  const auto dir = MakeHeapSession("fit-identity", 0.25, 4, 1000, nullptr);
+  const auto dir = test::MakeHeapSession("fit-identity", 0.25, 4, 1000, nullptr);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   REQUIRE(p.free.size() == 1);
   CHECK(p.free[0].name == "pellet-pellet.rolling_friction");  // the default free parameter
@@ -216,7 +156,7 @@ TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with o
   // Three photos of LIGGGHTS heaps (1000 spheres, mu_r 0.3, from our deck and filling). The
   // fit runs only our engine. The claim, as for the identity fit: within 2.5 u of the truth
   // with u < 0.1, and our DEM at the fitted point reproduces the LIGGGHTS photos (converged).
-  const auto dir = MakeHeapSession("fit-liggghts", 0.3, 3, 1000, nullptr, true);
+  const auto dir = test::MakeHeapSession("fit-liggghts", 0.3, 3, 1000, nullptr, true);
   const calib::FitSummary s = FitSession(dir);
   INFO(s.ToJson().dump(1));
   CHECK(s.status == "converged");
@@ -232,14 +172,14 @@ TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the d
           "[physics]") {
   // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6
   // (1000-sphere heaps stand 3-5 deg steeper there than at 0.25).
-  const auto dir = MakeHeapSession("fit-steep", 0.6, 2, 1000, nullptr);
+  const auto dir = test::MakeHeapSession("fit-steep", 0.6, 2, 1000, nullptr);
   const calib::FitSummary s = FitSession(dir, 25);
   INFO(s.ToJson().dump(1));
   CHECK(s.params["pellet-pellet.rolling_friction"]["value"].get<double>() > 0.4);
 }
 
 TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2", "[cli]") {
-  const auto dir = MakeHeapSession("fit-bad", 0.3, 1, 300, nullptr);
+  const auto dir = test::MakeHeapSession("fit-bad", 0.3, 1, 300, nullptr);
   const json good = json::parse(test::Slurp(dir / "manifest.json"));
   auto try_manifest = [&](const json& m) {
     std::ofstream(dir / "manifest.json") << m.dump();
@@ -320,7 +260,7 @@ TEST_CASE(
     "fit CLI: kill -9 mid-fit, then fit again: finished runs reused, same result as an "
     "uninterrupted fit; runs lists the database",
     "[calib]") {
-  const auto dir = MakeHeapSession("fit-kill", 0.3, 1, 300, nullptr);
+  const auto dir = test::MakeHeapSession("fit-kill", 0.3, 1, 300, nullptr);
   const std::string cli = BURDENCAL_CLI;
   const auto db = dir / "a" / "runs.h5";
   const std::string cmd =
@@ -408,7 +348,7 @@ TEST_CASE(
     "complete, a second campaign runs nothing, fit uses the runs",
     "[calib][mpi]") {
   REQUIRE(std::system("command -v mpirun > /dev/null 2>&1") == 0);
-  const auto dir = MakeHeapSession("campaign", 0.3, 1, 300, nullptr);
+  const auto dir = test::MakeHeapSession("campaign", 0.3, 1, 300, nullptr);
   const auto db = dir / "campaign.h5";
   const std::string args =
       " campaign " + dir.string() + " --design 5 --db " + db.string() + " --threads 1";
@@ -450,7 +390,7 @@ TEST_CASE(
                     {"bounds",
                      {{"pellet-pellet.static_friction", {0.2, 0.6}},
                       {"pellet-pellet.rolling_friction", {0.0, 0.6}}}}};
-  const auto dir = MakeHeapSession("fit-two", 0.3, 2, 600, fit);
+  const auto dir = test::MakeHeapSession("fit-two", 0.3, 2, 600, fit);
   calib::FitOptions o;
   o.threads = 2;
   o.budget = 30;

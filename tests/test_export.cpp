@@ -273,3 +273,77 @@ TEST_CASE("export liggghts: the include runs in LIGGGHTS and acts as the card sa
   INFO("LIGGGHTS mass of 20 cones " << m[1] << " kg, ours " << 20 * 1050 * volume);
   CHECK(std::stod(m[1]) == Approx(20 * 1050 * volume).epsilon(0.01));
 }
+
+namespace {
+// The one-sided 95 % Student t quantile for n − 1 degrees of freedom (n = 2 … 6).
+double T95(size_t n) {
+  static const double t[] = {0, 0, 6.314, 2.920, 2.353, 2.132, 2.015};
+  return n < 7 ? t[n] : 1.645;
+}
+}  // namespace
+
+// `burdencal validate` on 2 MPI ranks: a session of one heap photo (our DEM at μr 0.3, 1000
+// spheres, a seed the validation does not use) and its own card. Every LIGGGHTS heap keeps all
+// its spheres, and LIGGGHTS with the exported include agrees with our DEM on the same five
+// fillings: the mean paired difference plus its one-sided 95 % bound is within 2°. (An export
+// that wrote half the rolling friction moves the difference to −11.5°; LIGGGHTS's heaps of this
+// size stand about 1° steeper than ours, the open cross-engine item of issue #10.)
+TEST_CASE("validate: the exported card in LIGGGHTS on 2 ranks reproduces our DEM's heaps",
+          "[calib][mpi][liggghts]") {
+  const auto session = test::MakeHeapSession("validate-session", 0.3, 1, 1000, nullptr);
+  json card = test::PelletSteelCard(0.42, 0.4, 0.2);
+  card["pairs"]["pellet-pellet"]["rolling_friction"] = 0.3;
+  const auto dir = test::ScratchDir("validate");
+  std::ofstream(dir / "card.json") << card.dump();
+  const auto r = test::RunCli(fmt::format("validate {} --session {} --np 2 --seeds 5 --threads 2 "
+                                          "--out {}",
+                                          (dir / "card.json").string(), session.string(),
+                                          (dir / "out").string()));
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  const json v = io::ReadJsonFile(dir / "out" / "validate.json");
+  REQUIRE(v["heaps"].size() == 1);
+  const json& h = v["heaps"][0];
+  CHECK(h["id"] == "heap/p-0");
+  CHECK(h["np"] == 2);
+  CHECK(h["seeds"] == 5);
+  CHECK(h["n_lost_liggghts"] == 0);
+  CHECK(h["angle_measured_deg"].get<double>() > 15);
+  for (const char* k : {"angle_liggghts_deg", "angle_ours_deg", "profile_rms_mm", "wall_s"})
+    CHECK(h[k].is_number());
+  const double d = h["liggghts_minus_ours_deg"], se = h["liggghts_minus_ours_se_deg"];
+  INFO("LIGGGHTS − ours: " << d << " ± " << se << " deg (5 paired fillings)");
+  CHECK(std::abs(d) + T95(5) * se <= 2.0);
+  CHECK(std::filesystem::exists(dir / "out" / "export" / "materials.in"));
+  CHECK(r.err.find("validate run 5/5") != std::string::npos);
+}
+
+TEST_CASE("validate: a LIGGGHTS failure is its own error line and exit 4; bad sessions exit 2",
+          "[calib][liggghts]") {
+  const auto session = test::MakeHeapSession("validate-fail", 0.3, 1, 300, nullptr);
+  const auto dir = test::ScratchDir("validate-fail-out");
+  // A negative Poisson ratio is physical for us and refused by LIGGGHTS.
+  json card = test::PelletSteelCard(0.42, 0.4, 0.2);
+  card["materials"]["steel"]["poisson_ratio"] = -0.1;
+  std::ofstream(dir / "card.json") << card.dump();
+  auto r = test::RunCli(fmt::format("validate {} --session {} --seeds 1 --out {}",
+                                    (dir / "card.json").string(), session.string(),
+                                    (dir / "out").string()));
+  CHECK(r.exit_code == 4);
+  CHECK(r.err.find("LIGGGHTS failed on heap 'heap/p-0' seed 1: ERROR: 0 <= poissonsRatio <= "
+                   "0.5 required") != std::string::npos);
+  CHECK(!std::filesystem::exists(dir / "out" / "validate.json"));
+  // A heap without its count cannot be rerun.
+  json manifest = io::ReadJsonFile(session / "manifest.json");
+  manifest["experiments"][0].erase("n_particles");
+  std::ofstream(session / "manifest.json") << manifest.dump();
+  std::ofstream(dir / "good.json") << test::PelletSteelCard(0.42, 0.4, 0.2).dump();
+  r = test::RunCli(fmt::format("validate {} --session {} --seeds 1 --out {}",
+                               (dir / "good.json").string(), session.string(),
+                               (dir / "out2").string()));
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("manifest.json: experiment 'heap/p-0': field 'n_particles'") !=
+        std::string::npos);
+  CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+  CHECK(!std::filesystem::exists(dir / "out2"));
+}

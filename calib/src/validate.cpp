@@ -68,8 +68,8 @@ bool ValidateOptions::IsValid(std::string* error) const {
   if (seeds < 1 || seeds > 100) return fail("--seeds must be in [1, 100]");
   if (threads < 1 || threads > 256) return fail("--threads must be in [1, 256]");
   if (work_dir.empty()) return fail("the work folder is required");
-  if (include_path.empty() || !fs::path(include_path).is_absolute())
-    return fail("the exported materials.in must be given by its absolute path");
+  if (export_dir.empty() || !fs::path(export_dir).is_absolute())
+    return fail("the export folder must be given by its absolute path");
   return true;
 }
 
@@ -179,6 +179,8 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
   if (summary.heaps.empty())
     throw InputError(mf, "the session has no heap experiment to validate");
 
+  // The session is read: the export the decks include is written now, not before.
+  WriteLiggghtsExport(card, o.export_dir);
   const int total = static_cast<int>(conditions.size()) * o.seeds;
   int done = 0;
   for (const auto& c : conditions) {
@@ -214,7 +216,7 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
 
       const fs::path lig = dir / "liggghts";
       sim::LiggghtsMaterials lm;
-      lm.include_path = o.include_path;
+      lm.include_path = (fs::path(o.export_dir) / "materials.in").string();
       lm.n_types = static_cast<int>(card.types.size());
       lm.particle_type = card.TypeOf(h.material);
       lm.surface_type = card.TypeOf(h.surface);

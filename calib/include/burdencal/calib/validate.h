@@ -29,8 +29,9 @@ struct ValidateOptions {
   int threads = 1;          // our DEM's threads
   std::string liggghts = "liggghts";
   std::string mpirun = "mpirun";
-  std::string work_dir;     // decks, dumps, logs and views (required)
-  std::string include_path; // the exported materials.in (required, absolute)
+  std::string work_dir;    // decks, dumps, logs and views (required)
+  std::string export_dir;  // where the LIGGGHTS export is written once the session is read
+                           // (required, absolute); the decks include its materials.in
   std::function<void(const std::string&)> progress;  // one line per finished run
   bool IsValid(std::string* error) const;
 };
