@@ -132,4 +132,34 @@ int RunValidate(const ValidateArgs& a) {
   return 0;
 }
 
+nlohmann::json RunExportStages(const std::string& card_path, const std::string& session,
+                               const std::string& out, int np, int seeds, int threads) {
+  const calib::ExportCard e =
+      calib::PrepareExport(io::ReadJsonFile(card_path), card_path, calib::ExportOptions());
+  const fs::path dir = fs::absolute(out) / "export";
+  calib::WriteLiggghtsExport(e, dir.string());
+  io::WriteJsonAtomic(dir / "card.json", calib::ExportJson(e));
+  calib::WriteHdf5Export(e, (dir / "card.h5").string());
+  nlohmann::json j = {{"export",
+                       {{"dir", dir.string()},
+                        {"completed_pairs", e.completed},
+                        {"unsupported", e.unsupported},
+                        {"dt_s", e.dt_s}}}};
+  std::cout << "export: " << dir.string() << " (materials.in, templates.in, types.json, "
+            << "card.json, card.h5; " << e.completed.size() << " pair(s) completed)\n";
+  if (seeds <= 0) return j;
+  calib::ValidateOptions o;
+  o.np = np, o.seeds = seeds, o.threads = threads;
+  o.work_dir = (fs::absolute(out) / "validate-runs").string();
+  o.export_dir = dir.string();
+  o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
+  const calib::ValidateSummary s = calib::ValidateCard(e, session, o);
+  nlohmann::json v = s.ToJson();
+  v["card"] = card_path, v["session"] = session, v["np"] = np, v["export"] = dir.string();
+  io::WriteJsonAtomic(fs::path(out) / "validate.json", v);
+  std::cout << s.BriefReport();
+  j["validate"] = v;
+  return j;
+}
+
 }  // namespace burdencal::cli

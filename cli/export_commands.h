@@ -3,6 +3,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -27,5 +28,12 @@ struct ValidateArgs {
 CLI::App* AddValidateCommand(CLI::App& app, ValidateArgs& a);
 // Returns the exit code: 0, or 4 when LIGGGHTS failed (its error line on stderr).
 int RunValidate(const ValidateArgs& a);
+
+// The export and validation stages of `burdencal run` on its fitted card: OUT/export (the
+// LIGGGHTS include and templates, card.json, card.h5), then, when `seeds` > 0, the card in
+// LIGGGHTS on `np` ranks on every heap of the session (OUT/validate.json). Returns what
+// results.json records; calib::EngineError when LIGGGHTS fails.
+nlohmann::json RunExportStages(const std::string& card_path, const std::string& session,
+                               const std::string& out, int np, int seeds, int threads);
 
 }  // namespace burdencal::cli

@@ -55,9 +55,8 @@ json CardScope(const calib::CalibrationProblem& problem, const json& measured) {
 }
 }  // namespace
 
-FitStageResult FitStage(const std::string& session, const json& measured,
-                        const std::string& out, const std::string& db_arg, int budget, int threads,
-                        int seeds) {
+FitStageResult FitStage(const std::string& session, const json& measured, const std::string& out,
+                        const std::string& db_arg, int budget, int threads, int seeds) {
   calib::FitOptions o;
   o.budget = budget, o.threads = threads, o.verify_seeds = seeds;
   o.scratch = (fs::path(out) / ".runs").string();
@@ -100,8 +99,7 @@ FitStageResult FitStage(const std::string& session, const json& measured,
 int RunFit(const FitArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
   const json measured = imaging::RunSession(a.session);
-  const FitStageResult r =
-      FitStage(a.session, measured, a.out, a.db, a.budget, a.threads, a.seeds);
+  const FitStageResult r = FitStage(a.session, measured, a.out, a.db, a.budget, a.threads, a.seeds);
   if (a.json)
     std::cout << r.fit.dump(2) << "\n";
   else

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "bench_dem.h"
+#include "burdencal/calib/validate.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/drop.h"
 #include "burdencal/imaging/fit.h"
@@ -238,7 +239,7 @@ int main(int argc, char** argv) {
   auto* run =
       app.add_subcommand("run", "measure every experiment of a lab session (manifest.json)");
   std::string run_session, run_out, run_db;
-  int run_budget = 40, run_threads = 2, run_seeds = 3;
+  int run_budget = 40, run_threads = 2, run_seeds = 3, run_validate_seeds = 3, run_np = 2;
   run->add_option("SESSION", run_session, "session folder with manifest.json")->required();
   run->add_option("--out", run_out, "output folder (results.json, card.json, fit.json)")
       ->required();
@@ -249,6 +250,9 @@ int main(int argc, char** argv) {
   run->add_option("--seeds", run_seeds, "fit stage: seeds of the DEM verification")
       ->capture_default_str();
   run->add_option("--db", run_db, "fit stage: run database (default OUT/runs.h5)");
+  run->add_option("--validate-seeds", run_validate_seeds,
+                  "validate stage: fillings per heap in LIGGGHTS and our DEM (0: no validation)");
+  run->add_option("--np", run_np, "validate stage: LIGGGHTS ranks (mpirun -np N)");
 
   burdencal::cli::SimArgs sim_args;
   auto* simcmd = burdencal::cli::AddSimCommand(app, sim_args);
@@ -414,8 +418,22 @@ int main(int argc, char** argv) {
                 id, v["angle_deg_mean"].get<double>(), v["angle_deg_sd"].get<double>(),
                 v["n_seeds"].get<int>(), v["angle_measured_deg"].get<double>());
       }
+      // The export and validate stages: the fitted card for LIGGGHTS, then in LIGGGHTS.
+      if (fit && fit->summary.ExitCode() == 0) {
+        try {
+          results.update(burdencal::cli::RunExportStages(
+              (std::filesystem::path(run_out) / "card.json").string(), run_session, run_out, run_np,
+              run_validate_seeds, run_threads));
+        } catch (const burdencal::calib::EngineError& e) {
+          io::WriteJsonAtomic(std::filesystem::path(run_out) / "results.json", results);
+          std::cerr << "burdencal: " << e.what() << "\n";
+          return 4;
+        }
+        io::WriteJsonAtomic(std::filesystem::path(run_out) / "results.json", results);
+      }
       std::cout << "wrote " << (std::filesystem::path(run_out) / "results.json").string()
-                << (fit ? ", card.json (fitted), fit.json and runs.h5\n" : " and card.json\n");
+                << (fit ? ", card.json (fitted), fit.json and runs.h5" : " and card.json")
+                << (results.contains("validate") ? ", export/ and validate.json\n" : "\n");
       if (failed) return 4;
       if (fit && fit->summary.ExitCode() != 0) return fit->summary.ExitCode();
     } else if (*synth) {

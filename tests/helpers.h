@@ -122,8 +122,9 @@ inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<dou
 
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
 // (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
-inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos, int n,
-                                      const nlohmann::json& fit_block, bool liggghts = false) {
+inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos,
+                                             int n, const nlohmann::json& fit_block,
+                                             bool liggghts = false) {
   const auto dir = ScratchDir(name);
   nlohmann::json card = PelletSteelCard(0.42, 0.4, 0.2);
   card["pairs"]["pellet-pellet"]["rolling_friction"] = mu_r;

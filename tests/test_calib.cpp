@@ -321,14 +321,14 @@ TEST_CASE(
   CHECK(fit["status"] == "converged");
   CHECK(fit["n_dem_runs"] == 0);  // every run is in the shipped database
   CHECK(fit["n_dem_runs_reused"].get<int>() >= 11);
-  // The sinter photos are our DEM's heaps at mu_r = 0.38 (specs/dem): the fit is consistent
-  // with it within 2.5 of its own u, and u is well below the spread of the prior (a uniform
-  // [0, 0.8] has sd 0.23): at mu_s 0.76 the angle of spheres rises slowly with mu_r (thesis
-  // Fig. 27c), so three photos pin it only to about ±0.1.
+  // The sinter photos are our DEM's heaps at mu_r = 0.38 (specs/dem). At mu_s 0.76 the angle
+  // of spheres rises slowly with mu_r (thesis Fig. 27c), so three photos of 2000 spheres pin it
+  // only coarsely: the claim is |fit − truth| + its one-sided 95 % bound (1.645 u) ≤ 0.2,
+  // against the prior's spread of 0.8.
   const double mu = fit["params"]["sinter-sinter.rolling_friction"]["value"];
   const double u = fit["params"]["sinter-sinter.rolling_friction"]["u"];
-  CHECK(std::abs(mu - 0.38) <= 2.5 * u);
-  CHECK(u < 0.15);
+  INFO("fitted " << mu << " ± " << u << " (truth 0.38)");
+  CHECK(std::abs(mu - 0.38) + 1.645 * u <= 0.2);
   // The reported value is the verified point.
   CHECK(fit["verified"]["heap/sinter-01"]["params"]["sinter-sinter.rolling_friction"] == mu);
   CHECK(fit["validation"].contains("heap/pellet-01"));
@@ -341,6 +341,23 @@ TEST_CASE(
   CHECK(results.contains("fit"));
   CHECK(std::filesystem::exists(out / "runs.h5"));
   CHECK(r.out.find("sinter-sinter.rolling_friction") != std::string::npos);
+  // The export and validate stages: the fitted card for LIGGGHTS, then run in it on 2 ranks
+  // with the same 3 fillings as our DEM, every heap photo read by the same operator.
+  for (const char* f : {"materials.in", "templates.in", "types.json", "card.json", "card.h5"})
+    CHECK(std::filesystem::exists(out / "export" / f));
+  const json v = json::parse(test::Slurp(out / "validate.json"));
+  REQUIRE(v["heaps"].size() == 4);
+  for (const auto& h : v["heaps"]) {
+    INFO(h.dump());
+    CHECK(h["np"] == 2);
+    CHECK(h["seeds"] == 3);
+    CHECK(h["angle_liggghts_deg"].is_number());
+    CHECK(h["angle_ours_deg"].is_number());
+    // Strays only (bouncers that left LIGGGHTS's box, reported): under 1 % of the spheres.
+    CHECK(h["n_lost_liggghts"].get<int>() <= 0.01 * 3 * h["n_particles"].get<int>());
+  }
+  CHECK(results["validate"]["heaps"].size() == 4);
+  CHECK(results["export"]["completed_pairs"].size() == 2);  // pellet-sinter, steel-steel
 }
 
 TEST_CASE(

@@ -295,10 +295,10 @@ TEST_CASE("validate: the exported card in LIGGGHTS on 2 ranks reproduces our DEM
   card["pairs"]["pellet-pellet"]["rolling_friction"] = 0.3;
   const auto dir = test::ScratchDir("validate");
   std::ofstream(dir / "card.json") << card.dump();
-  const auto r = test::RunCli(fmt::format("validate {} --session {} --np 2 --seeds 5 --threads 2 "
-                                          "--out {}",
-                                          (dir / "card.json").string(), session.string(),
-                                          (dir / "out").string()));
+  const auto r = test::RunCli(
+      fmt::format("validate {} --session {} --np 2 --seeds 5 --threads 2 "
+                  "--out {}",
+                  (dir / "card.json").string(), session.string(), (dir / "out").string()));
   INFO(r.err);
   REQUIRE(r.exit_code == 0);
   const json v = io::ReadJsonFile(dir / "out" / "validate.json");

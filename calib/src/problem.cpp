@@ -146,7 +146,8 @@ imaging::HeapSummary MeasureHeapPhoto(HeapExperiment* h) {
   imaging::HeapOptions ho;
   ho.mm_per_px = h->mm_per_px;
   const imaging::HeapSummary s = imaging::MeasureHeap(h->media, ho);
-  if (!(s.mm_per_px > 0)) throw InputError(h->media, "the heap photo has no scale (give mm_per_px)");
+  if (!(s.mm_per_px > 0))
+    throw InputError(h->media, "the heap photo has no scale (give mm_per_px)");
   h->angle_deg = s.angle_deg, h->angle_u_deg = s.angle_u_deg;
   h->angle_left_deg = s.angle_left_deg, h->angle_right_deg = s.angle_right_deg;
   std::vector<std::pair<double, double>> prof;

@@ -123,8 +123,8 @@ std::string ValidateSummary::BriefReport() const {
     s += fmt::format(
         "  {:<20} measured {:.2f}  LIGGGHTS {} ± {} (np {}, n = {})  ours {} ± {}  profile "
         "rms {} mm\n",
-        v.id, v.angle_measured_deg, num("angle_liggghts_deg"), num("angle_liggghts_sd_deg"),
-        v.np, v.angle_liggghts_deg.size(), num("angle_ours_deg"), num("angle_ours_sd_deg"),
+        v.id, v.angle_measured_deg, num("angle_liggghts_deg"), num("angle_liggghts_sd_deg"), v.np,
+        v.angle_liggghts_deg.size(), num("angle_ours_deg"), num("angle_ours_sd_deg"),
         num("profile_rms_mm"));
   }
   return s;
@@ -176,8 +176,7 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
     same->photos.emplace_back(summary.heaps.size(), h.profile);
     summary.heaps.push_back(v);
   }
-  if (summary.heaps.empty())
-    throw InputError(mf, "the session has no heap experiment to validate");
+  if (summary.heaps.empty()) throw InputError(mf, "the session has no heap experiment to validate");
 
   // The session is read: the export the decks include is written now, not before.
   WriteLiggghtsExport(card, o.export_dir);
@@ -201,12 +200,9 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
       if (ch == '/' || ch == ' ') ch = '-';
     for (int k = 1; k <= o.seeds; ++k) {
       const fs::path dir = fs::path(o.work_dir) / slug / fmt::format("seed-{}", k);
-      const json inputs = {{"card", run_card},
-                           {"experiment", h.ExperimentJson()},
-                           {"params", json::object()},
-                           {"seed", k},
-                           {"rayleigh_fraction", 0.15},
-                           {"views", 4},
+      const json inputs = {{"card", run_card},          {"experiment", h.ExperimentJson()},
+                           {"params", json::object()},  {"seed", k},
+                           {"rayleigh_fraction", 0.15}, {"views", 4},
                            {"px_per_particle", 12}};
       const auto t_ours = Clock::now();
       const HeapDemRun run = SimulateHeapDem(inputs, o.threads);
@@ -231,8 +227,8 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
       const double wall_lig = std::chrono::duration<double>(Clock::now() - t_lig).count();
       const fs::path log = lig / "log.liggghts";
       if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || !fs::exists(lig / "final.dump"))
-        throw EngineError(fmt::format("LIGGGHTS failed on heap '{}' seed {}: {} (log: {})", h.id,
-                                      k, EngineErrorLine(log), log.string()));
+        throw EngineError(fmt::format("LIGGGHTS failed on heap '{}' seed {}: {} (log: {})", h.id, k,
+                                      EngineErrorLine(log), log.string()));
       const sim::HeapResult lr = sim::ReadLiggghtsHeap(lig.string());
       const int expected = static_cast<int>(run.heap.x.size());
       HeapViewOptions vo;

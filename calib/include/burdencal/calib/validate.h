@@ -24,9 +24,9 @@ class EngineError : public std::runtime_error {
 };
 
 struct ValidateOptions {
-  int np = 1;               // LIGGGHTS ranks; > 1 runs `mpirun -np np liggghts`
-  int seeds = 3;            // fillings per heap condition (the target is a mean of >= 3)
-  int threads = 1;          // our DEM's threads
+  int np = 1;       // LIGGGHTS ranks; > 1 runs `mpirun -np np liggghts`
+  int seeds = 3;    // fillings per heap condition (the target is a mean of >= 3)
+  int threads = 1;  // our DEM's threads
   std::string liggghts = "liggghts";
   std::string mpirun = "mpirun";
   std::string work_dir;    // decks, dumps, logs and views (required)
@@ -41,7 +41,7 @@ struct HeapValidation {
   std::string id, condition;  // condition: the first photo of its geometry (runs shared)
   double angle_measured_deg = 0, angle_measured_u_deg = 0;
   std::vector<double> angle_liggghts_deg, angle_ours_deg;  // per seed
-  std::vector<double> profile_rms_mm;                       // LIGGGHTS vs photo, per seed
+  std::vector<double> profile_rms_mm;                      // LIGGGHTS vs photo, per seed
   int n_particles = 0, n_lost_liggghts = 0;  // LIGGGHTS: spheres missing from the final dump
   double wall_s = 0, wall_ours_s = 0;        // LIGGGHTS's and our total over the seeds
   int np = 1;
