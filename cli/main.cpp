@@ -28,6 +28,7 @@
 #include "campaign_command.h"
 #include "export_commands.h"
 #include "fit_commands.h"
+#include "furnace_command.h"
 #include "sim_commands.h"
 
 using nlohmann::json;
@@ -264,6 +265,8 @@ int main(int argc, char** argv) {
   auto* exportcmd = burdencal::cli::AddExportCommand(app, export_args);
   burdencal::cli::ValidateArgs validate_args;
   auto* validatecmd = burdencal::cli::AddValidateCommand(app, validate_args);
+  burdencal::cli::FurnaceArgs furnace_args;
+  auto* furnacecmd = burdencal::cli::AddFurnaceCommand(app, furnace_args);
   burdencal::cli::RunsArgs runs_args;
   auto* runscmd = burdencal::cli::AddRunsCommand(app, runs_args);
   burdencal::cli::BenchArgs bench_args;
@@ -370,6 +373,8 @@ int main(int argc, char** argv) {
       burdencal::cli::RunExport(export_args);
     } else if (*validatecmd) {
       return burdencal::cli::RunValidate(validate_args);
+    } else if (furnacecmd->parsed()) {
+      burdencal::cli::RunFurnace(furnace_args);
     } else if (*runscmd) {
       burdencal::cli::RunRuns(runs_args);
     } else if (*simcmd) {

@@ -419,10 +419,16 @@ json TypesJson(const ExportCard& e) {
     if (e.particle[k]) {
       t["shape"] = m.shape;
       t["diameter_m"] = m.diameter_m;
-      t["volume_m3"] =
-          m.shape == "sphere"
-              ? kPi / 6 * m.diameter_m * m.diameter_m * m.diameter_m
-              : sim::TemplateFor(card, card.MaterialIndex(m.name, "types")).union_props.volume;
+      if (m.shape == "sphere") {
+        t["volume_m3"] = kPi / 6 * m.diameter_m * m.diameter_m * m.diameter_m;
+      } else {
+        // A multisphere body: the template's volume, its member count (a member dump shares
+        // the volume) and the sphericity of the solid it stands for (Eq. 1; 1 for a clump).
+        const sim::ClumpTemplate ct = sim::TemplateFor(card, card.MaterialIndex(m.name, "types"));
+        t["volume_m3"] = ct.union_props.volume;
+        t["n_spheres"] = ct.spheres.size();
+        t["sphericity"] = ct.sphericity > 0 ? ct.sphericity : 1.0;
+      }
     }
     j["types"][std::to_string(k + 1)] = t;
   }
