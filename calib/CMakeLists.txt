@@ -10,6 +10,7 @@ add_library(burdencal_calib
   src/export.cpp
   src/validate.cpp
   src/furnace.cpp
+  src/furnace_deck.cpp
 )
 target_include_directories(burdencal_calib PUBLIC include)
 target_link_libraries(burdencal_calib PUBLIC burdencal_sim burdencal_imaging burdencal_datasets

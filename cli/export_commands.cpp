@@ -32,6 +32,23 @@ CLI::App* AddExportCommand(CLI::App& app, ExportArgs& a) {
   cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction,
                   "recommended step as a fraction of the Rayleigh time (default: the heap "
                   "calibration's 0.15)");
+  cmd->add_option("--template", a.template_kind,
+                  "slot-throat | sector-throat: a burden-charging deck (Table 6) instead")
+      ->check(CLI::IsMember({"slot-throat", "sector-throat"}));
+  cmd->add_option("--radius-m", a.deck.radius_m, "template: throat radius (2 m)");
+  cmd->add_option("--scale", a.deck.scale, "template: lengths x scale for small runs (1)");
+  cmd->add_option("--slot-width-m", a.deck.slot_width_m, "slot-throat: width (0.1 m)");
+  cmd->add_option("--matrix", a.deck.matrix,
+                  "template: charging matrix, layers of C or O with chute angles (deg from the "
+                  "vertical), e.g. \"C:34,32,30;O:33,31\"");
+  cmd->add_option("--layers", a.deck.layers, "template: layers to charge (4)");
+  cmd->add_option("--layer-thickness-m", a.deck.layer_thickness_m,
+                  "template: layer thickness before scaling (0.2 m)");
+  cmd->add_option("--descent", a.deck.descent, "template: uniform | center-fast | wall-fast");
+  cmd->add_option("--descent-ratio", a.deck.descent_ratio, "template: Vc/Vw or Vw/Vc (2)");
+  cmd->add_option("--ore", a.deck.ore, "template: the ore material (default: the first ore)");
+  cmd->add_option("--coke", a.deck.coke, "template: the coke material (default: the first coke)");
+  cmd->add_option("--wall", a.deck.wall, "template: the wall material (default: the first wall)");
   return cmd;
 }
 
@@ -57,6 +74,14 @@ void RunExport(const ExportArgs& a) {
   calib::ExportOptions o = ExportOptionsOf(a.pairs, a.roles, a.no_derive);
   o.rayleigh_fraction = a.rayleigh_fraction;
   const calib::ExportCard e = calib::PrepareExport(io::ReadJsonFile(a.card), a.card, o);
+  if (!a.template_kind.empty()) {
+    calib::FurnaceDeckOptions d = a.deck;
+    d.kind = a.template_kind;
+    const std::string deck = calib::WriteFurnaceDeck(e, d, a.out);
+    std::cout << "wrote " << deck << " (with materials.in, templates.in, types.json, README.txt"
+              << "); run: cd " << a.out << " && mpirun -np N liggghts -in in.furnace\n";
+    return;
+  }
   // Every output is composed and checked before the first is written.
   std::vector<std::string> written;
   for (const auto& f : a.formats) {

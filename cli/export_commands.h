@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "burdencal/calib/furnace_deck.h"
+
 namespace burdencal::cli {
 
 struct ExportArgs {
@@ -14,6 +16,8 @@ struct ExportArgs {
   std::vector<std::string> formats{"liggghts"}, pairs, roles;
   bool no_derive = false;
   double rayleigh_fraction = 0.15;
+  std::string template_kind;  // --template slot-throat | sector-throat
+  calib::FurnaceDeckOptions deck;
 };
 CLI::App* AddExportCommand(CLI::App& app, ExportArgs& a);
 void RunExport(const ExportArgs& a);

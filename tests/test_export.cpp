@@ -7,6 +7,7 @@
 #include <regex>
 
 #include "burdencal/calib/export.h"
+#include "burdencal/calib/furnace.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/clump.h"
@@ -16,6 +17,7 @@ using namespace burdencal;
 using json = nlohmann::json;
 
 namespace {
+constexpr double kPi = 3.14159265358979323846;
 
 // Pellets and sinter spheres, cone-shaped coke, a steel wall; pellet–sinter and every coke
 // unlike pair left out (the export derives them), steel–steel left out (unused).
@@ -346,4 +348,136 @@ TEST_CASE("validate: a LIGGGHTS failure is its own error line and exit 4; bad se
         std::string::npos);
   CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
   CHECK(!std::filesystem::exists(dir / "out2"));
+}
+
+namespace {
+// Pellets (ore, 11 mm), coke (25 mm spheres) and steel walls: Table 6's materials, spheres.
+json ThroatCard() {
+  json c = FurnaceCard();
+  c["materials"].erase("sinter");
+  c["materials"]["pellet"]["shape"]["diameter_m"] = 0.011;
+  c["materials"]["coke"]["shape"] = {{"kind", "sphere"}, {"diameter_m", 0.025}};
+  c["pairs"].erase("sinter-sinter");
+  c["pairs"].erase("steel-sinter");
+  return c;
+}
+
+// Runs DIR/in.furnace on 2 ranks; returns the log.
+std::string RunFurnaceDeck(const std::filesystem::path& dir) {
+  const std::string cmd = "cd " + dir.string() +
+                          " && mpirun --allow-run-as-root --oversubscribe -np 2 liggghts -in "
+                          "in.furnace > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  REQUIRE(std::filesystem::exists(dir / "final.dump"));
+  return test::Slurp(dir / "log.liggghts");
+}
+
+// The particles each layer's comment in the deck asks for, in order.
+std::vector<long> RequestedPerLayer(const std::filesystem::path& deck) {
+  std::vector<long> n;
+  std::stringstream in(test::Slurp(deck));
+  std::smatch m;
+  for (std::string line; std::getline(in, line);)
+    if (std::regex_search(line, m, std::regex(R"(^# layer \d+: \w+ \(\w+\), (\d+) particles)")))
+      n.push_back(std::stol(m[1]));
+  return n;
+}
+}  // namespace
+
+// The charging templates run to completion in LIGGGHTS on 2 ranks, scaled to 0.15 of a 2 m
+// throat: a slot with uniform descent (the bottom lowered one layer per layer) and a 60° sector
+// with the centre descending twice as fast (particles deleted at the bottom's centre). Every
+// particle a layer asks for is charged (the slot loses none), the bed's layers read coke under
+// ore, and `furnace analyze` weighs the final dump as the charged counts say.
+TEST_CASE("export --template: slot and sector charging decks run on 2 ranks",
+          "[physics][liggghts][mpi]") {
+  const auto dir = test::ScratchDir("throat");
+  std::ofstream(dir / "card.json") << ThroatCard().dump();
+  const std::string card = (dir / "card.json").string();
+  auto r =
+      test::RunCli(fmt::format("export {} --template slot-throat --scale 0.15 --layers 2 "
+                               "--out {}",
+                               card, (dir / "slot").string()));
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  std::string log = RunFurnaceDeck(dir / "slot");
+  CHECK(log.find("2 by 1 by 1 MPI processor grid") != std::string::npos);  // y is thin
+  const auto want = RequestedPerLayer(dir / "slot" / "in.furnace");
+  REQUIRE(want.size() == 2);
+  const calib::DumpSnapshot slot = calib::ReadLiggghtsDump((dir / "slot" / "final.dump").string());
+  const json types = io::ReadJsonFile(dir / "slot" / "types.json");
+  const int t_coke = types["materials"]["coke"], t_ore = types["materials"]["pellet"];
+  const long n_coke = std::count(slot.type.begin(), slot.type.end(), t_coke);
+  const long n_ore = std::count(slot.type.begin(), slot.type.end(), t_ore);
+  INFO("coke " << n_coke << " of " << want[0] << ", ore " << n_ore << " of " << want[1]);
+  CHECK(n_coke >= want[0] - 1);  // a ring's share is rounded down
+  CHECK(n_ore >= want[1] - 3);
+  double zmin = 1e9;
+  for (double z : slot.z) zmin = std::min(zmin, z);
+  CHECK(zmin < -0.06 + 0.0125 + 1e-3);  // the bottom went down two layers of 0.03 m
+  r =
+      test::RunCli(fmt::format("furnace analyze {} --types {} --geometry slot:0.1 --radial-boxes "
+                               "5 --out {}",
+                               (dir / "slot" / "final.dump").string(),
+                               (dir / "slot" / "types.json").string(), (dir / "an").string()));
+  REQUIRE(r.exit_code == 0);
+  const json f = io::ReadJsonFile(dir / "an" / "furnace.json");
+  const double v_ore = kPi / 6 * std::pow(0.011, 3), v_coke = kPi / 6 * std::pow(0.025, 3);
+  CHECK(f["ore_to_coke_total"].get<double>() ==
+        Approx(n_ore * 3990 * v_ore / (n_coke * 1050 * v_coke)));
+  CHECK(f["layers"].front()["role"] == "coke");
+  CHECK(f["layers"].back()["role"] != "coke");
+
+  r =
+      test::RunCli(fmt::format("export {} --template sector-throat --scale 0.15 --layers 2 "
+                               "--descent center-fast --out {}",
+                               card, (dir / "sector").string()));
+  REQUIRE(r.exit_code == 0);
+  log = RunFurnaceDeck(dir / "sector");
+  CHECK(log.find("2 by 1 by 1 MPI processor grid") != std::string::npos);
+  long deleted = 0;
+  const std::regex deleted_line(R"(Deleted (\d+) atoms)");
+  for (auto it = std::sregex_iterator(log.begin(), log.end(), deleted_line);
+       it != std::sregex_iterator(); ++it)
+    deleted += std::stol((*it)[1]);
+  CHECK(deleted > 0);  // the centre's extra descent
+  const calib::DumpSnapshot sec = calib::ReadLiggghtsDump((dir / "sector" / "final.dump").string());
+  for (size_t i = 0; i < sec.x.size(); ++i) {  // inside the 60° sector of radius 0.3 m
+    CHECK(std::hypot(sec.x[i], sec.y[i]) <= 0.3 + 1e-3);
+    CHECK(sec.y[i] >= -1e-3);
+    CHECK(sec.y[i] <= std::tan(kPi / 3) * sec.x[i] + 0.02);
+  }
+}
+
+TEST_CASE("export --template: bad matrices and cards are one-line errors", "[unit][cli]") {
+  const auto dir = test::ScratchDir("throat-bad");
+  std::ofstream(dir / "card.json") << ThroatCard().dump();
+  json no_coke = FurnaceCard();
+  no_coke["materials"]["coke"]["shape"] = {{"kind", "sphere"}, {"diameter_m", 0.025}};
+  const struct {
+    std::string args, expect;
+  } bad[] = {
+      {"--matrix \"C:34;X:30\"", "--matrix: 'X:30'"},
+      {"--matrix \"C:34,95\"", "a chute angle is a number in [0, 80)"},
+      {"--descent sideways", "--descent must be uniform"},
+      {"--scale 2", "--scale in (0, 1]"},
+      {"--ore steel", "materials.steel is a wall"},
+  };
+  for (const auto& c : bad) {
+    INFO(c.args);
+    const auto r =
+        test::RunCli(fmt::format("export {} --template sector-throat {} --out {}",
+                                 (dir / "card.json").string(), c.args, (dir / "out").string()));
+    CHECK(r.exit_code == 2);
+    CHECK(r.err.find(c.expect) != std::string::npos);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+    CHECK(!std::filesystem::exists(dir / "out"));
+  }
+  // The cone coke of FurnaceCard: the templates take spheres.
+  std::ofstream(dir / "cone.json") << FurnaceCard().dump();
+  const auto r = test::RunCli(fmt::format("export {} --template slot-throat --out {}",
+                                          (dir / "cone.json").string(), (dir / "out").string()));
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("materials.coke.shape.kind: the furnace templates take spheres") !=
+        std::string::npos);
 }
