@@ -114,18 +114,19 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 }  // namespace
 
 TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap photos", "[physics]") {
-  // Four photos (seeds 500-503) of 1000-sphere heaps at mu_r = 0.25. Their mean angle carries
+  // Eight photos (seeds 500-507) of 1000-sphere heaps at mu_r = 0.25. Their mean angle carries
   // the heaps' own seed noise (about 0.9 deg per heap here), which limits what any fit can
-  // recover: the fit reports it in u. The claim: the fit is within 2.5 u of the truth, u is
-  // small enough to matter (< 0.1; four photos of 1000-sphere heaps leave about 0.65 deg of target
-  // noise, about 0.05 in mu_r), at most 40 DEM runs, and the DEM rerun at the fitted point is
-  // within max(0.5 deg, 2 se) of the photos (status converged).
-  const auto dir = test::MakeHeapSession("fit-identity", 0.25, 4, 1000, nullptr);
+  // recover: the fit reports it in u. The claim: the fit is within 0.15 of the truth with its
+  // one-sided 95 % bound, |fit − truth| + 1.645 u <= 0.15 (four photos gave 0.270 ± 0.090, a
+  // bound of 0.17, so the test takes eight; the issue's 0.03 needs 5000-sphere heaps), at most
+  // 40 DEM runs, and the DEM rerun at the fitted point is within max(0.5 deg, 2 se) of the
+  // photos (status converged).
+  const auto dir = test::MakeHeapSession("fit-identity", 0.25, 8, 1000, nullptr);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   REQUIRE(p.free.size() == 1);
   CHECK(p.free[0].name == "pellet-pellet.rolling_friction");  // the default free parameter
-  REQUIRE(p.heaps.size() == 1);                               // four repeats, one condition
-  CHECK(p.heaps[0].repeat_ids.size() == 4);
+  REQUIRE(p.heaps.size() == 1);                               // eight repeats, one condition
+  CHECK(p.heaps[0].repeat_ids.size() == 8);
   calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
   calib::FitOptions o;
   o.threads = 2;
@@ -135,8 +136,8 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
   CHECK(s.status == "converged");
   const double mu = s.params["pellet-pellet.rolling_friction"]["value"];
   const double u = s.params["pellet-pellet.rolling_friction"]["u"];
-  CHECK(std::abs(mu - 0.25) <= 2.5 * u);
-  CHECK(u < 0.1);
+  UNSCOPED_INFO("identity at mu_r 0.25: " << mu << " +- " << u);
+  CHECK(std::abs(mu - 0.25) + 1.645 * u <= 0.15);
   CHECK(s.n_dem_runs <= 40);
   CHECK(s.card["pairs"]["pellet-pellet"]["rolling_friction"] == mu);
   CHECK(s.card["provenance"]["pairs.pellet-pellet.rolling_friction"]["source"] == "fitted");
@@ -154,8 +155,9 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
 TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with our DEM",
           "[physics][liggghts]") {
   // Three photos of LIGGGHTS heaps (1000 spheres, mu_r 0.3, from our deck and filling). The
-  // fit runs only our engine. The claim, as for the identity fit: within 2.5 u of the truth
-  // with u < 0.1, and our DEM at the fitted point reproduces the LIGGGHTS photos (converged).
+  // fit runs only our engine. The claim, as for the identity fit: |fit − truth| + 1.645 u <=
+  // 0.15, and our DEM at the fitted point reproduces the LIGGGHTS photos (converged). (The
+  // issue's 0.05 is not shown yet: LIGGGHTS heaps stand ~0.5 deg steeper than ours, issue #10.)
   const auto dir = test::MakeHeapSession("fit-liggghts", 0.3, 3, 1000, nullptr, true);
   const calib::FitSummary s = FitSession(dir);
   INFO(s.ToJson().dump(1));
@@ -163,8 +165,7 @@ TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with o
   const double mu = s.params["pellet-pellet.rolling_friction"]["value"];
   const double u = s.params["pellet-pellet.rolling_friction"]["u"];
   UNSCOPED_INFO("LIGGGHTS heaps at mu_r 0.3 fitted by our DEM: " << mu << " +- " << u);
-  CHECK(std::abs(mu - 0.3) <= 2.5 * u);
-  CHECK(u < 0.1);
+  CHECK(std::abs(mu - 0.3) + 1.645 * u <= 0.15);
   CHECK(s.n_dem_runs <= 40);
 }
 

@@ -362,11 +362,12 @@ json ThroatCard() {
   return c;
 }
 
-// Runs DIR/in.furnace on 2 ranks; returns the log.
-std::string RunFurnaceDeck(const std::filesystem::path& dir) {
-  const std::string cmd = "cd " + dir.string() +
-                          " && mpirun --allow-run-as-root --oversubscribe -np 2 liggghts -in "
-                          "in.furnace > log.txt 2>&1";
+// Runs DIR/in.furnace on 2 ranks (serially when `np` is 1); returns the log.
+std::string RunFurnaceDeck(const std::filesystem::path& dir, int np = 2) {
+  const std::string cmd =
+      "cd " + dir.string() + " && " +
+      (np > 1 ? fmt::format("mpirun --allow-run-as-root --oversubscribe -np {} ", np) : "") +
+      "liggghts -in in.furnace > log.txt 2>&1";
   REQUIRE(std::system(cmd.c_str()) == 0);
   REQUIRE(std::filesystem::exists(dir / "final.dump"));
   return test::Slurp(dir / "log.liggghts");
@@ -427,6 +428,16 @@ TEST_CASE("export --template: slot and sector charging decks run on 2 ranks",
         Approx(n_ore * 3990 * v_ore / (n_coke * 1050 * v_coke)));
   CHECK(f["layers"].front()["role"] == "coke");
   CHECK(f["layers"].back()["role"] != "coke");
+
+  // The same deck runs serially (one layer here).
+  r = test::RunCli(fmt::format("export {} --template slot-throat --scale 0.15 --layers 1 --out {}",
+                               card, (dir / "serial").string()));
+  REQUIRE(r.exit_code == 0);
+  log = RunFurnaceDeck(dir / "serial", 1);
+  CHECK(log.find("1 by 1 by 1 MPI processor grid") != std::string::npos);
+  const calib::DumpSnapshot one = calib::ReadLiggghtsDump((dir / "serial" / "final.dump").string());
+  CHECK(static_cast<long>(one.type.size()) >=
+        RequestedPerLayer(dir / "serial" / "in.furnace")[0] - 1);
 
   r =
       test::RunCli(fmt::format("export {} --template sector-throat --scale 0.15 --layers 2 "
