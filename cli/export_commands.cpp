@@ -175,6 +175,7 @@ nlohmann::json RunExportStages(const std::string& card_path, const std::string& 
   if (seeds <= 0) return j;
   calib::ValidateOptions o;
   o.np = np, o.seeds = seeds, o.threads = threads;
+  o.skip_uncounted = true;  // a heap the fit could not simulate is not validated either
   o.work_dir = (fs::absolute(out) / "validate-runs").string();
   o.export_dir = dir.string();
   o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };

@@ -8,6 +8,7 @@
 
 #include "burdencal/calib/export.h"
 #include "burdencal/calib/furnace.h"
+#include "burdencal/calib/validate.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/clump.h"
@@ -348,6 +349,16 @@ TEST_CASE("validate: a LIGGGHTS failure is its own error line and exit 4; bad se
         std::string::npos);
   CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
   CHECK(!std::filesystem::exists(dir / "out2"));
+  // `run`'s validate stage skips such a heap instead (the fit did not simulate it either).
+  calib::ValidateOptions vo;
+  vo.skip_uncounted = true;
+  vo.work_dir = (dir / "skip-runs").string();
+  vo.export_dir = (dir / "skip-export").string();
+  const calib::ValidateSummary s = calib::ValidateCard(
+      calib::PrepareExport(test::PelletSteelCard(0.42, 0.4, 0.2), "card.json", {}),
+      session.string(), vo);
+  CHECK(s.heaps.empty());
+  CHECK(s.skipped == std::vector<std::string>{"heap/p-0"});
 }
 
 namespace {

@@ -109,7 +109,8 @@ json HeapValidation::ToJson() const {
 json ValidateSummary::ToJson() const {
   json h = json::array();
   for (const auto& v : heaps) h.push_back(v.ToJson());
-  return {{"format", "burdencal.validate/1"}, {"heaps", h}, {"wall_s", wall_s}};
+  return {
+      {"format", "burdencal.validate/1"}, {"heaps", h}, {"skipped", skipped}, {"wall_s", wall_s}};
 }
 
 std::string ValidateSummary::BriefReport() const {
@@ -149,6 +150,10 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
   for (const auto& e : manifest.value("experiments", json::array())) {
     if (!e.is_object() || e.value("type", "") != "heap") continue;
     HeapExperiment h = ParseHeapExperiment(e, materials, mf, session);
+    if (h.n_particles == 0 && o.skip_uncounted) {
+      summary.skipped.push_back(h.id);
+      continue;
+    }
     if (h.n_particles == 0)
       throw InputError(mf, fmt::format("experiment '{}': field 'n_particles' (or 'mass_kg') is "
                                        "needed to validate the heap",
@@ -176,7 +181,8 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
     same->photos.emplace_back(summary.heaps.size(), h.profile);
     summary.heaps.push_back(v);
   }
-  if (summary.heaps.empty()) throw InputError(mf, "the session has no heap experiment to validate");
+  if (summary.heaps.empty() && !o.skip_uncounted)
+    throw InputError(mf, "the session has no heap experiment to validate");
 
   // The session is read: the export the decks include is written now, not before.
   WriteLiggghtsExport(card, o.export_dir);

@@ -33,6 +33,9 @@ struct ValidateOptions {
   std::string export_dir;  // where the LIGGGHTS export is written once the session is read
                            // (required, absolute); the decks include its materials.in
   std::function<void(const std::string&)> progress;  // one line per finished run
+  // A heap experiment without its count (n_particles or mass_kg) cannot be rerun: an error by
+  // default; skipped (and listed) when set, as `burdencal run` does for a heap it did not fit.
+  bool skip_uncounted = false;
   bool IsValid(std::string* error) const;
 };
 
@@ -50,6 +53,7 @@ struct HeapValidation {
 
 struct ValidateSummary {
   std::vector<HeapValidation> heaps;
+  std::vector<std::string> skipped;  // heap experiments without a count (skip_uncounted)
   double wall_s = 0;
   nlohmann::json ToJson() const;
   std::string BriefReport() const;
