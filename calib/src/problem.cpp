@@ -385,20 +385,21 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
   return p;
 }
 
-json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
-                   const Eigen::VectorXd& values, uint64_t seed) {
-  // The card of the run holds the heap's two materials and their pairs only, so a run's key
-  // does not change with values it does not use (another material's, say).
-  const json full = p.CardAt(values);
+json HeapRunCard(const json& full, const std::string& material, const std::string& surface) {
   json card = {
       {"format", "burdencal.card/1"}, {"materials", json::object()}, {"pairs", json::object()}};
-  for (const auto& m : {h.material, h.surface}) card["materials"][m] = full["materials"][m];
+  for (const auto& m : {material, surface}) card["materials"][m] = full["materials"][m];
   for (const auto& [key, v] : full["pairs"].items()) {
     const auto dash = key.find('-');
     const std::string a = key.substr(0, dash), b = key.substr(dash + 1);
     if (card["materials"].contains(a) && card["materials"].contains(b)) card["pairs"][key] = v;
   }
-  return {{"card", card},
+  return card;
+}
+
+json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
+                   const Eigen::VectorXd& values, uint64_t seed) {
+  return {{"card", HeapRunCard(p.CardAt(values), h.material, h.surface)},
           {"experiment", h.ExperimentJson()},
           {"params", h.fitted ? p.ParamsJson(values) : json::object()},
           {"seed", seed},

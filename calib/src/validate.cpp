@@ -190,17 +190,7 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
   int done = 0;
   for (const auto& c : conditions) {
     const HeapExperiment& h = c.h;
-    // The run's card: the heap's two materials and their pairs (as the calibration runs it).
-    json run_card = {
-        {"format", "burdencal.card/1"}, {"materials", json::object()}, {"pairs", json::object()}};
-    for (const auto& m : {h.material, h.surface})
-      run_card["materials"][m] = card.card["materials"][m];
-    for (const auto& [key, v] : card.card["pairs"].items()) {
-      const auto dash = key.find('-');
-      if (run_card["materials"].contains(key.substr(0, dash)) &&
-          run_card["materials"].contains(key.substr(dash + 1)))
-        run_card["pairs"][key] = v;
-    }
+    const json run_card = HeapRunCard(card.card, h.material, h.surface);  // as the fit runs it
     std::string slug = h.id;
     for (char& ch : slug)
       if (ch == '/' || ch == ' ') ch = '-';

@@ -82,6 +82,11 @@ HeapExperiment ParseHeapExperiment(const nlohmann::json& e, const sim::MaterialC
 // provenance). Heap photos are measured here (profiles included).
 CalibrationProblem LoadProblem(const std::string& session_dir, const nlohmann::json& measured_card);
 
+// The card of a heap run: the heap's two materials and the pairs between them only, so a run
+// (and its database key) does not change with values it does not use.
+nlohmann::json HeapRunCard(const nlohmann::json& full_card, const std::string& material,
+                           const std::string& surface);
+
 // The inputs of one heap run, as stored in the run database and hashed into its key.
 nlohmann::json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
                              const Eigen::VectorXd& values, uint64_t seed);
