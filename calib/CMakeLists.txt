@@ -11,6 +11,7 @@ add_library(burdencal_calib
   src/validate.cpp
   src/furnace.cpp
   src/furnace_deck.cpp
+  src/diagnosis.cpp
 )
 target_include_directories(burdencal_calib PUBLIC include)
 target_link_libraries(burdencal_calib PUBLIC burdencal_sim burdencal_imaging burdencal_datasets

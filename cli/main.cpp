@@ -29,6 +29,7 @@
 #include "export_commands.h"
 #include "fit_commands.h"
 #include "furnace_command.h"
+#include "diagnose_command.h"
 #include "sim_commands.h"
 
 using nlohmann::json;
@@ -229,12 +230,14 @@ int main(int argc, char** argv) {
 
   // --- synth ---
   auto* synth = app.add_subcommand("synth", "render an experiment with known truth (virtual lab)");
-  std::string synth_exp, synth_truth, synth_out;
-  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap")
+  std::string synth_exp, synth_truth, synth_out, synth_cache;
+  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap | session")
       ->required()
-      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap"}));
+      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap", "session"}));
   synth->add_option("--truth", synth_truth, "truth specification (JSON)")->required();
   synth->add_option("--out", synth_out, "output directory")->required();
+  synth->add_option("--cache", synth_cache,
+                    "session: keep rendered clips here and reuse them (by specification)");
 
   // --- run ---
   auto* run =
@@ -267,6 +270,8 @@ int main(int argc, char** argv) {
   auto* validatecmd = burdencal::cli::AddValidateCommand(app, validate_args);
   burdencal::cli::FurnaceArgs furnace_args;
   auto* furnacecmd = burdencal::cli::AddFurnaceCommand(app, furnace_args);
+  burdencal::cli::DiagnoseArgs diagnose_args;
+  auto* diagnosecmd = burdencal::cli::AddDiagnoseCommand(app, diagnose_args);
   burdencal::cli::RunsArgs runs_args;
   auto* runscmd = burdencal::cli::AddRunsCommand(app, runs_args);
   burdencal::cli::BenchArgs bench_args;
@@ -322,6 +327,7 @@ int main(int argc, char** argv) {
                 {"accel_mps2", s.accel_mps2},
                 {"accel_mps2_u", s.accel_u_mps2},
                 {"drag_per_m", s.drag_per_m},
+                {"drag_u_per_m", s.drag_u_per_m},
                 {"residual_rms_px", s.residual_rms_px},
                 {"arcs", s.arcs},
                 {"frames_used", s.frames_used},
@@ -375,6 +381,8 @@ int main(int argc, char** argv) {
       return burdencal::cli::RunValidate(validate_args);
     } else if (furnacecmd->parsed()) {
       burdencal::cli::RunFurnace(furnace_args);
+    } else if (*diagnosecmd) {
+      burdencal::cli::RunDiagnose(diagnose_args);
     } else if (*runscmd) {
       burdencal::cli::RunRuns(runs_args);
     } else if (*simcmd) {
@@ -443,7 +451,10 @@ int main(int argc, char** argv) {
       if (fit && fit->summary.ExitCode() != 0) return fit->summary.ExitCode();
     } else if (*synth) {
       const json spec = io::ReadJsonFile(synth_truth);
-      const json truth = burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);
+      const json truth =
+          synth_exp == "session"
+              ? burdencal::datasets::SynthSession(spec, synth_out, synth_truth, synth_cache)
+              : burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);
       std::cout << (std::filesystem::path(synth_out) / truth.value("media", std::string())).string()
                 << "\n";
     }

@@ -208,7 +208,9 @@ nlohmann::json Synth(const std::string& experiment, const nlohmann::json& spec,
   if (experiment == "roll") return SynthRoll(spec, out_dir, spec_file);
   if (experiment == "tilt") return SynthTilt(spec, out_dir, spec_file);
   if (experiment == "heap") return SynthHeap(spec, out_dir, spec_file);
-  throw InputError(spec_file, "unknown experiment '" + experiment + "' (drop, roll, tilt, heap)");
+  if (experiment == "session") return SynthSession(spec, out_dir, spec_file);
+  throw InputError(spec_file,
+                   "unknown experiment '" + experiment + "' (drop, roll, tilt, heap, session)");
 }
 
 }  // namespace burdencal::datasets

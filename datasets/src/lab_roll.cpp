@@ -19,9 +19,21 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
   const double inertia = Field(spec, "inertia_factor", 0.4, 0.0, 1.0, file);
   const double s0 = Field(spec, "start_m", 0.0, -1.0, 1.0, file);
   const double v0 = Field(spec, "v0_mps", 0.0, 0.0, 10.0, file);
+  // A viscous rolling torque beside the constant one (the form of LIGGGHTS epsd3's damping):
+  // M = −c m r² ω, so a rolling sphere (ω = v / r) decelerates by an extra c v / (1 + I/(m r²)).
+  const double damping = Field(spec, "rolling_damping_per_s", 0.0, 0.0, 100.0, file);
   const int frames = static_cast<int>(Field(spec, "frames", 300, 10, 100000, file));
   const double th = slope_deg * M_PI / 180.0;
   const double accel = kG * (std::sin(th) - mu_r * std::cos(th)) / (1 + inertia);
+  const double lambda = damping / (1 + inertia);
+  // v̇ = a − λ v from v0: s = s0 + v0 E(t) + a (t − E(t)) / λ with E = (1 − e^(−λt)) / λ
+  // (the series near λt = 0, where the closed form cancels).
+  auto distance = [&](double t) {
+    const double x = lambda * t;
+    if (x < 1e-4) return s0 + v0 * t * (1 - x / 2) + accel * t * t * (0.5 - x / 6);
+    const double e = -std::expm1(-x) / lambda;
+    return s0 + v0 * e + accel * (t - e) / lambda;
+  };
   if (!(accel > 0))
     throw InputError(file, "field 'mu_r' is above tan(slope): the sphere would not roll");
   CameraOptions defaults;
@@ -59,7 +71,7 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
     std::vector<DiscSprite> inst;
     for (int k = 0; k < cam.time_samples; ++k) {
       const double tk = t0 + (k + 0.5) / cam.time_samples * cam.exposure_s;
-      const double s = s0 + v0 * tk + 0.5 * accel * tk * tk;
+      const double s = distance(tk);
       DiscSprite d{model.ToImage(s * ux + r * nx, s * uz + r * nz), r_px, 0.22, 0.6};
       d.spin_rad = s / r;
       d.pattern = 0.15;
@@ -78,6 +90,7 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
   truth["inertia_factor"] = inertia;
   truth["start_m"] = s0;
   truth["v0_mps"] = v0;
+  truth["rolling_damping_per_s"] = damping;
   truth["frames"] = frames;
   truth["accel_mps2"] = accel;
   // What Eq. 17 as printed (divided by r) reads on this motion: tanθ − a / (g cosθ).

@@ -231,7 +231,7 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
   }
   if (!opt.fit_drag)
     problem.SetParameterBlockConstant(&k);
-  else
+  else if (!opt.drag_may_be_negative)
     problem.SetParameterLowerBound(&k, 0, 0.0);
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_QR;
@@ -341,6 +341,9 @@ DropSummary MeasureDrop(const Track& track, const DropOptions& opt, const std::s
   out.accel_mps2 = a * mps;
   out.accel_u_mps2 = std::sqrt(std::max(0.0, cov(2 * arcs.size(), 2 * arcs.size()))) * mps;
   out.drag_per_m = k / mps;
+  if (opt.fit_drag)
+    out.drag_u_per_m =
+        std::sqrt(std::max(0.0, cov(2 * arcs.size() + 1, 2 * arcs.size() + 1))) / mps;
   out.residual_rms_px = std::sqrt(2 * summary.final_cost / n_res);
   out.arcs = static_cast<int>(arcs.size());
   out.frames_used = static_cast<int>(n_res);

@@ -47,6 +47,8 @@ nlohmann::json RollSummary::ToJson() const {
           {"accel_mps2", accel_mps2},
           {"accel_mps2_u", accel_u_mps2},
           {"residual_rms_px", residual_rms_px},
+          {"decel_rate_per_s", decel_rate_per_s},
+          {"decel_rate_u_per_s", decel_rate_u_per_s},
           {"frames_used", frames_used},
           {"inertia_factor", options.inertia_factor},
           {"diameter_mm", options.diameter_mm},
@@ -169,6 +171,17 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
   out.accel_u_mps2 = a_u;
   out.residual_rms_px = sf.rms * 1000.0 / opt.mm_per_px;
   out.frames_used = static_cast<int>(n);
+  {
+    // λ = −6 c₃ / (2 c₂) about the mid time; its u by the delta method on (c₂, c₃).
+    const double tm = 0.5 * (t1 + t2);
+    std::vector<double> tc(n);
+    for (size_t i = 0; i < n; ++i) tc[i] = tt[i] - tm;
+    const PolyFit cf = FitPolynomial(tc, s, 3);
+    const double c2 = cf.coef[2], c3 = cf.coef[3];
+    out.decel_rate_per_s = -3 * c3 / c2;
+    const Eigen::Vector2d grad(3 * c3 / (c2 * c2), -3 / c2);
+    out.decel_rate_u_per_s = std::sqrt(std::max(0.0, grad.dot(cf.cov.block<2, 2>(2, 2) * grad)));
+  }
   const double th = out.slope_deg / kDegPerRad, g = opt.gravity_mps2;
   const double dv2 = out.v2_mps * out.v2_mps - out.v1_mps * out.v1_mps;
   const double L = out.segment_m;

@@ -34,6 +34,8 @@ nlohmann::json TiltSummary::ToJson() const {
           {"onset_angle_u_deg", onset_angle_u_deg},
           {"onset_t_s", onset_t_s},
           {"onset_t_u_s", onset_t_u_s},
+          {"onset_accel_px_s2", onset_accel_px_s2},
+          {"onset_accel_u_px_s2", onset_accel_u_px_s2},
           {"tilt_rate_deg_s", tilt_rate_deg_s},
           {"plane_angle_rms_deg", plane_angle_rms_deg},
           {"frames", frames},
@@ -228,6 +230,19 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
   // Profile curvature: ΔSSR = s² at ±σ(t0).
   const double h = 0.25 * dt;
   const double curv = (HingeSsr(tf, sf, t0 + h) - 2 * ssr0 + HingeSsr(tf, sf, t0 - h)) / (h * h);
+  {
+    // Covariance of (s₀, c₂, c₃) at the fitted onset: (AᵀA)⁻¹ s².
+    Eigen::MatrixXd A(tf.size(), 3);
+    for (size_t i = 0; i < tf.size(); ++i) {
+      const double tau = std::max(0.0, tf[i] - t0);
+      A.row(i) << 1.0, tau * tau, tau * tau * tau;
+    }
+    Eigen::Vector3d c;
+    HingeSsr(tf, sf, t0, &c);
+    const Eigen::Matrix3d cov = (A.transpose() * A).inverse() * s2;
+    out.onset_accel_px_s2 = 2 * c[1];
+    out.onset_accel_u_px_s2 = 2 * std::sqrt(std::max(0.0, cov(1, 1)));
+  }
   out.onset_t_s = t0;
   out.onset_t_u_s = curv > 0 ? std::sqrt(2 * s2 / curv) : dt;
   out.onset_angle_deg = af.Eval(t0);

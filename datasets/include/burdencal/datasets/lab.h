@@ -17,6 +17,7 @@
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 namespace burdencal::datasets {
 
@@ -29,7 +30,18 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
 nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
                          const std::string& spec_file = "truth");
 
-// Dispatches on the experiment name ("drop", "roll", "tilt", "heap").
+// A whole lab session (drops at several heights, rolls on several slopes, tilts) for one
+// material, with at most one effect hidden in the generator's physics: `hidden` is "none", one
+// of SessionEffects(), or "random" (the seed picks one, or none). Writes manifest.json and the
+// media, and what was hidden to truth.json and .truth/ (docs/virtual-lab.md). `cache_dir`, when
+// given, keeps every rendered clip by a hash of its specification and copies it on reuse.
+nlohmann::json SynthSession(const nlohmann::json& spec, const std::string& out_dir,
+                            const std::string& spec_file = "truth",
+                            const std::string& cache_dir = "");
+// The effects a virtual session can hide (the diagnosis's cause names).
+const std::vector<std::string>& SessionEffects();
+
+// Dispatches on the experiment name ("drop", "roll", "tilt", "heap", "session").
 nlohmann::json Synth(const std::string& experiment, const nlohmann::json& spec,
                      const std::string& out_dir, const std::string& spec_file);
 

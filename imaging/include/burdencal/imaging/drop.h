@@ -22,6 +22,9 @@ namespace burdencal::imaging {
 struct DropOptions {
   double mm_per_px = 0.0;       // required, > 0
   bool fit_drag = false;        // fit the shared quadratic drag term
+  // The drag is bounded below by 0 (physics); a diagnosis that tests k = 0 as a hypothesis
+  // unbounds it, so that under no drag the estimate scatters about 0 instead of piling on it.
+  bool drag_may_be_negative = false;
   double exclude_frames = 1.5;  // frames this close to a bounce are not fitted
   int min_arc_frames = 6;       // shorter arcs end the analysis
   double drop_height_m = 0.0;   // optional, for the first impact's height ratio
@@ -40,6 +43,7 @@ struct DropSummary {
   std::vector<Impact> impacts;
   double accel_mps2 = 0.0, accel_u_mps2 = 0.0;  // fitted shared acceleration
   double drag_per_m = 0.0;                      // k in 1/m (0 unless fitted)
+  double drag_u_per_m = 0.0;                    // its standard uncertainty (0 unless fitted)
   double residual_rms_px = 0.0;
   int arcs = 0, frames_used = 0;
   std::string BriefReport() const;

@@ -38,6 +38,10 @@ struct RollSummary {
   double v1_mps = 0, v2_mps = 0, segment_m = 0;
   double accel_mps2 = 0, accel_u_mps2 = 0;
   double residual_rms_px = 0;
+  // A cubic fit of s(t) about the clip's mid time t_m: the rate λ = −s⃛ / s̈(t_m) at which the
+  // acceleration falls with speed (ṡ̈ = −λ s̈ for a viscous rolling torque, v̇ = A − λ v); 0
+  // within its u for a constant rolling resistance (EPSD2). The diagnosis reads it.
+  double decel_rate_per_s = 0, decel_rate_u_per_s = 0;
   int frames_used = 0;
   RollOptions options;
   nlohmann::json ToJson() const;

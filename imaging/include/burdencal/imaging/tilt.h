@@ -27,6 +27,10 @@ struct TiltSummary {
   double onset_angle_deg = 0, onset_angle_u_deg = 0;
   double onset_t_s = 0, onset_t_u_s = 0;
   double tilt_rate_deg_s = 0;
+  // The slide's acceleration at the onset, 2 c₂ of the hinge fit (px/s², with its u from the
+  // fit covariance): 0 when sliding friction equals μs (the drive grows from zero with the
+  // angle), g (μs − μk) cos θ₀ when it drops to μk at once. The diagnosis reads it.
+  double onset_accel_px_s2 = 0, onset_accel_u_px_s2 = 0;
   double plane_angle_rms_deg = 0;  // scatter of per-frame angles about the line fit
   int frames = 0, frames_used = 0;
   std::vector<double> t_s, angle_deg, slide_px;  // per frame (NaN where not measured)

@@ -1,0 +1,80 @@
+// Discrepancy diagnosis (issue #12, `burdencal diagnose`): where the base model — constant
+// restitution, no air drag, sliding friction equal to μs, a constant rolling resistance (EPSD2),
+// the physics our DEM and the measurements assume — disagrees with a lab session beyond its
+// noise, which nested extension explains it, and what the extension gains on held-out data.
+//
+// Every clip is measured by the same operators as `burdencal measure`; each yields observables
+// that the base model predicts exactly (the restitution of every bounce at its impact speed,
+// the drop's drag term k, a roll's deceleration rate λ and its μr, a tilt's slide acceleration
+// at the onset and its μs). The noise of each observable is the fit's own u combined with the
+// scatter between repeats of one condition (same height, slope or tilt), estimated from the
+// data. Each candidate extension is linear in its parameters over those observables (log e =
+// log e₀ − p log v; k; λ with μr_app = μr + (1 + I/mr²) λ v̄ / (g cos θ); Δμ = μs − μk), so
+// fits are weighted least squares, and the held-out error is the χ² of each condition (a whole
+// drop height, slope or tilt repeat — never random points) predicted from the others.
+// A candidate is significant when its held-out χ² falls by ≥ `min_gain` (30 %), that fall per
+// datum is ≥ `min_sigma` (3) standard errors of its own spread, and the Bayesian information
+// criterion falls by ≥ `min_bic` (10). Two significant candidates whose held-out errors on the
+// union of their observables differ by less than `min_sigma` standard errors are confounded.
+// Heap-side causes (cohesion, shape, size distribution, wall friction) need DEM heaps and are
+// listed as not informed until that half exists.
+#pragma once
+
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace burdencal::calib {
+
+struct DiagnoseOptions {
+  int threads = 1;           // clips measured in parallel
+  double min_gain = 0.3;     // held-out χ² reduction a significant extension must reach
+  double min_sigma = 3;      // ... in standard errors of the per-datum reduction
+  double min_bic = 10;       // ... and the BIC reduction on all data
+  double adequacy_p = 1e-3;  // base χ² of a quantity below this p-value is a discrepancy
+  std::function<void(const std::string&)> progress;  // one line per measured clip
+  bool IsValid(std::string* error) const;
+};
+
+// One measured number the base model predicts (y in model space: log e for restitution).
+struct Observation {
+  std::string experiment, condition, quantity, pair;
+  int slot = 0;  // bounce index within a drop (repeats are matched by it)
+  double y = 0, u = 0;
+  double x = 0;      // covariate: log(v_in / 1 m/s) for restitution, μr's λ factor for rolls
+  double sigma = 0;  // total noise: u ⊕ the repeat scatter of its quantity
+};
+
+struct Candidate {
+  std::string name;
+  std::vector<std::string> quantities;  // the observables it changes
+  bool informed = false;
+  std::string reason;                                // why it is not informed, or what it rests on
+  nlohmann::json params = nlohmann::json::object();  // value, u, off value per parameter
+  double base_heldout_error = 0, heldout_error = 0, gain = 0, gain_sigma = 0;
+  double criterion = 0;  // ΔBIC (extension − base) on all data of its quantities
+  int n_data = 0;
+  bool significant = false, suggestive = false, excludes_off = false;
+  nlohmann::json ToJson() const;
+};
+
+struct Diagnosis {
+  std::string verdict;  // adequate | discrepancy | not_identifiable
+  std::string cause;    // a candidate name, "unexplained", or "" (null)
+  std::vector<std::string> confounded_with;
+  std::vector<Candidate> candidates;
+  double base_heldout_error = 0, extended_heldout_error = 0;
+  nlohmann::json evidence = nlohmann::json::object();
+  nlohmann::json separating_experiment = nullptr;
+  nlohmann::json card;  // the base card from the measurements, extended by the cause
+  std::vector<Observation> observations;
+  nlohmann::json ToJson() const;
+  std::string BriefReport() const;
+};
+
+// Measures and diagnoses the session. InputError (exit 2) for a bad manifest or a session too
+// thin to inform any candidate (the message lists what would be needed).
+Diagnosis Diagnose(const std::string& session_dir, const DiagnoseOptions& options);
+
+}  // namespace burdencal::calib

@@ -1,0 +1,680 @@
+// Discrepancy diagnosis: see diagnosis.h.
+#include "burdencal/calib/diagnosis.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <Eigen/Dense>
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "burdencal/constants.h"
+#include "burdencal/imaging/drop.h"
+#include "burdencal/imaging/roll.h"
+#include "burdencal/imaging/tilt.h"
+#include "burdencal/imaging/tracker.h"
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace burdencal::calib {
+
+bool DiagnoseOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (threads < 1) return fail("--threads must be >= 1");
+  if (!(min_gain > 0 && min_gain < 1)) return fail("min_gain must be in (0, 1)");
+  if (!(min_sigma > 0)) return fail("min_sigma must be > 0");
+  if (!(min_bic >= 0)) return fail("min_bic must be >= 0");
+  if (!(adequacy_p > 0 && adequacy_p < 0.5)) return fail("adequacy_p must be in (0, 0.5)");
+  return true;
+}
+
+namespace {
+
+constexpr const char* kCor = "restitution";         // y = log e, x = log(v_in / 1 m/s)
+constexpr const char* kDrag = "drag_per_m";         // the drop fit's k (1/m)
+constexpr const char* kDecel = "decel_rate_per_s";  // a roll's λ = −s⃛ / s̈
+constexpr const char* kMuR = "rolling_friction";  // a roll's μr, x = (1 + I/mr²) v̄ / (g cos θ)
+constexpr const char* kDmu = "slide_onset_dmu";   // a tilt's a₀ / (g cos θ₀) = μs − μk
+constexpr const char* kMuS = "static_friction";   // a tilt's μs
+
+// The operators' systematic floor per observable: what a clip of the base physics reads beyond
+// its fit's u, from the virtual lab's control sessions (rendered with motion blur, shot noise and
+// codec; the test "diagnose: operator floors on control sessions" keeps every control residual
+// inside them). A lab's repeat scatter, when larger, takes over.
+double OperatorFloor(const std::string& q) {
+  if (q == kCor) return 1e-3;    // log e (0.1 % of e)
+  if (q == kDrag) return 2e-3;   // 1/m
+  if (q == kDecel) return 0.02;  // 1/s
+  if (q == kMuR) return 2e-3;
+  if (q == kDmu) return 5e-3;
+  if (q == kMuS) return 3e-3;
+  return 0;
+}
+
+// What each cause needs and the experiment that would tell it from its neighbours.
+struct CauseInfo {
+  const char* name;
+  const char* needs;
+  const char* separating;
+};
+const std::vector<CauseInfo>& Causes() {
+  static const std::vector<CauseInfo> c = {
+      {"velocity_dependent_restitution", "drops of one pair from >= 2 heights",
+       "drops from a third height (impact speeds outside the fitted range)"},
+      {"air_drag", "drops of one pair from >= 2 heights",
+       "a drop from a greater height, or of a lighter particle of the same size"},
+      {"kinetic_friction", ">= 2 tilts of one pair (with mm_per_px)",
+       "a tilt filmed for longer after the onset (the slide's acceleration)"},
+      {"rolling_damping", "rolls of one pair on >= 2 slopes",
+       "rolls on a third slope, or from a higher start speed"},
+      {"cohesion", "heaps of two sizes", "heaps of two sizes (or a sjkr LIGGGHTS heap)"},
+      {"shape", "heaps with porosity boxes", "the heap's porosity boxes (Fig. 30)"},
+      {"size_distribution", "heaps with porosity boxes", "a sieve analysis of the sample"},
+      {"wall_friction", "heaps with their base radius", "a heap on a second table surface"}};
+  return c;
+}
+const CauseInfo& Cause(const std::string& name) {
+  for (const auto& c : Causes())
+    if (name == c.name) return c;
+  throw std::logic_error("unknown cause " + name);
+}
+
+// One linear model: a column per parameter, a feature per observation (0 when the column does
+// not touch it); an observation no column touches is predicted 0.
+struct LinearModel {
+  std::vector<std::string> params;
+  std::vector<std::function<double(const Observation&)>> columns;
+};
+
+auto Is(const char* q) {
+  return [q](const Observation& o) { return o.quantity == q ? 1.0 : 0.0; };
+}
+
+// The base model's columns for a set of quantities.
+LinearModel BaseModel(const std::set<std::string>& quantities) {
+  LinearModel m;
+  if (quantities.count(kCor)) m.params.push_back("log_restitution"), m.columns.push_back(Is(kCor));
+  if (quantities.count(kMuR)) m.params.push_back("rolling_friction"), m.columns.push_back(Is(kMuR));
+  if (quantities.count(kMuS)) m.params.push_back("static_friction"), m.columns.push_back(Is(kMuS));
+  return m;
+}
+
+struct FitResult {
+  Eigen::VectorXd theta;
+  Eigen::MatrixXd cov;
+  bool ok = false;
+};
+
+FitResult FitWls(const LinearModel& m, const std::vector<const Observation*>& obs) {
+  FitResult f;
+  const int p = static_cast<int>(m.columns.size());
+  f.theta = Eigen::VectorXd::Zero(p);
+  f.cov = Eigen::MatrixXd::Zero(p, p);
+  if (p == 0) {
+    f.ok = true;
+    return f;
+  }
+  Eigen::MatrixXd A(obs.size(), p);
+  Eigen::VectorXd b(obs.size());
+  for (size_t i = 0; i < obs.size(); ++i) {
+    for (int k = 0; k < p; ++k) A(i, k) = m.columns[k](*obs[i]) / obs[i]->sigma;
+    b(i) = obs[i]->y / obs[i]->sigma;
+  }
+  const Eigen::MatrixXd AtA = A.transpose() * A;
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(AtA);
+  if (lu.rank() < p) return f;  // a parameter the training data do not determine
+  f.theta = lu.solve(A.transpose() * b);
+  f.cov = lu.inverse();
+  f.ok = true;
+  return f;
+}
+
+double Predict(const LinearModel& m, const Eigen::VectorXd& theta, const Observation& o) {
+  double y = 0;
+  for (size_t k = 0; k < m.columns.size(); ++k) y += theta[k] * m.columns[k](o);
+  return y;
+}
+
+std::string FoldOf(const Observation& o) {
+  // A tilt repeat is its own condition; drops and rolls are held out a height or slope at once.
+  return o.quantity == kDmu || o.quantity == kMuS ? o.experiment : o.condition;
+}
+
+// Held-out squared residuals per observation (folds = conditions); false when some fold
+// cannot be predicted from the others.
+bool HeldOut(const LinearModel& m, const std::vector<const Observation*>& obs,
+             std::vector<double>* r2) {
+  std::set<std::string> folds;
+  for (const auto* o : obs) folds.insert(FoldOf(*o));
+  r2->assign(obs.size(), 0.0);
+  for (const auto& f : folds) {
+    std::vector<const Observation*> train;
+    for (const auto* o : obs)
+      if (FoldOf(*o) != f) train.push_back(o);
+    const FitResult fit = FitWls(m, train);
+    if (!fit.ok) return false;
+    for (size_t i = 0; i < obs.size(); ++i)
+      if (FoldOf(*obs[i]) == f) {
+        const double r = (obs[i]->y - Predict(m, fit.theta, *obs[i])) / obs[i]->sigma;
+        (*r2)[i] = r * r;
+      }
+  }
+  return true;
+}
+
+double Chi2(const LinearModel& m, const FitResult& fit,
+            const std::vector<const Observation*>& obs) {
+  double c = 0;
+  for (const auto* o : obs) {
+    const double r = (o->y - Predict(m, fit.theta, *o)) / o->sigma;
+    c += r * r;
+  }
+  return c;
+}
+
+// Upper tail of χ²(k) by the Wilson–Hilferty cube-root normal approximation (Johnson, Kotz
+// and Balakrishnan 1994, §18.5), adequate at the 1e-3 level for k >= 1.
+double Chi2UpperTail(double chi2, int k) {
+  if (k <= 0) return 1.0;
+  const double a = 2.0 / (9.0 * k);
+  const double z = (std::cbrt(chi2 / k) - (1 - a)) / std::sqrt(a);
+  return 0.5 * std::erfc(z / std::sqrt(2.0));
+}
+
+struct Clip {
+  json entry;
+  std::string id, type, media, pair, condition, error;
+  std::vector<Observation> obs;
+  json summary;
+};
+
+double Positive(const json& e, const char* key, const std::string& mf, const std::string& id) {
+  if (!e.contains(key) || !e.at(key).is_number())
+    throw InputError(mf,
+                     fmt::format("experiment '{}': field '{}' missing or not a number", id, key));
+  const double v = e.at(key).get<double>();
+  if (!std::isfinite(v) || v <= 0)
+    throw InputError(
+        mf, fmt::format("experiment '{}': field '{}' must be positive (got {})", id, key, v));
+  return v;
+}
+
+// Checks an entry's fields (so a bad manifest fails before any clip is measured).
+void CheckEntry(Clip& c, const std::string& dir, const std::string& mf) {
+  const json& e = c.entry;
+  c.id = e.value("id", "");
+  if (c.id.empty()) throw InputError(mf, "an experiment lacks its 'id'");
+  c.type = e.value("type", "");
+  if (!e.contains("media") || !e["media"].is_string())
+    throw InputError(mf, fmt::format("experiment '{}': field 'media' missing", c.id));
+  c.media = (fs::path(dir) / e["media"].get<std::string>()).string();
+  c.pair = e.value("pair", e.value("material", std::string("unknown")));
+  if (c.type == "drop") {
+    Positive(e, "fps", mf, c.id), Positive(e, "mm_per_px", mf, c.id);
+    c.condition = fmt::format("{} drop h={:g} m", c.pair, Positive(e, "height_m", mf, c.id));
+  } else if (c.type == "roll") {
+    Positive(e, "fps", mf, c.id), Positive(e, "mm_per_px", mf, c.id);
+    Positive(e, "diameter_mm", mf, c.id);
+    const double slope = e.contains("slope_deg") ? Positive(e, "slope_deg", mf, c.id) : 0.0;
+    c.condition = fmt::format("{} roll slope={:g} deg", c.pair, slope);
+  } else if (c.type == "tilt") {
+    Positive(e, "fps", mf, c.id);
+    if (e.contains("mm_per_px")) Positive(e, "mm_per_px", mf, c.id);
+    c.condition = fmt::format("{} tilt", c.pair);
+  } else if (c.type != "heap") {
+    throw InputError(mf, fmt::format("experiment '{}': unknown type '{}' (drop, roll, tilt, heap)",
+                                     c.id, c.type));
+  }
+}
+
+void MeasureClip(Clip& c) {
+  const json& e = c.entry;
+  auto add = [&](const char* q, double y, double u, double x = 0, int slot = 0) {
+    Observation o;
+    o.experiment = c.id, o.condition = c.condition, o.quantity = q, o.pair = c.pair;
+    o.y = y, o.u = u, o.x = x, o.slot = slot;
+    c.obs.push_back(o);
+  };
+  if (c.type == "drop") {
+    const imaging::Track t = imaging::TrackParticle(c.media, e["fps"].get<double>());
+    imaging::DropOptions o;
+    o.mm_per_px = e["mm_per_px"].get<double>();
+    o.fit_drag = true;
+    o.drag_may_be_negative = true;
+    o.drop_height_m = e["height_m"].get<double>();
+    const imaging::DropSummary s = imaging::MeasureDrop(t, o, c.media);
+    json imps = json::array();
+    for (size_t j = 0; j < s.impacts.size(); ++j) {
+      const auto& im = s.impacts[j];
+      add(kCor, std::log(im.cor), im.cor_u / im.cor, std::log(im.v_in_mps), static_cast<int>(j));
+      imps.push_back({{"v_in_mps", im.v_in_mps}, {"cor", im.cor}, {"cor_u", im.cor_u}});
+    }
+    add(kDrag, s.drag_per_m, s.drag_u_per_m);
+    c.summary = {{"impacts", imps}, {"drag_per_m", s.drag_per_m}, {"drag_u_per_m", s.drag_u_per_m}};
+  } else if (c.type == "roll") {
+    const imaging::Track t = imaging::TrackParticle(c.media, e["fps"].get<double>());
+    imaging::RollOptions o;
+    o.mm_per_px = e["mm_per_px"].get<double>();
+    o.diameter_mm = e["diameter_mm"].get<double>();
+    o.slope_deg = e.value("slope_deg", 0.0);
+    o.inertia_factor = e.value("inertia_factor", 0.4);
+    const imaging::RollSummary s = imaging::MeasureRoll(t, o, c.media);
+    // A viscous torque lowers the clip's mean acceleration by λ v̄, which the constant-μr
+    // balance reads as μr + (1 + I/mr²) λ v̄ / (g cos θ).
+    const double vbar = 0.5 * (s.v1_mps + s.v2_mps);
+    const double factor =
+        (1 + o.inertia_factor) * vbar / (kStandardGravity * std::cos(s.slope_deg / kDegPerRad));
+    add(kDecel, s.decel_rate_per_s, s.decel_rate_u_per_s);
+    add(kMuR, s.mu_r, s.mu_r_u, factor);
+    c.summary = {{"mu_r", s.mu_r},
+                 {"mu_r_u", s.mu_r_u},
+                 {"slope_deg", s.slope_deg},
+                 {"decel_rate_per_s", s.decel_rate_per_s},
+                 {"decel_rate_u_per_s", s.decel_rate_u_per_s}};
+  } else if (c.type == "tilt") {
+    const imaging::TiltSummary s = imaging::MeasureTilt(c.media, e["fps"].get<double>(), {});
+    add(kMuS, s.mu_s, s.mu_s_u);
+    c.summary = {{"mu_s", s.mu_s}, {"mu_s_u", s.mu_s_u}};
+    if (e.contains("mm_per_px")) {
+      // The slide runs down the plane (negative along it): a₀ = g (μs − μk) cos θ₀.
+      const double scale = e["mm_per_px"].get<double>() / 1000.0 /
+                           (kStandardGravity * std::cos(s.onset_angle_deg / kDegPerRad));
+      add(kDmu, -s.onset_accel_px_s2 * scale, s.onset_accel_u_px_s2 * scale);
+      c.summary["static_minus_kinetic"] = -s.onset_accel_px_s2 * scale;
+      c.summary["static_minus_kinetic_u"] = s.onset_accel_u_px_s2 * scale;
+    }
+  }
+}
+
+// The scatter between repeats of one condition beyond the fits' own u, per quantity of a pair:
+// pooled over groups (condition, bounce) of >= 2 repeats, σ² = Σ[Σ(y − ȳ)² − (n − 1) ū²] / Σ(n −
+// 1), floored at 0. Returns -1 when no quantity of that kind has repeats.
+std::map<std::string, double> RepeatScatter(const std::vector<Observation>& obs, json* evidence) {
+  std::map<std::string, std::map<std::string, std::vector<const Observation*>>> groups;
+  for (const auto& o : obs)
+    groups[o.pair + "|" + o.quantity][fmt::format("{}|{}", o.condition, o.slot)].push_back(&o);
+  std::map<std::string, double> out;
+  for (const auto& [key, g] : groups) {
+    double num = 0, dof = 0;
+    for (const auto& [k, v] : g) {
+      if (v.size() < 2) continue;
+      double mean = 0, u2 = 0;
+      for (const auto* o : v) mean += o->y, u2 += o->u * o->u;
+      mean /= v.size(), u2 /= v.size();
+      double ss = 0;
+      for (const auto* o : v) ss += (o->y - mean) * (o->y - mean);
+      num += ss - (v.size() - 1) * u2;
+      dof += v.size() - 1;
+    }
+    out[key] = dof > 0 ? std::sqrt(std::max(0.0, num / dof)) : -1;
+    (*evidence)[key] = {{"repeat_scatter", dof > 0 ? json(out[key]) : json(nullptr)},
+                        {"repeat_dof", dof},
+                        {"operator_floor", OperatorFloor(key.substr(key.find('|') + 1))}};
+  }
+  return out;
+}
+
+}  // namespace
+
+json Candidate::ToJson() const {
+  json j = {{"name", name},
+            {"quantities", quantities},
+            {"informed", informed},
+            {"reason", reason},
+            {"params", params}};
+  if (informed) {
+    j["base_heldout_error"] = base_heldout_error;
+    j["heldout_error"] = heldout_error;
+    j["gain"] = gain;
+    j["gain_sigma"] = gain_sigma;
+    j["criterion"] = {{"name", "delta_bic"}, {"value", criterion}};
+    j["n_data"] = n_data;
+    j["excludes_off"] = excludes_off;
+  } else {
+    j["heldout_error"] = nullptr;
+    j["gain"] = nullptr;
+    j["criterion"] = nullptr;
+  }
+  j["significant"] = significant;
+  j["suggestive"] = suggestive;
+  return j;
+}
+
+json Diagnosis::ToJson() const {
+  json c = json::array();
+  for (const auto& k : candidates) c.push_back(k.ToJson());
+  return {{"format", "burdencal.diagnosis/1"},
+          {"verdict", verdict},
+          {"cause", cause.empty() ? json(nullptr) : json(cause)},
+          {"confounded_with", confounded_with},
+          {"candidates", c},
+          {"base_heldout_error", base_heldout_error},
+          {"extended_heldout_error", extended_heldout_error},
+          {"evidence", evidence},
+          {"separating_experiment", separating_experiment}};
+}
+
+std::string Diagnosis::BriefReport() const {
+  std::string s = fmt::format("diagnosis: {}", verdict);
+  if (!cause.empty()) s += fmt::format(" — cause {}", cause);
+  if (!confounded_with.empty())
+    s += fmt::format(" (confounded with {})", fmt::join(confounded_with, ", "));
+  s += fmt::format("; held-out χ² {:.1f} (base) → {:.1f} (extended)\n", base_heldout_error,
+                   extended_heldout_error);
+  for (const auto& k : candidates) {
+    if (!k.informed) continue;
+    s += fmt::format("  {:32s} gain {:+6.1f} % ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, 100 * k.gain,
+                     k.gain_sigma, k.criterion, k.significant ? "  significant" : "");
+  }
+  if (!separating_experiment.is_null())
+    s += "  would separate: " + separating_experiment.get<std::string>() + "\n";
+  return s;
+}
+
+Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
+  std::string err;
+  if (!opt.IsValid(&err)) throw InputError("diagnose", err);
+  const fs::path mpath = fs::path(dir) / "manifest.json";
+  const std::string mf = mpath.string();
+  const json manifest = io::ReadJsonFile(mpath);
+  if (manifest.value("format", "") != "burdencal.session/1")
+    throw InputError(mf, "field 'format' must be \"burdencal.session/1\"");
+  if (!manifest.contains("experiments") || !manifest["experiments"].is_array() ||
+      manifest["experiments"].empty())
+    throw InputError(mf, "field 'experiments' must be a non-empty list");
+  std::vector<Clip> clips;
+  for (const auto& e : manifest["experiments"]) {
+    Clip c;
+    c.entry = e;
+    CheckEntry(c, dir, mf);
+    if (c.type != "heap") clips.push_back(std::move(c));
+  }
+
+  // Measure the clips, `threads` at a time; results land in manifest order.
+  std::atomic<size_t> next{0}, done{0};
+  std::mutex progress_mutex;
+  auto worker = [&]() {
+    for (size_t i; (i = next++) < clips.size();) {
+      try {
+        MeasureClip(clips[i]);
+      } catch (const InputError& e) {
+        clips[i].error = e.what();
+        clips[i].obs.clear();
+      }
+      if (opt.progress) {
+        std::lock_guard<std::mutex> lock(progress_mutex);
+        opt.progress(fmt::format("measured {}/{} clips ({}{})", ++done, clips.size(), clips[i].id,
+                                 clips[i].error.empty() ? "" : ": failed"));
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < std::min<int>(opt.threads, static_cast<int>(clips.size())); ++t)
+    pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+
+  Diagnosis d;
+  json measured = json::array();
+  for (const auto& c : clips) {
+    json m = {{"id", c.id}, {"type", c.type}, {"condition", c.condition}};
+    if (c.error.empty())
+      m.update(c.summary);
+    else
+      m["error"] = c.error;
+    measured.push_back(m);
+    d.observations.insert(d.observations.end(), c.obs.begin(), c.obs.end());
+  }
+  d.evidence["measured"] = measured;
+  json noise = json::object();
+  const auto scatter = RepeatScatter(d.observations, &noise);
+  for (auto& o : d.observations) {
+    const double s = scatter.at(o.pair + "|" + o.quantity);
+    o.sigma = std::sqrt(o.u * o.u + std::pow(std::max(0.0, s), 2) +
+                        std::pow(OperatorFloor(o.quantity), 2));
+  }
+  d.evidence["noise"] = noise;
+
+  // Base χ² per quantity of each pair (the adequacy test).
+  std::set<std::string> pairs;
+  for (const auto& o : d.observations) pairs.insert(o.pair);
+  auto select = [&](const std::string& pair, const std::set<std::string>& q) {
+    std::vector<const Observation*> v;
+    for (const auto& o : d.observations)
+      if (o.pair == pair && q.count(o.quantity)) v.push_back(&o);
+    return v;
+  };
+  json adequacy = json::array();
+  bool base_fails = false;
+  for (const auto& pair : pairs)
+    for (const char* q : {kCor, kDrag, kDecel, kMuR, kDmu, kMuS}) {
+      const auto obs = select(pair, {q});
+      if (obs.empty()) continue;
+      const LinearModel m = BaseModel({q});
+      const FitResult fit = FitWls(m, obs);
+      const double chi2 = Chi2(m, fit, obs);
+      const int dof = static_cast<int>(obs.size() - m.columns.size());
+      const double p = Chi2UpperTail(chi2, dof);
+      const bool fails = dof > 0 && p < opt.adequacy_p;
+      base_fails |= fails;
+      adequacy.push_back({{"pair", pair},
+                          {"quantity", q},
+                          {"n", obs.size()},
+                          {"chi2", chi2},
+                          {"dof", dof},
+                          {"p", p},
+                          {"fails", fails}});
+    }
+  d.evidence["base_chi2"] = adequacy;
+
+  // Candidates per pair (a pair's name is added when the session has several).
+  struct Spec {
+    const char* name;
+    std::vector<const char*> quantities;
+    LinearModel model;
+  };
+  auto specs = [&]() {
+    std::vector<Spec> s;
+    LinearModel vdr{
+        {"log_restitution", "velocity_exponent"},
+        {Is(kCor), [](const Observation& o) { return o.quantity == kCor ? -o.x : 0.0; }}};
+    s.push_back({"velocity_dependent_restitution", {kCor}, vdr});
+    s.push_back({"air_drag", {kDrag}, LinearModel{{"drag_per_m"}, {Is(kDrag)}}});
+    s.push_back({"kinetic_friction", {kDmu}, LinearModel{{"static_minus_kinetic"}, {Is(kDmu)}}});
+    LinearModel damp{{"rolling_friction", "rolling_damping"},
+                     {Is(kMuR), [](const Observation& o) {
+                        return o.quantity == kDecel ? 1.0 : o.quantity == kMuR ? o.x : 0.0;
+                      }}};
+    s.push_back({"rolling_damping", {kDecel, kMuR}, damp});
+    return s;
+  }();
+  for (const auto& spec : specs) {
+    Candidate best;  // over pairs: the pair with the largest held-out gain speaks
+    best.name = spec.name;
+    best.quantities.assign(spec.quantities.begin(), spec.quantities.end());
+    best.reason = std::string("needs ") + Cause(spec.name).needs;
+    bool any = false;
+    for (const auto& pair : pairs) {
+      const std::set<std::string> qs(spec.quantities.begin(), spec.quantities.end());
+      const auto obs = select(pair, qs);
+      std::set<std::string> folds;
+      for (const auto* o : obs) folds.insert(FoldOf(*o));
+      if (folds.size() < 2 || obs.size() <= spec.model.columns.size()) continue;
+      const LinearModel base = BaseModel(qs);
+      std::vector<double> rb, rc;
+      if (!HeldOut(base, obs, &rb) || !HeldOut(spec.model, obs, &rc)) continue;
+      Candidate c;
+      c.name = spec.name;
+      c.quantities = best.quantities;
+      c.informed = true;
+      c.n_data = static_cast<int>(obs.size());
+      std::set<std::string> ids;
+      for (const auto* o : obs) ids.insert(o->experiment);
+      c.reason = fmt::format("{} ({} observations in {} conditions of {}: {})", pair, obs.size(),
+                             folds.size(), pair, fmt::join(ids, ", "));
+      double sb = 0, sc = 0;
+      std::vector<double> diff(obs.size());
+      for (size_t i = 0; i < obs.size(); ++i) sb += rb[i], sc += rc[i], diff[i] = rb[i] - rc[i];
+      double mean = 0, var = 0;
+      for (double x : diff) mean += x;
+      mean /= diff.size();
+      for (double x : diff) var += (x - mean) * (x - mean);
+      var /= std::max<size_t>(1, diff.size() - 1);
+      c.base_heldout_error = sb;
+      c.heldout_error = sc;
+      c.gain = sb > 0 ? (sb - sc) / sb : 0;
+      const double se = std::sqrt(var / diff.size());
+      c.gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
+      const FitResult fb = FitWls(base, obs), fc = FitWls(spec.model, obs);
+      const double n = static_cast<double>(obs.size());
+      c.criterion = (Chi2(spec.model, fc, obs) + spec.model.columns.size() * std::log(n)) -
+                    (Chi2(base, fb, obs) + base.columns.size() * std::log(n));
+      // The extension's own parameter is the model's last column; its off value is 0.
+      const int k = static_cast<int>(spec.model.columns.size()) - 1;
+      const double value = fc.theta[k], u = std::sqrt(std::max(0.0, fc.cov(k, k)));
+      c.excludes_off = std::abs(value) > 1.96 * u;
+      c.params = json::object();
+      for (size_t q = 0; q < spec.model.params.size(); ++q)
+        c.params[spec.model.params[q]] = {{"value", fc.theta[q]},
+                                          {"u", std::sqrt(std::max(0.0, fc.cov(q, q)))}};
+      c.params[spec.model.params[k]]["off"] = 0.0;
+      c.params["pair"] = pair;
+      c.significant = c.gain >= opt.min_gain && c.gain_sigma >= opt.min_sigma &&
+                      -c.criterion >= opt.min_bic && c.excludes_off;
+      c.suggestive =
+          !c.significant && c.gain >= opt.min_gain && c.gain_sigma >= 0.5 * opt.min_sigma;
+      if (!any || c.gain > best.gain) best = c;
+      any = true;
+    }
+    d.candidates.push_back(best);
+  }
+  for (const char* heap_cause : {"cohesion", "shape", "size_distribution", "wall_friction"}) {
+    Candidate c;
+    c.name = heap_cause;
+    c.reason = fmt::format("needs {}; the heap-side diagnosis (DEM heaps) is not built yet",
+                           Cause(heap_cause).needs);
+    d.candidates.push_back(c);
+  }
+  bool any_informed = false;
+  for (const auto& c : d.candidates) any_informed |= c.informed;
+  if (!any_informed) {
+    std::vector<std::string> needs;
+    for (const auto& c : Causes()) needs.push_back(fmt::format("{} ({})", c.needs, c.name));
+    throw InputError(mf, fmt::format("too thin to diagnose: no candidate can be tested; it needs "
+                                     "at least one of: {}",
+                                     fmt::join(needs, "; ")));
+  }
+
+  // Verdict.
+  std::vector<const Candidate*> sig;
+  for (const auto& c : d.candidates)
+    if (c.significant) sig.push_back(&c);
+  std::sort(sig.begin(), sig.end(),
+            [](const Candidate* a, const Candidate* b) { return a->gain > b->gain; });
+  const Candidate* chosen = nullptr;
+  if (!sig.empty()) {
+    chosen = sig[0];
+    d.verdict = "discrepancy";
+    d.cause = chosen->name;
+    for (size_t i = 1; i < sig.size(); ++i) {
+      // Confounded: explains the same observables about as well (they share a quantity and the
+      // held-out errors differ by less than min_sigma of the spread of their difference).
+      bool share = false;
+      for (const auto& q : sig[i]->quantities)
+        share |= std::find(chosen->quantities.begin(), chosen->quantities.end(), q) !=
+                 chosen->quantities.end();
+      if (share && std::abs(sig[i]->heldout_error - chosen->heldout_error) <
+                       opt.min_sigma * std::sqrt(std::max(1.0, chosen->heldout_error)))
+        d.confounded_with.push_back(sig[i]->name);
+    }
+    if (!d.confounded_with.empty()) d.separating_experiment = Cause(chosen->name).separating;
+  } else {
+    const Candidate* hint = nullptr;
+    for (const auto& c : d.candidates)
+      if (c.suggestive && (!hint || c.gain > hint->gain)) hint = &c;
+    if (hint) {
+      d.verdict = "not_identifiable";
+      d.separating_experiment = Cause(hint->name).separating;
+      d.evidence["suggestive"] = hint->name;
+    } else if (base_fails) {
+      d.verdict = "discrepancy";
+      d.cause = "unexplained";
+    } else {
+      d.verdict = "adequate";
+    }
+  }
+
+  // Held-out error of the whole session, base and extended (the cause's quantities replaced).
+  for (const auto& pair : pairs) {
+    for (const char* q : {kCor, kDrag, kDecel, kMuR, kDmu, kMuS}) {
+      const auto obs = select(pair, {q});
+      std::vector<double> r2;
+      if (obs.empty() || !HeldOut(BaseModel({q}), obs, &r2)) continue;
+      for (double x : r2) d.base_heldout_error += x;
+    }
+  }
+  d.extended_heldout_error = d.base_heldout_error;
+  if (chosen) d.extended_heldout_error += chosen->heldout_error - chosen->base_heldout_error;
+
+  // The card: the base model's values per pair, extended by the cause.
+  d.card = {
+      {"format", "burdencal.card/1"}, {"pairs", json::object()}, {"provenance", json::object()}};
+  for (const auto& pair : pairs)
+    for (const char* q : {kCor, kMuR, kMuS}) {
+      const auto obs = select(pair, {q});
+      if (obs.empty()) continue;
+      const LinearModel m = BaseModel({q});
+      const FitResult f = FitWls(m, obs);
+      double v = f.theta[0], u = std::sqrt(f.cov(0, 0));
+      if (std::string(q) == kCor) u *= std::exp(v), v = std::exp(v);
+      d.card["pairs"][pair][q] = v;
+      d.card["provenance"][fmt::format("pairs.{}.{}", pair, q)] = {
+          {"source", "measured"}, {"u", u}, {"method", "diagnosis base model, all clips"}};
+    }
+  if (chosen && chosen->informed) {
+    const std::string pair = chosen->params["pair"];
+    auto put = [&](const std::string& key, double v, double u, const std::string& law) {
+      d.card["pairs"][pair][key] = v;
+      d.card["provenance"][fmt::format("pairs.{}.{}", pair, key)] = {
+          {"source", "diagnosed"}, {"u", u}, {"cause", chosen->name}, {"law", law}};
+    };
+    const json& p = chosen->params;
+    if (chosen->name == "velocity_dependent_restitution") {
+      const double le = p["log_restitution"]["value"], leu = p["log_restitution"]["u"];
+      put("restitution", std::exp(le), std::exp(le) * leu, "e(v) = e0 (v / 1 m/s)^-p: e0");
+      put("restitution_velocity_exponent", p["velocity_exponent"]["value"],
+          p["velocity_exponent"]["u"], "e(v) = e0 (v / 1 m/s)^-p: p");
+    } else if (chosen->name == "air_drag") {
+      put("air_drag_per_m", p["drag_per_m"]["value"], p["drag_per_m"]["u"],
+          "z'' = -g - k |v| v: k (1/m)");
+    } else if (chosen->name == "kinetic_friction") {
+      const double mus = d.card["pairs"][pair].value(kMuS, 0.0);
+      put("kinetic_friction", mus - p["static_minus_kinetic"]["value"].get<double>(),
+          p["static_minus_kinetic"]["u"], "sliding friction below sticking: mu_k");
+    } else if (chosen->name == "rolling_damping") {
+      put("rolling_friction", p["rolling_friction"]["value"], p["rolling_friction"]["u"],
+          "constant rolling torque beside the viscous one");
+      put("rolling_damping_per_s", p["rolling_damping"]["value"].get<double>() * 1.4,
+          p["rolling_damping"]["u"].get<double>() * 1.4,
+          "viscous rolling torque M = -c m r^2 omega: c (1/s), lambda (1 + I/mr^2)");
+    }
+  }
+  d.evidence["rule"] = fmt::format(
+      "significant: held-out chi2 down by >= {:.0f} %, that reduction >= {:g} standard errors of "
+      "its per-datum spread, BIC down by >= {:g}, and the extension's 95 % interval excludes its "
+      "off value; folds are whole conditions (a drop height, a roll slope, a tilt repeat)",
+      100 * opt.min_gain, opt.min_sigma, opt.min_bic);
+  return d;
+}
+
+}  // namespace burdencal::calib

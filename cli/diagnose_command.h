@@ -1,0 +1,24 @@
+// `burdencal diagnose SESSION --out DIR`: the discrepancy diagnosis of a lab session (issue #12,
+// calib/diagnosis.h, docs/cli.md). Writes DIR/diagnosis.json and DIR/card.json (the measured
+// card extended by the diagnosed cause); exit 0 whatever the verdict, 2 for bad input.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace burdencal::cli {
+
+struct DiagnoseArgs {
+  std::string session, out;
+  int threads = 2;
+  bool json = false, quiet = false;
+};
+CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a);
+void RunDiagnose(const DiagnoseArgs& a);
+
+// The diagnosis stage of `burdencal run`: writes OUT/diagnosis/ and returns what results.json
+// records (verdict, cause, confounded_with); prints the verdict.
+nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& out, int threads);
+
+}  // namespace burdencal::cli
