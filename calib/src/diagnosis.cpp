@@ -54,8 +54,8 @@ constexpr const char* kMuS = "static_friction";   // a tilt's μs
 // inside them). A lab's repeat scatter, when larger, takes over.
 double OperatorFloor(const std::string& q) {
   if (q == kCor) return 1e-3;    // log e (0.1 % of e)
-  if (q == kDrag) return 2e-3;   // 1/m
-  if (q == kDecel) return 0.02;  // 1/s
+  if (q == kDrag) return 5e-3;   // 1/m (short drops read up to +0.007)
+  if (q == kDecel) return 0.05;  // 1/s (a textured ball on a 15° slope reads up to −0.06)
   if (q == kMuR) return 2e-3;
   if (q == kDmu) return 5e-3;
   if (q == kMuS) return 3e-3;
@@ -341,6 +341,7 @@ json Candidate::ToJson() const {
     j["criterion"] = {{"name", "delta_bic"}, {"value", criterion}};
     j["n_data"] = n_data;
     j["excludes_off"] = excludes_off;
+    j["base_fails"] = base_fails;
   } else {
     j["heldout_error"] = nullptr;
     j["gain"] = nullptr;
@@ -549,10 +550,13 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                                           {"u", std::sqrt(std::max(0.0, fc.cov(q, q)))}};
       c.params[spec.model.params[k]]["off"] = 0.0;
       c.params["pair"] = pair;
-      c.significant = c.gain >= opt.min_gain && c.gain_sigma >= opt.min_sigma &&
+      // A relative gain on data the base already fits within their noise means nothing: the
+      // base's held-out χ² must exceed its expectation n by min_sigma of its spread √(2n).
+      c.base_fails = sb > n + opt.min_sigma * std::sqrt(2 * n);
+      c.significant = c.base_fails && c.gain >= opt.min_gain && c.gain_sigma >= opt.min_sigma &&
                       -c.criterion >= opt.min_bic && c.excludes_off;
-      c.suggestive =
-          !c.significant && c.gain >= opt.min_gain && c.gain_sigma >= 0.5 * opt.min_sigma;
+      c.suggestive = !c.significant && c.base_fails && c.gain >= opt.min_gain &&
+                     c.gain_sigma >= 0.5 * opt.min_sigma;
       if (!any || c.gain > best.gain) best = c;
       any = true;
     }

@@ -90,7 +90,7 @@ json SynthSession(const json& spec, const std::string& out_dir, const std::strin
   const auto heights = NumberList(spec, "drop_heights_m", {0.15, 0.35}, 0.02, 0.6, file);
   const auto slopes = NumberList(spec, "roll_slopes_deg", {15, 30}, 5, 60, file);
   const int drop_repeats = static_cast<int>(Field(spec, "drop_repeats", 2, 1, 10, file));
-  const int roll_repeats = static_cast<int>(Field(spec, "roll_repeats", 1, 1, 10, file));
+  const int roll_repeats = static_cast<int>(Field(spec, "roll_repeats", 2, 1, 10, file));
   const int tilt_repeats = static_cast<int>(Field(spec, "tilt_repeats", 2, 0, 10, file));
   const bool fast = spec.value("fast_camera", true);
   // Effect strengths at strength 1: each resolved by the session's default experiments.

@@ -1,6 +1,7 @@
 // Rolling friction from a rolling-slope track: see roll.h.
 #include "burdencal/imaging/roll.h"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
@@ -180,7 +181,19 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
     const double c2 = cf.coef[2], c3 = cf.coef[3];
     out.decel_rate_per_s = -3 * c3 / c2;
     const Eigen::Vector2d grad(3 * c3 / (c2 * c2), -3 / c2);
-    out.decel_rate_u_per_s = std::sqrt(std::max(0.0, grad.dot(cf.cov.block<2, 2>(2, 2) * grad)));
+    // The residuals of a rolling, textured ball are not white (its surface pattern moves the
+    // centroid once per turn), so the variance is inflated by the lag-1 autocorrelation ρ of
+    // the residuals, (1 + ρ) / (1 − ρ): the effective number of independent frames.
+    double num = 0, den = 0, prev = 0;
+    for (size_t i = 0; i < n; ++i) {
+      const double r = s[i] - cf.Eval(tc[i]);
+      if (i) num += r * prev;
+      den += r * r;
+      prev = r;
+    }
+    const double rho = den > 0 ? std::clamp(num / den, 0.0, 0.99) : 0.0;
+    out.decel_rate_u_per_s =
+        std::sqrt(std::max(0.0, grad.dot(cf.cov.block<2, 2>(2, 2) * grad)) * (1 + rho) / (1 - rho));
   }
   const double th = out.slope_deg / kDegPerRad, g = opt.gravity_mps2;
   const double dv2 = out.v2_mps * out.v2_mps - out.v1_mps * out.v1_mps;

@@ -12,8 +12,9 @@
 // log e₀ − p log v; k; λ with μr_app = μr + (1 + I/mr²) λ v̄ / (g cos θ); Δμ = μs − μk), so
 // fits are weighted least squares, and the held-out error is the χ² of each condition (a whole
 // drop height, slope or tilt repeat — never random points) predicted from the others.
-// A candidate is significant when its held-out χ² falls by ≥ `min_gain` (30 %), that fall per
-// datum is ≥ `min_sigma` (3) standard errors of its own spread, and the Bayesian information
+// A candidate is significant when the base's held-out χ² on its observables exceeds n by
+// `min_sigma` √(2n) (the base fails there), its held-out χ² falls by ≥ `min_gain` (30 %), that fall
+// per datum is ≥ `min_sigma` (3) standard errors of its own spread, and the Bayesian information
 // criterion falls by ≥ `min_bic` (10). Two significant candidates whose held-out errors on the
 // union of their observables differ by less than `min_sigma` standard errors are confounded.
 // Heap-side causes (cohesion, shape, size distribution, wall friction) need DEM heaps and are
@@ -56,6 +57,7 @@ struct Candidate {
   double criterion = 0;  // ΔBIC (extension − base) on all data of its quantities
   int n_data = 0;
   bool significant = false, suggestive = false, excludes_off = false;
+  bool base_fails = false;  // the base's held-out χ² exceeds n + min_sigma √(2n)
   nlohmann::json ToJson() const;
 };
 
