@@ -26,10 +26,10 @@
 #include "burdencal/io/error.h"
 #include "burdencal/io/h5_table.h"
 #include "campaign_command.h"
+#include "diagnose_command.h"
 #include "export_commands.h"
 #include "fit_commands.h"
 #include "furnace_command.h"
-#include "diagnose_command.h"
 #include "sim_commands.h"
 
 using nlohmann::json;
@@ -431,6 +431,15 @@ int main(int argc, char** argv) {
                 id, v["angle_deg_mean"].get<double>(), v["angle_deg_sd"].get<double>(),
                 v["n_seeds"].get<int>(), v["angle_measured_deg"].get<double>());
       }
+      // The diagnosis stage: what the base model gets wrong in the session's clips. A session
+      // too thin for it is recorded (with what it would need), not an error of the run.
+      try {
+        results["diagnosis"] = burdencal::cli::RunDiagnoseStage(run_session, run_out, run_threads);
+      } catch (const InputError& e) {
+        results["diagnosis"] = {{"skipped", e.what()}};
+        std::cout << "diagnosis: skipped (" << e.what() << ")\n";
+      }
+      io::WriteJsonAtomic(std::filesystem::path(run_out) / "results.json", results);
       // The export and validate stages: the fitted card for LIGGGHTS, then in LIGGGHTS.
       if (fit && fit->summary.ExitCode() == 0) {
         try {
@@ -446,7 +455,8 @@ int main(int argc, char** argv) {
       }
       std::cout << "wrote " << (std::filesystem::path(run_out) / "results.json").string()
                 << (fit ? ", card.json (fitted), fit.json and runs.h5" : " and card.json")
-                << (results.contains("validate") ? ", export/ and validate.json\n" : "\n");
+                << (results.contains("validate") ? ", export/ and validate.json" : "")
+                << (results["diagnosis"].contains("verdict") ? ", diagnosis/\n" : "\n");
       if (failed) return 4;
       if (fit && fit->summary.ExitCode() != 0) return fit->summary.ExitCode();
     } else if (*synth) {

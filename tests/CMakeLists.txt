@@ -17,7 +17,7 @@ add_executable(burdencal_tests
   test_clump.cpp
   test_calib.cpp
   test_export.cpp
-  test_furnace.cpp
+  test_furnace.cpp test_diagnose.cpp
 )
 target_link_libraries(burdencal_tests PRIVATE burdencal_calib burdencal_sim burdencal_datasets burdencal_imaging burdencal_io Catch2::Catch2)
 # The real clips of ../shared/data/real are read in place (see its README).

@@ -50,7 +50,7 @@ constexpr const char* kMuS = "static_friction";   // a tilt's μs
 
 // The operators' systematic floor per observable: what a clip of the base physics reads beyond
 // its fit's u, from the virtual lab's control sessions (rendered with motion blur, shot noise and
-// codec; the test "diagnose: operator floors on control sessions" keeps every control residual
+// codec; the controls of the test "diagnose: each hidden effect named" keep every residual
 // inside them). A lab's repeat scatter, when larger, takes over.
 double OperatorFloor(const std::string& q) {
   if (q == kCor) return 1e-3;    // log e (0.1 % of e)
@@ -146,10 +146,7 @@ double Predict(const LinearModel& m, const Eigen::VectorXd& theta, const Observa
   return y;
 }
 
-std::string FoldOf(const Observation& o) {
-  // A tilt repeat is its own condition; drops and rolls are held out a height or slope at once.
-  return o.quantity == kDmu || o.quantity == kMuS ? o.experiment : o.condition;
-}
+std::string FoldOf(const Observation& o) { return o.fold; }
 
 // Held-out squared residuals per observation (folds = conditions); false when some fold
 // cannot be predicted from the others.
@@ -243,6 +240,7 @@ void MeasureClip(Clip& c) {
   auto add = [&](const char* q, double y, double u, double x = 0, int slot = 0) {
     Observation o;
     o.experiment = c.id, o.condition = c.condition, o.quantity = q, o.pair = c.pair;
+    o.family = c.type;
     o.y = y, o.u = u, o.x = x, o.slot = slot;
     c.obs.push_back(o);
   };
@@ -437,6 +435,15 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
     d.observations.insert(d.observations.end(), c.obs.begin(), c.obs.end());
   }
   d.evidence["measured"] = measured;
+  // Folds: whole conditions (a drop height, a roll slope) when a pair's experiments of one kind
+  // span >= 2 of them, else whole repeats (each clip; successive bounces of one drop still
+  // span impact speeds). Tilts of one pair are one condition: their repeats are the folds.
+  {
+    std::map<std::string, std::set<std::string>> conditions;
+    for (const auto& o : d.observations) conditions[o.pair + "|" + o.family].insert(o.condition);
+    for (auto& o : d.observations)
+      o.fold = conditions[o.pair + "|" + o.family].size() >= 2 ? o.condition : o.experiment;
+  }
   json noise = json::object();
   const auto scatter = RepeatScatter(d.observations, &noise);
   for (auto& o : d.observations) {

@@ -11,7 +11,8 @@
 // data. Each candidate extension is linear in its parameters over those observables (log e =
 // log e₀ − p log v; k; λ with μr_app = μr + (1 + I/mr²) λ v̄ / (g cos θ); Δμ = μs − μk), so
 // fits are weighted least squares, and the held-out error is the χ² of each condition (a whole
-// drop height, slope or tilt repeat — never random points) predicted from the others.
+// drop height, slope or tilt repeat — never random points; a whole repeat when a pair has one
+// height or slope) predicted from the others.
 // A candidate is significant when the base's held-out χ² on its observables exceeds n by
 // `min_sigma` √(2n) (the base fails there), its held-out χ² falls by ≥ `min_gain` (30 %), that fall
 // per datum is ≥ `min_sigma` (3) standard errors of its own spread, and the Bayesian information
@@ -40,8 +41,9 @@ struct DiagnoseOptions {
 
 // One measured number the base model predicts (y in model space: log e for restitution).
 struct Observation {
-  std::string experiment, condition, quantity, pair;
-  int slot = 0;  // bounce index within a drop (repeats are matched by it)
+  std::string experiment, condition, quantity, pair, family;  // family: drop | roll | tilt
+  std::string fold;  // what is held out with it: its condition, or its clip (see the .cpp)
+  int slot = 0;      // bounce index within a drop (repeats are matched by it)
   double y = 0, u = 0;
   double x = 0;      // covariate: log(v_in / 1 m/s) for restitution, μr's λ factor for rolls
   double sigma = 0;  // total noise: u ⊕ the repeat scatter of its quantity
