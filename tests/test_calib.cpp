@@ -315,7 +315,9 @@ TEST_CASE(
     "[calib]") {
   const auto out = test::ScratchDir("run-example");
   const std::string session = std::string(BURDENCAL_SOURCE_DIR) + "/datasets/example-session";
-  const auto r = test::RunCli("run " + session + " --out " + out.string());
+  // Two fillings per heap in the validate stage (the main job uses 3; the LIGGGHTS-vs-ours claim
+  // itself is the 5-seed test of test_export.cpp): the stage is what is checked here.
+  const auto r = test::RunCli("run " + session + " --out " + out.string() + " --validate-seeds 2");
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json fit = json::parse(test::Slurp(out / "fit.json"));
@@ -342,8 +344,13 @@ TEST_CASE(
   CHECK(results.contains("fit"));
   CHECK(std::filesystem::exists(out / "runs.h5"));
   CHECK(r.out.find("sinter-sinter.rolling_friction") != std::string::npos);
+  // The diagnosis stage: the shipped clips hold no hidden effect (two drops of one height test
+  // the drag repeat by repeat).
+  CHECK(results["diagnosis"]["verdict"] == "adequate");
+  CHECK(std::filesystem::exists(out / "diagnosis" / "diagnosis.json"));
+  CHECK(r.out.find("diagnosis: adequate") != std::string::npos);
   // The export and validate stages: the fitted card for LIGGGHTS, then run in it on 2 ranks
-  // with the same 3 fillings as our DEM, every heap photo read by the same operator.
+  // with the same 2 fillings as our DEM, every heap photo read by the same operator.
   for (const char* f : {"materials.in", "templates.in", "types.json", "card.json", "card.h5"})
     CHECK(std::filesystem::exists(out / "export" / f));
   const json v = json::parse(test::Slurp(out / "validate.json"));
@@ -351,11 +358,11 @@ TEST_CASE(
   for (const auto& h : v["heaps"]) {
     INFO(h.dump());
     CHECK(h["np"] == 2);
-    CHECK(h["seeds"] == 3);
+    CHECK(h["seeds"] == 2);
     CHECK(h["angle_liggghts_deg"].is_number());
     CHECK(h["angle_ours_deg"].is_number());
     // Strays only (bouncers that left LIGGGHTS's box, reported): under 1 % of the spheres.
-    CHECK(h["n_lost_liggghts"].get<int>() <= 0.01 * 3 * h["n_particles"].get<int>());
+    CHECK(h["n_lost_liggghts"].get<int>() <= 0.01 * 2 * h["n_particles"].get<int>());
   }
   CHECK(results["validate"]["heaps"].size() == 4);
   CHECK(results["export"]["completed_pairs"].size() == 2);  // pellet-sinter, steel-steel
