@@ -675,8 +675,14 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
     } else if (chosen->name == "rolling_damping") {
       put("rolling_friction", p["rolling_friction"]["value"], p["rolling_friction"]["u"],
           "constant rolling torque beside the viscous one");
-      put("rolling_damping_per_s", p["rolling_damping"]["value"].get<double>() * 1.4,
-          p["rolling_damping"]["u"].get<double>() * 1.4,
+      // c = λ (1 + I/mr²), with the inertia factor of the pair's rolls (0.4 a solid sphere).
+      double k = 0;
+      int n = 0;
+      for (const auto& c : clips)
+        if (c.type == "roll" && c.pair == pair) k += c.entry.value("inertia_factor", 0.4), ++n;
+      const double scale = 1 + (n ? k / n : 0.4);
+      put("rolling_damping_per_s", p["rolling_damping"]["value"].get<double>() * scale,
+          p["rolling_damping"]["u"].get<double>() * scale,
           "viscous rolling torque M = -c m r^2 omega: c (1/s), lambda (1 + I/mr^2)");
     }
   }
