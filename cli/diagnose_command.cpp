@@ -3,10 +3,13 @@
 
 #include <fmt/format.h>
 
+#include <chrono>
 #include <filesystem>
 #include <iostream>
+#include <map>
 
 #include "burdencal/calib/diagnosis.h"
+#include "burdencal/datasets/lab.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 
@@ -60,6 +63,106 @@ json RunDiagnoseStage(const std::string& session, const std::string& out, int th
           {"cause", d.cause.empty() ? json(nullptr) : json(d.cause)},
           {"confounded_with", d.confounded_with},
           {"file", (dir / "diagnosis.json").string()}};
+}
+
+CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a) {
+  CLI::App* bench = app.get_subcommand("bench");
+  auto* cmd = bench->add_subcommand(
+      "diagnose", "virtual sessions with a hidden effect picked by the seed, each diagnosed");
+  cmd->add_option("--out", a.out, "output folder (benchmark.json, sessions/, truth/)")->required();
+  cmd->add_option("--first-seed", a.first_seed, "first seed")->capture_default_str();
+  cmd->add_option("--seeds", a.seeds, "number of sessions")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--strength", a.strength, "effect strength (1: the documented default)")
+      ->capture_default_str();
+  cmd->add_option("--threads", a.threads, "clips measured in parallel")->capture_default_str();
+  cmd->add_option("--cache", a.cache, "render cache (default OUT/cache)");
+  return cmd;
+}
+
+void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
+  const fs::path out(a.out);
+  const std::string cache = a.cache.empty() ? (out / "cache").string() : a.cache;
+  fs::create_directories(out / "truth");
+  fs::create_directories(cache);
+  json rows = json::array();
+  std::map<std::string, std::map<std::string, int>> confusion;
+  int correct = 0, controls = 0, false_discoveries = 0, wrong_names = 0, missed = 0;
+  const auto start = std::chrono::steady_clock::now();
+  for (int k = 0; k < a.seeds; ++k) {
+    const int seed = a.first_seed + k;
+    const fs::path dir = out / "sessions" / fmt::format("seed-{}", seed);
+    fs::remove_all(dir);
+    const json spec = {{"seed", seed}, {"hidden", "random"}, {"strength", a.strength}};
+    const json truth = datasets::SynthSession(spec, dir.string(), "bench", cache);
+    // What was hidden leaves the session before it is diagnosed.
+    io::WriteJsonAtomic(out / "truth" / fmt::format("seed-{}.json", seed), truth);
+    fs::remove(dir / "truth.json");
+    fs::remove_all(dir / ".truth");
+    calib::DiagnoseOptions o;
+    o.threads = a.threads;
+    const calib::Diagnosis d = calib::Diagnose(dir.string(), o);
+    const std::string hidden = truth["hidden"];
+    const std::string named = d.cause.empty() ? d.verdict : d.cause;
+    ++confusion[hidden][named];
+    const bool ok = hidden == "none" ? d.verdict == "adequate" : d.cause == hidden;
+    correct += ok;
+    if (hidden == "none") {
+      ++controls;
+      false_discoveries += d.verdict == "discrepancy";
+    } else if (!d.cause.empty() && d.cause != hidden) {
+      ++wrong_names;
+    } else if (d.cause.empty()) {
+      ++missed;
+    }
+    rows.push_back({{"seed", seed},
+                    {"hidden", hidden},
+                    {"verdict", d.verdict},
+                    {"cause", d.cause.empty() ? json(nullptr) : json(d.cause)},
+                    {"confounded_with", d.confounded_with},
+                    {"correct", ok}});
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double eta = elapsed / (k + 1) * (a.seeds - k - 1);
+    std::cerr << fmt::format(
+        "[{}/{}] seed {}: hidden {} -> {} ({}); correct so far {}/{}, ETA "
+        "{:.0f} s\n",
+        k + 1, a.seeds, seed, hidden, named, d.verdict, correct, k + 1, eta);
+  }
+  const json result = {{"format", "burdencal.diagnose-benchmark/1"},
+                       {"first_seed", a.first_seed},
+                       {"seeds", a.seeds},
+                       {"strength", a.strength},
+                       {"sessions", rows},
+                       {"confusion", confusion},
+                       {"correct", correct},
+                       {"accuracy", static_cast<double>(correct) / a.seeds},
+                       {"controls", controls},
+                       {"false_discoveries", false_discoveries},
+                       {"wrong_names", wrong_names},
+                       {"missed", missed}};
+  io::WriteJsonAtomic(out / "benchmark.json", result);
+  std::cout << fmt::format("{:<32}", "hidden \\ named");
+  std::vector<std::string> cols = datasets::SessionEffects();
+  cols.insert(cols.end(), {"adequate", "not_identifiable", "unexplained"});
+  for (const auto& c : cols) std::cout << fmt::format(" {:>6.6}", c);
+  std::cout << "\n";
+  std::vector<std::string> rows_order = datasets::SessionEffects();
+  rows_order.push_back("none");
+  for (const auto& h : rows_order) {
+    std::cout << fmt::format("{:<32}", h);
+    for (const auto& c : cols) {
+      const auto it = confusion.find(h);
+      const int n = it == confusion.end() || !it->second.count(c) ? 0 : it->second.at(c);
+      std::cout << fmt::format(" {:>6}", n);
+    }
+    std::cout << "\n";
+  }
+  std::cout << fmt::format(
+      "correct {}/{} ({:.0f} %); controls {}, false discoveries {}; wrong names {}, missed {}\n",
+      correct, a.seeds, 100.0 * correct / a.seeds, controls, false_discoveries, wrong_names,
+      missed);
 }
 
 }  // namespace burdencal::cli

@@ -21,4 +21,15 @@ void RunDiagnose(const DiagnoseArgs& a);
 // records (verdict, cause, confounded_with); prints the verdict.
 nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& out, int threads);
 
+// `burdencal bench diagnose`: virtual sessions with a hidden effect picked by each seed
+// (`hidden: random`), each diagnosed; writes OUT/benchmark.json (per seed, the confusion
+// matrix hidden × named, accuracy, false discoveries among the controls) and prints the matrix.
+struct BenchDiagnoseArgs {
+  int first_seed = 1, seeds = 20, threads = 2;
+  double strength = 1.0;
+  std::string out, cache;
+};
+CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a);
+void RunBenchDiagnose(const BenchDiagnoseArgs& a);
+
 }  // namespace burdencal::cli

@@ -276,6 +276,8 @@ int main(int argc, char** argv) {
   auto* runscmd = burdencal::cli::AddRunsCommand(app, runs_args);
   burdencal::cli::BenchArgs bench_args;
   auto* benchdem = burdencal::cli::AddBenchCommand(app, bench_args);
+  burdencal::cli::BenchDiagnoseArgs bench_diagnose_args;
+  auto* benchdiagnose = burdencal::cli::AddBenchDiagnoseCommand(app, bench_diagnose_args);
 
   try {
     app.parse(argc, argv);
@@ -369,6 +371,8 @@ int main(int argc, char** argv) {
       }
       const im::HeapSummary s = im::MeasureHeap(he.media, o);
       Emit(s.ToJson(), he.json_out);
+    } else if (*benchdiagnose) {
+      burdencal::cli::RunBenchDiagnose(bench_diagnose_args);
     } else if (*benchdem) {
       burdencal::cli::RunBenchDem(bench_args);
     } else if (*fitcmd) {

@@ -71,6 +71,20 @@ void CheckNamed(const std::string& cause, int seed) {
   // Every other candidate stays insignificant: one effect, one name.
   for (const auto& other : d.candidates)
     if (other.name != cause) CHECK_FALSE(other.significant);
+  // Step 4, our DEM rerun with the base and the extended card, read by the clips' operators:
+  // where the DEM has the piece, the extended run must explain the measured observables.
+  const json& v = d.verification;
+  REQUIRE(v.is_object());
+  CHECK(v["cause"] == cause);
+  if (cause == "air_drag" || cause == "rolling_damping") {
+    REQUIRE(v.contains("chi2_extended"));
+    const double n = v["n"].get<double>();
+    CHECK(n >= 4);
+    CHECK(v["chi2_base"].get<double>() > n + 3 * std::sqrt(2 * n));
+    CHECK(v["chi2_extended"].get<double>() < 0.3 * v["chi2_base"].get<double>());
+  } else {
+    CHECK(v.contains("skipped"));
+  }
   // The extension's parameter against the generator's truth, |Δ| + 1.645 u <= T.
   const json& p = h.truth["parameters"];
   if (cause == "velocity_dependent_restitution") {
@@ -80,7 +94,7 @@ void CheckNamed(const std::string& cause, int seed) {
   } else if (cause == "air_drag") {
     const auto [v, u] = Param(c, "drag_per_m");
     CHECK(std::abs(v - p["drag_per_m"].get<double>()) + 1.645 * u <= 0.01);
-    CHECK(d.card["pairs"]["pellet-pellet"].contains("air_drag_per_m"));
+    CHECK(d.card["materials"]["pellet"].contains("air_drag_per_m"));
   } else if (cause == "kinetic_friction") {
     const auto [v, u] = Param(c, "static_minus_kinetic");
     CHECK(std::abs(v - p["static_minus_kinetic_friction"].get<double>()) + 1.645 * u <= 0.015);

@@ -168,3 +168,44 @@ TEST_CASE("sphere-sphere impacts through the pair kernel: COR = e, momenta conse
   CHECK((angular() - l0).norm() < 1e-9 * l0.norm());
   CHECK((w.w(0) - w0).norm() > 1);  // the contact did turn the spheres
 }
+
+TEST_CASE("air drag: the impact speed of a drop is the quadratic-drag fall's, not free fall's",
+          "[physics]") {
+  // From rest under g and −k|v|v over a height h: v² = (g / k)(1 − e^(−2 k h)).
+  const double h = 0.35;
+  for (const double k : {0.0, 0.05, 0.5}) {
+    nlohmann::json j = test::PelletSteelCard(0.5, 0.5, 0.1);
+    j["materials"]["pellet"]["air_drag_per_m"] = k;
+    const MaterialCard card = MaterialCard::FromJson(j, "drag-card");
+    ScenarioOptions o;
+    o.surface = 1;
+    const DropResult r = SimulateDrop(card, o, h, 1);
+    REQUIRE(r.impacts.size() == 1);
+    const double expected =
+        k > 0 ? std::sqrt(kG / k * -std::expm1(-2 * k * h)) : std::sqrt(2 * kG * h);
+    INFO("k " << k << ": v_in " << r.impacts[0].v_in_mps << ", expected " << expected);
+    // The DEM's v_in is the speed one step before the first touch, a ~1e-5 s early read.
+    CHECK(r.impacts[0].v_in_mps == Approx(expected).margin(1e-3));
+  }
+}
+
+TEST_CASE("viscous rolling torque: a roll follows v = (A / lambda)(1 - exp(-lambda t))",
+          "[physics]") {
+  // M = −c m r² ω on a rolling sphere: v̇ = A − λ v, A = g (sinθ − μr cosθ) / (7/5), λ = c / (7/5).
+  const double th = 30 * M_PI / 180, mu_r = 0.1;
+  for (const double c : {0.0, 2.0}) {
+    nlohmann::json j = test::PelletSteelCard(0.5, 0.8, mu_r);
+    j["pairs"]["steel-pellet"]["rolling_damping_per_s"] = c;
+    const MaterialCard card = MaterialCard::FromJson(j, "damping-card");
+    ScenarioOptions o;
+    o.surface = 1;
+    const RollResult r = SimulateRoll(card, o, 30.0, 0.4);
+    const double a = kG * (std::sin(th) - mu_r * std::cos(th)) / 1.4, lambda = c / 1.4;
+    const double t = r.trajectory.back().t_s;
+    const double expected = lambda > 0 ? a / lambda * -std::expm1(-lambda * t) : a * t;
+    const Vec3 down(std::cos(th), 0, -std::sin(th));
+    const double v = r.trajectory.back().v.dot(down);
+    INFO("c " << c << ": v(" << t << ") = " << v << ", expected " << expected);
+    CHECK(v == Approx(expected).epsilon(0.03));
+  }
+}

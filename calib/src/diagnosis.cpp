@@ -20,6 +20,8 @@
 #include "burdencal/imaging/tracker.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
+#include "burdencal/sim/card.h"
+#include "burdencal/sim/scenarios.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -323,6 +325,46 @@ std::map<std::string, double> RepeatScatter(const std::vector<Observation>& obs,
   return out;
 }
 
+// The DEM card of one pair for the verification runs: the manifest's materials when it has
+// them, else a sphere of the clip's diameter with the thesis's pellet density and the heap
+// calibration's reduced stiffness (a single-particle clip is insensitive to the stiffness:
+// it sets only the contact's duration); the pair's values from the base card.
+json VerificationCard(const json& manifest, const std::string& pair, double diameter_m,
+                      const json& pair_values) {
+  const std::string a = pair.substr(0, pair.find('-')), b = pair.substr(pair.find('-') + 1);
+  json card = {{"format", "burdencal.card/1"}, {"materials", json::object()}};
+  for (const std::string& name : {a, b}) {
+    json m = {{"density_kgm3", 3990}, {"youngs_modulus_pa", 5e7}, {"poisson_ratio", 0.25}};
+    if (manifest.contains("materials") && manifest["materials"].contains(name))
+      for (const char* k : {"density_kgm3", "youngs_modulus_pa", "poisson_ratio"})
+        if (manifest["materials"][name].contains(k)) m[k] = manifest["materials"][name][k];
+    m["shape"] = {{"kind", "sphere"}, {"diameter_m", diameter_m}};
+    card["materials"][name] = m;
+  }
+  json p = {{"restitution", pair_values.value(kCor, 0.5)},
+            {"static_friction", pair_values.value(kMuS, 0.5)},
+            {"rolling_friction", pair_values.value(kMuR, 0.0)}};
+  card["pairs"][pair] = p;
+  return card;
+}
+
+// A DEM trajectory as the camera's track: centres in pixels (y down) at the clip's scale.
+imaging::Track TrackOf(const std::vector<sim::Sample>& samples, double mm_per_px, double x0_px,
+                       double y0_px) {
+  imaging::Track t;
+  const double px_per_m = 1000.0 / mm_per_px;
+  for (size_t k = 0; k < samples.size(); ++k) {
+    imaging::TrackPoint p;
+    p.frame = static_cast<int>(k);
+    p.t_s = samples[k].t_s;
+    p.found = true;
+    p.x_px = x0_px + samples[k].x.x() * px_per_m;
+    p.y_px = y0_px - samples[k].x.z() * px_per_m;
+    t.points.push_back(p);
+  }
+  t.segmentation = "dem";
+  return t;
+}
 }  // namespace
 
 json Candidate::ToJson() const {
@@ -361,7 +403,8 @@ json Diagnosis::ToJson() const {
           {"base_heldout_error", base_heldout_error},
           {"extended_heldout_error", extended_heldout_error},
           {"evidence", evidence},
-          {"separating_experiment", separating_experiment}};
+          {"separating_experiment", separating_experiment},
+          {"verification", verification}};
 }
 
 std::string Diagnosis::BriefReport() const {
@@ -378,6 +421,12 @@ std::string Diagnosis::BriefReport() const {
   }
   if (!separating_experiment.is_null())
     s += "  would separate: " + separating_experiment.get<std::string>() + "\n";
+  if (verification.contains("chi2_base"))
+    s += fmt::format("  DEM rerun ({} observables): chi2 {:.1f} (base) -> {:.1f} (extended)\n",
+                     verification["n"].get<int>(), verification["chi2_base"].get<double>(),
+                     verification["chi2_extended"].get<double>());
+  else if (verification.contains("skipped"))
+    s += "  DEM rerun: " + verification["skipped"].get<std::string>() + "\n";
   return s;
 }
 
@@ -666,8 +715,14 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       put("restitution_velocity_exponent", p["velocity_exponent"]["value"],
           p["velocity_exponent"]["u"], "e(v) = e0 (v / 1 m/s)^-p: p");
     } else if (chosen->name == "air_drag") {
-      put("air_drag_per_m", p["drag_per_m"]["value"], p["drag_per_m"]["u"],
-          "z'' = -g - k |v| v: k (1/m)");
+      // A material's property (the particle in air), not a pair's.
+      const std::string mat = pair.substr(0, pair.find('-'));
+      d.card["materials"][mat]["air_drag_per_m"] = p["drag_per_m"]["value"];
+      d.card["provenance"][fmt::format("materials.{}.air_drag_per_m", mat)] = {
+          {"source", "diagnosed"},
+          {"u", p["drag_per_m"]["u"]},
+          {"cause", chosen->name},
+          {"law", "z'' = -g - k |v| v: k (1/m)"}};
     } else if (chosen->name == "kinetic_friction") {
       const double mus = d.card["pairs"][pair].value(kMuS, 0.0);
       put("kinetic_friction", mus - p["static_minus_kinetic"]["value"].get<double>(),
@@ -684,6 +739,99 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       put("rolling_damping_per_s", p["rolling_damping"]["value"].get<double>() * scale,
           p["rolling_damping"]["u"].get<double>() * scale,
           "viscous rolling torque M = -c m r^2 omega: c (1/s), lambda (1 + I/mr^2)");
+    }
+  }
+
+  // Step 4: the real DEM at the extended optimum. Each condition of the cause's clips is rerun
+  // by our DEM with the base card and with the extended one, its trajectory read by the same
+  // operator as the clip, and the cause's observables compared with the measured ones.
+  if (chosen) {
+    d.verification = {{"cause", chosen->name}};
+    const std::string pair = chosen->params["pair"];
+    const json& pv = d.card["pairs"][pair];
+    const std::string mat = pair.substr(0, pair.find('-'));
+    json runs = json::array();
+    double chi2_base = 0, chi2_ext = 0;
+    int n = 0;
+    auto compare = [&](const Observation& o, double base, double ext, const std::string& what) {
+      const double rb = (o.y - base) / o.sigma, re = (o.y - ext) / o.sigma;
+      chi2_base += rb * rb, chi2_ext += re * re, ++n;
+      runs.push_back({{"experiment", o.experiment},
+                      {"quantity", what},
+                      {"measured", o.y},
+                      {"dem_base", base},
+                      {"dem_extended", ext},
+                      {"sigma", o.sigma}});
+    };
+    if (chosen->name == "air_drag" || chosen->name == "rolling_damping") {
+      for (const auto& c : clips) {
+        if (!c.error.empty() || c.pair != pair) continue;
+        const json& e = c.entry;
+        const double d_m = e.value("diameter_mm", 14.0) / 1000.0;
+        json base = VerificationCard(manifest, pair, d_m, pv), ext = base;
+        sim::ScenarioOptions so;
+        so.diameter_m = d_m;
+        so.sample_fps = e["fps"].get<double>();
+        const double mmpx = e["mm_per_px"].get<double>();
+        auto measured = [&](const char* q) -> const Observation* {
+          for (const auto& o : d.observations)
+            if (o.experiment == c.id && o.quantity == q) return &o;
+          return nullptr;
+        };
+        if (chosen->name == "air_drag" && c.type == "drop") {
+          ext["materials"][mat]["air_drag_per_m"] = d.card["materials"][mat]["air_drag_per_m"];
+          double k_dem[2];
+          for (int v = 0; v < 2; ++v) {
+            const sim::MaterialCard card = sim::MaterialCard::FromJson(v ? ext : base, "dem");
+            so.material = card.MaterialIndex(mat, "dem");
+            so.surface = card.MaterialIndex(pair.substr(pair.find('-') + 1), "dem");
+            const sim::DropResult r = sim::SimulateDrop(card, so, e["height_m"].get<double>(), 6);
+            imaging::DropOptions o;
+            o.mm_per_px = mmpx;
+            o.fit_drag = true;
+            o.drag_may_be_negative = true;
+            o.drop_height_m = e["height_m"].get<double>();
+            k_dem[v] = imaging::MeasureDrop(TrackOf(r.trajectory, mmpx, 128, 720), o, "dem drop")
+                           .drag_per_m;
+          }
+          if (const auto* o = measured(kDrag)) compare(*o, k_dem[0], k_dem[1], kDrag);
+        } else if (chosen->name == "rolling_damping" && c.type == "roll") {
+          // The base card's μr is the base model's (the extension refits it beside λ).
+          const auto mu_obs = select(pair, {kMuR});
+          const LinearModel mu_model = BaseModel({kMuR});
+          const double base_mu_r = FitWls(mu_model, mu_obs).theta[0];
+          ext["pairs"][pair]["rolling_friction"] = pv.value(kMuR, 0.0);
+          ext["pairs"][pair]["rolling_damping_per_s"] = pv.value("rolling_damping_per_s", 0.0);
+          double lam[2], mur[2];
+          for (int v = 0; v < 2; ++v) {
+            json cj = v ? ext : base;
+            if (!v) cj["pairs"][pair]["rolling_friction"] = base_mu_r;
+            const sim::MaterialCard card = sim::MaterialCard::FromJson(cj, "dem");
+            so.material = card.MaterialIndex(mat, "dem");
+            so.surface = card.MaterialIndex(pair.substr(pair.find('-') + 1), "dem");
+            const double slope = e.value("slope_deg", 30.0);
+            const sim::RollResult r = sim::SimulateRoll(card, so, slope, 0.375);
+            imaging::RollOptions o;
+            o.mm_per_px = mmpx;
+            o.diameter_mm = d_m * 1000;
+            o.slope_deg = slope;
+            const imaging::RollSummary m =
+                imaging::MeasureRoll(TrackOf(r.trajectory, mmpx, 40, 60), o, "dem roll");
+            lam[v] = m.decel_rate_per_s, mur[v] = m.mu_r;
+          }
+          if (const auto* o = measured(kDecel)) compare(*o, lam[0], lam[1], kDecel);
+          if (const auto* o = measured(kMuR)) compare(*o, mur[0], mur[1], kMuR);
+        }
+        if (opt.progress) opt.progress(fmt::format("verified {} in the DEM", c.id));
+      }
+      d.verification["runs"] = runs;
+      d.verification["n"] = n;
+      d.verification["chi2_base"] = chi2_base;
+      d.verification["chi2_extended"] = chi2_ext;
+      d.verification["gain"] = chi2_base > 0 ? (chi2_base - chi2_ext) / chi2_base : 0.0;
+    } else {
+      d.verification["skipped"] =
+          "our DEM has no " + chosen->name + " piece yet (sim/); the fit above is not rerun";
     }
   }
   d.evidence["rule"] = fmt::format(

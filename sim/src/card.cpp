@@ -42,6 +42,10 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
     mat.density_kgm3 = Get(m, path, "density_kgm3", 0, 1e5, true, file);
     mat.youngs_modulus_pa = Get(m, path, "youngs_modulus_pa", 0, 1e13, true, file);
     mat.poisson_ratio = Get(m, path, "poisson_ratio", -1, 0.5, true, file);
+    {
+      const double zero = 0;
+      mat.air_drag_per_m = Get(m, path, "air_drag_per_m", 0, 100, false, file, &zero);
+    }
     if (m.contains("shape")) {
       const auto& s = m["shape"];
       mat.shape = s.value("kind", "sphere");
@@ -99,6 +103,7 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
       pp.rolling_friction = Get(p, path, "rolling_friction", 0, 10, false, file, &zero);
       pp.cohesion_energy_density_jm3 =
           Get(p, path, "cohesion_energy_density_jm3", 0, 1e9, false, file, &zero);
+      pp.rolling_damping_per_s = Get(p, path, "rolling_damping_per_s", 0, 1e4, false, file, &zero);
       card.pairs_[{std::min(a, b), std::max(a, b)}] = pp;
     }
   }

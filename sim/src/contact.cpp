@@ -31,6 +31,7 @@ PairTable::PairTable(const MaterialCard& card, double youngs_scale) : n_(card.ma
         c.mu_r = p.rolling_friction;
         c.cohesion = p.cohesion_energy_density_jm3;
         c.restitution = p.restitution;
+        c.rolling_damping = p.rolling_damping_per_s;
         set_[a * n_ + b] = true;
       } catch (...) {
         // Pair absent from the card: only an error if a contact of this pair occurs.
@@ -51,6 +52,7 @@ ContactConstants ContactConstants::From(const PairCoefficients& c, double r_star
   k.mu_s = c.mu_s;
   k.mu_r = c.mu_r;
   k.cohesion_area = c.cohesion * kPi * 2 * r_star;
+  k.rolling_viscous = c.rolling_damping * m_star * r_star * r_star;
   return k;
 }
 

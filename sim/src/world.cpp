@@ -77,6 +77,20 @@ World::World(const MaterialCard& card, const SimOptions& options)
   use_tangential_ = opt_.contact.tangential == "history";
   use_rolling_ = opt_.contact.rolling == "epsd2";
   use_cohesion_ = opt_.contact.cohesion == "sjkr";
+  // The extensions cost nothing where no pair or material uses them.
+  for (int a = 0; a < card.material_count(); ++a) {
+    use_drag_ = use_drag_ || card.material(a).air_drag_per_m > 0;
+    for (int b = 0; b < card.material_count(); ++b)
+      use_rolling_viscous_ =
+          use_rolling_viscous_ || (table_.has(a, b) && table_(a, b).rolling_damping > 0);
+  }
+}
+
+Vec3 World::BodyForce(double mass, int material, const Vec3& v) const {
+  Vec3 f = mass * opt_.gravity;
+  // Quadratic drag, F = −m k |v| v (issue #12's air_drag; k = 3 ρ_air C_d / (4 ρ d)).
+  if (use_drag_) f -= (mass * card_.material(material).air_drag_per_m * v.norm()) * v;
+  return f;
 }
 
 int World::SpeciesOf(int material, double radius, double mass) {
@@ -421,7 +435,7 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
 // One contact of a ContactBlock (column m) with constants c; the switches as factors 1 or 0.
 [[gnu::always_inline]] inline void World::ContactLane(int m, const ContactConstants& c, double dt,
                                                       double on_t, double on_r, double on_c,
-                                                      ContactBlock* b) {
+                                                      double on_v, ContactBlock* b) {
   const V3 d = {b->d[0][m], b->d[1][m], b->d[2][m]};
   const double dist = std::sqrt(Dot(d, d));
   ContactState s;
@@ -445,7 +459,8 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
   const double fn = fn_hertz + on_c * CohesionSjkr::Calculate(c, s);
   // With μr = 0 the rolling torque and its history stay zero (the cap is zero).
   const V3 ft = on_t * TangentialHistory::Calculate(c, s, fn, kt, gt, dt, h);
-  const V3 mr = on_r * RollingEpsd2::Calculate(c, s, fn, kt, dt, h);
+  const V3 mr =
+      on_r * RollingEpsd2::Calculate(c, s, fn, kt, dt, h) + on_v * RollingViscous::Calculate(c, s);
   const V3 force = fn * s.n + ft;
   const V3 tq = Cross(-1.0 * s.n, ft);
   const V3 ti = cri * tq + mr, tj = crj * tq - mr;
@@ -461,17 +476,17 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
 // (with AVX-512, eight) over the block's arrays. Contraction into FMA is off for the sim
 // library, so every clone gives the same bits.
 __attribute__((target_clones("avx512f", "avx2", "default"))) void World::PairKernel(
-    int count, double dt, bool tangential, bool rolling, bool cohesion,
+    int count, double dt, bool tangential, bool rolling, bool cohesion, bool viscous,
     const ContactConstants* uniform, ContactBlock* b) {
   // The switches as factors 1 or 0: the switched-off pieces are computed and then dropped
   // (arithmetic, not branches, inside a vectorised loop).
   const double on_t = tangential ? 1.0 : 0.0, on_r = rolling ? 1.0 : 0.0;
-  const double on_c = cohesion ? 1.0 : 0.0;
+  const double on_c = cohesion ? 1.0 : 0.0, on_v = viscous ? 1.0 : 0.0;
   // Each contact reads and writes only its own column: no dependences between iterations.
   if (uniform) {
     const ContactConstants c = *uniform;  // one kind pair for the whole block: broadcast
 #pragma GCC ivdep
-    for (int m = 0; m < count; ++m) ContactLane(m, c, dt, on_t, on_r, on_c, b);
+    for (int m = 0; m < count; ++m) ContactLane(m, c, dt, on_t, on_r, on_c, on_v, b);
   } else {
 #pragma GCC ivdep
     for (int m = 0; m < count; ++m) {
@@ -479,7 +494,8 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void World::PairKer
       c.kn0 = b->kn0[m], c.gn0 = b->gn0[m], c.kt0 = b->kt0[m], c.gt0 = b->gt0[m];
       c.mu_s = b->mu_s[m], c.mu_r = b->mu_r[m], c.r_star = b->r_star[m];
       c.cohesion_area = b->cohesion_area[m];
-      ContactLane(m, c, dt, on_t, on_r, on_c, b);
+      c.rolling_viscous = b->rolling_viscous[m];
+      ContactLane(m, c, dt, on_t, on_r, on_c, on_v, b);
     }
   }
 }
@@ -536,8 +552,9 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
         b->kn0[m] = c.kn0, b->gn0[m] = c.gn0, b->kt0[m] = c.kt0, b->gt0[m] = c.gt0;
         b->mu_s[m] = c.mu_s, b->mu_r[m] = c.mu_r, b->r_star[m] = c.r_star;
         b->cohesion_area[m] = c.cohesion_area;
+        b->rolling_viscous[m] = c.rolling_viscous;
       }
-    PairKernel(count, dt_, use_tangential_, use_rolling_, use_cohesion_,
+    PairKernel(count, dt_, use_tangential_, use_rolling_, use_cohesion_, use_rolling_viscous_,
                uniform ? &pair_constants_[b->kind[0]] : nullptr, b);
     // Scatter: histories back, and the sums onto the spheres in contact order (the same sums
     // for the same thread count).
@@ -597,6 +614,8 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
   load_[i].t += cri * (-n.cross(ft));
   if (use_rolling_ && c.mu_r > 0)
     load_[i].t += ToVec3(RollingEpsd2::Calculate(c, s, fn, kt, dt_, h));
+  if (use_rolling_viscous_ && c.rolling_viscous > 0)
+    load_[i].t += ToVec3(RollingViscous::Calculate(c, s));
   return true;
 }
 
@@ -645,7 +664,7 @@ void World::ComputeForces() {
   if (nt == 1) {
     // One thread: pair forces go straight into the spheres' sums.
     for (int i = 0; i < n; ++i) {
-      load_[i].f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero();
+      load_[i].f = body_[i] < 0 ? BodyForce(m_[i], mat_[i], motion_[i].v) : Vec3::Zero();
       load_[i].t = Vec3::Zero();
     }
     std::vector<int>& list = touching_[0];
@@ -686,7 +705,8 @@ void World::ComputeForces() {
     const auto [i0, i1] = ThreadShare(n, tid, nt);
     if (nt > 1) {
       for (int i = i0; i < i1; ++i) {
-        Vec3 f = body_[i] < 0 ? Vec3(m_[i] * opt_.gravity) : Vec3::Zero(), t = Vec3::Zero();
+        Vec3 f = body_[i] < 0 ? BodyForce(m_[i], mat_[i], motion_[i].v) : Vec3::Zero(),
+             t = Vec3::Zero();
         for (int k = 0; k < nt; ++k) f += load_buf_[k][i].f, t += load_buf_[k][i].t;
         load_[i].f = f;
         load_[i].t = t;
@@ -725,7 +745,7 @@ void World::ClumpForces(int nt) {
 #pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
   for (int k = 0; k < nc; ++k) {
     Clump& c = clumps_[k];
-    Vec3 f = c.mass * opt_.gravity, t = Vec3::Zero();
+    Vec3 f = BodyForce(c.mass, mat_[c.first], c.v), t = Vec3::Zero();
     for (int i = c.first; i < c.first + c.count; ++i) {
       f += load_[i].f;
       t += (place_[i].x - c.x).cross(load_[i].f) + load_[i].t;

@@ -71,6 +71,10 @@ struct Diagnosis {
   double base_heldout_error = 0, extended_heldout_error = 0;
   nlohmann::json evidence = nlohmann::json::object();
   nlohmann::json separating_experiment = nullptr;
+  // The real DEM at the extended optimum (step 4): per clip of the cause, our DEM's run with the
+  // base card and with the extended one, read by the clip's operator; χ² of each against the
+  // measured observables. `skipped` (with why) when the DEM has no piece for the cause.
+  nlohmann::json verification = nullptr;
   nlohmann::json card;  // the base card from the measurements, extended by the cause
   std::vector<Observation> observations;
   nlohmann::json ToJson() const;

@@ -27,6 +27,9 @@ struct Material {
   int n_spheres = 0;
   // clump: the member spheres {x, y, z, radius} (m) in the clump's own frame.
   std::vector<std::array<double, 4>> clump_spheres;
+  // Quadratic air drag on free flight, a = −k |v| v (1/m; 3 ρ_air C_d / (4 ρ d) for a sphere);
+  // 0 = off. The diagnosis's `air_drag` extension (issue #12).
+  double air_drag_per_m = 0;
 };
 
 struct PairParameters {
@@ -34,6 +37,9 @@ struct PairParameters {
   double static_friction = 0.5;
   double rolling_friction = 0.0;
   double cohesion_energy_density_jm3 = 0.0;  // LIGGGHTS sjkr k; 0 = off
+  // A viscous rolling torque beside EPSD2, M = −c m* R*² ω_r (1/s; LIGGGHTS epsd3's damping
+  // in a form whose coefficient a roll measures directly); 0 = off (issue #12).
+  double rolling_damping_per_s = 0.0;
 };
 
 class MaterialCard {

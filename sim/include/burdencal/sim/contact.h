@@ -12,6 +12,8 @@
 //   Fₙ = kₙδ − γₙvₙ (vₙ < 0 approaching); tangential spring history truncated at μₛFₙ (Eq. 13);
 //   EPSD2 rolling: kᵣ = kₜR*², incremental torque, |Mᵣ| ≤ μᵣR*Fₙ, no damping torque (Eq. 9–12);
 //   SJKR cohesion (off by default): F = k_c·A, A = π(2R*δ) the contact area (LIGGGHTS sjkr).
+//   Viscous rolling (off by default): M = −c m* R*² ω_r beside EPSD2 (issue #12's
+//   rolling_damping; a sphere rolling on a plane decelerates by an extra c v / (1 + I/mr²)).
 // The kernels are inline: they run once per contact per step and dominate the engine's time.
 // Every stiffness and damping scales with a power of δ, so a contact needs √δ and δ^¼ only.
 #pragma once
@@ -33,6 +35,7 @@ struct PairCoefficients {
   double y_star = 0, g_star = 0, beta = 0;
   double mu_s = 0, mu_r = 0, cohesion = 0;
   double restitution = 0;
+  double rolling_damping = 0;  // c (1/s)
 };
 
 // Builds the table for every material pair of the card (missing pairs left unset and reported
@@ -56,6 +59,7 @@ struct ContactConstants {
   double r_star = 0;
   double kn0 = 0, gn0 = 0, kt0 = 0, gt0 = 0;
   double mu_s = 0, mu_r = 0, cohesion_area = 0;  // cohesion_area = k_c·2πR*
+  double rolling_viscous = 0;                    // η = c m* R*² (N m s)
   static ContactConstants From(const PairCoefficients& c, double r_star, double m_star);
 };
 
@@ -166,6 +170,15 @@ struct RollingEpsd2 {
     const V3 torque = scale * h.rolling;
     h.rolling = torque;
     return torque;
+  }
+};
+
+struct RollingViscous {
+  // Returns the viscous rolling torque on i (j receives its negative): −η ω_r, the relative
+  // spin without its component about the normal (torsion is not resisted, as in EPSD2).
+  BURDENCAL_LANE static V3 Calculate(const ContactConstants& c, const ContactState& s) {
+    const V3 wr = s.w_rel - Dot(s.w_rel, s.n) * s.n;
+    return -c.rolling_viscous * wr;
   }
 };
 

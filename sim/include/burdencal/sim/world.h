@@ -204,16 +204,18 @@ class World {
     using Column = double[kSize];
     alignas(64) Column d[3], dv[3], wi[3], wj[3], ri, rj;
     alignas(64) int kind[kSize];  // index into pair_constants_
-    alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_r, r_star, cohesion_area;
+    alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_r, r_star, cohesion_area, rolling_viscous;
     alignas(64) Column shear[3], roll[3];
     alignas(64) Column force[3], torque_i[3], torque_j[3];
   };
   // The contact laws (contact.h) for the block's first count contacts, with the constants
   // `uniform` for all of them, or (nullptr) each its own from the block's columns.
   static void PairKernel(int count, double dt, bool tangential, bool rolling, bool cohesion,
-                         const ContactConstants* uniform, ContactBlock* b);
+                         bool viscous, const ContactConstants* uniform, ContactBlock* b);
   static void ContactLane(int m, const ContactConstants& c, double dt, double on_t, double on_r,
-                          double on_c, ContactBlock* b);
+                          double on_c, double on_v, ContactBlock* b);
+  // Gravity and, where the material has it, air drag on a free body of mass m at velocity v.
+  Vec3 BodyForce(double mass, int material, const Vec3& v) const;
   // split_[t] … split_[t+1]−1: the pairs of thread t, of about equal cost.
   void SplitPairs(int nt);
   // All touching contacts, block by block, added onto load.
@@ -260,6 +262,7 @@ class World {
   int pair_contacts_ = 0, wall_contacts_ = 0, threads_ = 1;
   bool pairs_checked_ = false;
   bool use_tangential_ = true, use_rolling_ = true, use_cohesion_ = false;
+  bool use_rolling_viscous_ = false, use_drag_ = false;  // some pair / material has it
   double skin_ = 0;
   bool dirty_ = true;
   bool forces_ready_ = false;
