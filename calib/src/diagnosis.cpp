@@ -771,6 +771,9 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
         json base = VerificationCard(manifest, pair, d_m, pv), ext = base;
         sim::ScenarioOptions so;
         so.diameter_m = d_m;
+        // 0.05 t_R (between the single-particle default 0.01 and the heaps' 0.15): the drag and
+        // the rolling torques act in flight and in steady rolling, not within the impact.
+        so.sim.rayleigh_fraction = 0.05;
         so.sample_fps = e["fps"].get<double>();
         const double mmpx = e["mm_per_px"].get<double>();
         auto measured = [&](const char* q) -> const Observation* {
@@ -785,7 +788,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
             const sim::MaterialCard card = sim::MaterialCard::FromJson(v ? ext : base, "dem");
             so.material = card.MaterialIndex(mat, "dem");
             so.surface = card.MaterialIndex(pair.substr(pair.find('-') + 1), "dem");
-            const sim::DropResult r = sim::SimulateDrop(card, so, e["height_m"].get<double>(), 6);
+            const sim::DropResult r = sim::SimulateDrop(card, so, e["height_m"].get<double>(), 4);
             imaging::DropOptions o;
             o.mm_per_px = mmpx;
             o.fit_drag = true;
