@@ -206,6 +206,7 @@ TEST_CASE("viscous rolling torque: a roll follows v = (A / lambda)(1 - exp(-lamb
     const Vec3 down(std::cos(th), 0, -std::sin(th));
     const double v = r.trajectory.back().v.dot(down);
     INFO("c " << c << ": v(" << t << ") = " << v << ", expected " << expected);
-    CHECK(v == Approx(expected).epsilon(0.03));
+    // Measured agreement 3e-4 (EPSD2's start-up transient); c = 2 slows it by 24 %.
+    CHECK(v == Approx(expected).epsilon(0.005));
   }
 }
