@@ -101,11 +101,9 @@ void CheckNamed(const std::string& cause, int seed) {
     CHECK(d.card["pairs"]["pellet-pellet"]["kinetic_friction"].get<double>() <
           d.card["pairs"]["pellet-pellet"]["static_friction"].get<double>());
   } else if (cause == "rolling_damping") {
-    // The roll operator reads the rate 20-30 % low (a textured ball's centroid moves once per
-    // turn); the claim here is the sign and that the interval excludes 0.
+    // The rate λ = c / (1 + I/mr²) the rolls show (measured 0.40 ± 0.025 against 0.43).
     const auto [v, u] = Param(c, "rolling_damping");
-    CHECK(v - 1.645 * u > 0);
-    CHECK(v < p["rolling_damping_per_s"].get<double>() / 1.4 + 1.645 * u);
+    CHECK(std::abs(v - p["rolling_damping_per_s"].get<double>() / 1.4) + 1.645 * u <= 0.1);
     CHECK(d.card["pairs"]["pellet-pellet"].contains("rolling_damping_per_s"));
   }
 }

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <random>
 #include <set>
 #include <thread>
 
@@ -261,7 +262,10 @@ void MeasureClip(Clip& c) {
       imps.push_back({{"v_in_mps", im.v_in_mps}, {"cor", im.cor}, {"cor_u", im.cor_u}});
     }
     add(kDrag, s.drag_per_m, s.drag_u_per_m);
-    c.summary = {{"impacts", imps}, {"drag_per_m", s.drag_per_m}, {"drag_u_per_m", s.drag_u_per_m}};
+    c.summary = {{"impacts", imps},
+                 {"drag_per_m", s.drag_per_m},
+                 {"drag_u_per_m", s.drag_u_per_m},
+                 {"noise_px", s.residual_rms_px}};
   } else if (c.type == "roll") {
     const imaging::Track t = imaging::TrackParticle(c.media, e["fps"].get<double>());
     imaging::RollOptions o;
@@ -281,7 +285,8 @@ void MeasureClip(Clip& c) {
                  {"mu_r_u", s.mu_r_u},
                  {"slope_deg", s.slope_deg},
                  {"decel_rate_per_s", s.decel_rate_per_s},
-                 {"decel_rate_u_per_s", s.decel_rate_u_per_s}};
+                 {"decel_rate_u_per_s", s.decel_rate_u_per_s},
+                 {"noise_px", s.residual_rms_px}};
   } else if (c.type == "tilt") {
     const imaging::TiltSummary s = imaging::MeasureTilt(c.media, e["fps"].get<double>(), {});
     add(kMuS, s.mu_s, s.mu_s_u);
@@ -348,18 +353,22 @@ json VerificationCard(const json& manifest, const std::string& pair, double diam
   return card;
 }
 
-// A DEM trajectory as the camera's track: centres in pixels (y down) at the clip's scale.
+// A DEM trajectory as the camera's track: centres in pixels (y down) at the clip's scale, with
+// the clip's own residual scatter added (seeded): the operators' robust fits trim by the noise
+// they see, and a noise-free track would be read through a narrower window than the clip.
 imaging::Track TrackOf(const std::vector<sim::Sample>& samples, double mm_per_px, double x0_px,
-                       double y0_px) {
+                       double y0_px, double noise_px) {
   imaging::Track t;
   const double px_per_m = 1000.0 / mm_per_px;
+  std::mt19937_64 rng(20261216);
+  std::normal_distribution<double> jitter(0.0, std::max(noise_px, 1e-6));
   for (size_t k = 0; k < samples.size(); ++k) {
     imaging::TrackPoint p;
     p.frame = static_cast<int>(k);
     p.t_s = samples[k].t_s;
     p.found = true;
-    p.x_px = x0_px + samples[k].x.x() * px_per_m;
-    p.y_px = y0_px - samples[k].x.z() * px_per_m;
+    p.x_px = x0_px + samples[k].x.x() * px_per_m + jitter(rng);
+    p.y_px = y0_px - samples[k].x.z() * px_per_m + jitter(rng);
     t.points.push_back(p);
   }
   t.segmentation = "dem";
@@ -794,7 +803,9 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
             o.fit_drag = true;
             o.drag_may_be_negative = true;
             o.drop_height_m = e["height_m"].get<double>();
-            k_dem[v] = imaging::MeasureDrop(TrackOf(r.trajectory, mmpx, 128, 720), o, "dem drop")
+            k_dem[v] = imaging::MeasureDrop(
+                           TrackOf(r.trajectory, mmpx, 128, 720, c.summary.value("noise_px", 0.0)),
+                           o, "dem drop")
                            .drag_per_m;
           }
           if (const auto* o = measured(kDrag)) compare(*o, k_dem[0], k_dem[1], kDrag);
@@ -818,8 +829,9 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
             o.mm_per_px = mmpx;
             o.diameter_mm = d_m * 1000;
             o.slope_deg = slope;
-            const imaging::RollSummary m =
-                imaging::MeasureRoll(TrackOf(r.trajectory, mmpx, 40, 60), o, "dem roll");
+            const imaging::RollSummary m = imaging::MeasureRoll(
+                TrackOf(r.trajectory, mmpx, 40, 60, c.summary.value("noise_px", 0.0)), o,
+                "dem roll");
             lam[v] = m.decel_rate_per_s, mur[v] = m.mu_r;
           }
           if (const auto* o = measured(kDecel)) compare(*o, lam[0], lam[1], kDecel);

@@ -173,11 +173,22 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
   out.residual_rms_px = sf.rms * 1000.0 / opt.mm_per_px;
   out.frames_used = static_cast<int>(n);
   {
-    // λ = −6 c₃ / (2 c₂) about the mid time; its u by the delta method on (c₂, c₃).
-    const double tm = 0.5 * (t1 + t2);
-    std::vector<double> tc(n);
-    for (size_t i = 0; i < n; ++i) tc[i] = tt[i] - tm;
-    const PolyFit cf = FitPolynomial(tc, s, 3);
+    // λ = −6 c₃ / (2 c₂) about the mid time; its u by the delta method on (c₂, c₃). The
+    // positions are every found centre (not the inliers of the quadratic fits above: a
+    // decelerating roll departs from a parabola most at its ends, so those inliers would select
+    // the frames that hide the cubic term), with outliers trimmed against a cubic (LMedS).
+    std::vector<double> ta, sa;
+    for (size_t i = 0; i < t.size(); ++i)
+      ta.push_back(t[i]),
+          sa.push_back(Eigen::Vector2d(x[i] - xx[0], y[i] - yy[0]).dot(u) * opt.mm_per_px / 1000.0);
+    const double tm = 0.5 * (ta.front() + ta.back());
+    std::vector<double> tc_all(ta.size());
+    for (size_t i = 0; i < ta.size(); ++i) tc_all[i] = ta[i] - tm;
+    const PolyFit cf_all = FitPolynomialLmeds(tc_all, sa, 3);
+    std::vector<double> tc, sc;
+    for (size_t i = 0; i < ta.size(); ++i)
+      if (cf_all.inlier[i]) tc.push_back(tc_all[i]), sc.push_back(sa[i]);
+    const PolyFit cf = FitPolynomial(tc, sc, 3);
     const double c2 = cf.coef[2], c3 = cf.coef[3];
     out.decel_rate_per_s = -3 * c3 / c2;
     const Eigen::Vector2d grad(3 * c3 / (c2 * c2), -3 / c2);
@@ -185,8 +196,8 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
     // centroid once per turn), so the variance is inflated by the lag-1 autocorrelation ρ of
     // the residuals, (1 + ρ) / (1 − ρ): the effective number of independent frames.
     double num = 0, den = 0, prev = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const double r = s[i] - cf.Eval(tc[i]);
+    for (size_t i = 0; i < tc.size(); ++i) {
+      const double r = sc[i] - cf.Eval(tc[i]);
       if (i) num += r * prev;
       den += r * r;
       prev = r;
