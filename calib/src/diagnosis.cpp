@@ -73,9 +73,10 @@ struct CauseInfo {
 };
 const std::vector<CauseInfo>& Causes() {
   static const std::vector<CauseInfo> c = {
-      {"velocity_dependent_restitution", "drops of one pair from >= 2 heights",
+      {"velocity_dependent_restitution",
+       "drops of one pair from >= 2 heights (or repeats of one height with >= 2 bounces in view)",
        "drops from a third height (impact speeds outside the fitted range)"},
-      {"air_drag", "drops of one pair from >= 2 heights",
+      {"air_drag", "drops of one pair from >= 2 heights or 2 repeats of one",
        "a drop from a greater height, or of a lighter particle of the same size"},
       {"kinetic_friction", ">= 2 tilts of one pair (with mm_per_px)",
        "a tilt filmed for longer after the onset (the slide's acceleration)"},
