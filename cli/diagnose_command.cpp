@@ -146,7 +146,15 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   std::cout << fmt::format("{:<32}", "hidden \\ named");
   std::vector<std::string> cols = datasets::SessionEffects();
   cols.insert(cols.end(), {"adequate", "not_identifiable", "unexplained"});
-  for (const auto& c : cols) std::cout << fmt::format(" {:>6.6}", c);
+  // Column labels short enough for a terminal; the legend names them.
+  const std::map<std::string, std::string> label = {{"velocity_dependent_restitution", "VDR"},
+                                                    {"air_drag", "drag"},
+                                                    {"kinetic_friction", "mu_k"},
+                                                    {"rolling_damping", "roll"},
+                                                    {"adequate", "adeq"},
+                                                    {"not_identifiable", "n_id"},
+                                                    {"unexplained", "unexp"}};
+  for (const auto& c : cols) std::cout << fmt::format(" {:>6}", label.at(c));
   std::cout << "\n";
   std::vector<std::string> rows_order = datasets::SessionEffects();
   rows_order.push_back("none");
@@ -159,6 +167,8 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     }
     std::cout << "\n";
   }
+  std::cout << "(VDR velocity_dependent_restitution, drag air_drag, mu_k kinetic_friction, roll "
+               "rolling_damping, adeq adequate, n_id not_identifiable, unexp unexplained)\n";
   std::cout << fmt::format(
       "correct {}/{} ({:.0f} %); controls {}, false discoveries {}; wrong names {}, missed {}\n",
       correct, a.seeds, 100.0 * correct / a.seeds, controls, false_discoveries, wrong_names,
