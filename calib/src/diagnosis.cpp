@@ -17,6 +17,7 @@
 #include "burdencal/constants.h"
 #include "burdencal/imaging/drop.h"
 #include "burdencal/imaging/roll.h"
+#include "burdencal/imaging/session.h"
 #include "burdencal/imaging/tilt.h"
 #include "burdencal/imaging/tracker.h"
 #include "burdencal/io/atomic_file.h"
@@ -200,17 +201,6 @@ struct Clip {
   json summary;
 };
 
-double Positive(const json& e, const char* key, const std::string& mf, const std::string& id) {
-  if (!e.contains(key) || !e.at(key).is_number())
-    throw InputError(mf,
-                     fmt::format("experiment '{}': field '{}' missing or not a number", id, key));
-  const double v = e.at(key).get<double>();
-  if (!std::isfinite(v) || v <= 0)
-    throw InputError(
-        mf, fmt::format("experiment '{}': field '{}' must be positive (got {})", id, key, v));
-  return v;
-}
-
 // Checks an entry's fields (so a bad manifest fails before any clip is measured).
 void CheckEntry(Clip& c, const std::string& dir, const std::string& mf) {
   const json& e = c.entry;
@@ -222,16 +212,18 @@ void CheckEntry(Clip& c, const std::string& dir, const std::string& mf) {
   c.media = (fs::path(dir) / e["media"].get<std::string>()).string();
   c.pair = e.value("pair", e.value("material", std::string("unknown")));
   if (c.type == "drop") {
-    Positive(e, "fps", mf, c.id), Positive(e, "mm_per_px", mf, c.id);
-    c.condition = fmt::format("{} drop h={:g} m", c.pair, Positive(e, "height_m", mf, c.id));
+    imaging::ManifestNumber(e, "fps", mf, c.id), imaging::ManifestNumber(e, "mm_per_px", mf, c.id);
+    c.condition =
+        fmt::format("{} drop h={:g} m", c.pair, imaging::ManifestNumber(e, "height_m", mf, c.id));
   } else if (c.type == "roll") {
-    Positive(e, "fps", mf, c.id), Positive(e, "mm_per_px", mf, c.id);
-    Positive(e, "diameter_mm", mf, c.id);
-    const double slope = e.contains("slope_deg") ? Positive(e, "slope_deg", mf, c.id) : 0.0;
+    imaging::ManifestNumber(e, "fps", mf, c.id), imaging::ManifestNumber(e, "mm_per_px", mf, c.id);
+    imaging::ManifestNumber(e, "diameter_mm", mf, c.id);
+    const double slope =
+        e.contains("slope_deg") ? imaging::ManifestNumber(e, "slope_deg", mf, c.id) : 0.0;
     c.condition = fmt::format("{} roll slope={:g} deg", c.pair, slope);
   } else if (c.type == "tilt") {
-    Positive(e, "fps", mf, c.id);
-    if (e.contains("mm_per_px")) Positive(e, "mm_per_px", mf, c.id);
+    imaging::ManifestNumber(e, "fps", mf, c.id);
+    if (e.contains("mm_per_px")) imaging::ManifestNumber(e, "mm_per_px", mf, c.id);
     c.condition = fmt::format("{} tilt", c.pair);
   } else if (c.type != "heap") {
     throw InputError(mf, fmt::format("experiment '{}': unknown type '{}' (drop, roll, tilt, heap)",

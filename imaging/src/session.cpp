@@ -20,17 +20,6 @@ namespace burdencal::imaging {
 
 namespace {
 
-double Number(const json& e, const char* key, const std::string& file, const std::string& id) {
-  if (!e.contains(key) || !e.at(key).is_number())
-    throw InputError(file,
-                     fmt::format("experiment '{}': field '{}' missing or not a number", id, key));
-  const double v = e.at(key).get<double>();
-  if (!std::isfinite(v) || v <= 0)
-    throw InputError(
-        file, fmt::format("experiment '{}': field '{}' must be positive (got {})", id, key, v));
-  return v;
-}
-
 struct Repeats {
   std::vector<double> values, u;
   std::vector<std::string> from;
@@ -52,6 +41,18 @@ struct Repeats {
 };
 
 }  // namespace
+
+double ManifestNumber(const json& e, const char* key, const std::string& file,
+                      const std::string& id) {
+  if (!e.contains(key) || !e.at(key).is_number())
+    throw InputError(file,
+                     fmt::format("experiment '{}': field '{}' missing or not a number", id, key));
+  const double v = e.at(key).get<double>();
+  if (!std::isfinite(v) || v <= 0)
+    throw InputError(
+        file, fmt::format("experiment '{}': field '{}' must be positive (got {})", id, key, v));
+  return v;
+}
 
 json RunSession(const std::string& dir) {
   const fs::path manifest_path = fs::path(dir) / "manifest.json";
@@ -75,9 +76,9 @@ json RunSession(const std::string& dir) {
     json r = {{"id", id}, {"type", type}, {"media", e["media"]}};
     try {
       if (type == "drop") {
-        const Track t = TrackParticle(media, Number(e, "fps", mf, id));
+        const Track t = TrackParticle(media, ManifestNumber(e, "fps", mf, id));
         DropOptions o;
-        o.mm_per_px = Number(e, "mm_per_px", mf, id);
+        o.mm_per_px = ManifestNumber(e, "mm_per_px", mf, id);
         o.fit_drag = e.value("drag", false);
         o.drop_height_m = e.value("height_m", 0.0);
         const DropSummary s = MeasureDrop(t, o, media);
@@ -89,24 +90,24 @@ json RunSession(const std::string& dir) {
         cor[e.value("pair", "unknown")].u.push_back(s.impacts[0].cor_u);
         cor[e.value("pair", "unknown")].from.push_back(id);
       } else if (type == "roll") {
-        const Track t = TrackParticle(media, Number(e, "fps", mf, id));
+        const Track t = TrackParticle(media, ManifestNumber(e, "fps", mf, id));
         RollOptions o;
-        o.mm_per_px = Number(e, "mm_per_px", mf, id);
-        o.diameter_mm = Number(e, "diameter_mm", mf, id);
-        if (e.contains("slope_deg")) o.slope_deg = Number(e, "slope_deg", mf, id);
+        o.mm_per_px = ManifestNumber(e, "mm_per_px", mf, id);
+        o.diameter_mm = ManifestNumber(e, "diameter_mm", mf, id);
+        if (e.contains("slope_deg")) o.slope_deg = ManifestNumber(e, "slope_deg", mf, id);
         o.inertia_factor = e.value("inertia_factor", 0.4);
         const RollSummary s = MeasureRoll(t, o, media);
         r.update(s.ToJson());
         auto& rep = mu_r[e.value("pair", "unknown")];
         rep.values.push_back(s.mu_r), rep.u.push_back(s.mu_r_u), rep.from.push_back(id);
       } else if (type == "tilt") {
-        const TiltSummary s = MeasureTilt(media, Number(e, "fps", mf, id), {});
+        const TiltSummary s = MeasureTilt(media, ManifestNumber(e, "fps", mf, id), {});
         r["mu_s"] = s.mu_s, r["mu_s_u"] = s.mu_s_u, r["onset_angle_deg"] = s.onset_angle_deg;
         auto& rep = mu_s[e.value("pair", "unknown")];
         rep.values.push_back(s.mu_s), rep.u.push_back(s.mu_s_u), rep.from.push_back(id);
       } else if (type == "heap") {
         HeapOptions o;
-        if (e.contains("mm_per_px")) o.mm_per_px = Number(e, "mm_per_px", mf, id);
+        if (e.contains("mm_per_px")) o.mm_per_px = ManifestNumber(e, "mm_per_px", mf, id);
         const HeapSummary s = MeasureHeap(media, o);
         json hj = s.ToJson();
         hj.erase("profile_mm");

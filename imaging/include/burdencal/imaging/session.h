@@ -25,4 +25,10 @@ namespace burdencal::imaging {
 // experiment is reported in its entry ("error") and does not stop the others.
 nlohmann::json RunSession(const std::string& session_dir);
 
+// A positive number of experiment `id` in a manifest (`file`): InputError naming the file, the
+// experiment and the field when it is missing, not a number, or not positive. Shared by every
+// reader of manifest.json (the session runner, the diagnosis).
+double ManifestNumber(const nlohmann::json& experiment, const char* key, const std::string& file,
+                      const std::string& id);
+
 }  // namespace burdencal::imaging
