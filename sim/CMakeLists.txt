@@ -1,6 +1,6 @@
 # burdencal_sim: materials (card), contact sub-models, the DEM world and the lab scenarios.
 find_package(OpenMP REQUIRED)
-add_library(burdencal_sim src/card.cpp src/clump.cpp src/contact.cpp src/world.cpp src/world_state.cpp src/scenarios.cpp src/liggghts.cpp src/heap.cpp src/vtk.cpp)
+add_library(burdencal_sim src/card.cpp src/clump.cpp src/contact.cpp src/world.cpp src/world_state.cpp src/scenarios.cpp src/liggghts.cpp src/heap.cpp src/vtk.cpp src/step_restitution.cpp)
 target_include_directories(burdencal_sim PUBLIC include)
 target_link_libraries(burdencal_sim PUBLIC burdencal_io Eigen3::Eigen PRIVATE OpenMP::OpenMP_CXX NLopt::nlopt)
 # The pair kernel (World::PairKernel) is a loop over contacts that must vectorise, one contact

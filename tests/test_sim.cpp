@@ -4,6 +4,7 @@
 
 #include "burdencal/io/error.h"
 #include "burdencal/sim/scenarios.h"
+#include "burdencal/sim/step_restitution.h"
 #include "helpers.h"
 
 using namespace burdencal;
@@ -45,6 +46,89 @@ TEST_CASE("one normal impact: rebound COR equals the input e within 0.01", "[phy
   }
 }
 
+namespace {
+// Head-on impacts at step fraction `f` of the Rayleigh time, no gravity, at closing speed v:
+// pellet on pellet (wall = false) or a pellet on the steel plate. The rebound over the
+// approach speed, for `phases` first-touch phases spread over one step's travel. Returns
+// {mean, standard error}.
+std::pair<double, double> SteppedCor(double e, double f, double v, bool wall, double v_ref,
+                                     int phases = 32) {
+  SimOptions so;
+  so.gravity = Vec3::Zero();
+  so.rayleigh_fraction = f;
+  so.restitution_reference_speed_mps = v_ref;
+  const MaterialCard card = Card(e, 0.5, 0.1);
+  const double r = 0.007;
+  double sum = 0, sum2 = 0;
+  for (int k = 0; k < phases; ++k) {
+    World w(card, so);
+    // The gap closes in about 200 steps; the phases shift first touch across one step.
+    const double dt = f * RayleighTime(r, 3990, 5e7, 0.24);
+    const double gap = v * dt * (200 + (k + 0.5) / phases);
+    double cor = 0;
+    if (wall) {
+      PlaneWall plate;
+      plate.material = 1;
+      w.AddPlane(plate);
+      w.AddSphere({Vec3(0, 0, r + gap), Vec3(0, 0, -v), Vec3::Zero(), r, 0});
+    } else {
+      w.AddSphere({Vec3(-r - gap / 2, 0, 0), Vec3(v / 2, 0, 0), Vec3::Zero(), r, 0});
+      w.AddSphere({Vec3(r + gap / 2, 0, 0), Vec3(-v / 2, 0, 0), Vec3::Zero(), r, 0});
+    }
+    bool touched = false;
+    for (int step = 0; step < 100000; ++step) {
+      w.Step();
+      if (w.contact_count() > 0)
+        touched = true;
+      else if (touched)
+        break;
+    }
+    REQUIRE(touched);
+    cor = wall ? w.v(0).z() / v : (w.v(1).x() - w.v(0).x()) / v;
+    sum += cor, sum2 += cor * cor;
+  }
+  const double mean = sum / phases;
+  const double sd = std::sqrt(std::max(0.0, (sum2 - phases * mean * mean) / (phases - 1)));
+  return {mean, sd / std::sqrt(phases)};
+}
+}  // namespace
+
+TEST_CASE(
+    "at the heap step a damped Hertz impact rebounds with the card's e (step-corrected "
+    "damping)",
+    "[physics]") {
+  // Truth: the card's e, the rebound of the continuous Hertz dashpot. Stepped at 0.15 t_R
+  // without the correction the rebound falls short (7 % at e = 0.2, measured below); with it the
+  // claim is |COR − e| + 1.645 se <= 1 % of e at the reference speed (0.5 m/s) and, since the
+  // stepped loss grows with speed (the contact takes fewer steps), <= 3 % of e for e = 0.2 and
+  // 1.5 % for e >= 0.35 from 0.1 to 2 m/s.
+  for (const bool wall : {false, true})
+    for (const double e : {0.2, 0.35, 0.5, 0.8})
+      for (const double v : {0.1, 0.5, 2.0}) {
+        const auto [cor, se] = SteppedCor(e, 0.15, v, wall, 0.5);
+        const double tol = v == 0.5 ? 0.01 : (e < 0.3 ? 0.03 : 0.015);
+        INFO((wall ? "on the plate" : "pellet-pellet")
+             << ", e " << e << ", v " << v << " m/s: COR " << cor << " ± " << se);
+        CHECK(std::abs(cor - e) + 1.645 * se <= tol * e);
+      }
+  // The defect the correction removes: the continuous β at this step.
+  const auto [raw, raw_se] = SteppedCor(0.2, 0.15, 0.5, false, 0.0);
+  INFO("uncorrected e 0.2 at 0.5 m/s: COR " << raw << " ± " << raw_se);
+  CHECK(0.2 - raw - 1.645 * raw_se > 0.01 * 0.2 * 4);
+}
+
+TEST_CASE("the stepped Hertz impact model: the continuous limit and the corrected beta", "[unit]") {
+  // A finely stepped impact rebounds with the continuous dashpot's e (contact.h's β law).
+  for (const double e : {0.2, 0.5, 0.9})
+    CHECK(SteppedHertzRestitution(HertzBeta(e), 1e-3, 4) == Approx(e).margin(2e-3));
+  CHECK(RestitutionOfBeta(HertzBeta(0.37)) == Approx(0.37).epsilon(1e-12));
+  // The corrected β damps less, and its stepped rebound is e.
+  const double beta = StepCorrectedBeta(0.2, 0.18);
+  CHECK(beta > HertzBeta(0.2));
+  CHECK(SteppedHertzRestitution(beta, 0.18) == Approx(0.2).margin(1e-6));
+  CHECK(StepCorrectedBeta(0.2, 1e-4) == HertzBeta(0.2));
+}
+
 TEST_CASE("sliding onset on a tilting plane at tan(theta) = mu_s within 0.5 degree", "[physics]") {
   for (const double mu : {0.3, 0.65, 0.9}) {
     ScenarioOptions o;
@@ -73,35 +157,51 @@ TEST_CASE("rolling: below the threshold the sphere stops, above it a = (5/7) g (
   CHECK(std::abs(stuck.s_m.back()) < 1e-3);
 }
 
-TEST_CASE("with e = 1 and no friction, total energy drifts < 1e-4 over 1e5 steps", "[physics]") {
-  SimOptions so;
-  // Velocity Verlet's energy error per Hertz contact scales as dt²: at the default 0.15 t_R
-  // (18 steps per contact) it accumulates to 3e-3 over these 1e5 steps, at 0.02 t_R below 1e-4.
-  so.rayleigh_fraction = 0.02;
-  so.contact.tangential = "off";
-  so.contact.rolling = "off";
-  const MaterialCard card = Card(1.0, 0.0, 0.0);
-  World w(card, so);
-  w.AddSphere({Vec3(0, 0, 0.03), Vec3(0.1, 0, 0), Vec3::Zero(), 0.007, 0});
-  w.AddSphere({Vec3(0.004, 0.002, 0.07), Vec3(0, 0, -0.5), Vec3::Zero(), 0.007, 0});
-  w.AddSphere({Vec3(-0.02, 0.0, 0.05), Vec3(0.3, 0, 0.2), Vec3::Zero(), 0.007, 0});
-  PlaneWall floor;
-  floor.material = 1;
-  w.AddPlane(floor);
-  auto total = [&] { return w.KineticEnergy() + w.PotentialEnergy() + w.ElasticEnergy(); };
-  const double e0 = total();
-  double worst = 0;
-  int contacts_seen = 0;
-  for (int s = 0; s < 100000; ++s) {
-    w.Step();
-    contacts_seen += w.contact_count() > 0;
-    // Drift is read between contacts: inside one the energy of a Verlet step fluctuates by
-    // O(dt²) and comes back when the contact ends.
-    if (w.contact_count() == 0) worst = std::max(worst, std::abs(total() - e0) / e0);
-  }
-  INFO("worst relative drift " << worst << ", steps in contact " << contacts_seen);
-  CHECK(contacts_seen > 1000);  // the spheres really collided, with the floor and each other
-  CHECK(worst < 1e-4);
+TEST_CASE(
+    "with e = 1 and no friction, energy is conserved to O(dt^2) at the heap step, inside "
+    "contacts too",
+    "[physics]") {
+  // Three spheres bouncing on a floor and off each other, elastic (e = 1), frictionless. Total
+  // energy = kinetic + potential + the Hertz elastic energy of every contact, read after every
+  // step, in contact or not. Velocity Verlet's energy error is at least O(dt²): halving the
+  // step must divide the worst error by at least 3 (order >= 1.6; it measures about 3 here,
+  // the error of a contact's first overlap, ∝ (v dt)^(5/2), adding to Verlet's), and at the
+  // production step 0.15 t_R (18 steps per contact at 1 m/s) the worst error over 1e5 steps
+  // stays below 1 %.
+  auto worst_error = [](double fraction, long steps, int* contact_steps) {
+    SimOptions so;
+    so.rayleigh_fraction = fraction;
+    so.contact.tangential = "off";
+    so.contact.rolling = "off";
+    const MaterialCard card = Card(1.0, 0.0, 0.0);
+    World w(card, so);
+    w.AddSphere({Vec3(0, 0, 0.03), Vec3(0.1, 0, 0), Vec3::Zero(), 0.007, 0});
+    w.AddSphere({Vec3(0.004, 0.002, 0.07), Vec3(0, 0, -0.5), Vec3::Zero(), 0.007, 0});
+    w.AddSphere({Vec3(-0.02, 0.0, 0.05), Vec3(0.3, 0, 0.2), Vec3::Zero(), 0.007, 0});
+    PlaneWall floor;
+    floor.material = 1;
+    w.AddPlane(floor);
+    auto total = [&] { return w.KineticEnergy() + w.PotentialEnergy() + w.ElasticEnergy(); };
+    const double e0 = total();
+    double worst = 0;
+    *contact_steps = 0;
+    for (long s = 0; s < steps; ++s) {
+      w.Step();
+      *contact_steps += w.contact_count() > 0;
+      worst = std::max(worst, std::abs(total() - e0) / e0);
+    }
+    return worst;
+  };
+  int coarse_contacts = 0, fine_contacts = 0;
+  const double coarse = worst_error(0.15, 100000, &coarse_contacts);
+  const double fine = worst_error(0.075, 200000, &fine_contacts);  // the same simulated time
+  const double order = std::log2(coarse / fine);
+  INFO("worst relative error " << coarse << " at 0.15 t_R (" << coarse_contacts
+                               << " steps in contact), " << fine << " at 0.075 t_R ("
+                               << fine_contacts << "): order " << order);
+  CHECK(coarse_contacts > 1000);  // the spheres really collided, with the floor and each other
+  CHECK(coarse < 0.01);
+  CHECK(order >= 1.6);
 }
 
 TEST_CASE("a bottom lowered at a set speed carries a resting sphere down and stops", "[physics]") {

@@ -12,6 +12,7 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/clump.h"
+#include "burdencal/sim/step_restitution.h"
 #include "burdencal/sim/world.h"
 #include "h5_util.h"
 
@@ -345,8 +346,29 @@ std::string LiggghtsMaterialsInclude(const ExportCard& e) {
                                                    card.MaterialIndex(e.types[b], "types"))));
     in << "\n";
   };
-  per_pair("bc_m3", "coefficientRestitution",
-           [](const sim::PairParameters& p) { return p.restitution; });
+  // The restitution our engine acts with at the recommended step (sim/step_restitution.h):
+  // LIGGGHTS steps a damped Hertz contact as ours does, so it gets the same corrected damping.
+  // A pair of two wall materials never touches and keeps the card's value.
+  in << "fix bc_m3 all property/global coefficientRestitution peratomtypepair " << n;
+  const double v_ref = sim::SimOptions().restitution_reference_speed_mps;
+  for (size_t a = 0; a < n; ++a)
+    for (size_t b = 0; b < n; ++b) {
+      const int ia = card.MaterialIndex(e.types[a], "types");
+      const int ib = card.MaterialIndex(e.types[b], "types");
+      double value = card.Pair(ia, ib).restitution;
+      if (e.particle[a] || e.particle[b]) {
+        const int p = e.particle[a] ? ia : ib, q = e.particle[a] ? ib : ia;
+        const sim::ContactBody bp =
+            sim::RepresentativeContactBody(card, p, card.material(p).diameter_m);
+        sim::ContactBody bq;
+        if (e.particle[a] && e.particle[b])
+          bq = sim::RepresentativeContactBody(card, q, card.material(q).diameter_m);
+        value = sim::StepCorrectedRestitution(card, p, q, bp.radius, bp.mass, bq.radius, bq.mass,
+                                              e.dt_s, 1.0, v_ref);
+      }
+      in << fmt::format(" {:.9g}", value);
+    }
+  in << "\n";
   per_pair("bc_m4", "coefficientFriction",
            [](const sim::PairParameters& p) { return p.static_friction; });
   per_pair("bc_m5", "coefficientRollingFriction",
@@ -456,11 +478,16 @@ std::vector<std::string> WriteLiggghtsExport(const ExportCard& e, const std::str
                           e.particle[k] ? "particle" : "wall", e.roles[k]);
   readme << fmt::format(
       "\nTime step: {:.6g} s = {:.3g} x the Rayleigh time {:.6g} s of {}. The heap calibration "
-      "ran at this fraction,\nso the fitted rolling friction holds at it; a damped Hertz impact "
-      "at this step rebounds a few percent\nbelow its restitution. The Young's moduli are the "
+      "ran at this fraction,\nso the fitted rolling friction holds at it. A damped Hertz contact "
+      "stepped this "
+      "coarsely dissipates\nmore than its restitution says (7 % for e = 0.2, 1 % for e = 0.5), "
+      "so coefficientRestitution holds the value\nwhose stepped impact at {:.2g} m/s rebounds "
+      "with the card's e, as burdencal's DEM uses it; at another\nstep the card's e must be "
+      "corrected anew. The Young's moduli are the "
       "card's (a reduced stiffness if the card used one):\nchanging them changes the step and "
       "needs a new calibration.\n",
-      e.dt_s, e.dt_s / e.rayleigh_time_s, e.rayleigh_time_s, e.dt_from);
+      e.dt_s, e.dt_s / e.rayleigh_time_s, e.rayleigh_time_s, e.dt_from,
+      sim::SimOptions().restitution_reference_speed_mps);
   readme << "\nPairs the card did not give (completed by this export; see provenance in a json "
             "export):\n";
   if (e.completed.empty()) readme << "  none\n";

@@ -11,12 +11,14 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/clump.h"
+#include "burdencal/sim/step_restitution.h"
 
 namespace burdencal::sim {
 
 namespace {
-// Materials of a two-type deck (1: the particle, 2: the surface) and the contact model.
-std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o) {
+// Materials of a two-type deck (1: the particle, 2: the surface) and the contact model, the
+// restitutions those our engine uses at step dt_s (step_restitution.h).
+std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o, double dt_s) {
   const Material& p = card.material(o.material);
   const Material& s = card.material(o.surface);
   const PairParameters& pp = card.Pair(o.material, o.material);
@@ -27,14 +29,21 @@ std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o) {
     ss = card.Pair(o.surface, o.surface);
   } catch (const InputError&) {
   }
+  const ContactBody b = RepresentativeContactBody(card, o.material, DiameterOf(card, o));
+  const double v_ref = o.sim.restitution_reference_speed_mps;
+  const double e_pp = StepCorrectedRestitution(card, o.material, o.material, b.radius, b.mass,
+                                               b.radius, b.mass, dt_s, o.sim.youngs_scale, v_ref);
+  const double e_ps = StepCorrectedRestitution(card, o.material, o.surface, b.radius, b.mass, 0, 0,
+                                               dt_s, o.sim.youngs_scale, v_ref);
   const double scale = o.sim.youngs_scale;
   return fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g} {:.9g}\n",
                      p.youngs_modulus_pa * scale, s.youngs_modulus_pa * scale) +
          fmt::format("fix m2 all property/global poissonsRatio peratomtype {} {}\n",
                      p.poisson_ratio, s.poisson_ratio) +
          fmt::format(
-             "fix m3 all property/global coefficientRestitution peratomtypepair 2 {} {} {} {}\n",
-             pp.restitution, ps.restitution, ps.restitution, ss.restitution) +
+             "fix m3 all property/global coefficientRestitution peratomtypepair 2 {:.9g} {:.9g} "
+             "{:.9g} {}\n",
+             e_pp, e_ps, e_ps, ss.restitution) +
          fmt::format(
              "fix m4 all property/global coefficientFriction peratomtypepair 2 {} {} {} {}\n",
              pp.static_friction, ps.static_friction, ps.static_friction, ss.static_friction) +
@@ -58,7 +67,7 @@ std::string OneParticleHead(const MaterialCard& card, const ScenarioOptions& o,
                             const std::string& region_block, double dt_s) {
   return std::string(kDeckPreamble) + "region reg block " + region_block + " units box\n" +
          "create_box 2 reg\nneighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n" +
-         MaterialBlock(card, o) + fmt::format("timestep {:.9g}\n", dt_s);
+         MaterialBlock(card, o, dt_s) + fmt::format("timestep {:.9g}\n", dt_s);
 }
 
 // The particle of a one-particle deck, at rest with its centre at height z.
@@ -221,6 +230,7 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
                                  const std::string& dir) {
   const Material& m = card.material(0);
   const PairParameters& p = card.Pair(0, 0);
+  const double mass = 4.0 / 3.0 * M_PI * radius_m * radius_m * radius_m * m.density_kgm3;
   double ztop = 0;
   for (const auto& q : x) ztop = std::max(ztop, q.z());
   std::ostringstream data;
@@ -245,8 +255,11 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
      << fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g}\n",
                     m.youngs_modulus_pa)
      << fmt::format("fix m2 all property/global poissonsRatio peratomtype {}\n", m.poisson_ratio)
-     << fmt::format("fix m3 all property/global coefficientRestitution peratomtypepair 1 {}\n",
-                    p.restitution)
+     // The restitution our engine uses between two bed spheres at this step (the walls, which
+     // ours correct for a sphere's own mass, differ by a fraction of that correction).
+     << fmt::format("fix m3 all property/global coefficientRestitution peratomtypepair 1 {:.9g}\n",
+                    StepCorrectedRestitution(card, 0, 0, radius_m, mass, radius_m, mass, dt_s, 1.0,
+                                             SimOptions().restitution_reference_speed_mps))
      << fmt::format("fix m4 all property/global coefficientFriction peratomtypepair 1 {}\n",
                     p.static_friction);
   if (rolling)
@@ -302,7 +315,8 @@ std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const 
                       const LiggghtsMaterials& m) {
   const bool own = m.include_path.empty();
   const std::string wall = own ? std::string(kWallModel) : "wall/gran ${bc_wall_model}";
-  const std::string materials = own ? MaterialBlock(card, o) : "include " + m.include_path + "\n";
+  const std::string materials =
+      own ? MaterialBlock(card, o, heap.dt_s) : "include " + m.include_path + "\n";
   // LIGGGHTS refuses a granular run whose types in use do not start at 1 ("Atom types must
   // start from 1"); when neither of the heap's types is 1, a plane of type 1 below the table
   // (which no particle passes) puts it in use.

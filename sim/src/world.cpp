@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
+#include <tuple>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -11,6 +13,7 @@
 
 #include "burdencal/io/error.h"
 #include "burdencal/sim/clump.h"
+#include "burdencal/sim/step_restitution.h"
 
 namespace burdencal::sim {
 
@@ -61,6 +64,8 @@ bool SimOptions::IsValid(std::string* error) const {
     return fail("rayleigh_fraction must be in (0, 0.5]");
   if (!(skin_fraction > 0 && skin_fraction <= 1)) return fail("skin_fraction must be in (0, 1]");
   if (!(youngs_scale > 0)) return fail("youngs_scale must be > 0");
+  if (!(restitution_reference_speed_mps >= 0))
+    return fail("restitution_reference_speed_mps must be >= 0");
   return contact.IsValid(error);
 }
 
@@ -384,23 +389,38 @@ void World::CheckPairs() {
     for (const auto& w : walls_) need(a, w.material);
     for (const auto& f : funnels_) need(a, f.material);
   }
-  // Contact constants of every kind pair and kind–wall-material pair, built once.
+  // Contact constants of every kind pair and kind–wall-material pair, built once, with the
+  // damping corrected for the step at the reference impact speed. The correction depends on
+  // the pair's e and the step over the impact time scale only, so it is solved once per
+  // material pair and 0.5 % bin of that ratio (a size distribution has up to 512 kinds).
   const int ns = static_cast<int>(species_list_.size()), nm = card_.material_count();
   pair_constants_.assign(static_cast<size_t>(ns) * ns, ContactConstants{});
   wall_constants_.assign(static_cast<size_t>(ns) * nm, ContactConstants{});
+  std::map<std::tuple<int, int, long>, double> corrected_beta;
+  auto constants = [&](int ma, int mb, double r_star, double m_star) {
+    PairCoefficients c = table_(ma, mb);
+    const double v_ref = opt_.restitution_reference_speed_mps;
+    if (v_ref > 0) {
+      const double ratio = dt_ / HertzImpactTimeScale(c.y_star, r_star, m_star, v_ref);
+      const long bin = std::lround(std::log(ratio) / std::log1p(0.005));
+      auto [it, fresh] = corrected_beta.try_emplace({ma, mb, bin}, 0.0);
+      if (fresh) it->second = StepCorrectedBeta(c.restitution, std::pow(1.005, bin));
+      c.beta = it->second;
+    }
+    return ContactConstants::From(c, r_star, m_star);
+  };
   for (int a = 0; a < ns; ++a) {
     const Species& A = species_list_[a];
     for (int b = 0; b < ns; ++b) {
       const Species& B = species_list_[b];
       if (!table_.has(A.material, B.material)) continue;
-      pair_constants_[a * ns + b] = ContactConstants::From(
-          table_(A.material, B.material), A.radius * B.radius / (A.radius + B.radius),
-          A.mass * B.mass / (A.mass + B.mass));
+      pair_constants_[a * ns + b] =
+          constants(A.material, B.material, A.radius * B.radius / (A.radius + B.radius),
+                    A.mass * B.mass / (A.mass + B.mass));
     }
     for (int w = 0; w < nm; ++w)
       if (table_.has(A.material, w))
-        wall_constants_[a * nm + w] =
-            ContactConstants::From(table_(A.material, w), A.radius, A.mass);
+        wall_constants_[a * nm + w] = constants(A.material, w, A.radius, A.mass);
   }
   const size_t nw = walls_.size() + funnels_.size();
   wall_hist_.assign(nw, std::vector<ContactHistory>(size()));

@@ -7,7 +7,8 @@
 // rolling_friction epsd2`; thesis Eq. 3–13 with its typesetting slips corrected):
 //   Y* = 1/((1−ν₁²)/Y₁ + (1−ν₂²)/Y₂), G* = 1/(2(2−ν₁)(1+ν₁)/Y₁ + 2(2−ν₂)(1+ν₂)/Y₂)
 //   Sₙ = 2Y*√(R*δ), Sₜ = 8G*√(R*δ), β = ln e/√(ln²e + π²) (exact for this Hertz dashpot: the
-//   continuous impact rebounds with e at any speed; a discretised one at 0.15 t_R loses ~5 %)
+//   continuous impact rebounds with e at any speed; stepped at 0.15 t_R it would rebound up to
+//   7 % lower, so World corrects β for its step: step_restitution.h)
 //   kₙ = (4/3)Y*√(R*δ), γₙ = −2√(5/6)β√(Sₙm*), kₜ = Sₜ, γₜ = −2√(5/6)β√(Sₜm*)
 //   Fₙ = kₙδ − γₙvₙ (vₙ < 0 approaching); tangential spring history truncated at μₛFₙ (Eq. 13);
 //   EPSD2 rolling: kᵣ = kₜR*², incremental torque, |Mᵣ| ≤ μᵣR*Fₙ, no damping torque (Eq. 9–12);

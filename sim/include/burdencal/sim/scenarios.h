@@ -14,9 +14,10 @@
 
 namespace burdencal::sim {
 
-// Single-particle scenarios cost nothing, so they step finely: at the heap default of
-// 0.15 t_R (18 steps per contact) a discretised Hertz-dashpot impact rebounds ~5 % below e
-// (0.185 for e = 0.2); at 0.01 t_R within 0.003 of it, gravity during the contact included.
+// Single-particle scenarios cost nothing, so they step finely (0.01 t_R): their trajectories
+// are sampled like video, and an impact's rebound is then within 0.003 of e with gravity during
+// the contact, without leaning on the step correction of the damping (step_restitution.h) that
+// the heap step 0.15 t_R needs.
 inline SimOptions FineSimOptions() {
   SimOptions s;
   s.rayleigh_fraction = 0.01;

@@ -38,6 +38,9 @@ struct SimOptions {
   Vec3 gravity = Vec3(0, 0, -9.80665);
   double skin_fraction = 0.3;  // skin = fraction × largest diameter
   double youngs_scale = 1.0;   // reduced Young's modulus factor (see PairTable)
+  // Impact speed at which each pair's damping is corrected for the step so that a stepped
+  // head-on impact rebounds with the card's e (step_restitution.h); 0 leaves the continuous β.
+  double restitution_reference_speed_mps = 0.5;
   ContactModelOptions contact;
   bool IsValid(std::string* error) const;
 };
