@@ -7,6 +7,7 @@
 
 #include <array>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -56,6 +57,27 @@ inline RunResult RunCli(const std::string& args) {
   return r;
 }
 
+// The mean of a sample and its standard error (sample SD / √n).
+struct MeanAndError {
+  double mean = 0, se = 0;
+};
+inline MeanAndError MeanOf(const std::vector<double>& v) {
+  const double n = static_cast<double>(v.size());
+  double mean = 0, var = 0;
+  for (double x : v) mean += x / n;
+  for (double x : v) var += (x - mean) * (x - mean) / (n - 1);
+  return {mean, std::sqrt(var / n)};
+}
+
+// The one-sided 95 % quantile of Student's t with `df` degrees of freedom (tables to 10, then
+// 1.645 + 1.6/df, within 0.006 of the tables from 11 on): equivalence claims are
+// |mean| + t·se <= T.
+inline double StudentT95(int df) {
+  static const double kTable[] = {6.314, 2.920, 2.353, 2.132, 2.015,
+                                  1.943, 1.895, 1.860, 1.833, 1.812};
+  return df >= 1 && df <= 10 ? kTable[df - 1] : 1.645 + 1.6 / df;
+}
+
 inline std::string RealData() { return BURDENCAL_REAL_DATA; }
 
 // The card of the sim tests: 14 mm pellets (Y reduced to 5e7 Pa) and a steel plate, one set of
@@ -100,10 +122,11 @@ inline sim::HeapOptions HeapRun(int n) {
 // 14 mm sphere spans 12 px), then the imaging module's heap measurement — averaged over side
 // views from four azimuths (0°, 45°, 90°, 135°: eight flanks), as one would photograph a lab
 // heap from several sides. A single view's two flanks differ by ~2–3° on a 1 500-sphere heap.
-inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<double>& r,
-                          const std::string& name) {
+inline std::vector<imaging::HeapSummary> HeapViewsOf(const std::vector<sim::Vec3>& x,
+                                                     const std::vector<double>& r,
+                                                     const std::string& name) {
   const auto dir = ScratchDir(name);
-  double sum = 0;
+  std::vector<imaging::HeapSummary> views;
   for (int k = 0; k < 4; ++k) {
     const Eigen::Matrix3d rot =
         Eigen::AngleAxisd(k * 3.14159265358979323846 / 4, sim::Vec3::UnitZ()).toRotationMatrix();
@@ -115,9 +138,15 @@ inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<dou
     datasets::RenderHeapSideView(xr, r, vo, view);
     imaging::HeapOptions ho;
     ho.mm_per_px = vo.mm_per_px;
-    sum += imaging::MeasureHeap(view, ho).angle_deg;
+    views.push_back(imaging::MeasureHeap(view, ho));
   }
-  return sum / 4;
+  return views;
+}
+inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<double>& r,
+                          const std::string& name) {
+  double sum = 0;
+  for (const auto& v : HeapViewsOf(x, r, name)) sum += v.angle_deg / 4;
+  return sum;
 }
 
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr

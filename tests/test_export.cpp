@@ -190,9 +190,10 @@ TEST_CASE("export hdf5: the card's values, provenance and matrices read back by 
 }
 
 // The include and templates drive Debian's LIGGGHTS: drops onto the steel table and head-on
-// collisions between particles (at a fine step, 0.01 of the spheres' Rayleigh time, where a
-// damped Hertz impact rebounds within 0.003 of its e) give each pair's restitution as the exported
-// card says, the derived pellet–sinter pair included; the multisphere coke template's mass is
+// collisions between particles, at the recommended step (0.15 of the Rayleigh time, where an
+// uncorrected damped Hertz impact would rebound up to 7 % low: the include holds the
+// step-corrected restitution), give each pair's restitution as the exported card says, the
+// derived pellet–sinter pair included; the multisphere coke template's mass is
 // our clump's volume times the density. A type numbering that were off by one, a transposed
 // matrix or a missing pair would give another pair's e (they differ by ≥ 0.04).
 TEST_CASE("export liggghts: the include runs in LIGGGHTS and acts as the card says",
@@ -212,7 +213,7 @@ TEST_CASE("export liggghts: the include runs in LIGGGHTS and acts as the card sa
          "region reg block -0.5 0.5 -0.5 0.5 -0.01 2 units box\ncreate_box 4 reg\n"
          "neighbor 0.002 bin\nneigh_modify delay 0\nhard_particles yes\n"
          "include x/materials.in\ninclude x/templates.in\n"
-         "timestep 3.1e-6\n"
+         "timestep ${bc_dt}\nvariable n_steps equal floor(0.3/${bc_dt})\n"
          "fix gravi all gravity 9.80665 vector 0.0 0.0 -1.0\n"
          "fix table all wall/gran ${bc_wall_model} primitive type ${bc_type_steel} zplane 0.0\n"
       << fmt::format("create_atoms ${{bc_type_pellet}} single -0.3 0 {} units box\n", h + rad)
@@ -226,7 +227,7 @@ TEST_CASE("export liggghts: the include runs in LIGGGHTS and acts as the card sa
          "set atom * diameter 0.014\nset type ${bc_type_pellet} density 3990\n"
          "set type ${bc_type_sinter} density 3400\nvelocity all set 0 0 0\n"
          "set atom 3 vx 1.0\nset atom 5 vx 1.0\nset atom 7 vx 1.0\n"
-         "fix integr all nve/sphere\nthermo 100000\nrun 96000\n"
+         "fix integr all nve/sphere\nthermo 100000\nrun ${n_steps}\n"
          "print \"RESULT $(vz[1]) $(z[1]) $(vz[2]) $(z[2]) $(vx[3]) $(vx[4]) $(vx[5]) $(vx[6]) "
          "$(vx[7]) $(vx[8]) ${bc_dt}\"\n"
          "clear\n";

@@ -42,24 +42,35 @@ TEST_CASE("drop COR agrees with LIGGGHTS within 0.01 (same deck, same time step)
   }
 }
 
-TEST_CASE("heap angle of repose agrees with LIGGGHTS within 1.5 deg (Table 2: mu_s 0.4, mu_r 0.2)",
-          "[physics][liggghts]") {
+TEST_CASE(
+    "heap angle of repose: our DEM and LIGGGHTS are equivalent within 1.5 deg, and a "
+    "perturbed engine is not (Table 2: mu_s 0.4, mu_r 0.2)",
+    "[physics][liggghts]") {
   // A 1 500-sphere heap is chaotic: the same filling run for a slightly different settling
   // time gave LIGGGHTS 25.0° once and 22.0° another time (ours spreads by ~1°). So each seed's
-  // filling runs in both engines (LIGGGHTS from our filling, same steps), and the claim is
-  // tested on the mean paired difference: within 1.5° beyond its sampling error (2 standard
-  // errors of the mean of the four differences).
-  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.4, 0.2), "card");
-  ScenarioOptions o = test::HeapScenario();
-  o.surface = 1;  // steel funnel and table
+  // filling runs in both engines (LIGGGHTS from our filling, same steps), and equivalence is
+  // claimed on the paired differences d = LIGGGHTS − ours: |d̄| + t₀.₉₅ se ≤ 1.5°. The same
+  // fillings run by our engine with the rolling friction perturbed must fail that claim: the
+  // test can fail.
   const bool mpi = std::system("command -v mpirun > /dev/null 2>&1") == 0;
-  std::vector<double> diff;
-  double a_ours = 0;
-  for (const uint64_t seed : {1, 2, 3, 4}) {
+  const std::vector<uint64_t> seeds = {1, 2, 3, 4, 5};
+  auto heap = [&](double mu_r, uint64_t seed) {
+    const MaterialCard card =
+        MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.4, mu_r), "card");
+    ScenarioOptions o = test::HeapScenario();
+    o.surface = 1;  // steel funnel and table
     HeapOptions h = test::HeapRun(1500);
     h.seed = seed;
-    const HeapResult ours = SimulateHeap(card, o, h);
-    REQUIRE(ours.at_rest);
+    HeapResult r = SimulateHeap(card, o, h);
+    REQUIRE(r.at_rest);
+    return std::make_pair(card, r);
+  };
+  std::vector<double> diff, diff_perturbed;
+  double a_ours = 0;
+  for (const uint64_t seed : seeds) {
+    const auto [card, ours] = heap(0.2, seed);
+    ScenarioOptions o = test::HeapScenario();
+    o.surface = 1;
     const auto dir = test::ScratchDir(fmt::format("liggghts-heap-{}", seed));
     WriteLiggghtsHeapDeck(card, o, ours, dir.string());
     const std::string cmd = "cd " + dir.string() + " && " +
@@ -72,14 +83,24 @@ TEST_CASE("heap angle of repose agrees with LIGGGHTS within 1.5 deg (Table 2: mu
     const double al = test::HeapAngleOf(lig.x, lig.radius, fmt::format("heap-lig-{}", seed));
     UNSCOPED_INFO("seed " << seed << ": ours " << ao << " deg, LIGGGHTS " << al << " deg");
     diff.push_back(al - ao);
-    a_ours += ao / 4;
+    // The perturbation moves our heaps by ~3°, so three fillings show the failure.
+    if (seed > 3) continue;
+    const HeapResult perturbed = heap(0.2 * 1.3, seed).second;
+    const double ap =
+        test::HeapAngleOf(perturbed.x, perturbed.radius, fmt::format("heap-ours13-{}", seed));
+    UNSCOPED_INFO("seed " << seed << ": ours at 1.3 mu_r " << ap << " deg");
+    diff_perturbed.push_back(al - ap);
+    a_ours += ao / seeds.size();
   }
-  double mean = 0, var = 0;
-  for (double d : diff) mean += d / diff.size();
-  for (double d : diff) var += (d - mean) * (d - mean) / (diff.size() - 1);
-  const double se = std::sqrt(var / diff.size());
-  INFO("LIGGGHTS − ours: mean " << mean << " deg, standard error " << se << " deg");
-  CHECK(std::abs(mean) <= 1.5 + 2 * se);
+  const double t = test::StudentT95(diff.size() - 1);
+  const double tp = test::StudentT95(diff_perturbed.size() - 1);
+  const test::MeanAndError d = test::MeanOf(diff), dp = test::MeanOf(diff_perturbed);
+  INFO("LIGGGHTS − ours: " << d.mean << " ± " << d.se << " deg, bound "
+                           << std::abs(d.mean) + t * d.se
+                           << "; against ours at 1.3 mu_r: " << dp.mean << " ± " << dp.se
+                           << ", bound " << std::abs(dp.mean) + tp * dp.se);
+  CHECK(std::abs(d.mean) + t * d.se <= 1.5);
+  CHECK(std::abs(dp.mean) + tp * dp.se > 1.5);
   CHECK(a_ours > 15);
 }
 

@@ -43,6 +43,7 @@ nlohmann::json HeapSummary::ToJson() const {
       {"table_angle_deg", table_angle_deg},
       {"height_px", height_px},
       {"base_px", base_px},
+      {"angle_height_base_deg", angle_height_base_deg},
       {"scale_source", scale_source},
       {"flank_rule", "straight part: heights between 20% and 80% of the heap height"}};
   if (scaled) {
@@ -244,6 +245,7 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   }
   out.height_px = hmax;
   out.base_px = px.back() - px.front() + 1;
+  out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * 180 / M_PI;
   for (size_t i = 0; i < px.size(); ++i) out.profile_px.emplace_back(px[i] - px[apex], ph[i]);
 
   // 4. Flanks on their straight parts.

@@ -40,6 +40,9 @@ struct HeapSummary {
   double angle_right_deg = 0, angle_right_u_deg = 0;
   double table_angle_deg = 0;  // camera roll seen through the table line
   double height_px = 0, base_px = 0;
+  // atan(2H/B) of the silhouette: a cone's angle, cruder than the flanks (the toe and strays
+  // widen B) but defined for heaps too flat for the flank rule (thesis Fig. 27 at μs 0.01).
+  double angle_height_base_deg = 0;
   double mm_per_px = 0;                               // 0 when no scale
   std::string scale_source;                           // "given" | "checkerboard" | "none"
   std::vector<std::pair<double, double>> profile_px;  // (x from apex, h), px
