@@ -154,11 +154,12 @@ TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap phot
 
 TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with our DEM",
           "[physics][liggghts]") {
-  // Three photos of LIGGGHTS heaps (1000 spheres, mu_r 0.3, from our deck and filling). The
+  // Four photos of LIGGGHTS heaps (1000 spheres, mu_r 0.3, from our deck and filling). The
   // fit runs only our engine. The claim, as for the identity fit: |fit − truth| + 1.645 u <=
   // 0.15, and our DEM at the fitted point reproduces the LIGGGHTS photos (converged). (The
-  // issue's 0.05 is not shown yet: LIGGGHTS heaps stand ~0.5 deg steeper than ours, issue #10.)
-  const auto dir = test::MakeHeapSession("fit-liggghts", 0.3, 3, 1000, nullptr, true);
+  // issue's 0.05 is not shown yet: the engines' heaps are equivalent within 1.5°, not 0.5°,
+  // issue #10; three photos left u at 0.073 and the bound at 0.163.)
+  const auto dir = test::MakeHeapSession("fit-liggghts", 0.3, 4, 1000, nullptr, true);
   const calib::FitSummary s = FitSession(dir);
   INFO(s.ToJson().dump(1));
   CHECK(s.status == "converged");

@@ -1,6 +1,7 @@
 // CLI contract: bad input exits non-zero with one line naming the file; no half-written output.
 #include <catch2/catch.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "burdencal/datasets/lab.h"
 #include "burdencal/io/h5_table.h"
@@ -65,6 +66,20 @@ TEST_CASE("a heap that touches the image border", "[cli]") {
   ExpectOneLineError(
       test::RunCli("measure heap " + (dir / "heap.jpg").string() + " --mm-per-px 0.5"),
       "touches the image border");
+}
+
+TEST_CASE("a photo without a straight table line says so", "[cli]") {
+  // Textured noise: edges in every column, but no line that both halves support.
+  const auto dir = test::ScratchDir("heap-no-table");
+  cv::Mat noise(400, 600, CV_8U);
+  cv::RNG rng(7);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, {0, 0}, 3.0);
+  cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
+  const std::string path = (dir / "noise.png").string();
+  REQUIRE(cv::imwrite(path, noise));
+  ExpectOneLineError(test::RunCli("measure heap " + path + " --mm-per-px 0.5"),
+                     "no straight table line found");
 }
 
 TEST_CASE("bad numbers: fps, scale, slope", "[cli]") {

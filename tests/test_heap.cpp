@@ -30,6 +30,36 @@ TEST_CASE("angle of repose within 0.5 degree on rough heaps seen by a rotated ca
   }
 }
 
+// Issue #10: every real heap throws bouncers that come to rest on the table far from the foot.
+// A dozen pellet-sized strays (H/12) lie between the foot and both image edges, the outermost
+// cut by the border: the table line must still come from the table and the strays must not
+// count as heap (the flank-only measurement refused these photos: "heap touches the image
+// border (no straight table line on both sides)").
+TEST_CASE(
+    "strays on the table near both edges: the table is found and the angle holds within "
+    "0.5 degree",
+    "[accuracy]") {
+  for (const double angle : {27.0, 34.0}) {
+    for (const int seed : {1, 2, 3}) {
+      const auto dir = test::ScratchDir("heap-strays");
+      const nlohmann::json spec = {{"angle_deg", angle},
+                                   {"seed", seed * 100 + static_cast<int>(angle)},
+                                   {"strays", 12},
+                                   {"strays_diameter_m", 0.01},
+                                   {"camera", {{"rotation_deg", seed == 2 ? -0.5 : 0.5}}}};
+      const auto truth = datasets::SynthHeap(spec, dir.string());
+      imaging::HeapOptions o;
+      o.mm_per_px = 0.5;
+      const auto s = imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o);
+      INFO("angle " << angle << " seed " << seed << ": " << s.angle_deg << " ± " << s.angle_u_deg
+                    << ", table " << s.table_angle_deg << " deg");
+      CHECK(std::abs(s.angle_deg - angle) <= 0.5);
+      CHECK(s.table_angle_deg == Approx(spec["camera"]["rotation_deg"].get<double>()).margin(0.1));
+      CHECK(s.base_px * 0.5 < 2 * 120 / std::tan(angle * M_PI / 180) + 20);  // strays not heap
+    }
+  }
+}
+
 TEST_CASE("left and right flanks are measured separately on an asymmetric heap", "[accuracy]") {
   const auto dir = test::ScratchDir("heap-asym");
   const nlohmann::json spec = {{"angle_left_deg", 28}, {"angle_right_deg", 36}, {"seed", 9}};

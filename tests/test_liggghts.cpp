@@ -83,6 +83,7 @@ TEST_CASE(
     const double al = test::HeapAngleOf(lig.x, lig.radius, fmt::format("heap-lig-{}", seed));
     UNSCOPED_INFO("seed " << seed << ": ours " << ao << " deg, LIGGGHTS " << al << " deg");
     diff.push_back(al - ao);
+    a_ours += ao / seeds.size();
     // The perturbation moves our heaps by ~3°, so three fillings show the failure.
     if (seed > 3) continue;
     const HeapResult perturbed = heap(0.2 * 1.3, seed).second;
@@ -90,7 +91,6 @@ TEST_CASE(
         test::HeapAngleOf(perturbed.x, perturbed.radius, fmt::format("heap-ours13-{}", seed));
     UNSCOPED_INFO("seed " << seed << ": ours at 1.3 mu_r " << ap << " deg");
     diff_perturbed.push_back(al - ap);
-    a_ours += ao / seeds.size();
   }
   const double t = test::StudentT95(diff.size() - 1);
   const double tp = test::StudentT95(diff_perturbed.size() - 1);

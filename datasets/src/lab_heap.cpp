@@ -164,6 +164,26 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
       }
     }
   }
+  // Strays: particles that bounced off the heap and came to rest on the table between its foot
+  // and the image edges (every real heap throws some), half on each side, of diameter
+  // `strays_diameter_m` (default the heap's particles), in seeded positions; the outermost may
+  // be cut by the image border, as a camera frames them.
+  const int n_strays = static_cast<int>(Field(spec, "strays", 0, 0, 200, file));
+  const double ds = Field(spec, "strays_diameter_m", d > 0 ? d : H / 12, 1e-4, 0.5, file);
+  {
+    int foot_l = W, foot_r = -1;
+    for (int c = 0; c < W; ++c)
+      if (z[c] > 0) foot_l = std::min(foot_l, c), foot_r = std::max(foot_r, c);
+    const double rs = 0.5 * ds * px_per_m;
+    for (int i = 0; i < n_strays; ++i) {
+      const bool left = i % 2 == 0;
+      const double lo = left ? 0.0 : foot_r + 2 * rs, hi = left ? foot_l - 2 * rs : W - 1.0;
+      if (hi <= lo) continue;
+      const double c = lo + U(rng) * (hi - lo);
+      cv::circle(canvas, cv::Point(static_cast<int>(c), static_cast<int>(y_table - rs)),
+                 static_cast<int>(rs), 0.12 + 0.22 * U(rng), cv::FILLED, cv::LINE_AA);
+    }
+  }
   // Camera roll about the image centre, then down to sensor resolution.
   if (cam.rotation_deg != 0) {
     const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(0.5f * (W - 1), 0.5f * (Hc - 1)),
@@ -195,6 +215,8 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   truth["particle_diameter_m"] = d;
   truth["apex_round_fraction"] = apex_frac;
   truth["foot_round_fraction"] = foot_frac;
+  truth["strays"] = n_strays;
+  truth["strays_diameter_m"] = ds;
   truth["camera"] = cam.ToJson();
   truth["media"] = path.filename().string();
   io::WriteJsonAtomic(std::filesystem::path(out_dir) / "truth.json", truth);

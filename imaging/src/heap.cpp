@@ -5,6 +5,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <random>
 
 #include "burdencal/constants.h"
 #include "burdencal/imaging/fit.h"
@@ -23,8 +24,6 @@ bool HeapOptions::IsValid(std::string* error) const {
   if (!(checker_square_mm >= 0)) return fail("--checker-square-mm must be positive");
   if (!(foot_fraction >= 0 && foot_fraction < apex_fraction && apex_fraction <= 1))
     return fail("need 0 <= foot_fraction < apex_fraction <= 1");
-  if (!(margin_fraction > 0.02 && margin_fraction < 0.4))
-    return fail("margin_fraction must be in (0.02, 0.4)");
   return true;
 }
 
@@ -88,21 +87,90 @@ Flank FitFlank(const std::vector<double>& x, const std::vector<double>& h, const
   return out;
 }
 
-// Sub-pixel row of the strongest edge in column `c` of the gradient image between rows.
-bool EdgeInColumn(const cv::Mat& gy, int c, int r0, int r1, double* row, double* strength) {
-  int best = -1;
-  double bv = 0;
-  for (int r = std::max(1, r0); r < std::min(gy.rows - 1, r1); ++r) {
-    const double v = std::abs(gy.at<float>(r, c));
-    if (v > bv) bv = v, best = r;
+// The table line. Per column, the up-to-three strongest local maxima of |∂I/∂y| below the top
+// fifth are edge candidates (sub-pixel rows); the line through candidates of two columns far
+// apart that the most columns support (a candidate within 1.5 px) is the table: the table's
+// edge runs across the whole width — behind the heap it is the heap's own foot line on the
+// table — while a stray particle, the heap's flanks or a wall's texture hold a few columns
+// only. Its candidates are then fitted robustly. The line must be supported in at least a
+// tenth of each half of the image; otherwise the photo has no straight table line and says so.
+PolyFit FindTableLine(const cv::Mat& gy, const std::string& path) {
+  const int W = gy.cols, H = gy.rows;
+  struct Candidate {
+    double row, strength;
+  };
+  std::vector<std::vector<Candidate>> col(W);
+  std::vector<double> strongest;
+  for (int c = 2; c < W - 2; ++c) {
+    std::vector<Candidate> peaks;
+    for (int r = std::max(2, H / 5); r < H - 2; ++r) {
+      const double v = std::abs(gy.at<float>(r, c));
+      const double a = std::abs(gy.at<float>(r - 1, c)), d = std::abs(gy.at<float>(r + 1, c));
+      if (v <= 0 || v < a || v <= d) continue;
+      const double den = a - 2 * v + d;
+      peaks.push_back({r + (den < 0 ? 0.5 * (a - d) / den : 0.0), v});
+    }
+    std::sort(peaks.begin(), peaks.end(),
+              [](const Candidate& x, const Candidate& y) { return x.strength > y.strength; });
+    if (peaks.size() > 3) peaks.resize(3);
+    if (!peaks.empty()) strongest.push_back(peaks[0].strength);
+    col[c] = peaks;
   }
-  if (best < 1 || best >= gy.rows - 1) return false;
-  const double a = std::abs(gy.at<float>(best - 1, c)), b = bv,
-               d = std::abs(gy.at<float>(best + 1, c));
-  const double den = a - 2 * b + d;
-  *row = best + (den < 0 ? 0.5 * (a - d) / den : 0.0);
-  *strength = bv;
-  return true;
+  if (strongest.size() < 20) throw InputError(path, "no straight table line found (no edges)");
+  // Candidates weaker than a fifth of the median column's strongest edge are texture or noise.
+  std::nth_element(strongest.begin(), strongest.begin() + strongest.size() / 2, strongest.end());
+  const double floor = 0.2 * strongest[strongest.size() / 2];
+  for (auto& peaks : col)
+    peaks.erase(std::remove_if(peaks.begin(), peaks.end(),
+                               [&](const Candidate& k) { return k.strength < floor; }),
+                peaks.end());
+  auto support = [&](double row0, double slope, std::vector<double>* xs, std::vector<double>* ys) {
+    int n = 0;
+    for (int c = 0; c < W; ++c) {
+      double best = 1.5;
+      const Candidate* hit = nullptr;
+      for (const auto& k : col[c]) {
+        const double d = std::abs(k.row - (row0 + slope * c));
+        if (d <= best) best = d, hit = &k;
+      }
+      if (!hit) continue;
+      ++n;
+      if (xs) xs->push_back(c), ys->push_back(hit->row);
+    }
+    return n;
+  };
+  // Two columns from the outer 40 % of each side: a line through them spans the image.
+  std::mt19937 rng(12345);
+  std::uniform_int_distribution<int> left(2, std::max(3, static_cast<int>(0.4 * W))),
+      right(std::min(W - 4, static_cast<int>(0.6 * W)), W - 3);
+  int best_n = 0;
+  double best_row0 = 0, best_slope = 0;
+  for (int trial = 0; trial < 600; ++trial) {
+    const int a = left(rng), b = right(rng);
+    if (col[a].empty() || col[b].empty()) continue;
+    const Candidate& ka = col[a][rng() % col[a].size()];
+    const Candidate& kb = col[b][rng() % col[b].size()];
+    const double slope = (kb.row - ka.row) / (b - a);
+    if (std::abs(slope) > 0.2) continue;  // a table within ±11° of the image rows
+    const double row0 = ka.row - slope * a;
+    const int n = support(row0, slope, nullptr, nullptr);
+    if (n > best_n) best_n = n, best_row0 = row0, best_slope = slope;
+  }
+  std::vector<double> xs, ys;
+  support(best_row0, best_slope, &xs, &ys);
+  int left_n = 0, right_n = 0;
+  for (double x : xs) (x < 0.5 * W ? left_n : right_n)++;
+  const int need = std::max(10, W / 20);
+  if (left_n < need || right_n < need)
+    throw InputError(path, fmt::format("no straight table line found (the best line is supported "
+                                       "by {} columns on the left and {} on the right, of {} "
+                                       "needed on each side)",
+                                       left_n, right_n, need));
+  const PolyFit table = FitPolynomialRobust(xs, ys, 1, 3.0);
+  if (table.rms > 2.0)
+    throw InputError(path,
+                     fmt::format("the table line is not straight (rms {:.2f} px)", table.rms));
+  return table;
 }
 
 double ScaleFromCheckerboard(const cv::Mat& gray, const HeapOptions& o, const std::string& src) {
@@ -148,25 +216,12 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
     out.scale_source = "none";
   }
 
-  // 1. Table line from the outer columns.
+  // 1. Table line: the straight edge with the most support across the whole width.
   cv::Mat smooth, gy;
   cv::GaussianBlur(gray, smooth, {0, 0}, 1.5);
   cv::Sobel(smooth, gy, CV_32F, 0, 1, 3);
   const int W = gray.cols, H = gray.rows;
-  const int margin = std::max(4, static_cast<int>(opt.margin_fraction * W));
-  std::vector<double> xs, ys;
-  for (int c = 2; c < W - 2; ++c) {
-    if (c >= margin && c < W - margin) continue;
-    double row, strength;
-    if (EdgeInColumn(gy, c, H / 5, H - 2, &row, &strength)) xs.push_back(c), ys.push_back(row);
-  }
-  if (xs.size() < 10) throw InputError(path, "no table line found at the image sides");
-  const PolyFit table = FitPolynomialRobust(xs, ys, 1, 3.0);
-  int left_in = 0, right_in = 0;
-  for (size_t i = 0; i < xs.size(); ++i)
-    if (table.inlier[i]) (xs[i] < W / 2 ? left_in : right_in)++;
-  if (left_in < 4 || right_in < 4 || table.rms > 2.0)
-    throw InputError(path, "heap touches the image border (no straight table line on both sides)");
+  const PolyFit table = FindTableLine(gy, path);
   const double tilt = std::atan(table.coef[1]);
   out.table_angle_deg = -tilt * kDegPerRad;
 

@@ -849,8 +849,13 @@ std::vector<int> World::ParticleCoordination() const {
 }
 
 double World::MaxSpeed() const {
+  // Particle centres: a clump's members also carry ω × r, and a clump spinning in place about
+  // its contact normal (Hertz–Mindlin and EPSD2 resist no twist, as in LIGGGHTS) would keep a
+  // heap "moving" whose shape no longer changes; a sphere's spin never counted either.
   double m = 0;
-  for (const auto& s : motion_) m = std::max(m, s.v.squaredNorm());
+  for (size_t i = 0; i < motion_.size(); ++i)
+    if (body_[i] < 0) m = std::max(m, motion_[i].v.squaredNorm());
+  for (const auto& c : clumps_) m = std::max(m, c.v.squaredNorm());
   return std::sqrt(m);
 }
 

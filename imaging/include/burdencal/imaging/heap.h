@@ -1,12 +1,14 @@
 // Angle of repose and surface profile from a heap photo (thesis §4.1, Fig. 26 and 36).
 //
-// 1. Table line: in the outer 12 % of the columns on each side (where the heap must not reach)
-//    the strongest vertical edge of a smoothed image is located to sub-pixel precision and a
-//    robust line is fitted through both sides; its angle removes a slightly rotated camera.
+// 1. Table line: per column the strongest vertical edges (sub-pixel) are candidates; the line
+//    through them that the most columns support is the table — its edge runs across the whole
+//    width, behind the heap as the heap's foot line — so stray particles resting on the table,
+//    the flanks or wall texture do not move it; a robust fit through its candidates gives the
+//    camera roll. Without enough support on both halves the photo has no straight table line.
 // 2. The image is rotated so the table is horizontal; above the table the heap is the dark Otsu
 //    class, closed over the gaps between particles; its largest component standing on the table
-//    is the heap. A heap touching the left, right or top border is an error (the flanks or the
-//    apex would be cut).
+//    is the heap; stray particles are other components and not heap. A heap touching the left,
+//    right or top border is an error (the flanks or the apex would be cut).
 // 3. The profile h(x) is the height of the top edge above the table in each column, refined to
 //    sub-pixel by interpolating the threshold crossing.
 // 4. Each flank is fitted by least squares on its straight part only: heights between
@@ -30,7 +32,6 @@ struct HeapOptions {
   int checker_cols = 7, checker_rows = 5;  // inner corners
   double foot_fraction = 0.2;
   double apex_fraction = 0.8;
-  double margin_fraction = 0.12;  // columns used for the table line on each side
   bool IsValid(std::string* error) const;
 };
 

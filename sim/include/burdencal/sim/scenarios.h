@@ -108,7 +108,7 @@ struct FunnelSpec {
 struct HeapOptions {
   int n_particles = 5000;
   std::optional<FunnelSpec> funnel;  // unset: the default funnel sized by n and d (below)
-  double rest_speed_mps = 0.02;      // rest: every sphere slower than this
+  double rest_speed_mps = 0.02;      // rest: every particle centre slower than this
   double max_time_s = 12.0;
   uint64_t seed = 1;
   int threads = 1;

@@ -130,7 +130,7 @@ class World {
   int particle_count() const;
   std::vector<int> ParticleIndex() const;  // per sphere, its particle
   std::vector<int> ParticleCoordination() const;
-  double MaxSpeed() const;
+  double MaxSpeed() const;  // of the particle centres (free spheres, clump centres), m/s
   // Uses OpenMP with this many threads for the pair forces (results repeat for a fixed count).
   void SetThreads(int n) { threads_ = std::max(1, n); }
   // Small worlds (single-particle scenarios) run on one thread: a team costs more than it saves.
