@@ -8,18 +8,28 @@
 
 using namespace burdencal;
 
+namespace {
+// A virtual heap photo of the given flank angle (camera rolled by +0.5°, −0.5° for seed 2;
+// `extra` adds spec fields), measured at its 0.5 mm/px scale. Returns the spec and the summary.
+std::pair<nlohmann::json, imaging::HeapSummary> RolledHeap(double angle, int seed,
+                                                           const nlohmann::json& extra = {}) {
+  const auto dir = test::ScratchDir("heap");
+  nlohmann::json spec = {{"angle_deg", angle},
+                         {"seed", seed * 100 + static_cast<int>(angle)},
+                         {"camera", {{"rotation_deg", seed == 2 ? -0.5 : 0.5}}}};
+  for (const auto& [k, v] : extra.items()) spec[k] = v;
+  const auto truth = datasets::SynthHeap(spec, dir.string());
+  imaging::HeapOptions o;
+  o.mm_per_px = 0.5;
+  return {spec, imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o)};
+}
+}  // namespace
+
 TEST_CASE("angle of repose within 0.5 degree on rough heaps seen by a rotated camera",
           "[accuracy]") {
   for (const double angle : {20.0, 27.0, 34.0, 45.0}) {
     for (const int seed : {1, 2, 3}) {
-      const auto dir = test::ScratchDir("heap");
-      const nlohmann::json spec = {{"angle_deg", angle},
-                                   {"seed", seed * 100 + static_cast<int>(angle)},
-                                   {"camera", {{"rotation_deg", seed == 2 ? -0.5 : 0.5}}}};
-      const auto truth = datasets::SynthHeap(spec, dir.string());
-      imaging::HeapOptions o;
-      o.mm_per_px = 0.5;
-      const auto s = imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o);
+      const auto [spec, s] = RolledHeap(angle, seed);
       INFO("angle " << angle << " seed " << seed << ": " << s.angle_deg << " ± " << s.angle_u_deg
                     << " (L " << s.angle_left_deg << ", R " << s.angle_right_deg << ")");
       CHECK(std::abs(s.angle_deg - angle) <= 0.5);
@@ -41,16 +51,7 @@ TEST_CASE(
     "[accuracy]") {
   for (const double angle : {27.0, 34.0}) {
     for (const int seed : {1, 2, 3}) {
-      const auto dir = test::ScratchDir("heap-strays");
-      const nlohmann::json spec = {{"angle_deg", angle},
-                                   {"seed", seed * 100 + static_cast<int>(angle)},
-                                   {"strays", 12},
-                                   {"strays_diameter_m", 0.01},
-                                   {"camera", {{"rotation_deg", seed == 2 ? -0.5 : 0.5}}}};
-      const auto truth = datasets::SynthHeap(spec, dir.string());
-      imaging::HeapOptions o;
-      o.mm_per_px = 0.5;
-      const auto s = imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o);
+      const auto [spec, s] = RolledHeap(angle, seed, {{"strays", 12}, {"strays_diameter_m", 0.01}});
       INFO("angle " << angle << " seed " << seed << ": " << s.angle_deg << " ± " << s.angle_u_deg
                     << ", table " << s.table_angle_deg << " deg");
       CHECK(std::abs(s.angle_deg - angle) <= 0.5);
