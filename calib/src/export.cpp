@@ -82,16 +82,6 @@ double SmallestRadius(const sim::MaterialCard& card, int i) {
   return r;
 }
 
-// LIGGGHTS wants primes above 10000 as seeds; the k-th prime from 15485863 on, one per fix.
-long SeedPrime(int k) {
-  long n = 15485863;
-  for (int found = 0;; ++n) {
-    bool prime = n % 2 != 0;
-    for (long d = 3; prime && d * d <= n; d += 2) prime = n % d != 0;
-    if (prime && found++ == k) return n;
-  }
-}
-
 std::string Join(const std::vector<std::string>& v, const std::string& sep) {
   std::string s;
   for (const auto& x : v) s += (s.empty() ? "" : sep) + x;
@@ -99,6 +89,14 @@ std::string Join(const std::vector<std::string>& v, const std::string& sep) {
 }
 
 }  // namespace
+
+long LiggghtsSeedPrime(int k) {
+  for (long n = 15485863 + 1000L * k;; ++n) {
+    bool prime = n % 2 != 0;
+    for (long d = 3; prime && d * d <= n; d += 2) prime = n % d != 0;
+    if (prime) return n;
+  }
+}
 
 std::vector<PairValue> ParsePairArgument(const std::string& arg) {
   const auto colon = arg.find(':');
@@ -400,7 +398,7 @@ std::string LiggghtsTemplates(const ExportCard& e) {
          << fmt::format(
                 "fix {} all particletemplate/sphere {} atom_type {} density constant {:.9g} "
                 "radius constant {:.9g}\n",
-                pts, SeedPrime(seed++), k + 1, m.density_kgm3, r);
+                pts, LiggghtsSeedPrime(seed++), k + 1, m.density_kgm3, r);
     } else {
       const sim::ClumpTemplate t = sim::TemplateFor(card, i);
       const std::string solid = m.shape == "clump"
@@ -416,14 +414,14 @@ std::string LiggghtsTemplates(const ExportCard& e) {
          << fmt::format(
                 "fix {} all particletemplate/multisphere {} atom_type {} density constant "
                 "{:.9g} nspheres {} ntry 1000000 spheres",
-                pts, SeedPrime(seed++), k + 1, m.density_kgm3, t.spheres.size());
+                pts, LiggghtsSeedPrime(seed++), k + 1, m.density_kgm3, t.spheres.size());
       for (const auto& s : t.spheres)
         in << fmt::format(" {:.9g} {:.9g} {:.9g} {:.9g}", s.center.x(), s.center.y(), s.center.z(),
                           s.radius);
       in << fmt::format(" type {}\n", ++body_type);
     }
     in << fmt::format("fix {} all particledistribution/discrete {} 1 {} 1.0\n", pdd,
-                      SeedPrime(seed++), pts);
+                      LiggghtsSeedPrime(seed++), pts);
   }
   return in.str();
 }

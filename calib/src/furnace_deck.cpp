@@ -205,14 +205,6 @@ std::string WriteFurnaceDeck(const ExportCard& e, const FurnaceDeckOptions& o,
 
   double bottom = b0;  // the bottom's height as the descent lowers it
   int seed = 0;
-  auto prime = [&]() {
-    long n = 32452843 + 1000L * seed++;
-    for (;; ++n) {
-      bool p = n % 2 != 0;
-      for (long k = 3; p && k * k <= n; k += 2) p = n % k != 0;
-      if (p) return n;
-    }
-  };
   for (int layer = 0; layer < o.layers; ++layer) {
     const auto& l = matrix.layers[layer % matrix.layers.size()];
     const int t = l.role == 'C' ? t_coke : t_ore;
@@ -257,8 +249,8 @@ std::string WriteFurnaceDeck(const ExportCard& e, const FurnaceDeckOptions& o,
                   "bc_pdd_{} nparticles {} particlerate {:.9g} insert_every {} "
                   "overlapcheck yes all_in yes vel constant {:.6g} {:.6g} {:.6g} region "
                   "{} ntry_mc 10000\n",
-                  id, prime(), m.name, per, std::min(per, k_box) / (every * dt), every, vx, vy,
-                  -v_chute * std::cos(a), id)
+                  id, LiggghtsSeedPrime(100 + seed++), m.name, per,
+                  std::min(per, k_box) / (every * dt), every, vx, vy, -v_chute * std::cos(a), id)
            << fmt::format("run {}\nunfix ins_{}\n", every * (insertions + insertions / 2 + 1), id);
       }
     in << fmt::format("run {}\n", steps(t_fall));

@@ -27,6 +27,10 @@ struct PairValue {
 // Parses one --pair argument; InputError("--pair", ...) naming what is wrong.
 std::vector<PairValue> ParsePairArgument(const std::string& arg);
 
+// LIGGGHTS wants primes above 10000 as random seeds, a different one per fix: the first prime
+// from 15485863 + 1000 k on (every deck this project writes takes its k-th seed from here).
+long LiggghtsSeedPrime(int k);
+
 struct ExportOptions {
   // Values that win over the card and over the rule (the provenance says `given`).
   std::vector<PairValue> pairs;
