@@ -336,37 +336,36 @@ std::string LiggghtsMaterialsInclude(const ExportCard& e) {
   };
   per_type("bc_m1", "youngsModulus", [](const sim::Material& m) { return m.youngs_modulus_pa; });
   per_type("bc_m2", "poissonsRatio", [](const sim::Material& m) { return m.poisson_ratio; });
-  auto per_pair = [&](const char* id, const char* name, auto get) {
+  // Per type its card index and, for a particle type, the body its contacts are corrected for
+  // (sim/step_restitution.h; a wall type has radius 0), built once for every pair matrix.
+  std::vector<int> index(n);
+  std::vector<sim::ContactBody> body(n);
+  for (size_t k = 0; k < n; ++k) {
+    index[k] = card.MaterialIndex(e.types[k], "types");
+    if (e.particle[k])
+      body[k] = sim::RepresentativeContactBody(card, index[k], card.material(index[k]).diameter_m);
+  }
+  // get(a, b): the value of the type pair (a, b), 0-based.
+  auto per_pair_of_types = [&](const char* id, const char* name, auto get) {
     in << "fix " << id << " all property/global " << name << " peratomtypepair " << n;
     for (size_t a = 0; a < n; ++a)
-      for (size_t b = 0; b < n; ++b)
-        in << fmt::format(" {:.9g}", get(card.Pair(card.MaterialIndex(e.types[a], "types"),
-                                                   card.MaterialIndex(e.types[b], "types"))));
+      for (size_t b = 0; b < n; ++b) in << fmt::format(" {:.9g}", get(a, b));
     in << "\n";
+  };
+  auto per_pair = [&](const char* id, const char* name, auto get) {
+    per_pair_of_types(id, name,
+                      [&](size_t a, size_t b) { return get(card.Pair(index[a], index[b])); });
   };
   // The restitution our engine acts with at the recommended step (sim/step_restitution.h):
   // LIGGGHTS steps a damped Hertz contact as ours does, so it gets the same corrected damping.
   // A pair of two wall materials never touches and keeps the card's value.
-  in << "fix bc_m3 all property/global coefficientRestitution peratomtypepair " << n;
   const double v_ref = sim::SimOptions().restitution_reference_speed_mps;
-  for (size_t a = 0; a < n; ++a)
-    for (size_t b = 0; b < n; ++b) {
-      const int ia = card.MaterialIndex(e.types[a], "types");
-      const int ib = card.MaterialIndex(e.types[b], "types");
-      double value = card.Pair(ia, ib).restitution;
-      if (e.particle[a] || e.particle[b]) {
-        const int p = e.particle[a] ? ia : ib, q = e.particle[a] ? ib : ia;
-        const sim::ContactBody bp =
-            sim::RepresentativeContactBody(card, p, card.material(p).diameter_m);
-        sim::ContactBody bq;
-        if (e.particle[a] && e.particle[b])
-          bq = sim::RepresentativeContactBody(card, q, card.material(q).diameter_m);
-        value = sim::StepCorrectedRestitution(card, p, q, bp.radius, bp.mass, bq.radius, bq.mass,
-                                              e.dt_s, 1.0, v_ref);
-      }
-      in << fmt::format(" {:.9g}", value);
-    }
-  in << "\n";
+  per_pair_of_types("bc_m3", "coefficientRestitution", [&](size_t a, size_t b) {
+    if (!e.particle[a] && !e.particle[b]) return card.Pair(index[a], index[b]).restitution;
+    const size_t p = e.particle[a] ? a : b, q = e.particle[a] ? b : a;  // q: a wall, or a particle
+    return sim::StepCorrectedRestitution(card, index[p], index[q], body[p].radius, body[p].mass,
+                                         body[q].radius, body[q].mass, e.dt_s, 1.0, v_ref);
+  });
   per_pair("bc_m4", "coefficientFriction",
            [](const sim::PairParameters& p) { return p.static_friction; });
   per_pair("bc_m5", "coefficientRollingFriction",

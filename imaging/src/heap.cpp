@@ -300,7 +300,7 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   }
   out.height_px = hmax;
   out.base_px = px.back() - px.front() + 1;
-  out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * 180 / M_PI;
+  out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * kDegPerRad;
   for (size_t i = 0; i < px.size(); ++i) out.profile_px.emplace_back(px[i] - px[apex], ph[i]);
 
   // 4. Flanks on their straight parts.

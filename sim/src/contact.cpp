@@ -3,6 +3,8 @@
 
 #include <cmath>
 
+#include "burdencal/sim/step_restitution.h"
+
 namespace burdencal::sim {
 
 namespace {
@@ -25,8 +27,7 @@ PairTable::PairTable(const MaterialCard& card, double youngs_scale) : n_(card.ma
                         2 * (2 - B.poisson_ratio) * (1 + B.poisson_ratio) / yb);
       try {
         const PairParameters& p = card.Pair(a, b);
-        const double le = std::log(p.restitution);
-        c.beta = le / std::sqrt(le * le + kPi * kPi);
+        c.beta = HertzBeta(p.restitution);
         c.mu_s = p.static_friction;
         c.mu_r = p.rolling_friction;
         c.cohesion = p.cohesion_energy_density_jm3;

@@ -230,7 +230,7 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
                                  const std::string& dir) {
   const Material& m = card.material(0);
   const PairParameters& p = card.Pair(0, 0);
-  const double mass = 4.0 / 3.0 * M_PI * radius_m * radius_m * radius_m * m.density_kgm3;
+  const ContactBody sphere = RepresentativeContactBody(card, 0, 2 * radius_m);
   double ztop = 0;
   for (const auto& q : x) ztop = std::max(ztop, q.z());
   std::ostringstream data;
@@ -258,7 +258,8 @@ std::string WriteLiggghtsBedDeck(const MaterialCard& card, const std::vector<Vec
      // The restitution our engine uses between two bed spheres at this step (the walls, which
      // ours correct for a sphere's own mass, differ by a fraction of that correction).
      << fmt::format("fix m3 all property/global coefficientRestitution peratomtypepair 1 {:.9g}\n",
-                    StepCorrectedRestitution(card, 0, 0, radius_m, mass, radius_m, mass, dt_s, 1.0,
+                    StepCorrectedRestitution(card, 0, 0, sphere.radius, sphere.mass, sphere.radius,
+                                             sphere.mass, dt_s, 1.0,
                                              SimOptions().restitution_reference_speed_mps))
      << fmt::format("fix m4 all property/global coefficientFriction peratomtypepair 1 {}\n",
                     p.static_friction);

@@ -4,13 +4,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include "burdencal/constants.h"
 #include "burdencal/sim/clump.h"
 #include "burdencal/sim/contact.h"
 
 namespace burdencal::sim {
 
 namespace {
-constexpr double kPi = 3.14159265358979323846;
 // 2√(5/6)·√(3/2): the dashpot coefficient of the dimensionless impact, per unit |β|.
 const double kDampingPerBeta = 2 * std::sqrt(5.0 / 6.0) * std::sqrt(1.5);
 }  // namespace

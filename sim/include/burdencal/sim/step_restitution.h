@@ -10,8 +10,9 @@
 // (kₙ₀ = (4/3)Y*√R*) the stepped impact is δ̈ = −δ^(3/2) − 2√(5/6)√(3/2)|β| δ^(1/4) δ̇ with
 // one parameter besides β, the step Δt/t₀; the stepped rebound is its mean over the phase of
 // the step grid at first touch. StepCorrectedBeta solves that one-dimensional problem for the
-// β whose stepped rebound is e, at a reference impact speed (t₀ ∝ v^(−1/5): the correction holds
-// to ±2.5 % for e = 0.2 and ±1 % for e ≥ 0.35 from 0.05 to 3 m/s at 0.15 t_R; tests/test_sim.cpp).
+// β whose stepped rebound is e, at a reference impact speed (t₀ ∝ v^(−1/5): at 0.15 t_R the
+// correction holds to 3 % of e for e = 0.2 and 1.5 % for e ≥ 0.35 from 0.1 to 2 m/s, 1 % at the
+// reference speed; tests/test_sim.cpp).
 #pragma once
 
 #include "burdencal/sim/card.h"
