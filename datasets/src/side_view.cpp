@@ -24,8 +24,9 @@ void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector
   }
   if (xs.empty()) throw InputError(path, "no sphere on the table to render");
   // The frame: the central range holding view_fraction of the spheres (by distance from the
-  // median), so that the few that slid far across the table leave the picture as they would
-  // leave a lab photo, instead of stretching it (they are not drawn).
+  // median), so that the few that slid far across the table do not stretch the picture. Every
+  // sphere is drawn, as a camera sees it: strays lie on the free table in the margins, and
+  // those beyond the frame are cut by the image border.
   std::vector<double> sorted = xs;
   std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
   const double xmed = sorted[sorted.size() / 2];
@@ -54,8 +55,6 @@ void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector
   for (size_t i : order) {
     if (x[i].z() < 0) continue;
     const float grey = shade(rng);
-    // Strays beyond the framed range are left out, so the margins show free table.
-    if (std::abs(x[i].x() - xmed) > half) continue;
     const double cx = (x[i].x() - x0) * px_per_m * ss, cy = (table_row - x[i].z() * px_per_m) * ss;
     cv::circle(canvas,
                cv::Point(static_cast<int>(cx * (1 << shift)), static_cast<int>(cy * (1 << shift))),

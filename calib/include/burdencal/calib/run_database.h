@@ -24,7 +24,7 @@ namespace burdencal::calib {
 
 // Bumped whenever a change of sim/ or of the heap observables changes a run's numbers, so that
 // stale runs are not reused (their keys change).
-inline constexpr const char* kHeapDemVersion = "burdencal-heap-dem/3";
+inline constexpr const char* kHeapDemVersion = "burdencal-heap-dem/4";
 
 struct RunRecord {
   std::string key;

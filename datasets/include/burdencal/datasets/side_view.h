@@ -20,8 +20,8 @@ struct SideViewOptions {
 
 // Renders the spheres (centres x, radii r, metres) and writes a PNG to `path` (atomically).
 // Spheres below the table (fallen off) are ignored; the frame centres on the median sphere and
-// spans the range of view_fraction of them (plus the margins); spheres beyond that range are
-// not drawn.
+// spans the range of view_fraction of them (plus the margins); every sphere is drawn, so strays
+// lie on the table in the margins or are cut by the image border, as in a lab photo.
 void RenderHeapSideView(const std::vector<Eigen::Vector3d>& x, const std::vector<double>& r,
                         const SideViewOptions& o, const std::string& path);
 
