@@ -59,13 +59,15 @@ std::pair<double, double> SteppedCor(double e, double f, double v, bool wall, do
   so.restitution_reference_speed_mps = v_ref;
   const MaterialCard card = Card(e, 0.5, 0.1);
   const double r = 0.007;
-  double sum = 0, sum2 = 0;
+  std::vector<double> cor;
+  // The world's step: the fraction of the pellet's Rayleigh time (the plate is a wall).
+  const Material& pellet = card.material(0);
+  const double dt =
+      f * RayleighTime(r, pellet.density_kgm3, pellet.youngs_modulus_pa, pellet.poisson_ratio);
   for (int k = 0; k < phases; ++k) {
     World w(card, so);
     // The gap closes in about 200 steps; the phases shift first touch across one step.
-    const double dt = f * RayleighTime(r, 3990, 5e7, 0.24);
     const double gap = v * dt * (200 + (k + 0.5) / phases);
-    double cor = 0;
     if (wall) {
       PlaneWall plate;
       plate.material = 1;
@@ -84,12 +86,10 @@ std::pair<double, double> SteppedCor(double e, double f, double v, bool wall, do
         break;
     }
     REQUIRE(touched);
-    cor = wall ? w.v(0).z() / v : (w.v(1).x() - w.v(0).x()) / v;
-    sum += cor, sum2 += cor * cor;
+    cor.push_back(wall ? w.v(0).z() / v : (w.v(1).x() - w.v(0).x()) / v);
   }
-  const double mean = sum / phases;
-  const double sd = std::sqrt(std::max(0.0, (sum2 - phases * mean * mean) / (phases - 1)));
-  return {mean, sd / std::sqrt(phases)};
+  const test::MeanAndError m = test::MeanOf(cor);
+  return {m.mean, m.se};
 }
 }  // namespace
 
