@@ -226,6 +226,16 @@ int main(int argc, char** argv) {
   mheap->add_option("--mm-per-px", he.mm_per_px, "image scale (or use a checkerboard)");
   mheap->add_option("--checker-square-mm", square_mm,
                     "scale from a checkerboard of this square size");
+  std::string heap_polarity = "auto", heap_flank = "both";
+  mheap->add_option("--roi", he.roi, "region of interest x,y,width,height (px)")->delimiter(',');
+  mheap
+      ->add_option("--polarity", heap_polarity,
+                   "dark heap on a light backdrop, light on dark, or auto")
+      ->capture_default_str();
+  mheap
+      ->add_option("--flank", heap_flank,
+                   "both flanks, or the one free flank of a half-heap against a wall")
+      ->capture_default_str();
   mheap->add_option("--json", he.json_out);
 
   // --- synth ---
@@ -369,6 +379,11 @@ int main(int argc, char** argv) {
         RequirePositive(square_mm, "--checker-square-mm", he.media);
         o.checker_square_mm = square_mm;
       }
+      if (!he.roi.empty()) {
+        if (he.roi.size() != 4) throw InputError(he.media, "--roi takes x,y,width,height");
+        o.roi_x = he.roi[0], o.roi_y = he.roi[1], o.roi_w = he.roi[2], o.roi_h = he.roi[3];
+      }
+      o.polarity = heap_polarity, o.flank = heap_flank;
       const im::HeapSummary s = im::MeasureHeap(he.media, o);
       Emit(s.ToJson(), he.json_out);
     } else if (*benchdiagnose) {

@@ -68,6 +68,34 @@ TEST_CASE("a heap that touches the image border", "[cli]") {
       "touches the image border");
 }
 
+TEST_CASE("measure heap --roi --flank --polarity: a half-heap; bad values refused", "[cli]") {
+  const auto dir = test::ScratchDir("heap-half-cli");
+  datasets::SynthHeap({{"angle_deg", 31}, {"seed", 4}, {"wall", "left"}, {"polarity", "light"}},
+                      dir.string());
+  const std::string photo = (dir / "heap.jpg").string();
+  const auto out = dir / "half.json";
+  const auto r = test::RunCli("measure heap " + photo +
+                              " --mm-per-px 0.5 --roi 906,80,880,720 --flank right --polarity "
+                              "light --json " +
+                              out.string());
+  REQUIRE(r.exit_code == 0);
+  const auto j = nlohmann::json::parse(test::Slurp(out));
+  CHECK(std::abs(j["angle_deg"].get<double>() - 31) < 0.5);
+  CHECK(j["flank"] == "right");
+  CHECK(j["polarity"] == "light");
+  CHECK(j["angle_left_deg"].is_null());
+  for (const char* k : {"angle_u_fit_deg", "angle_u_sides_deg", "angle_u_band_deg"})
+    CHECK(j.contains(k));
+  ExpectOneLineError(test::RunCli("measure heap " + photo + " --flank middle"),
+                     "--flank must be left, right or both");
+  ExpectOneLineError(test::RunCli("measure heap " + photo + " --polarity grey"),
+                     "--polarity must be dark, light or auto");
+  ExpectOneLineError(test::RunCli("measure heap " + photo + " --roi 0,0,5000,100"),
+                     "--roi 0,0,5000,100 extends beyond the 1800x800 photo");
+  ExpectOneLineError(test::RunCli("measure heap " + photo + " --roi 1,2,3"),
+                     "--roi takes x,y,width,height");
+}
+
 TEST_CASE("a photo without a straight table line says so", "[cli]") {
   // Textured noise: edges in every column, but no line that both halves support.
   const auto dir = test::ScratchDir("heap-no-table");

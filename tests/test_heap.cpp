@@ -1,9 +1,12 @@
 // Heap photo: angle of repose (issue #2: |error| <= 0.5° for 20°..45°, roughness, 0.5° camera
 // roll).
 #include <catch2/catch.hpp>
+#include <fstream>
 
 #include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/heap.h"
+#include "burdencal/imaging/session.h"
+#include "burdencal/io/error.h"
 #include "helpers.h"
 
 using namespace burdencal;
@@ -17,7 +20,7 @@ std::pair<nlohmann::json, imaging::HeapSummary> RolledHeap(double angle, int see
   nlohmann::json spec = {{"angle_deg", angle},
                          {"seed", seed * 100 + static_cast<int>(angle)},
                          {"camera", {{"rotation_deg", seed == 2 ? -0.5 : 0.5}}}};
-  for (const auto& [k, v] : extra.items()) spec[k] = v;
+  if (!extra.is_null()) spec.merge_patch(extra);  // camera fields join the roll
   const auto truth = datasets::SynthHeap(spec, dir.string());
   imaging::HeapOptions o;
   o.mm_per_px = 0.5;
@@ -86,4 +89,146 @@ TEST_CASE("scale from a checkerboard in the frame", "[accuracy]") {
   CHECK(s.scale_source == "checkerboard");
   // The board lies in the (slightly rotated) image plane: scale within 1 %.
   CHECK(s.mm_per_px == Approx(0.5).epsilon(0.01));
+}
+
+// Issue #10: heap photos as labs take them. Each scene is rendered by the virtual lab and the
+// mean flank angle must stay within 0.5 degree of the generator's cone, as for the plain renders.
+namespace {
+void ExpectWithinHalfDegree(const nlohmann::json& extra, const char* what) {
+  for (const double angle : {27.0, 34.0}) {
+    for (const int seed : {1, 2, 3}) {
+      const auto [spec, s] = RolledHeap(angle, seed, extra);
+      INFO(what << ", angle " << angle << " seed " << seed << ": " << s.angle_deg << " ± "
+                << s.angle_u_deg << " (L " << s.angle_left_deg << ", R " << s.angle_right_deg
+                << "), polarity " << s.polarity);
+      CHECK(std::abs(s.angle_deg - angle) <= 0.5);
+      CHECK(s.table_angle_deg == Approx(spec["camera"]["rotation_deg"].get<double>()).margin(0.1));
+      CHECK(s.polarity == spec.value("polarity", "dark"));  // auto found the heap's class
+    }
+  }
+}
+}  // namespace
+
+TEST_CASE("a light heap on a dark backdrop: polarity found, angle within 0.5 degree",
+          "[accuracy]") {
+  ExpectWithinHalfDegree({{"polarity", "light"}}, "light heap");
+  ExpectWithinHalfDegree({{"polarity", "dark"}}, "dark heap");
+  // Told the wrong polarity, the measurement reads the backdrop: it must not pass silently.
+  const auto dir = test::ScratchDir("heap-wrong-polarity");
+  const auto truth = datasets::SynthHeap({{"angle_deg", 30}, {"polarity", "light"}}, dir.string());
+  imaging::HeapOptions o;
+  o.polarity = "dark";
+  bool refused = false;
+  double angle = 0;
+  try {
+    angle = imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o).angle_deg;
+  } catch (const InputError&) {
+    refused = true;
+  }
+  CHECK((refused || std::abs(angle - 30) > 2));
+}
+
+TEST_CASE("uneven backlight: a hot centre and a strong left-right gradient", "[accuracy]") {
+  ExpectWithinHalfDegree({{"camera", {{"vignetting", 0.45}, {"light_gradient", 0.35}}}},
+                         "uneven light");
+}
+
+TEST_CASE("a coarse heap: particles of H/12, as pellets on a lab heap", "[accuracy]") {
+  ExpectWithinHalfDegree({{"particle_diameter_m", 0.01}}, "coarse");
+}
+
+TEST_CASE("the funnel and its stand in view above the apex", "[accuracy]") {
+  ExpectWithinHalfDegree({{"funnel", {{"gap_m", 0.012}}}}, "funnel");
+}
+
+// A half-heap against a box side (lifted-gate test): light beads on a dark, cluttered box with
+// glare and a timer overlay, measured on its one free flank inside a region of interest that
+// leaves out the timer and the wall.
+TEST_CASE("a half-heap against a wall, measured on its free flank in a region of interest",
+          "[accuracy]") {
+  for (const double angle : {27.0, 34.0}) {
+    for (const int seed : {1, 2, 3}) {
+      const auto dir = test::ScratchDir("half-heap");
+      const nlohmann::json spec = {
+          {"angle_deg", angle}, {"seed", seed},
+          {"wall", "left"},     {"polarity", "light"},
+          {"clutter", true},    {"camera", {{"rotation_deg", seed == 2 ? -0.5 : 0.5}}}};
+      const auto truth = datasets::SynthHeap(spec, dir.string());
+      const std::string photo = (dir / truth["media"].get<std::string>()).string();
+      imaging::HeapOptions o;
+      o.mm_per_px = 0.5;
+      // The whole photo: the wall joins the heap and reaches the top of the frame.
+      CHECK_THROWS_WITH(imaging::MeasureHeap(photo, o),
+                        Catch::Contains("touches the image border"));
+      o.roi_x = 906, o.roi_y = 80, o.roi_w = 880,
+      o.roi_h = 720;  // right of the wall, below the timer
+      o.flank = "right";
+      const auto s = imaging::MeasureHeap(photo, o);
+      INFO("angle " << angle << " seed " << seed << ": " << s.angle_deg << " ± " << s.angle_u_deg
+                    << ", polarity " << s.polarity << ", table " << s.table_angle_deg);
+      CHECK(std::abs(s.angle_deg - angle) <= 0.5);
+      CHECK(s.polarity == "light");
+      CHECK(s.flank == "right");
+      CHECK(std::isnan(s.angle_left_deg));
+      CHECK(s.angle_u_sides_deg == 0);
+      // The foot lies H / tan(angle) from the wall: the footprint doubled is a cone's base.
+      CHECK(s.base_px * 0.5 == Approx(2 * 120 / std::tan(angle * M_PI / 180)).epsilon(0.1));
+    }
+  }
+}
+
+// angle_u_deg is the whole uncertainty of the photo's angle: the regression part, the left/right
+// scatter of the mean of two flanks and the straight-part choice, in quadrature.
+TEST_CASE("angle_u includes the left/right scatter and the straight-part choice", "[accuracy]") {
+  const auto dir = test::ScratchDir("heap-u");
+  const auto truth = datasets::SynthHeap(
+      {{"angle_left_deg", 28}, {"angle_right_deg", 36}, {"seed", 9}}, dir.string());
+  const auto s = imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), {});
+  CHECK(s.angle_u_sides_deg == Approx(0.5 * std::abs(s.angle_left_deg - s.angle_right_deg)));
+  CHECK(s.angle_u_sides_deg == Approx(4).margin(0.7));  // the generator's (36 − 28) / 2
+  CHECK(s.angle_u_band_deg > 0);
+  CHECK(s.angle_u_fit_deg > 0);
+  CHECK(s.angle_u_deg ==
+        Approx(std::sqrt(std::pow(s.angle_u_fit_deg, 2) + std::pow(s.angle_u_sides_deg, 2) +
+                         std::pow(s.angle_u_band_deg, 2))));
+  // A symmetric cone: the sides agree within the measurement's own half-degree.
+  const auto [spec, sym] = RolledHeap(30, 1);
+  CHECK(sym.angle_u_sides_deg < 0.5);
+  CHECK(sym.angle_u_deg < 1.0);
+}
+
+// The session manifest carries the same photo options (roi, polarity, flank) per heap, and a bad
+// one is an error naming manifest.json, the experiment and the field.
+TEST_CASE("a session's half-heap photo is measured with its manifest's roi, polarity and flank",
+          "[accuracy]") {
+  const auto dir = test::ScratchDir("heap-session-roi");
+  datasets::SynthHeap({{"angle_deg", 29}, {"seed", 5}, {"wall", "left"}, {"polarity", "light"}},
+                      dir.string());
+  nlohmann::json heap = {{"id", "heap/half-01"}, {"type", "heap"},
+                         {"media", "heap.jpg"},  {"mm_per_px", 0.5},
+                         {"material", "pellet"}, {"flank", "right"},
+                         {"polarity", "auto"},   {"roi", {906, 80, 880, 720}}};
+  auto write = [&](const nlohmann::json& e) {
+    std::ofstream(dir / "manifest.json")
+        << nlohmann::json{{"format", "burdencal.session/1"}, {"experiments", {e}}}.dump();
+  };
+  write(heap);
+  const auto r = imaging::RunSession(dir.string());
+  const auto& e = r["experiments"][0];
+  INFO(e.dump());
+  REQUIRE(e["ok"] == true);
+  CHECK(std::abs(e["angle_deg"].get<double>() - 29) <= 0.5);
+  CHECK(e["flank"] == "right");
+  CHECK(e["polarity"] == "light");
+  heap["roi"] = {906, 80, 880};
+  write(heap);
+  CHECK_THROWS_WITH(imaging::RunSession(dir.string()),
+                    Catch::Contains("manifest.json") && Catch::Contains("heap/half-01") &&
+                        Catch::Contains("'roi' must be [x, y, width, height]"));
+  heap["roi"] = {906, 80, 880, 720};
+  heap["flank"] = "top";
+  write(heap);
+  CHECK_THROWS_WITH(imaging::RunSession(dir.string()),
+                    Catch::Contains("heap/half-01") &&
+                        Catch::Contains("field 'flank' must be one of both, left, right"));
 }

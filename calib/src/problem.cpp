@@ -9,6 +9,7 @@
 
 #include "burdencal/calib/run_database.h"
 #include "burdencal/imaging/heap.h"
+#include "burdencal/imaging/session.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/card.h"
@@ -138,17 +139,17 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
                                        at, 2000 * s.outlet_radius_m, 3000 * mat.diameter_m));
     h.funnel = s;
   }
-  if (e.contains("mm_per_px")) h.mm_per_px = Positive(e, "mm_per_px", mf, at);
+  h.photo = imaging::HeapPhotoOptions(e, mf, h.id);
   return h;
 }
 
 imaging::HeapSummary MeasureHeapPhoto(HeapExperiment* h) {
-  imaging::HeapOptions ho;
-  ho.mm_per_px = h->mm_per_px;
-  const imaging::HeapSummary s = imaging::MeasureHeap(h->media, ho);
+  const imaging::HeapSummary s = imaging::MeasureHeap(h->media, h->photo);
   if (!(s.mm_per_px > 0))
     throw InputError(h->media, "the heap photo has no scale (give mm_per_px)");
-  h->angle_deg = s.angle_deg, h->angle_u_deg = s.angle_u_deg;
+  // The regression part only: the heap's left/right asymmetry is seed noise, which the fit
+  // estimates from the DEM's own runs, and the same straight part reads the simulated heaps.
+  h->angle_deg = s.angle_deg, h->angle_u_deg = s.angle_u_fit_deg;
   h->angle_left_deg = s.angle_left_deg, h->angle_right_deg = s.angle_right_deg;
   std::vector<std::pair<double, double>> prof;
   for (const auto& [x, z] : s.profile_px) prof.emplace_back(x * s.mm_per_px, z * s.mm_per_px);

@@ -4,8 +4,14 @@
 // morphological opening with a disc (radius chosen so the rounding spans `apex_round_fraction`
 // of the height) and the toe made concave by a closing with the table (`foot_round_fraction`).
 // Particles of diameter d pave the surface (their centres between d/2·0.2 and d/2 inside it) and
-// texture the body. The scene is drawn at `supersample`× resolution, rotated by the camera roll,
-// averaged down, lit and noised, and written as one still (JPEG by default).
+// texture the body. Optional, as labs take them: `polarity` "light" (the scene in negative: a
+// light heap on a dark backdrop), a `funnel` with its stand above the apex, a `wall` (a
+// half-heap against a box side, the apex at the wall, one free flank), `clutter` (glare streaks
+// on the backdrop and a timer overlay in the top-left corner). The scene is drawn at
+// `supersample`× resolution, rotated by the camera roll, averaged down, lit and noised, and
+// written as one still (JPEG by default).
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -67,6 +73,17 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   const double apex_frac = Field(spec, "apex_round_fraction", 0.12, 0.0, 0.5, file);
   const double foot_frac = Field(spec, "foot_round_fraction", 0.10, 0.0, 0.5, file);
   const double xc = Field(spec, "centre_x_m", 0.0, -10, 10, file);
+  auto Choice = [&](const char* key, const char* def, std::initializer_list<const char*> ok) {
+    const std::string v = spec.contains(key) && spec[key].is_string() ? spec[key].get<std::string>()
+                          : spec.contains(key)                        ? std::string("?")
+                                                                      : std::string(def);
+    for (const char* o : ok)
+      if (v == o) return v;
+    throw InputError(file, fmt::format("field '{}' must be one of {}", key, fmt::join(ok, ", ")));
+  };
+  const std::string polarity = Choice("polarity", "dark", {"dark", "light"});
+  const std::string wall = Choice("wall", "none", {"none", "left", "right"});
+  const bool clutter = spec.value("clutter", false);
   CameraOptions defaults;
   defaults.width = 1800;
   defaults.height = 800;
@@ -89,12 +106,20 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   const double tl = std::tan(al * M_PI / 180), tr = std::tan(ar * M_PI / 180);
   for (int c = 0; c < W; ++c) {
     const double x = (c + 0.5) / px_per_m - (x0 / px_per_m + xc);
-    z[c] = std::max(0.0, H - (x < 0 ? -x * tl : x * tr)) * px_per_m;
+    // A half-heap stands against the wall at x = 0: full height on the wall's side (hidden
+    // behind the wall plate drawn later), one free flank on the other.
+    const double run = wall == "left" ? std::max(0.0, x) : wall == "right" ? std::min(0.0, x) : x;
+    z[c] = std::max(0.0, H - (run < 0 ? -run * tl : run * tr)) * px_per_m;
   }
   const double amin = std::min(al, ar) * M_PI / 180, amax = std::max(al, ar) * M_PI / 180;
   const double Hpx = H * px_per_m;
   if (apex_frac > 0) z = OpenClose(z, apex_frac * Hpx / (std::tan(amax) * std::sin(amax)), +1);
   if (foot_frac > 0) z = OpenClose(z, foot_frac * Hpx / (std::tan(amin / 2) * std::sin(amin)), -1);
+  const double wall_t = 0.006 * px_per_m;    // the box side, 6 mm
+  const double wall_c = x0 + xc * px_per_m;  // canvas column of x = 0
+  if (wall != "none")
+    for (int c = 0; c < W; ++c)
+      if (wall == "left" ? c < wall_c - wall_t : c > wall_c + wall_t) z[c] = 0;
 
   // Canvas: wall, table, heap body, surface particles.
   cv::Mat canvas(Hc, W, CV_32F);
@@ -184,6 +209,60 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
                  static_cast<int>(rs), 0.12 + 0.22 * U(rng), cv::FILLED, cv::LINE_AA);
     }
   }
+  // The box side of a half-heap: a plate from the table to the top of the frame.
+  if (wall != "none") {
+    const double a = wall == "left" ? wall_c - wall_t : wall_c, b = a + wall_t;
+    cv::rectangle(canvas, cv::Rect2d(a, 0, b - a, y_table), 0.3, cv::FILLED, cv::LINE_AA);
+  }
+  // The funnel, lifted `gap_m` above the apex, and its stand (a rod on a foot plate beside the
+  // heap, an arm to the funnel), of dark steel.
+  if (spec.contains("funnel")) {
+    const auto& f = spec.at("funnel");
+    if (!f.is_object()) throw InputError(file, "field 'funnel' must be an object");
+    const std::string ff = file;
+    const double gap = Field(f, "gap_m", 0.01, 0.0, 1.0, ff) * px_per_m;
+    const double r_out = 0.5 * Field(f, "outlet_diameter_m", 0.03, 0.001, 1.0, ff) * px_per_m;
+    const double r_top = 0.5 * Field(f, "top_diameter_m", 0.12, 0.001, 2.0, ff) * px_per_m;
+    const double fh = Field(f, "height_m", 0.06, 0.001, 2.0, ff) * px_per_m;
+    const double stand_x = Field(f, "stand_x_m", 1.3 * H / std::tan(amin), -10, 10, ff) * px_per_m;
+    double top_z = 0;
+    int apex_c = 0;
+    for (int c = 0; c < W; ++c)
+      if (z[c] > top_z) top_z = z[c], apex_c = c;
+    const double y_out = y_table - top_z - gap, y_top = y_out - fh;
+    const std::vector<cv::Point> cone = {
+        {static_cast<int>(apex_c - r_out), static_cast<int>(y_out)},
+        {static_cast<int>(apex_c + r_out), static_cast<int>(y_out)},
+        {static_cast<int>(apex_c + r_top), static_cast<int>(y_top)},
+        {static_cast<int>(apex_c - r_top), static_cast<int>(y_top)}};
+    cv::fillPoly(canvas, std::vector<std::vector<cv::Point>>{cone}, 0.18, cv::LINE_AA);
+    const double rod_c = x0 + (xc * px_per_m) + stand_x, rod_w = 0.008 * px_per_m;
+    cv::rectangle(canvas,
+                  cv::Rect2d(rod_c - rod_w / 2, y_top - 0.02 * px_per_m, rod_w,
+                             y_table - y_top + 0.02 * px_per_m),
+                  0.18, cv::FILLED, cv::LINE_AA);
+    cv::rectangle(canvas, cv::Rect2d(rod_c - 2.5 * rod_w, y_table - rod_w, 5 * rod_w, rod_w), 0.18,
+                  cv::FILLED, cv::LINE_AA);
+    const double arm_a = std::min(rod_c, apex_c + 0.0), arm_b = std::max(rod_c, apex_c + 0.0);
+    cv::rectangle(canvas, cv::Rect2d(arm_a, y_top + 0.3 * fh, arm_b - arm_a, 0.5 * rod_w), 0.18,
+                  cv::FILLED, cv::LINE_AA);
+  }
+  // A cluttered box: labels and bolt heads in mid grey, and glare (thin slanted bright streaks)
+  // on the backdrop's upper third.
+  if (clutter) {
+    std::uniform_real_distribution<double> Xr(0.0, W), Yr(0.02 * Hc, 0.25 * Hc);
+    for (int i = 0; i < 5; ++i)
+      cv::rectangle(canvas, cv::Rect2d(Xr(rng), Yr(rng), 0.03 * W * (1 + U(rng)), 0.02 * Hc),
+                    0.45 + 0.1 * U(rng), cv::FILLED, cv::LINE_AA);
+    std::uniform_real_distribution<double> X(0.0, W), Y(0.05 * Hc, 0.3 * Hc);
+    for (int i = 0; i < 6; ++i) {
+      const cv::Point2d p(X(rng), Y(rng));
+      cv::line(canvas, p, p + cv::Point2d(0.08 * W, -0.06 * Hc), polarity == "light" ? 0.05 : 0.97,
+               std::max(2, ss * 3), cv::LINE_AA);
+    }
+  }
+  // A light heap on a dark backdrop: the same scene in negative.
+  if (polarity == "light") canvas = 1.0 - canvas;
   // Camera roll about the image centre, then down to sensor resolution.
   if (cam.rotation_deg != 0) {
     const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(0.5f * (W - 1), 0.5f * (Hc - 1)),
@@ -195,7 +274,17 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   cv::Mat frame;
   cv::resize(canvas, frame, cv::Size(cam.width, cam.height), 0, 0, cv::INTER_AREA);
   Sensor sensor(cam, rng);
-  const cv::Mat out = sensor.Expose(frame);
+  cv::Mat out = sensor.Expose(frame);
+  // The recorder's timer, burnt into the top-left corner (white digits on black).
+  if (clutter) {
+    const double scale = cam.height / 400.0;
+    cv::rectangle(out, cv::Rect(0, 0, static_cast<int>(190 * scale), static_cast<int>(34 * scale)),
+                  cv::Scalar::all(0), cv::FILLED);
+    cv::putText(
+        out, "00:12.48", cv::Point(static_cast<int>(6 * scale), static_cast<int>(27 * scale)),
+        cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar::all(cam.codec == "tiff16" ? 65535 : 255),
+        std::max(1, static_cast<int>(2 * scale)), cv::LINE_AA);
+  }
   std::filesystem::create_directories(out_dir);
   const std::string ext = cam.codec == "tiff16" ? ".tif" : "." + cam.codec;
   const auto path = std::filesystem::path(out_dir) / ("heap" + ext);
@@ -210,7 +299,9 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   truth["experiment"] = "heap";
   truth["angle_left_deg"] = al;
   truth["angle_right_deg"] = ar;
-  truth["angle_deg"] = 0.5 * (al + ar);
+  truth["angle_deg"] = wall == "left" ? ar : wall == "right" ? al : 0.5 * (al + ar);
+  truth["polarity"] = polarity;
+  truth["wall"] = wall;
   truth["height_m"] = H;
   truth["particle_diameter_m"] = d;
   truth["apex_round_fraction"] = apex_frac;

@@ -24,6 +24,14 @@ bool HeapOptions::IsValid(std::string* error) const {
   if (!(checker_square_mm >= 0)) return fail("--checker-square-mm must be positive");
   if (!(foot_fraction >= 0 && foot_fraction < apex_fraction && apex_fraction <= 1))
     return fail("need 0 <= foot_fraction < apex_fraction <= 1");
+  if (roi_w != 0 || roi_h != 0 || roi_x != 0 || roi_y != 0) {
+    if (roi_x < 0 || roi_y < 0) return fail("--roi x,y must not be negative");
+    if (roi_w < 40 || roi_h < 40) return fail("--roi needs a width and height of at least 40 px");
+  }
+  if (polarity != "auto" && polarity != "dark" && polarity != "light")
+    return fail("--polarity must be dark, light or auto (is '" + polarity + "')");
+  if (flank != "both" && flank != "left" && flank != "right")
+    return fail("--flank must be left, right or both (is '" + flank + "')");
   return true;
 }
 
@@ -35,6 +43,11 @@ nlohmann::json HeapSummary::ToJson() const {
   nlohmann::json j = {
       {"angle_deg", angle_deg},
       {"angle_u_deg", angle_u_deg},
+      {"angle_u_fit_deg", angle_u_fit_deg},
+      {"angle_u_sides_deg", angle_u_sides_deg},
+      {"angle_u_band_deg", angle_u_band_deg},
+      {"polarity", polarity},
+      {"flank", flank},
       {"angle_left_deg", angle_left_deg},
       {"angle_left_u_deg", angle_left_u_deg},
       {"angle_right_deg", angle_right_deg},
@@ -201,7 +214,14 @@ double ScaleFromCheckerboard(const cv::Mat& gray, const HeapOptions& o, const st
 HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   std::string err;
   if (!opt.IsValid(&err)) throw InputError(path, err);
-  const cv::Mat gray = ReadStill(path);
+  cv::Mat gray = ReadStill(path);
+  if (opt.roi_w > 0) {
+    if (opt.roi_x + opt.roi_w > gray.cols || opt.roi_y + opt.roi_h > gray.rows)
+      throw InputError(path,
+                       fmt::format("--roi {},{},{},{} extends beyond the {}x{} photo", opt.roi_x,
+                                   opt.roi_y, opt.roi_w, opt.roi_h, gray.cols, gray.rows));
+    gray = gray(cv::Rect(opt.roi_x, opt.roi_y, opt.roi_w, opt.roi_h)).clone();
+  }
   double mn, mx;
   cv::minMaxLoc(gray, &mn, &mx);
   if (mx - mn < 0.02) throw InputError(path, "image is blank (no contrast)");
@@ -245,7 +265,17 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   cv::Mat v(vals, false), vbin;
   const double t8 = cv::threshold(v, vbin, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
   const double thr = t8 / 255.0;
-  cv::Mat mask = (above < thr) & valid;
+  // Polarity: the heap is the class the backdrop is not, and the backdrop fills the top rows.
+  bool light_heap = opt.polarity == "light";
+  if (opt.polarity == "auto") {
+    int dark = 0, seen = 0;
+    for (int r = 0; r < std::max(3, table_row / 10); ++r)
+      for (int c = 0; c < W; ++c)
+        if (valid.at<uint8_t>(r, c)) ++seen, dark += above.at<float>(r, c) < thr;
+    light_heap = 2 * dark > seen;
+  }
+  out.polarity = light_heap ? "light" : "dark";
+  cv::Mat mask = (light_heap ? (above > thr) : (above < thr)) & valid;
   const int k = std::max(3, H / 150) | 1;
   cv::morphologyEx(mask, mask, cv::MORPH_CLOSE,
                    cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
@@ -253,18 +283,32 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
                    cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
   cv::Mat labels, stats, cents;
   const int n = cv::connectedComponentsWithStats(mask, labels, stats, cents, 8, CV_32S);
+  // The heap stands on the table with the widest footing (columns it covers in the last rows
+  // above the table): a stray particle or a funnel's stand stands on a narrow one.
+  std::vector<int> footing(n, 0);
+  for (int c = 0; c < W; ++c) {
+    std::vector<char> hit(n, 0);
+    for (int r = std::max(0, table_row - 4); r < table_row; ++r) hit[labels.at<int>(r, c)] = 1;
+    for (int i = 1; i < n; ++i) footing[i] += hit[i];
+  }
   int heap = -1, area = 0;
   for (int i = 1; i < n; ++i) {
-    const int bottom = stats.at<int>(i, cv::CC_STAT_TOP) + stats.at<int>(i, cv::CC_STAT_HEIGHT);
-    if (bottom < table_row - 3) continue;  // must stand on the table
-    if (stats.at<int>(i, cv::CC_STAT_AREA) > area)
+    if (footing[i] == 0) continue;  // must stand on the table
+    if (heap < 0 || footing[i] > footing[heap] ||
+        (footing[i] == footing[heap] && stats.at<int>(i, cv::CC_STAT_AREA) > area))
       area = stats.at<int>(i, cv::CC_STAT_AREA), heap = i;
   }
   if (heap < 0 || area < 200) throw InputError(path, "no heap found on the table");
   const int bx = stats.at<int>(heap, cv::CC_STAT_LEFT), bw = stats.at<int>(heap, cv::CC_STAT_WIDTH);
   const int by = stats.at<int>(heap, cv::CC_STAT_TOP);
-  if (bx <= 1 || bx + bw >= W - 1 || by <= 1)
-    throw InputError(path, "heap touches the image border");
+  out.flank = opt.flank;
+  const bool wall_left = opt.flank == "right", wall_right = opt.flank == "left";
+  if ((bx <= 1 && !wall_left) || (bx + bw >= W - 1 && !wall_right) || by <= 1)
+    throw InputError(path, opt.flank == "both"
+                               ? "heap touches the image border"
+                               : fmt::format("heap touches the image border beyond the wall's "
+                                             "side (measuring its {} flank)",
+                                             opt.flank));
 
   // 3. Profile with sub-pixel top edges.
   std::vector<double> px, ph;
@@ -303,18 +347,70 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * kDegPerRad;
   for (size_t i = 0; i < px.size(); ++i) out.profile_px.emplace_back(px[i] - px[apex], ph[i]);
 
-  // 4. Flanks on their straight parts.
-  std::vector<double> lx, lh, rx, rh;
-  for (size_t i = 0; i < px.size(); ++i) {
-    if (ph[i] < opt.foot_fraction * hmax || ph[i] > opt.apex_fraction * hmax) continue;
-    (i < apex ? lx : rx).push_back(px[i]);
-    (i < apex ? lh : rh).push_back(ph[i]);
+  // 4. Flanks on their straight parts; the straight part's choice is varied by ± 0.05.
+  auto flank_in = [&](double foot, double top, bool left) {
+    std::vector<double> x, h;
+    for (size_t i = 0; i < px.size(); ++i) {
+      if (ph[i] < foot * hmax || ph[i] > top * hmax || (i < apex) != left) continue;
+      x.push_back(px[i]), h.push_back(ph[i]);
+    }
+    return std::make_pair(x, h);
+  };
+  const bool use_left = opt.flank != "right", use_right = opt.flank != "left";
+  auto angle_in = [&](double foot, double top, bool* ok) {
+    double sum = 0;
+    int sides = 0;
+    *ok = true;
+    for (const bool left : {true, false}) {
+      if (!(left ? use_left : use_right)) continue;
+      const auto [x, h] = flank_in(foot, top, left);
+      if (x.size() < 8) return *ok = false, 0.0;
+      sum += FitFlank(x, h, path, left ? "left" : "right").angle_deg, ++sides;
+    }
+    return sum / sides;
+  };
+  Flank L, R;
+  out.angle_left_deg = out.angle_left_u_deg = NAN;
+  out.angle_right_deg = out.angle_right_u_deg = NAN;
+  if (use_left) {
+    const auto [x, h] = flank_in(opt.foot_fraction, opt.apex_fraction, true);
+    L = FitFlank(x, h, path, "left");
+    out.angle_left_deg = L.angle_deg, out.angle_left_u_deg = L.u_deg;
   }
-  const Flank L = FitFlank(lx, lh, path, "left"), R = FitFlank(rx, rh, path, "right");
-  out.angle_left_deg = L.angle_deg, out.angle_left_u_deg = L.u_deg;
-  out.angle_right_deg = R.angle_deg, out.angle_right_u_deg = R.u_deg;
-  out.angle_deg = 0.5 * (L.angle_deg + R.angle_deg);
-  out.angle_u_deg = 0.5 * std::hypot(L.u_deg, R.u_deg);
+  if (use_right) {
+    const auto [x, h] = flank_in(opt.foot_fraction, opt.apex_fraction, false);
+    R = FitFlank(x, h, path, "right");
+    out.angle_right_deg = R.angle_deg, out.angle_right_u_deg = R.u_deg;
+  }
+  if (use_left && use_right) {
+    out.angle_deg = 0.5 * (L.angle_deg + R.angle_deg);
+    out.angle_u_fit_deg = 0.5 * std::hypot(L.u_deg, R.u_deg);
+    out.angle_u_sides_deg = 0.5 * std::abs(L.angle_deg - R.angle_deg);
+  } else {
+    const Flank& F = use_left ? L : R;
+    out.angle_deg = F.angle_deg, out.angle_u_fit_deg = F.u_deg;
+    out.base_px *= 2;  // the half-heap's footprint is half a cone's base
+    out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * kDegPerRad;
+  }
+  std::vector<double> alternatives;
+  for (const double df : {-0.05, 0.0, 0.05})
+    for (const double da : {-0.05, 0.0, 0.05}) {
+      const double foot = std::max(0.0, opt.foot_fraction + df);
+      const double top = std::min(1.0, opt.apex_fraction + da);
+      bool ok = false;
+      if (top - foot < 0.3) continue;
+      const double a = angle_in(foot, top, &ok);
+      if (ok) alternatives.push_back(a);
+    }
+  if (alternatives.size() >= 2) {
+    double m = 0, v = 0;
+    for (double a : alternatives) m += a / alternatives.size();
+    for (double a : alternatives) v += (a - m) * (a - m) / (alternatives.size() - 1);
+    out.angle_u_band_deg = std::sqrt(v);
+  }
+  out.angle_u_deg = std::sqrt(out.angle_u_fit_deg * out.angle_u_fit_deg +
+                              out.angle_u_sides_deg * out.angle_u_sides_deg +
+                              out.angle_u_band_deg * out.angle_u_band_deg);
   return out;
 }
 

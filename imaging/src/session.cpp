@@ -1,6 +1,7 @@
 // Lab session runner: see session.h.
 #include "burdencal/imaging/session.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -52,6 +53,32 @@ double ManifestNumber(const json& e, const char* key, const std::string& file,
     throw InputError(
         file, fmt::format("experiment '{}': field '{}' must be positive (got {})", id, key, v));
   return v;
+}
+
+HeapOptions HeapPhotoOptions(const json& e, const std::string& file, const std::string& id) {
+  HeapOptions o;
+  if (e.contains("mm_per_px")) o.mm_per_px = ManifestNumber(e, "mm_per_px", file, id);
+  if (e.contains("roi")) {
+    const json& r = e["roi"];
+    if (!r.is_array() || r.size() != 4 ||
+        !std::all_of(r.begin(), r.end(), [](const json& v) { return v.is_number_integer(); }))
+      throw InputError(file, fmt::format("experiment '{}': field 'roi' must be [x, y, width, "
+                                         "height] in whole pixels",
+                                         id));
+    o.roi_x = r[0], o.roi_y = r[1], o.roi_w = r[2], o.roi_h = r[3];
+  }
+  auto choice = [&](const char* key, std::initializer_list<const char*> allowed) {
+    const std::string v = e[key].is_string() ? e[key].get<std::string>() : "";
+    for (const char* a : allowed)
+      if (v == a) return v;
+    throw InputError(file, fmt::format("experiment '{}': field '{}' must be one of {}", id, key,
+                                       fmt::join(allowed, ", ")));
+  };
+  if (e.contains("polarity")) o.polarity = choice("polarity", {"dark", "light", "auto"});
+  if (e.contains("flank")) o.flank = choice("flank", {"both", "left", "right"});
+  std::string err;
+  if (!o.IsValid(&err)) throw InputError(file, fmt::format("experiment '{}': {}", id, err));
+  return o;
 }
 
 json RunSession(const std::string& dir) {
@@ -106,9 +133,7 @@ json RunSession(const std::string& dir) {
         auto& rep = mu_s[e.value("pair", "unknown")];
         rep.values.push_back(s.mu_s), rep.u.push_back(s.mu_s_u), rep.from.push_back(id);
       } else if (type == "heap") {
-        HeapOptions o;
-        if (e.contains("mm_per_px")) o.mm_per_px = ManifestNumber(e, "mm_per_px", mf, id);
-        const HeapSummary s = MeasureHeap(media, o);
+        const HeapSummary s = MeasureHeap(media, HeapPhotoOptions(e, mf, id));
         json hj = s.ToJson();
         hj.erase("profile_mm");
         hj.erase("profile_px");

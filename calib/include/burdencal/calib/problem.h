@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "burdencal/calib/heap_observables.h"
+#include "burdencal/imaging/heap.h"
 #include "burdencal/sim/card.h"
 #include "burdencal/sim/scenarios.h"
 
@@ -41,9 +42,9 @@ struct HeapExperiment {
   std::string id, media, material, surface;
   int n_particles = 0;
   std::optional<sim::FunnelSpec> funnel;
-  double mm_per_px = 0;
-  double diameter_m = 0;  // of the material's particles
-  bool fitted = false;    // a free parameter acts on it; else it validates the card
+  imaging::HeapOptions photo;  // mm_per_px, roi, polarity, flank (not part of a run's inputs)
+  double diameter_m = 0;       // of the material's particles
+  bool fitted = false;         // a free parameter acts on it; else it validates the card
   // The photo's measurement (imaging's MeasureHeap), the target of the fit.
   bool measured = false;
   std::string error;  // why it could not be measured

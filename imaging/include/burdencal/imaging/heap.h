@@ -5,19 +5,25 @@
 //    width, behind the heap as the heap's foot line — so stray particles resting on the table,
 //    the flanks or wall texture do not move it; a robust fit through its candidates gives the
 //    camera roll. Without enough support on both halves the photo has no straight table line.
-// 2. The image is rotated so the table is horizontal; above the table the heap is the dark Otsu
-//    class, closed over the gaps between particles; its largest component standing on the table
-//    is the heap; stray particles are other components and not heap. A heap touching the left,
-//    right or top border is an error (the flanks or the apex would be cut).
+// 2. The image is rotated so the table is horizontal; above the table the heap is one Otsu class
+//    (the dark one, the light one, or — `auto` — the one the backdrop's top rows are not),
+//    closed over the gaps between particles; of the components standing on the table the heap
+//    is the one with the widest footing, so stray particles and a funnel's stand are not heap.
+//    A heap touching the left, right or top border is an error (the flanks or the apex would be
+//    cut) — except on the wall's side of a half-heap measured on its one free flank.
 // 3. The profile h(x) is the height of the top edge above the table in each column, refined to
 //    sub-pixel by interpolating the threshold crossing.
 // 4. Each flank is fitted by least squares on its straight part only: heights between
 //    `foot_fraction` and `apex_fraction` of the heap height H (defaults 0.2 and 0.8) — the top
 //    20 % is excluded because the apex is rounded where the pouring stream lands, the bottom
 //    20 % because the toe is concave (particles that rolled out) and meets the table edge. The
-//    angles are atan of the flank slopes; their uncertainty is the regression covariance
-//    inflated for the correlation of neighbouring residuals (particle-scale roughness spans
-//    several columns).
+//    angles are atan of the flank slopes. The angle's uncertainty `angle_u_deg` combines in
+//    quadrature the regression covariance (inflated for the correlation of neighbouring
+//    residuals: particle-scale roughness spans several columns), the left/right scatter (the
+//    standard error of the mean of two flanks, |L − R| / 2) and the straight-part choice (the
+//    SD of the angle over the foot and apex fractions ± 0.05). Calibration reads the
+//    regression part alone (`angle_u_fit_deg`): the heap's own asymmetry is seed noise, which it
+//    estimates from the DEM, and the same straight part reads the simulated heaps.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -32,12 +38,20 @@ struct HeapOptions {
   int checker_cols = 7, checker_rows = 5;  // inner corners
   double foot_fraction = 0.2;
   double apex_fraction = 0.8;
+  // Region of interest (px of the photo: x, y, width, height); width 0: the whole photo.
+  int roi_x = 0, roi_y = 0, roi_w = 0, roi_h = 0;
+  std::string polarity = "auto";  // "dark" heap on a light backdrop, "light" on dark, "auto"
+  // "both" flanks of a free heap, or the one free flank of a half-heap against a wall
+  // ("right": the wall is on the left, where the heap may touch the border).
+  std::string flank = "both";
   bool IsValid(std::string* error) const;
 };
 
 struct HeapSummary {
   double angle_deg = 0, angle_u_deg = 0;
-  double angle_left_deg = 0, angle_left_u_deg = 0;
+  double angle_u_fit_deg = 0, angle_u_sides_deg = 0, angle_u_band_deg = 0;  // parts of angle_u
+  std::string polarity, flank;                                              // as measured
+  double angle_left_deg = 0, angle_left_u_deg = 0;  // NaN for a half-heap's wall side
   double angle_right_deg = 0, angle_right_u_deg = 0;
   double table_angle_deg = 0;  // camera roll seen through the table line
   double height_px = 0, base_px = 0;

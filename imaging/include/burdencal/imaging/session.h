@@ -12,12 +12,16 @@
 //      {"id": "tilt/p-p-01", "type": "tilt", "media": "...", "fps": 100, "pair": "pellet-pellet"},
 //      {"id": "heap/p-01", "type": "heap", "media": "heap.jpg", "mm_per_px": 0.5, "material":
 //      "pellet"}]}
+// A heap photo may also give "roi": [x, y, width, height] (px), "polarity" ("dark" | "light" |
+// "auto") and "flank" ("both" | "left" | "right"), as `measure heap`'s options.
 // Repeats of one quantity are combined as their mean, with u = the standard error of the mean
 // when there are several repeats (their scatter), or the fit uncertainty of the single run.
 #pragma once
 
 #include <nlohmann/json.hpp>
 #include <string>
+
+#include "burdencal/imaging/heap.h"
 
 namespace burdencal::imaging {
 
@@ -30,5 +34,10 @@ nlohmann::json RunSession(const std::string& session_dir);
 // reader of manifest.json (the session runner, the diagnosis).
 double ManifestNumber(const nlohmann::json& experiment, const char* key, const std::string& file,
                       const std::string& id);
+
+// The photo options of heap experiment `id` (mm_per_px, roi, polarity, flank), each checked
+// with an InputError naming the file, the experiment and the field.
+HeapOptions HeapPhotoOptions(const nlohmann::json& experiment, const std::string& file,
+                             const std::string& id);
 
 }  // namespace burdencal::imaging
