@@ -38,3 +38,26 @@ TEST_CASE("rolling friction within 0.02 on a 30 degree slope; Eq. 17 as printed 
     }
   }
 }
+
+// Eq. 17's energy balance is exact for a body without rotational inertia: a generator body with
+// k = I/(m r²) = 0 makes Eq. 17 read the generator's μr itself (an independent truth for the
+// Eq. 17 implementation: the tracked velocities, the segment and the formula), while the
+// sphere-corrected reading, which assumes k = 2/5, reads low.
+TEST_CASE("Eq. 17 reads the generator's mu_r exactly for a body without rotational inertia",
+          "[accuracy]") {
+  for (const double mu : {0.1, 0.3}) {
+    const auto dir = test::ScratchDir("roll-k0");
+    const auto truth = datasets::SynthRoll(
+        {{"mu_r", mu}, {"slope_deg", 30}, {"inertia_factor", 0.0}, {"seed", 7}, {"frames", 250}},
+        dir.string());
+    const imaging::Track t =
+        imaging::TrackParticle((dir / truth["media"].get<std::string>()).string(), 800);
+    imaging::RollOptions o;
+    o.mm_per_px = 0.5, o.diameter_mm = 14, o.slope_deg = 30;
+    const imaging::RollSummary s = imaging::MeasureRoll(t, o, "roll-k0");
+    INFO("mu_r " << mu << ": Eq. 17 " << s.mu_r_eq17 << ", sphere-corrected " << s.mu_r);
+    CHECK(s.mu_r_eq17 == Approx(mu).margin(0.02));
+    // The sphere correction applied to a k = 0 body: tanθ − (1 + 2/5)(tanθ − μr).
+    CHECK(s.mu_r < mu - 0.05);
+  }
+}

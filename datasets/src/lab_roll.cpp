@@ -93,8 +93,13 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
   truth["rolling_damping_per_s"] = damping;
   truth["frames"] = frames;
   truth["accel_mps2"] = accel;
-  // What Eq. 17 as printed (divided by r) reads on this motion: tanθ − a / (g cosθ).
-  truth["mu_r_eq17"] = std::tan(th) - accel / (kG * std::cos(th));
+  // What Eq. 17 as printed (divided by r) reads on this motion, from the generator's dynamics
+  // (not from the measurement's energy formula): Eq. 17 balances the potential energy against
+  // the translational kinetic energy only, so with k = I/(m r²) of the rolling body it reads
+  // (μr + k tanθ) / (1 + k) — μr itself for k = 0 — while the rolling friction is μr. Without
+  // rolling damping only: with it the reading depends on the segment.
+  truth["mu_r_eq17"] =
+      damping > 0 ? nlohmann::json(nullptr) : nlohmann::json((mu_r + inertia * tn) / (1 + inertia));
   truth["camera"] = cam.ToJson();
   truth["media"] = std::filesystem::path(media).filename().string();
   io::WriteJsonAtomic(std::filesystem::path(out_dir) / "truth.json", truth);
