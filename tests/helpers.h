@@ -16,6 +16,7 @@
 #include <sstream>
 #include <string>
 
+#include "burdencal/calib/heap_observables.h"
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/heap.h"
 #include "burdencal/sim/liggghts.h"
@@ -118,35 +119,22 @@ inline sim::HeapOptions HeapRun(int n) {
   return h;
 }
 
-// The angle of repose of a simulated heap through the lab operator: rendered side view (a
-// 14 mm sphere spans 12 px), then the imaging module's heap measurement — averaged over side
-// views from four azimuths (0°, 45°, 90°, 135°: eight flanks), as one would photograph a lab
-// heap from several sides. A single view's two flanks differ by ~2–3° on a 1 500-sphere heap.
-inline std::vector<imaging::HeapSummary> HeapViewsOf(const std::vector<sim::Vec3>& x,
-                                                     const std::vector<double>& r,
-                                                     const std::string& name) {
-  const auto dir = ScratchDir(name);
-  std::vector<imaging::HeapSummary> views;
-  for (int k = 0; k < 4; ++k) {
-    const Eigen::Matrix3d rot =
-        Eigen::AngleAxisd(k * 3.14159265358979323846 / 4, sim::Vec3::UnitZ()).toRotationMatrix();
-    std::vector<sim::Vec3> xr;
-    for (const auto& p : x) xr.push_back(rot * p);
-    datasets::SideViewOptions vo;
-    vo.mm_per_px = 14.0 / 12;
-    const std::string view = (dir / fmt::format("side{}.png", k)).string();
-    datasets::RenderHeapSideView(xr, r, vo, view);
-    imaging::HeapOptions ho;
-    ho.mm_per_px = vo.mm_per_px;
-    views.push_back(imaging::MeasureHeap(view, ho));
-  }
-  return views;
+// A simulated heap through the lab operator, as the calibration reads it
+// (calib::MeasureSimulatedHeap: side views from four azimuths, eight flanks, a 14 mm sphere
+// spanning 12 px, each view measured by the imaging module's heap code). Every view must be
+// measurable: a test that loses a view would average fewer flanks than it says.
+inline calib::HeapObservables SimulatedHeapOf(const std::vector<sim::Vec3>& x,
+                                              const std::vector<double>& r,
+                                              const std::string& name) {
+  calib::HeapViewOptions vo;
+  vo.dir = ScratchDir(name).string();
+  const calib::HeapObservables h = calib::MeasureSimulatedHeap(x, r, 0.014, vo);
+  REQUIRE(h.views.size() == 4);
+  return h;
 }
 inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<double>& r,
                           const std::string& name) {
-  double sum = 0;
-  for (const auto& v : HeapViewsOf(x, r, name)) sum += v.angle_deg / 4;
-  return sum;
+  return SimulatedHeapOf(x, r, name).angle_deg;
 }
 
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr

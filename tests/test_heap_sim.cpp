@@ -75,8 +75,8 @@ TEST_CASE(
   // The side views' readings, over the four azimuths of HeapAngleOf.
   auto views = [](const HeapResult& h, const std::string& name, double* flanks) {
     double hb = 0, fl = 0;
-    for (const auto& m : test::HeapViewsOf(h.x, h.radius, name))
-      hb += m.angle_height_base_deg / 4, fl += m.angle_deg / 4;
+    for (const auto& v : test::SimulatedHeapOf(h.x, h.radius, name).views)
+      hb += std::atan2(2 * v.height_mm, v.base_mm) * 180 / M_PI / 4, fl += v.angle_deg / 4;
     *flanks = fl;
     return hb;
   };
