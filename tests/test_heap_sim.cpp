@@ -132,35 +132,52 @@ TEST_CASE("a heap of cylinder clumps comes to rest with rigid, union-counted par
 
 // The reduced Young's modulus is a choice (it sets the time step); the heap must not depend on
 // it. The claim is that the cards' 5e7 Pa already sits on the stiff plateau: ten times softer
-// (5e6 Pa, overlaps 4.6 times deeper) leaves the angle equivalent within 3°: paired by filling,
-// |d̄| + t₀.₉₅ se ≤ 3°. Heaps are chaotic — 1 500-sphere heaps of one filling spread by ~1.2°
-// in their four-view means, so four pairs bound the difference to about 2°; a 1.5° claim would
-// need about four times as many. (The softer side costs a third of the steps of the stiffer
-// one; ten times stiffer took 8 minutes of CI for three fillings and claimed no bound.)
-TEST_CASE("heap angle is equivalent within 3 deg between the cards' Y and Y / 10", "[physics]") {
-  std::vector<double> diff;
+// (5e6 Pa, overlaps 4.6 times deeper) leaves the angle equivalent within 1.5° (the cross-engine
+// claim's tolerance): paired by filling, |d̄| + t₀.₉₅ se ≤ 1.5°. Heaps are chaotic — 1 500-sphere
+// heaps of one filling spread by ~1.2° in their four-view means — so ten pairs are needed for
+// that bound (four bounded it to 2.2°). The test's power: Y / 10 at 2 μr (three fillings; at
+// 1.3 μr the rise, +0.9 ± 0.9°, is within the tolerance at μs 0.4) differs from Y by more than
+// 1.5° in its mean alone, so its bound cannot pass. (The softer side
+// costs a third of the steps of the stiffer one.)
+TEST_CASE(
+    "heap angle is equivalent within 1.5 deg between the cards' Y and Y / 10, and a "
+    "perturbed card is not",
+    "[physics]") {
+  std::vector<double> diff, diff_perturbed;
   double mean_card = 0, dt[2] = {0, 0};
-  const std::vector<uint64_t> seeds = {1, 2, 3, 4};
-  for (const uint64_t seed : seeds) {
-    double angle[2];
-    for (const int k : {0, 1}) {
-      ScenarioOptions o = test::HeapScenario();
-      o.sim.youngs_scale = k == 0 ? 1 : 0.1;
-      HeapOptions h = test::HeapRun(1500);
-      h.seed = seed;
-      const HeapResult r = SimulateHeap(PelletCard(0.4, 0.2), o, h);
-      CHECK(r.at_rest);
-      dt[k] = r.dt_s;
-      angle[k] = HeapAngle(r, fmt::format("heap-y{}-{}", k, seed));
-    }
-    UNSCOPED_INFO("seed " << seed << ": Y " << angle[0] << " deg, Y/10 " << angle[1] << " deg");
-    diff.push_back(angle[1] - angle[0]);
-    mean_card += angle[0] / seeds.size();
+  auto angle_of = [&](uint64_t seed, double youngs_scale, double mu_r, const std::string& name,
+                      double* dt_s) {
+    ScenarioOptions o = test::HeapScenario();
+    o.sim.youngs_scale = youngs_scale;
+    HeapOptions h = test::HeapRun(1500);
+    h.seed = seed;
+    const HeapResult r = SimulateHeap(PelletCard(0.4, mu_r), o, h);
+    CHECK(r.at_rest);
+    if (dt_s) *dt_s = r.dt_s;
+    return HeapAngle(r, name);
+  };
+  const int n = 10;
+  for (uint64_t seed = 1; seed <= n; ++seed) {
+    const double stiff = angle_of(seed, 1, 0.2, fmt::format("heap-y-{}", seed), &dt[0]);
+    const double soft = angle_of(seed, 0.1, 0.2, fmt::format("heap-y10-{}", seed), &dt[1]);
+    UNSCOPED_INFO("seed " << seed << ": Y " << stiff << " deg, Y/10 " << soft << " deg");
+    diff.push_back(soft - stiff);
+    mean_card += stiff / n;
+    if (seed <= 3)
+      diff_perturbed.push_back(
+          angle_of(seed, 0.1, 0.4, fmt::format("heap-y10-p-{}", seed), nullptr) - stiff);
   }
-  const test::MeanAndError d = test::MeanOf(diff);
-  const double bound = std::abs(d.mean) + test::StudentT95(diff.size() - 1) * d.se;
-  INFO("Y/10 - Y: " << d.mean << " ± " << d.se << " deg; bound " << bound << " deg");
-  CHECK(bound <= 3.0);
+  auto bound_of = [](const std::vector<double>& v, test::MeanAndError* d) {
+    *d = test::MeanOf(v);
+    return std::abs(d->mean) + test::StudentT95(static_cast<int>(v.size()) - 1) * d->se;
+  };
+  test::MeanAndError d, p;
+  const double bound = bound_of(diff, &d), bound_perturbed = bound_of(diff_perturbed, &p);
+  INFO("Y/10 - Y: " << d.mean << " ± " << d.se << " deg; bound " << bound << " deg; Y/10 at 2 "
+                    << "mu_r - Y: " << p.mean << " ± " << p.se << ", bound " << bound_perturbed);
+  CHECK(bound <= 1.5);
+  CHECK(std::abs(p.mean) > 1.5);
+  CHECK(bound_perturbed > 1.5);
   CHECK(mean_card > 15);
   CHECK(dt[1] == Approx(dt[0] * std::sqrt(10.0)).epsilon(1e-6));  // t_R ∝ Y^-½
 }
