@@ -254,9 +254,9 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
     for (int i = 0; i < 5; ++i)
       cv::rectangle(canvas, cv::Rect2d(Xr(rng), Yr(rng), 0.03 * W * (1 + U(rng)), 0.02 * Hc),
                     0.45 + 0.1 * U(rng), cv::FILLED, cv::LINE_AA);
-    std::uniform_real_distribution<double> X(0.0, W), Y(0.05 * Hc, 0.3 * Hc);
+    std::uniform_real_distribution<double> Yg(0.05 * Hc, 0.3 * Hc);
     for (int i = 0; i < 6; ++i) {
-      const cv::Point2d p(X(rng), Y(rng));
+      const cv::Point2d p(Xr(rng), Yg(rng));
       cv::line(canvas, p, p + cv::Point2d(0.08 * W, -0.06 * Hc), polarity == "light" ? 0.05 : 0.97,
                std::max(2, ss * 3), cv::LINE_AA);
     }

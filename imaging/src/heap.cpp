@@ -285,12 +285,12 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   const int n = cv::connectedComponentsWithStats(mask, labels, stats, cents, 8, CV_32S);
   // The heap stands on the table with the widest footing (columns it covers in the last rows
   // above the table): a stray particle or a funnel's stand stands on a narrow one.
-  std::vector<int> footing(n, 0);
-  for (int c = 0; c < W; ++c) {
-    std::vector<char> hit(n, 0);
-    for (int r = std::max(0, table_row - 4); r < table_row; ++r) hit[labels.at<int>(r, c)] = 1;
-    for (int i = 1; i < n; ++i) footing[i] += hit[i];
-  }
+  std::vector<int> footing(n, 0), last_column(n, -1);
+  for (int c = 0; c < W; ++c)
+    for (int r = std::max(0, table_row - 4); r < table_row; ++r) {
+      const int l = labels.at<int>(r, c);
+      if (l > 0 && last_column[l] != c) last_column[l] = c, ++footing[l];
+    }
   int heap = -1, area = 0;
   for (int i = 1; i < n; ++i) {
     if (footing[i] == 0) continue;  // must stand on the table
@@ -392,9 +392,10 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
     out.base_px *= 2;  // the half-heap's footprint is half a cone's base
     out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * kDegPerRad;
   }
-  std::vector<double> alternatives;
+  std::vector<double> alternatives = {out.angle_deg};  // the nominal straight part, fitted above
   for (const double df : {-0.05, 0.0, 0.05})
     for (const double da : {-0.05, 0.0, 0.05}) {
+      if (df == 0 && da == 0) continue;
       const double foot = std::max(0.0, opt.foot_fraction + df);
       const double top = std::min(1.0, opt.apex_fraction + da);
       bool ok = false;
