@@ -236,6 +236,11 @@ int main(int argc, char** argv) {
       ->add_option("--flank", heap_flank,
                    "both flanks, or the one free flank of a half-heap against a wall")
       ->capture_default_str();
+  double heap_elevation_deg = 0;
+  mheap
+      ->add_option("--camera-elevation-deg", heap_elevation_deg,
+                   "camera elevation above table level (the table top seen as a band)")
+      ->capture_default_str();
   mheap->add_option("--json", he.json_out);
 
   // --- synth ---
@@ -384,6 +389,7 @@ int main(int argc, char** argv) {
         o.roi_x = he.roi[0], o.roi_y = he.roi[1], o.roi_w = he.roi[2], o.roi_h = he.roi[3];
       }
       o.polarity = heap_polarity, o.flank = heap_flank;
+      o.camera_elevation_deg = heap_elevation_deg;
       const im::HeapSummary s = im::MeasureHeap(he.media, o);
       Emit(s.ToJson(), he.json_out);
     } else if (*benchdiagnose) {

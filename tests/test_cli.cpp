@@ -94,6 +94,8 @@ TEST_CASE("measure heap --roi --flank --polarity: a half-heap; bad values refuse
                      "--roi 0,0,5000,100 extends beyond the 1800x800 photo");
   ExpectOneLineError(test::RunCli("measure heap " + photo + " --roi 1,2,3"),
                      "--roi takes x,y,width,height");
+  ExpectOneLineError(test::RunCli("measure heap " + photo + " --camera-elevation-deg -2"),
+                     "--camera-elevation-deg must be in [0, 30)");
 }
 
 TEST_CASE("a photo without a straight table line says so", "[cli]") {

@@ -2,8 +2,10 @@
 // roll).
 #include <catch2/catch.hpp>
 #include <fstream>
+#include <random>
 
 #include "burdencal/datasets/lab.h"
+#include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/heap.h"
 #include "burdencal/imaging/session.h"
 #include "burdencal/io/error.h"
@@ -231,4 +233,89 @@ TEST_CASE("a session's half-heap photo is measured with its manifest's roi, pola
   CHECK_THROWS_WITH(imaging::RunSession(dir.string()),
                     Catch::Contains("heap/half-01") &&
                         Catch::Contains("field 'flank' must be one of both, left, right"));
+  heap["flank"] = "right";
+  heap["camera_elevation_deg"] = "low";
+  write(heap);
+  CHECK_THROWS_WITH(imaging::RunSession(dir.string()),
+                    Catch::Contains("heap/half-01") &&
+                        Catch::Contains("field 'camera_elevation_deg' must be a number"));
+  heap["camera_elevation_deg"] = 45;
+  write(heap);
+  CHECK_THROWS_WITH(imaging::RunSession(dir.string()),
+                    Catch::Contains("heap/half-01") &&
+                        Catch::Contains("--camera-elevation-deg must be in [0, 30)"));
+}
+
+namespace {
+// Spheres of 8 mm, centres uniform in a cone of flank angle `angle_deg` and base radius 0.2 m
+// (on the table, z >= r), three times as many as would fill it: the generator's own geometry,
+// whose silhouette from any elevation is the cone offset by r, at the same angle.
+void SphereCone(double angle_deg, unsigned seed, std::vector<Eigen::Vector3d>* x,
+                std::vector<double>* r) {
+  const double rs = 0.004, R = 0.2, t = std::tan(angle_deg * M_PI / 180);
+  const int n = static_cast<int>(3 * (M_PI * R * R * R * t / 3) / (4.0 / 3 * M_PI * rs * rs * rs));
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-R, R), w(rs, R * t);
+  while (static_cast<int>(x->size()) < n) {
+    const Eigen::Vector3d p(u(rng), u(rng), w(rng));
+    if (p.z() <= (R - std::hypot(p.x(), p.y())) * t) x->push_back(p), r->push_back(rs);
+  }
+}
+}  // namespace
+
+TEST_CASE(
+    "a camera a few degrees above the table: the table top is a band, the flanks are "
+    "corrected for the elevation",
+    "[accuracy]") {
+  // An orthographic camera at elevation ε sees a cone's flank at slope cos ε √(tan²α − tan²ε):
+  // on a 32° cone −0.35° at 5°, −1.4° at 10° uncorrected. Claims: given ε, every view reads
+  // the generator's cone within 0.5° (as at camera level), and its height within 3 % of the
+  // camera-level reading; at 10° the uncorrected reading (ε given as 0.01°, the band still
+  // found) is more than 1° low — so this test fails without the correction.
+  const auto dir = test::ScratchDir("heap-elevation");
+  for (const double angle : {27.0, 34.0}) {
+    std::vector<Eigen::Vector3d> x;
+    std::vector<double> r;
+    SphereCone(angle, 7, &x, &r);
+    double level_height = 0;
+    for (const double eps : {0.0, 3.0, 5.0, 10.0}) {
+      datasets::SideViewOptions vo;
+      vo.mm_per_px = 14.0 / 12;
+      vo.camera_elevation_deg = eps;
+      const std::string png = (dir / fmt::format("cone-{}-{}.png", angle, eps)).string();
+      datasets::RenderHeapSideView(x, r, vo, png);
+      imaging::HeapOptions o;
+      o.mm_per_px = vo.mm_per_px;
+      o.camera_elevation_deg = eps;
+      const imaging::HeapSummary s = imaging::MeasureHeap(png, o);
+      INFO("cone " << angle << " deg seen from " << eps << " deg: " << s.angle_deg << " (L "
+                   << s.angle_left_deg << ", R " << s.angle_right_deg << "), height " << s.height_px
+                   << " px, band " << s.table_band_px << " px");
+      CHECK(std::abs(s.angle_deg - angle) <= 0.5);
+      if (eps == 0) {
+        level_height = s.height_px;
+        CHECK(s.table_band_px == 0);
+      } else {
+        CHECK(s.height_px == Approx(level_height).epsilon(0.03));
+        CHECK(s.table_band_px > 0);
+      }
+      if (eps == 10.0) {
+        o.camera_elevation_deg = 0.01;
+        const imaging::HeapSummary raw = imaging::MeasureHeap(png, o);
+        INFO("uncorrected: " << raw.angle_deg);
+        CHECK(raw.angle_deg < angle - 1.0);
+        // Told the camera is at table level, the photo of a heap standing on the band is
+        // refused with a hint, never read against the table's front edge.
+        o.camera_elevation_deg = 0;
+        CHECK_THROWS_WITH(imaging::MeasureHeap(png, o),
+                          Catch::Contains("give --camera-elevation-deg"));
+      }
+    }
+    // An elevation given for a level photo: no band, an error rather than a guess.
+    imaging::HeapOptions o;
+    o.mm_per_px = 14.0 / 12;
+    o.camera_elevation_deg = 5;
+    CHECK_THROWS_WITH(imaging::MeasureHeap((dir / fmt::format("cone-{}-0.png", angle)).string(), o),
+                      Catch::Contains("no table band is seen"));
+  }
 }

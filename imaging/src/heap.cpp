@@ -32,6 +32,8 @@ bool HeapOptions::IsValid(std::string* error) const {
     return fail("--polarity must be dark, light or auto (is '" + polarity + "')");
   if (flank != "both" && flank != "left" && flank != "right")
     return fail("--flank must be left, right or both (is '" + flank + "')");
+  if (!(camera_elevation_deg >= 0 && camera_elevation_deg < 30))
+    return fail("--camera-elevation-deg must be in [0, 30)");
   return true;
 }
 
@@ -53,6 +55,8 @@ nlohmann::json HeapSummary::ToJson() const {
       {"angle_right_deg", angle_right_deg},
       {"angle_right_u_deg", angle_right_u_deg},
       {"table_angle_deg", table_angle_deg},
+      {"camera_elevation_deg", camera_elevation_deg},
+      {"table_band_px", table_band_px},
       {"height_px", height_px},
       {"base_px", base_px},
       {"angle_height_base_deg", angle_height_base_deg},
@@ -78,8 +82,10 @@ struct Flank {
   int n = 0;
 };
 
+// The flank's angle from its silhouette slope m' seen at camera elevation ε (heap.h, 5):
+// tan α = √(m'² / cos²ε + tan²ε); at ε = 0 simply atan m'.
 Flank FitFlank(const std::vector<double>& x, const std::vector<double>& h, const std::string& src,
-               const char* side) {
+               const char* side, double elevation_rad) {
   if (x.size() < 8)
     throw InputError(
         src, fmt::format("{} flank has only {} columns in its straight part", side, x.size()));
@@ -93,9 +99,13 @@ Flank FitFlank(const std::vector<double>& x, const std::vector<double>& h, const
   const double rho = den > 0 ? std::clamp(num / den, 0.0, 0.95) : 0.0;
   const double var = f.cov(1, 1) * (1 + rho) / (1 - rho);
   Flank out;
-  const double slope = std::abs(f.coef[1]);
+  const double seen = std::abs(f.coef[1]), c = std::cos(elevation_rad);
+  const double te = std::tan(elevation_rad);
+  const double slope = std::sqrt(seen * seen / (c * c) + te * te);
   out.angle_deg = std::atan(slope) * kDegPerRad;
-  out.u_deg = std::sqrt(var) / (1 + slope * slope) * kDegPerRad;
+  // dα/dm' = (m' / cos²ε) / (tan α (1 + tan²α)); at ε = 0, 1 / (1 + m'²).
+  const double dslope = slope > 0 ? seen / (c * c) / slope : 1.0 / (c * c);
+  out.u_deg = std::sqrt(var) * dslope / (1 + slope * slope) * kDegPerRad;
   out.n = static_cast<int>(x.size());
   return out;
 }
@@ -107,12 +117,15 @@ Flank FitFlank(const std::vector<double>& x, const std::vector<double>& h, const
 // table — while a stray particle, the heap's flanks or a wall's texture hold a few columns
 // only. Its candidates are then fitted robustly. The line must be supported in at least a
 // tenth of each half of the image; otherwise the photo has no straight table line and says so.
-PolyFit FindTableLine(const cv::Mat& gy, const std::string& path) {
+struct EdgeCandidate {
+  double row, strength;
+};
+using EdgeColumns = std::vector<std::vector<EdgeCandidate>>;  // per image column
+
+EdgeColumns FindEdgeCandidates(const cv::Mat& gy, const std::string& path) {
   const int W = gy.cols, H = gy.rows;
-  struct Candidate {
-    double row, strength;
-  };
-  std::vector<std::vector<Candidate>> col(W);
+  using Candidate = EdgeCandidate;
+  EdgeColumns col(W);
   std::vector<double> strongest;
   for (int c = 2; c < W - 2; ++c) {
     std::vector<Candidate> peaks;
@@ -137,25 +150,59 @@ PolyFit FindTableLine(const cv::Mat& gy, const std::string& path) {
     peaks.erase(std::remove_if(peaks.begin(), peaks.end(),
                                [&](const Candidate& k) { return k.strength < floor; }),
                 peaks.end());
-  auto support = [&](double row0, double slope, std::vector<double>* xs, std::vector<double>* ys) {
-    int n = 0;
-    for (int c = 0; c < W; ++c) {
-      double best = 1.5;
-      const Candidate* hit = nullptr;
-      for (const auto& k : col[c]) {
-        const double d = std::abs(k.row - (row0 + slope * c));
-        if (d <= best) best = d, hit = &k;
-      }
-      if (!hit) continue;
-      ++n;
-      if (xs) xs->push_back(c), ys->push_back(hit->row);
+  return col;
+}
+
+// Columns with an edge candidate within 1.5 px of the line row0 + slope · column (and those
+// candidates, when asked).
+int LineSupport(const EdgeColumns& col, double row0, double slope, std::vector<double>* xs,
+                std::vector<double>* ys) {
+  int n = 0;
+  for (int c = 0; c < static_cast<int>(col.size()); ++c) {
+    double best = 1.5;
+    const EdgeCandidate* hit = nullptr;
+    for (const auto& k : col[c]) {
+      const double d = std::abs(k.row - (row0 + slope * c));
+      if (d <= best) best = d, hit = &k;
     }
-    return n;
+    if (!hit) continue;
+    ++n;
+    if (xs) xs->push_back(c), ys->push_back(hit->row);
+  }
+  return n;
+}
+
+// Enough support on each half of the image for a table edge.
+bool SupportedOnBothSides(const std::vector<double>& xs, int W, int* left_n, int* right_n) {
+  *left_n = *right_n = 0;
+  for (double x : xs) (x < 0.5 * W ? *left_n : *right_n)++;
+  const int need = std::max(10, W / 20);
+  return *left_n >= need && *right_n >= need;
+}
+
+// Both outer tenths of the image hold at least 3 supporting columns: a table edge runs across
+// the whole photo, the flat bottom of a heap's base ellipse seen from above does not.
+bool SpansTheImage(const std::vector<double>& xs, int W) {
+  int l = 0, r = 0;
+  for (double x : xs) l += x<0.1 * W, r += x> 0.9 * W;
+  return l >= 3 && r >= 3;
+}
+
+// `across`: the two RANSAC columns come from the outer tenths, so the line spans the image
+// (a camera above table level, where the heap's flat base ellipse must not pass for a table
+// edge); otherwise from the outer 40 % of each side.
+PolyFit FindTableLine(const EdgeColumns& col, const std::string& path, bool across) {
+  const int W = static_cast<int>(col.size());
+  using Candidate = EdgeCandidate;
+  auto support = [&](double row0, double slope, std::vector<double>* xs, std::vector<double>* ys) {
+    return LineSupport(col, row0, slope, xs, ys);
   };
-  // Two columns from the outer 40 % of each side: a line through them spans the image.
+  // Two columns from the outer 40 % (or tenth) of each side: a line through them spans the
+  // image.
   std::mt19937 rng(12345);
-  std::uniform_int_distribution<int> left(2, std::max(3, static_cast<int>(0.4 * W))),
-      right(std::min(W - 4, static_cast<int>(0.6 * W)), W - 3);
+  const double outer = across ? 0.1 : 0.4;
+  std::uniform_int_distribution<int> left(2, std::max(3, static_cast<int>(outer * W))),
+      right(std::min(W - 4, static_cast<int>((1 - outer) * W)), W - 3);
   int best_n = 0;
   double best_row0 = 0, best_slope = 0;
   for (int trial = 0; trial < 600; ++trial) {
@@ -172,18 +219,79 @@ PolyFit FindTableLine(const cv::Mat& gy, const std::string& path) {
   std::vector<double> xs, ys;
   support(best_row0, best_slope, &xs, &ys);
   int left_n = 0, right_n = 0;
-  for (double x : xs) (x < 0.5 * W ? left_n : right_n)++;
-  const int need = std::max(10, W / 20);
-  if (left_n < need || right_n < need)
+  if (!SupportedOnBothSides(xs, W, &left_n, &right_n))
     throw InputError(path, fmt::format("no straight table line found (the best line is supported "
                                        "by {} columns on the left and {} on the right, of {} "
                                        "needed on each side)",
-                                       left_n, right_n, need));
+                                       left_n, right_n, std::max(10, W / 20)));
   const PolyFit table = FitPolynomialRobust(xs, ys, 1, 3.0);
   if (table.rms > 2.0)
     throw InputError(path,
                      fmt::format("the table line is not straight (rms {:.2f} px)", table.rms));
   return table;
+}
+
+// The table top seen from an elevated camera is a band between two parallel edges; the table
+// line is one of them (the heap's texture hides both behind the heap, so either may win).
+// The other is the edge parallel to it, above or below, that the most columns support on both
+// halves and across the image. Returns the band's height in px (square to the edges) and sets
+// `front_offset_px` to the rows from the table line down to the front edge (0 when the table
+// line is the front edge).
+double FindTableBand(const EdgeColumns& col, const PolyFit& table, int H, const std::string& path,
+                     double* front_offset_px) {
+  const int W = static_cast<int>(col.size());
+  int best_n = 0, best_d = 0;
+  for (int d = -H / 2; d < H / 2; ++d) {
+    if (std::abs(d) < 3) continue;
+    std::vector<double> xs, ys;
+    LineSupport(col, table.coef[0] - d, table.coef[1], &xs, &ys);
+    int l = 0, r = 0;
+    if (SupportedOnBothSides(xs, W, &l, &r) && SpansTheImage(xs, W) &&
+        static_cast<int>(xs.size()) > best_n)
+      best_n = static_cast<int>(xs.size()), best_d = d;
+  }
+  if (best_n == 0)
+    throw InputError(path,
+                     "--camera-elevation-deg is given but no table band is seen (no edge "
+                     "parallel to the table line above it on both sides of the heap)");
+  std::vector<double> xs, ys;
+  LineSupport(col, table.coef[0] - best_d, table.coef[1], &xs, &ys);
+  double mean_offset = 0;  // rows from the partner up to the table line, mean over its columns
+  for (size_t i = 0; i < xs.size(); ++i) mean_offset += (table.Eval(xs[i]) - ys[i]) / xs.size();
+  *front_offset_px = std::max(0.0, -mean_offset);  // the partner below: it is the front edge
+  return std::abs(mean_offset) * std::cos(std::atan(table.coef[1]));
+}
+
+// At camera level the heap ends at the table line: below it, under the heap, the table looks
+// as it does beside the heap. A heap that goes on below the line in its own grey stands on a
+// table top seen from above, and the line is the band's back edge: refused with the hint, so
+// that its upper part is never read as the heap.
+void RequireHeapEndsAtTable(const cv::Mat& level, const cv::Mat& labels, int heap, int table_row,
+                            const std::string& path) {
+  const int below = std::min(level.rows - 1, table_row + 3);
+  std::vector<float> heap_grey, beside, under;
+  for (int c = 0; c < level.cols; ++c) {
+    bool stands = false;
+    for (int r = std::max(0, table_row - 4); r < table_row; ++r) {
+      stands = stands || labels.at<int>(r, c) == heap;
+      if (labels.at<int>(r, c) == heap) heap_grey.push_back(level.at<float>(r, c));
+    }
+    const float v = level.at<float>(below, c);
+    if (v < 0) continue;  // outside the levelled photo
+    (stands ? under : beside).push_back(v);
+  }
+  if (heap_grey.empty() || beside.size() < 10 || under.empty()) return;
+  auto median = [](std::vector<float> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const float h = median(heap_grey), t = median(beside);
+  const auto like_heap = std::count_if(under.begin(), under.end(),
+                                       [&](float v) { return std::abs(v - h) < std::abs(v - t); });
+  if (2 * like_heap > static_cast<long>(under.size()))
+    throw InputError(path,
+                     "the heap goes on below the table line (if the camera looks down on the "
+                     "table top, give --camera-elevation-deg)");
 }
 
 double ScaleFromCheckerboard(const cv::Mat& gray, const HeapOptions& o, const std::string& src) {
@@ -241,7 +349,15 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   cv::GaussianBlur(gray, smooth, {0, 0}, 1.5);
   cv::Sobel(smooth, gy, CV_32F, 0, 1, 3);
   const int W = gray.cols, H = gray.rows;
-  const PolyFit table = FindTableLine(gy, path);
+  const EdgeColumns edges = FindEdgeCandidates(gy, path);
+  const double elevation = opt.camera_elevation_deg / kDegPerRad;
+  PolyFit table = FindTableLine(edges, path, elevation > 0);
+  out.camera_elevation_deg = opt.camera_elevation_deg;
+  if (elevation > 0) {
+    double front_offset = 0;
+    out.table_band_px = FindTableBand(edges, table, H, path, &front_offset);
+    table.coef[0] += front_offset;  // the table line is the band's front edge
+  }
   const double tilt = std::atan(table.coef[1]);
   out.table_angle_deg = -tilt * kDegPerRad;
 
@@ -284,10 +400,12 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   cv::Mat labels, stats, cents;
   const int n = cv::connectedComponentsWithStats(mask, labels, stats, cents, 8, CV_32S);
   // The heap stands on the table with the widest footing (columns it covers in the last rows
-  // above the table): a stray particle or a funnel's stand stands on a narrow one.
+  // above the table, or on the table top's band seen from above): a stray particle or a
+  // funnel's stand stands on a narrow one.
+  const int foot_rows = 4 + static_cast<int>(std::ceil(out.table_band_px));
   std::vector<int> footing(n, 0), last_column(n, -1);
   for (int c = 0; c < W; ++c)
-    for (int r = std::max(0, table_row - 4); r < table_row; ++r) {
+    for (int r = std::max(0, table_row - foot_rows); r < table_row; ++r) {
       const int l = labels.at<int>(r, c);
       if (l > 0 && last_column[l] != c) last_column[l] = c, ++footing[l];
     }
@@ -298,9 +416,21 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
         (footing[i] == footing[heap] && stats.at<int>(i, cv::CC_STAT_AREA) > area))
       area = stats.at<int>(i, cv::CC_STAT_AREA), heap = i;
   }
-  if (heap < 0 || area < 200) throw InputError(path, "no heap found on the table");
+  if (heap < 0 || area < 200)
+    throw InputError(path, elevation > 0
+                               ? "no heap found on the table"
+                               : "no heap found on the table (if the camera looks down on the "
+                                 "table top, give --camera-elevation-deg)");
   const int bx = stats.at<int>(heap, cv::CC_STAT_LEFT), bw = stats.at<int>(heap, cv::CC_STAT_WIDTH);
   const int by = stats.at<int>(heap, cv::CC_STAT_TOP);
+  const int bh = stats.at<int>(heap, cv::CC_STAT_HEIGHT);
+  // Heights are measured from the row of the heap's base plane through its axis: the table
+  // line at camera level; from above, R sin ε above the heap's lowest point (heap.h, 5), R
+  // half the width (all of it for a half-heap).
+  if (elevation == 0) RequireHeapEndsAtTable(level, labels, heap, table_row, path);
+  const double base_radius_px = opt.flank == "both" ? 0.5 * bw : bw;
+  const double base_row =
+      elevation > 0 ? by + bh - 0.5 - base_radius_px * std::sin(elevation) : centre.y;
   out.flank = opt.flank;
   const bool wall_left = opt.flank == "right", wall_right = opt.flank == "left";
   if ((bx <= 1 && !wall_left) || (bx + bw >= W - 1 && !wall_right) || by <= 1)
@@ -325,7 +455,7 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
       const double a = level.at<float>(top - 1, c), b = level.at<float>(top, c);
       if (a >= thr && b < thr && a != b) y = top - 1 + (a - thr) / (a - b);
     }
-    const double h = centre.y - y;  // the table lies at row centre.y after levelling
+    const double h = base_row - y;  // at camera level the table lies at row centre.y
     px.push_back(c);
     ph.push_back(h);
   }
@@ -342,10 +472,12 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
     std::nth_element(w.begin(), w.begin() + w.size() / 2, w.end());
     if (w[w.size() / 2] > hmax) hmax = w[w.size() / 2], apex = i;
   }
-  out.height_px = hmax;
+  // The apex is seen at H cos ε; the silhouette's heights are scaled back by the same factor.
+  out.height_px = hmax / std::cos(elevation);
   out.base_px = px.back() - px.front() + 1;
-  out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * kDegPerRad;
-  for (size_t i = 0; i < px.size(); ++i) out.profile_px.emplace_back(px[i] - px[apex], ph[i]);
+  out.angle_height_base_deg = std::atan2(2 * out.height_px, out.base_px) * kDegPerRad;
+  for (size_t i = 0; i < px.size(); ++i)
+    out.profile_px.emplace_back(px[i] - px[apex], ph[i] / std::cos(elevation));
 
   // 4. Flanks on their straight parts; the straight part's choice is varied by ± 0.05.
   auto flank_in = [&](double foot, double top, bool left) {
@@ -365,7 +497,7 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
       if (!(left ? use_left : use_right)) continue;
       const auto [x, h] = flank_in(foot, top, left);
       if (x.size() < 8) return *ok = false, 0.0;
-      sum += FitFlank(x, h, path, left ? "left" : "right").angle_deg, ++sides;
+      sum += FitFlank(x, h, path, left ? "left" : "right", elevation).angle_deg, ++sides;
     }
     return sum / sides;
   };
@@ -374,12 +506,12 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
   out.angle_right_deg = out.angle_right_u_deg = NAN;
   if (use_left) {
     const auto [x, h] = flank_in(opt.foot_fraction, opt.apex_fraction, true);
-    L = FitFlank(x, h, path, "left");
+    L = FitFlank(x, h, path, "left", elevation);
     out.angle_left_deg = L.angle_deg, out.angle_left_u_deg = L.u_deg;
   }
   if (use_right) {
     const auto [x, h] = flank_in(opt.foot_fraction, opt.apex_fraction, false);
-    R = FitFlank(x, h, path, "right");
+    R = FitFlank(x, h, path, "right", elevation);
     out.angle_right_deg = R.angle_deg, out.angle_right_u_deg = R.u_deg;
   }
   if (use_left && use_right) {
@@ -390,7 +522,7 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
     const Flank& F = use_left ? L : R;
     out.angle_deg = F.angle_deg, out.angle_u_fit_deg = F.u_deg;
     out.base_px *= 2;  // the half-heap's footprint is half a cone's base
-    out.angle_height_base_deg = std::atan2(2 * hmax, out.base_px) * kDegPerRad;
+    out.angle_height_base_deg = std::atan2(2 * out.height_px, out.base_px) * kDegPerRad;
   }
   std::vector<double> alternatives = {out.angle_deg};  // the nominal straight part, fitted above
   for (const double df : {-0.05, 0.0, 0.05})

@@ -76,6 +76,13 @@ HeapOptions HeapPhotoOptions(const json& e, const std::string& file, const std::
   };
   if (e.contains("polarity")) o.polarity = choice("polarity", {"dark", "light", "auto"});
   if (e.contains("flank")) o.flank = choice("flank", {"both", "left", "right"});
+  if (e.contains("camera_elevation_deg")) {
+    if (!e["camera_elevation_deg"].is_number())
+      throw InputError(file, fmt::format("experiment '{}': field 'camera_elevation_deg' must be a "
+                                         "number (degrees above table level)",
+                                         id));
+    o.camera_elevation_deg = e["camera_elevation_deg"].get<double>();
+  }
   std::string err;
   if (!o.IsValid(&err)) throw InputError(file, fmt::format("experiment '{}': {}", id, err));
   return o;

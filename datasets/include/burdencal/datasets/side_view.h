@@ -1,7 +1,9 @@
 // The virtual camera's side view of a simulated heap: an orthographic projection of every sphere
 // onto the x–z plane (dark particles with shading noise, light wall, table below z = 0), drawn
-// at 3× and averaged down, so that the imaging module's heap measurement reads the simulated
-// heap exactly as it reads a lab photo (DESIGN.md, "One measurement operator").
+// at 3× and averaged down; from a camera `camera_elevation_deg` above table level the view
+// direction tilts down, the table's top shows as a band (a square table as deep as the frame is
+// wide) and nearer spheres cover farther ones, so that the imaging module's heap measurement reads
+// the simulated heap exactly as it reads a lab photo (DESIGN.md, "One measurement operator").
 #pragma once
 
 #include <Eigen/Dense>
@@ -14,7 +16,8 @@ struct SideViewOptions {
   double mm_per_px = 1.0;
   double margin_fraction = 0.3;  // free table on each side, as a fraction of the heap width
   int min_width = 400;
-  double view_fraction = 0.99;  // the frame holds this fraction of the spheres (see the .cpp)
+  double view_fraction = 0.99;      // the frame holds this fraction of the spheres (see the .cpp)
+  double camera_elevation_deg = 0;  // 0: the camera at table level (thesis §4.1.2)
   unsigned seed = 1;
 };
 

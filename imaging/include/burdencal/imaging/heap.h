@@ -24,6 +24,15 @@
 //    SD of the angle over the foot and apex fractions ± 0.05). Calibration reads the
 //    regression part alone (`angle_u_fit_deg`): the heap's own asymmetry is seed noise, which it
 //    estimates from the DEM, and the same straight part reads the simulated heaps.
+// 5. A camera a few degrees above table level (`camera_elevation_deg` ε > 0) sees the table top
+//    as a band between its front edge (the table line found in 1) and its back edge (the
+//    parallel edge above it), and the heap stands inside the band: its base circle is an
+//    ellipse whose lowest point lies R sin ε below the row of the heap's axis. Heights are
+//    measured from that row, the apex stands at H cos ε, and each flank's silhouette slope is
+//    cos ε √(tan²α − tan²ε) for a cone of angle α (the silhouette generator of an orthographic
+//    view at elevation ε touches the cone where sin φ = tan ε / tan α): the flanks are
+//    corrected by tan α = √(tan²α' / cos²ε + tan²ε), −0.35° on a 32° cone at ε = 5° and
+//    −1.4° at ε = 10° if left uncorrected. The profile is the silhouette, heights / cos ε.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -44,6 +53,9 @@ struct HeapOptions {
   // "both" flanks of a free heap, or the one free flank of a half-heap against a wall
   // ("right": the wall is on the left, where the heap may touch the border).
   std::string flank = "both";
+  // The camera's elevation above table level (degrees, 0 ≤ ε < 30): 0 is the thesis's camera
+  // "at the level of the table"; > 0 looks down on the table top (see 5 above).
+  double camera_elevation_deg = 0;
   bool IsValid(std::string* error) const;
 };
 
@@ -53,7 +65,9 @@ struct HeapSummary {
   std::string polarity, flank;                                              // as measured
   double angle_left_deg = 0, angle_left_u_deg = 0;  // NaN for a half-heap's wall side
   double angle_right_deg = 0, angle_right_u_deg = 0;
-  double table_angle_deg = 0;  // camera roll seen through the table line
+  double table_angle_deg = 0;       // camera roll seen through the table line
+  double camera_elevation_deg = 0;  // as given; > 0: the flanks and height are corrected for it
+  double table_band_px = 0;         // > 0: the table top's band (front to back edge) in px
   double height_px = 0, base_px = 0;
   // atan(2H/B) of the silhouette: a cone's angle, cruder than the flanks (the toe and strays
   // widen B) but defined for heaps too flat for the flank rule (thesis Fig. 27 at μs 0.01).

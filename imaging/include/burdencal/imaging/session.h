@@ -35,8 +35,9 @@ nlohmann::json RunSession(const std::string& session_dir);
 double ManifestNumber(const nlohmann::json& experiment, const char* key, const std::string& file,
                       const std::string& id);
 
-// The photo options of heap experiment `id` (mm_per_px, roi, polarity, flank), each checked
-// with an InputError naming the file, the experiment and the field.
+// The photo options of heap experiment `id` (mm_per_px, roi, polarity, flank,
+// camera_elevation_deg), each checked with an InputError naming the file, the experiment and the
+// field.
 HeapOptions HeapPhotoOptions(const nlohmann::json& experiment, const std::string& file,
                              const std::string& id);
 
