@@ -1,6 +1,7 @@
 // Export of a card (issue #13): completion of the pair matrix, the LIGGGHTS include run by the
 // real LIGGGHTS (each pair's restitution and each template's mass as the card says), the HDF5
 // file read back by h5dump, and the one-line errors of bad cards.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <functional>
@@ -503,4 +504,78 @@ TEST_CASE("export --template: bad matrices and cards are one-line errors", "[uni
   CHECK(r.exit_code == 2);
   CHECK(r.err.find("materials.coke.shape.kind: the furnace templates take spheres") !=
         std::string::npos);
+}
+
+// A sinter with a size distribution: one LIGGGHTS template per class, mass fractions as the
+// distribution's weights, the classes in types.json and card.h5; LIGGGHTS inserting 400
+// sinter particles from the exported distribution produces each class in its number fraction
+// (∝ mass fraction / d³) within 3 binomial standard deviations plus one particle.
+TEST_CASE("export liggghts: a size distribution's templates insert its classes in LIGGGHTS",
+          "[physics][liggghts]") {
+  const auto dir = test::ScratchDir("export-psd");
+  json card = FurnaceCard();
+  card["materials"]["sinter"]["shape"] = {{"kind", "sphere"},
+                                          {"size_distribution",
+                                           {{{"diameter_m", 0.010}, {"mass_fraction", 0.25}},
+                                            {{"diameter_m", 0.014}, {"mass_fraction", 0.40}},
+                                            {{"diameter_m", 0.018}, {"mass_fraction", 0.35}}}}};
+  std::ofstream(dir / "card.json") << card.dump();
+  const auto r = test::RunCli(fmt::format("export {} --format liggghts,hdf5 --out {}",
+                                          (dir / "card.json").string(), (dir / "x").string()));
+  REQUIRE(r.exit_code == 0);
+  const std::string templates = test::Slurp(dir / "x" / "templates.in");
+  CHECK_THAT(templates, Catch::Contains("particledistribution/discrete") &&
+                            Catch::Contains("3 bc_pts_sinter_1 0.25 bc_pts_sinter_2 0.4 "
+                                            "bc_pts_sinter_3 0.35"));
+  const json types = io::ReadJsonFile(dir / "x" / "types.json");
+  const json& sinter = types["types"][std::to_string(types["materials"]["sinter"].get<int>())];
+  REQUIRE(sinter["size_distribution"].size() == 3);
+  CHECK(sinter["size_distribution"][2]["diameter_m"] == 0.018);
+  const std::vector<double> h5 =
+      H5DumpNumbers("-d /materials/sinter/size_distribution " + (dir / "x" / "card.h5").string());
+  REQUIRE(h5.size() == 6);
+  CHECK(h5[4] == Approx(0.018));
+  CHECK(h5[5] == Approx(0.35));
+  std::ofstream(dir / "in.psd")
+      << "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
+         "communicate single vel yes\nunits si\n"
+         "region reg block -0.2 0.2 -0.2 0.2 -0.01 0.4 units box\ncreate_box 4 reg\n"
+         "neighbor 0.004 bin\nneigh_modify delay 0\nhard_particles yes\n"
+         "include x/materials.in\ninclude x/templates.in\ntimestep ${bc_dt}\n"
+         "region fill block -0.15 0.15 -0.15 0.15 0.02 0.35 units box\n"
+         "fix ins all insert/pack seed 49979687 distributiontemplate bc_pdd_sinter vel constant 0 "
+         "0 0 insert_every once overlapcheck yes all_in yes particles_in_region 400 region fill\n"
+         "fix integr all nve/sphere\ndump d all custom 1 radii.txt id radius\nthermo 1\nrun 2\n";
+  REQUIRE(std::system(("cd " + dir.string() + " && liggghts -in in.psd > psd.txt 2>&1").c_str()) ==
+          0);
+  // The last snapshot of the dump.
+  std::ifstream dump(dir / "radii.txt");
+  std::vector<double> radii;
+  for (std::string line; std::getline(dump, line);) {
+    if (line.rfind("ITEM: ATOMS", 0) == 0) {
+      radii.clear();
+      continue;
+    }
+    if (line.rfind("ITEM:", 0) == 0) {
+      radii.push_back(-1);  // a header's value line follows: marked, dropped below
+      continue;
+    }
+    std::istringstream ss(line);
+    int id;
+    double rad;
+    if (ss >> id >> rad) radii.push_back(rad);
+  }
+  radii.erase(std::remove(radii.begin(), radii.end(), -1.0), radii.end());
+  REQUIRE(radii.size() == 400);
+  const auto mc = sim::MaterialCard::FromJson(card, "card");
+  const sim::Material& m = mc.material(mc.MaterialIndex("sinter", "t"));
+  const std::vector<double> nf = m.SizeClassNumberFractions();
+  for (size_t c = 0; c < 3; ++c) {
+    const double dc = m.size_classes[c].first;
+    const double n = std::count_if(radii.begin(), radii.end(),
+                                   [&](double x) { return std::abs(2 * x - dc) < 1e-6; });
+    const double sd = std::sqrt(nf[c] * (1 - nf[c]) / 400);
+    INFO("class " << dc << " m: number fraction " << n / 400 << ", expected " << nf[c]);
+    CHECK(std::abs(n / 400 - nf[c]) <= 3 * sd + 1.0 / 400);
+  }
 }

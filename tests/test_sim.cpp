@@ -32,6 +32,44 @@ TEST_CASE("card: pair keys in either order, bad values name the field", "[unit]"
   CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "c.json"), Catch::Contains("unknown material 'b'"));
 }
 
+TEST_CASE("card: a sphere size distribution, its number fractions and its errors", "[unit]") {
+  nlohmann::json j = test::PelletSteelCard(0.5, 0.4, 0.1);
+  auto& shape = j["materials"]["pellet"]["shape"];
+  shape = {{"kind", "sphere"},
+           {"size_distribution",
+            {{{"diameter_m", 0.01}, {"mass_fraction", 0.5}},
+             {{"diameter_m", 0.02}, {"mass_fraction", 0.5}}}}};
+  const MaterialCard c = MaterialCard::FromJson(j, "c.json");
+  const Material& m = c.material(c.MaterialIndex("pellet", "t"));
+  REQUIRE(m.size_classes.size() == 2);
+  CHECK(m.diameter_m == Approx(0.015));  // the mass-mean diameter when none is given
+  // Equal masses: eight small spheres per large one.
+  const std::vector<double> nf = m.SizeClassNumberFractions();
+  CHECK(nf[0] == Approx(8.0 / 9));
+  CHECK(nf[1] == Approx(1.0 / 9));
+  auto refused = [&](const nlohmann::json& sh, const std::string& what) {
+    nlohmann::json k = j;
+    k["materials"]["pellet"]["shape"] = sh;
+    CHECK_THROWS_WITH(MaterialCard::FromJson(k, "c.json"),
+                      Catch::Contains("c.json") && Catch::Contains(what));
+  };
+  nlohmann::json sh = shape;
+  sh["size_distribution"][1]["mass_fraction"] = 0.4;
+  refused(sh, "materials.pellet.shape.size_distribution: the mass fractions sum to 0.9, not 1");
+  sh = shape;
+  sh["size_distribution"][1]["diameter_m"] = 0.01;
+  refused(sh, "size_distribution[1]: diameter 0.01 appears twice");
+  sh = shape;
+  sh["size_distribution"][0].erase("diameter_m");
+  refused(sh, "materials.pellet.shape.size_distribution[0].diameter_m is missing");
+  sh = shape;
+  sh["size_distribution"] = nlohmann::json::array();
+  refused(sh, "must be a list of 1 to 64 classes");
+  sh = shape;
+  sh["kind"] = "cylinder", sh["diameter_m"] = 0.014;
+  refused(sh, "size_distribution is for spheres only");
+}
+
 TEST_CASE("one normal impact: rebound COR equals the input e within 0.01", "[physics]") {
   for (const double e : {0.2, 0.42, 0.62, 0.9}) {
     for (const int surface : {0, 1}) {  // particle plate (pellet), steel plate

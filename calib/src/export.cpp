@@ -383,13 +383,35 @@ std::string LiggghtsTemplates(const ExportCard& e) {
   in << "# burdencal particle templates (include after materials.in); one discrete "
         "distribution per material:\n# bc_pdd_NAME, for `fix insert/pack` or `fix "
         "insert/stream ... distributiontemplate bc_pdd_NAME`.\n# Multisphere templates need "
-        "`fix multisphere` in the deck. Sizes are monodisperse (the card gives one size).\n";
+        "`fix multisphere` in the deck. A material with a size distribution has one template per\n"
+        "# class (bc_pts_NAME_K) and mass fractions as the distribution's weights (LIGGGHTS's\n"
+        "# particledistribution/discrete is mass-based); others are monodisperse.\n";
   int seed = 0, body_type = 0;
   for (size_t k = 0; k < e.types.size(); ++k) {
     if (!e.particle[k]) continue;
     const int i = card.MaterialIndex(e.types[k], "types");
     const sim::Material& m = card.material(i);
     const std::string pts = "bc_pts_" + m.name, pdd = "bc_pdd_" + m.name;
+    if (m.shape == "sphere" && !m.size_classes.empty()) {
+      std::string weights;
+      for (size_t c = 0; c < m.size_classes.size(); ++c) {
+        const auto [dc, fc] = m.size_classes[c];
+        const double r = 0.5 * dc;
+        const std::string pc = fmt::format("{}_{}", pts, c + 1);
+        in << fmt::format(
+                  "# {} class {}: sphere, diameter {:.6g} m, volume {:.6g} m3, mass fraction "
+                  "{:.6g}\n",
+                  m.name, c + 1, dc, 4.0 / 3.0 * kPi * r * r * r, fc)
+           << fmt::format(
+                  "fix {} all particletemplate/sphere {} atom_type {} density constant {:.9g} "
+                  "radius constant {:.9g}\n",
+                  pc, LiggghtsSeedPrime(seed++), k + 1, m.density_kgm3, r);
+        weights += fmt::format(" {} {:.9g}", pc, fc);
+      }
+      in << fmt::format("fix {} all particledistribution/discrete {} {}{}\n", pdd,
+                        LiggghtsSeedPrime(seed++), m.size_classes.size(), weights);
+      continue;
+    }
     if (m.shape == "sphere") {
       const double r = 0.5 * m.diameter_m;
       in << fmt::format("# {}: sphere, diameter {:.6g} m, volume {:.6g} m3, sphericity 1 (Eq. 1)\n",
@@ -440,6 +462,10 @@ json TypesJson(const ExportCard& e) {
       t["diameter_m"] = m.diameter_m;
       if (m.shape == "sphere") {
         t["volume_m3"] = kPi / 6 * m.diameter_m * m.diameter_m * m.diameter_m;
+        // A distribution's spheres carry their own radius in a dump; volume_m3 is then the
+        // mass-mean diameter's (the analysis reads a sphere's volume from its radius).
+        for (const auto& [dc, fc] : m.size_classes)
+          t["size_distribution"].push_back({{"diameter_m", dc}, {"mass_fraction", fc}});
       } else {
         // A multisphere body: the template's volume, its member count (a member dump shares
         // the volume) and the sphericity of the solid it stands for (Eq. 1; 1 for a clump).
@@ -585,6 +611,12 @@ void WriteHdf5Export(const ExportCard& e, const std::string& path) {
       if (!e.particle[k]) continue;
       WriteStringAttr(g, "shape_kind", m.shape);
       WriteNumberAttr(g, "diameter_m", m.diameter_m);
+      if (!m.size_classes.empty()) {
+        // One row per class: diameter (m), mass fraction.
+        std::vector<double> v;
+        for (const auto& [dc, fc] : m.size_classes) v.insert(v.end(), {dc, fc});
+        WriteMatrix(g, "size_distribution", v, m.size_classes.size(), 2);
+      }
       if (m.shape == "sphere") continue;
       WriteNumberAttr(g, "height_m", m.height_m);
       const sim::ClumpTemplate t = sim::TemplateFor(card, i);

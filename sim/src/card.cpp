@@ -64,6 +64,32 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
         mat.n_spheres =
             static_cast<int>(Get(s, path + ".shape", "n_spheres", 1, 1000, false, file, &n));
       }
+      if (s.contains("size_distribution")) {
+        const std::string at = path + ".shape.size_distribution";
+        const auto& dist = s["size_distribution"];
+        if (mat.shape != "sphere")
+          throw InputError(file, at + " is for spheres only (a clump has one template)");
+        if (!dist.is_array() || dist.empty() || dist.size() > 64)
+          throw InputError(file, at + " must be a list of 1 to 64 classes {\"diameter_m\": d, "
+                                      "\"mass_fraction\": f}");
+        double sum = 0, mass_mean = 0;
+        for (size_t k = 0; k < dist.size(); ++k) {
+          const std::string ck = fmt::format("{}[{}]", at, k);
+          if (!dist[k].is_object()) throw InputError(file, ck + " must be an object");
+          const double d = Get(dist[k], ck, "diameter_m", 0, 10, true, file);
+          const double f = Get(dist[k], ck, "mass_fraction", 0, 1, true, file);
+          for (const auto& [d0, f0] : mat.size_classes)
+            if (d0 == d)
+              throw InputError(file, fmt::format("{}: diameter {} appears twice", ck, d));
+          mat.size_classes.emplace_back(d, f);
+          sum += f, mass_mean += f * d;
+        }
+        if (std::abs(sum - 1) > 1e-3)
+          throw InputError(file,
+                           fmt::format("{}: the mass fractions sum to {:.6g}, not 1", at, sum));
+        for (auto& [d, f] : mat.size_classes) f /= sum;
+        if (!(mat.diameter_m > 0)) mat.diameter_m = mass_mean / sum;
+      }
       if (mat.shape == "clump") {
         if (!s.contains("spheres") || !s["spheres"].is_array() || s["spheres"].empty())
           throw InputError(file, path + ".shape.spheres must be a non-empty list of [x, y, z, r]");
@@ -108,6 +134,14 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
     }
   }
   return card;
+}
+
+std::vector<double> Material::SizeClassNumberFractions() const {
+  std::vector<double> n;
+  double sum = 0;
+  for (const auto& [d, f] : size_classes) n.push_back(f / (d * d * d)), sum += n.back();
+  for (double& v : n) v /= sum;
+  return n;
 }
 
 MaterialCard MaterialCard::Load(const std::string& path) {

@@ -186,6 +186,34 @@ uint64_t CardFingerprint(const MaterialCard& card, const ScenarioOptions& o) {
 }
 }  // namespace
 
+namespace {
+// Each filled sphere's radius: `r` for a monodisperse material (or when the scenario fixes the
+// diameter), else the size classes in exact counts (largest remainder of n × number fraction),
+// placed over the filling by a seeded shuffle.
+std::vector<double> FillingRadii(const Material& m, double r, bool use_classes, size_t n,
+                                 uint64_t seed) {
+  if (m.size_classes.empty() || !use_classes) return std::vector<double>(n, r);
+  const std::vector<double> nf = m.SizeClassNumberFractions();
+  std::vector<size_t> count(nf.size());
+  std::vector<std::pair<double, size_t>> remainder;
+  size_t total = 0;
+  for (size_t k = 0; k < nf.size(); ++k) {
+    const double want = nf[k] * n;
+    count[k] = static_cast<size_t>(std::floor(want));
+    total += count[k];
+    remainder.emplace_back(want - count[k], k);
+  }
+  std::sort(remainder.begin(), remainder.end(), std::greater<>());
+  for (size_t i = 0; total < n; ++i, ++total) ++count[remainder[i % remainder.size()].second];
+  std::vector<double> radii;
+  for (size_t k = 0; k < nf.size(); ++k)
+    radii.insert(radii.end(), count[k], 0.5 * m.size_classes[k].first);
+  std::mt19937_64 rng(seed * 2654435761ULL + 17);
+  std::shuffle(radii.begin(), radii.end(), rng);
+  return radii;
+}
+}  // namespace
+
 HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, const HeapOptions& h) {
   if (h.n_particles < 10 || h.n_particles > 200000)
     throw InputError(card.file(), "--n must be in [10, 200000]");
@@ -199,10 +227,20 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   const bool clumps = out.shape != "sphere";
   ClumpTemplate tmpl;
   double fill_d = d, vp = 0;
+  const Material& mat = card.material(o.material);
   if (clumps) {
     tmpl = TemplateFor(card, o.material);
     fill_d = 2 * BoundingRadius(tmpl);
     vp = tmpl.union_props.volume;
+  } else if (!mat.size_classes.empty() && o.diameter_m == 0) {
+    // A size distribution fills at the largest class's pitch; the heap's volume is the
+    // number-weighted mean particle volume.
+    const std::vector<double> nf = mat.SizeClassNumberFractions();
+    for (size_t k = 0; k < nf.size(); ++k) {
+      const double dk = mat.size_classes[k].first;
+      fill_d = std::max(fill_d, dk);
+      vp += nf[k] * kPi / 6 * dk * dk * dk;
+    }
   }
   if (h.funnel) {
     std::string err;
@@ -219,6 +257,8 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   }
   const HeapGeometry& g = out.geometry;
   out.initial_x = FillHopper(g, h.n_particles, fill_d, h.seed, card.file());
+  out.initial_radius =
+      FillingRadii(mat, clumps ? 0.5 * fill_d : r, o.diameter_m == 0, out.initial_x.size(), h.seed);
   World world(card, o.sim);
   world.SetThreads(h.threads);
   world.AddFunnel(
@@ -235,9 +275,10 @@ HeapResult SimulateHeap(const MaterialCard& card, const ScenarioOptions& o, cons
   const int gate_index = world.AddPlane(gate);
   std::mt19937_64 rng(h.seed + 1);
   std::normal_distribution<double> gauss;
-  for (const auto& p : out.initial_x) {
+  for (size_t i = 0; i < out.initial_x.size(); ++i) {
+    const Vec3& p = out.initial_x[i];
     if (!clumps) {
-      world.AddSphere({p, Vec3::Zero(), Vec3::Zero(), r, o.material});
+      world.AddSphere({p, Vec3::Zero(), Vec3::Zero(), out.initial_radius[i], o.material});
       continue;
     }
     // Uniformly random orientation: a normalised 4-D Gaussian.

@@ -431,10 +431,13 @@ std::string WriteLiggghtsHeapDeck(const MaterialCard& card, const ScenarioOption
        << fmt::format(
               "{:.9g} {:.9g} xlo xhi\n{:.9g} {:.9g} ylo yhi\n{:.9g} {:.9g} zlo zhi\n\nAtoms\n\n",
               -half, half, -half, half, -0.01, top + 0.05);
+  // Each sphere's own diameter: a size distribution's classes as our run placed them.
+  const bool sized = heap.initial_radius.size() == heap.initial_x.size();
   for (size_t i = 0; i < heap.initial_x.size(); ++i)
     data << fmt::format("{} {} {:.9g} {:.9g} {:.12g} {:.12g} {:.12g}\n", i + 1,
-                        materials.particle_type, d, p.density_kgm3, heap.initial_x[i].x(),
-                        heap.initial_x[i].y(), heap.initial_x[i].z());
+                        materials.particle_type, sized ? 2 * heap.initial_radius[i] : d,
+                        p.density_kgm3, heap.initial_x[i].x(), heap.initial_x[i].y(),
+                        heap.initial_x[i].z());
   std::ostringstream in;
   in << "# burdencal: fixed-funnel heap (thesis Fig. 26) of " << heap.initial_x.size() << " "
      << p.name << " spheres, the same filling, time step and step counts as burdencal's run\n"

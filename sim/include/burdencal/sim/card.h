@@ -27,6 +27,12 @@ struct Material {
   int n_spheres = 0;
   // clump: the member spheres {x, y, z, radius} (m) in the clump's own frame.
   std::vector<std::array<double, 4>> clump_spheres;
+  // sphere: a discrete size distribution, {diameter_m, mass_fraction} per class (fractions
+  // sum to 1; LIGGGHTS's particledistribution/discrete is mass-based too); empty:
+  // monodisperse at diameter_m, which otherwise defaults to the mass-mean diameter.
+  std::vector<std::pair<double, double>> size_classes;
+  // The number fraction of each class, ∝ mass_fraction / d³ (one density per material).
+  std::vector<double> SizeClassNumberFractions() const;
   // Quadratic air drag on free flight, a = −k |v| v (1/m; 3 ρ_air C_d / (4 ρ d) for a sphere);
   // 0 = off. The diagnosis's `air_drag` extension (issue #12).
   double air_drag_per_m = 0;

@@ -140,8 +140,9 @@ std::vector<Vec3> FillHopper(const HeapGeometry& g, int n_particles, double fill
 
 struct HeapResult {
   HeapGeometry geometry;
-  std::vector<Vec3> initial_x;  // the filling
-  std::vector<Vec3> x;          // sphere centres at rest (a clump's members included)
+  std::vector<Vec3> initial_x;         // the filling
+  std::vector<double> initial_radius;  // per filled particle (a clump's bounding radius)
+  std::vector<Vec3> x;                 // sphere centres at rest (a clump's members included)
   std::vector<double> radius;
   std::vector<int> particle;      // per sphere, its particle
   std::vector<int> coordination;  // per particle, the other particles it touches
