@@ -319,3 +319,11 @@ TEST_CASE(
                       Catch::Contains("no table band is seen"));
   }
 }
+
+TEST_CASE("virtual-lab heap specs: a bad choice names the field and the allowed values", "[unit]") {
+  const auto dir = test::ScratchDir("heap-spec-choice");
+  CHECK_THROWS_WITH(datasets::SynthHeap({{"angle_deg", 30}, {"polarity", "grey"}}, dir.string()),
+                    Catch::Contains("field 'polarity' must be one of dark, light"));
+  CHECK_THROWS_WITH(datasets::SynthHeap({{"angle_deg", 30}, {"wall", 3}}, dir.string()),
+                    Catch::Contains("field 'wall' must be one of none, left, right"));
+}

@@ -20,6 +20,7 @@
 
 #include "burdencal/datasets/lab.h"
 #include "burdencal/io/atomic_file.h"
+#include "burdencal/io/json_fields.h"
 #include "lab_common.h"
 
 namespace burdencal::datasets {
@@ -73,16 +74,8 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   const double apex_frac = Field(spec, "apex_round_fraction", 0.12, 0.0, 0.5, file);
   const double foot_frac = Field(spec, "foot_round_fraction", 0.10, 0.0, 0.5, file);
   const double xc = Field(spec, "centre_x_m", 0.0, -10, 10, file);
-  auto Choice = [&](const char* key, const char* def, std::initializer_list<const char*> ok) {
-    const std::string v = spec.contains(key) && spec[key].is_string() ? spec[key].get<std::string>()
-                          : spec.contains(key)                        ? std::string("?")
-                                                                      : std::string(def);
-    for (const char* o : ok)
-      if (v == o) return v;
-    throw InputError(file, fmt::format("field '{}' must be one of {}", key, fmt::join(ok, ", ")));
-  };
-  const std::string polarity = Choice("polarity", "dark", {"dark", "light"});
-  const std::string wall = Choice("wall", "none", {"none", "left", "right"});
+  const std::string polarity = io::JsonChoice(spec, "polarity", {"dark", "light"}, "dark", file);
+  const std::string wall = io::JsonChoice(spec, "wall", {"none", "left", "right"}, "none", file);
   const bool clutter = spec.value("clutter", false);
   CameraOptions defaults;
   defaults.width = 1800;

@@ -13,6 +13,7 @@
 #include "burdencal/imaging/tracker.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
+#include "burdencal/io/json_fields.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -67,15 +68,9 @@ HeapOptions HeapPhotoOptions(const json& e, const std::string& file, const std::
                                          id));
     o.roi_x = r[0], o.roi_y = r[1], o.roi_w = r[2], o.roi_h = r[3];
   }
-  auto choice = [&](const char* key, std::initializer_list<const char*> allowed) {
-    const std::string v = e[key].is_string() ? e[key].get<std::string>() : "";
-    for (const char* a : allowed)
-      if (v == a) return v;
-    throw InputError(file, fmt::format("experiment '{}': field '{}' must be one of {}", id, key,
-                                       fmt::join(allowed, ", ")));
-  };
-  if (e.contains("polarity")) o.polarity = choice("polarity", {"dark", "light", "auto"});
-  if (e.contains("flank")) o.flank = choice("flank", {"both", "left", "right"});
+  const std::string where = fmt::format("experiment '{}': ", id);
+  o.polarity = io::JsonChoice(e, "polarity", {"dark", "light", "auto"}, "auto", file, where);
+  o.flank = io::JsonChoice(e, "flank", {"both", "left", "right"}, "both", file, where);
   if (e.contains("camera_elevation_deg")) {
     if (!e["camera_elevation_deg"].is_number())
       throw InputError(file, fmt::format("experiment '{}': field 'camera_elevation_deg' must be a "
