@@ -548,24 +548,21 @@ TEST_CASE("export liggghts: a size distribution's templates insert its classes i
          "fix integr all nve/sphere\ndump d all custom 1 radii.txt id radius\nthermo 1\nrun 2\n";
   REQUIRE(std::system(("cd " + dir.string() + " && liggghts -in in.psd > psd.txt 2>&1").c_str()) ==
           0);
-  // The last snapshot of the dump.
+  // The last snapshot of the dump: the rows after its last "ITEM: ATOMS" header.
   std::ifstream dump(dir / "radii.txt");
   std::vector<double> radii;
+  bool atoms = false;
   for (std::string line; std::getline(dump, line);) {
-    if (line.rfind("ITEM: ATOMS", 0) == 0) {
-      radii.clear();
-      continue;
-    }
     if (line.rfind("ITEM:", 0) == 0) {
-      radii.push_back(-1);  // a header's value line follows: marked, dropped below
+      atoms = line.rfind("ITEM: ATOMS", 0) == 0;
+      if (atoms) radii.clear();
       continue;
     }
     std::istringstream ss(line);
     int id;
     double rad;
-    if (ss >> id >> rad) radii.push_back(rad);
+    if (atoms && ss >> id >> rad) radii.push_back(rad);
   }
-  radii.erase(std::remove(radii.begin(), radii.end(), -1.0), radii.end());
   REQUIRE(radii.size() == 400);
   const auto mc = sim::MaterialCard::FromJson(card, "card");
   const sim::Material& m = mc.material(mc.MaterialIndex("sinter", "t"));

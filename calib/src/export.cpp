@@ -392,34 +392,33 @@ std::string LiggghtsTemplates(const ExportCard& e) {
     const int i = card.MaterialIndex(e.types[k], "types");
     const sim::Material& m = card.material(i);
     const std::string pts = "bc_pts_" + m.name, pdd = "bc_pdd_" + m.name;
+    auto sphere_template = [&](const std::string& id, double diameter) {
+      in << fmt::format(
+          "fix {} all particletemplate/sphere {} atom_type {} density constant {:.9g} "
+          "radius constant {:.9g}\n",
+          id, LiggghtsSeedPrime(seed++), k + 1, m.density_kgm3, 0.5 * diameter);
+    };
+    auto sphere_volume = [](double d) { return kPi / 6 * d * d * d; };
+    // The distribution's templates and weights: one template of weight 1 but for a sphere
+    // size distribution.
+    size_t n_templates = 1;
+    std::string weights = " " + pts + " 1.0";
     if (m.shape == "sphere" && !m.size_classes.empty()) {
-      std::string weights;
-      for (size_t c = 0; c < m.size_classes.size(); ++c) {
+      n_templates = m.size_classes.size();
+      weights.clear();
+      for (size_t c = 0; c < n_templates; ++c) {
         const auto [dc, fc] = m.size_classes[c];
-        const double r = 0.5 * dc;
         const std::string pc = fmt::format("{}_{}", pts, c + 1);
         in << fmt::format(
-                  "# {} class {}: sphere, diameter {:.6g} m, volume {:.6g} m3, mass fraction "
-                  "{:.6g}\n",
-                  m.name, c + 1, dc, 4.0 / 3.0 * kPi * r * r * r, fc)
-           << fmt::format(
-                  "fix {} all particletemplate/sphere {} atom_type {} density constant {:.9g} "
-                  "radius constant {:.9g}\n",
-                  pc, LiggghtsSeedPrime(seed++), k + 1, m.density_kgm3, r);
+            "# {} class {}: sphere, diameter {:.6g} m, volume {:.6g} m3, mass fraction {:.6g}\n",
+            m.name, c + 1, dc, sphere_volume(dc), fc);
+        sphere_template(pc, dc);
         weights += fmt::format(" {} {:.9g}", pc, fc);
       }
-      in << fmt::format("fix {} all particledistribution/discrete {} {}{}\n", pdd,
-                        LiggghtsSeedPrime(seed++), m.size_classes.size(), weights);
-      continue;
-    }
-    if (m.shape == "sphere") {
-      const double r = 0.5 * m.diameter_m;
+    } else if (m.shape == "sphere") {
       in << fmt::format("# {}: sphere, diameter {:.6g} m, volume {:.6g} m3, sphericity 1 (Eq. 1)\n",
-                        m.name, m.diameter_m, 4.0 / 3.0 * kPi * r * r * r)
-         << fmt::format(
-                "fix {} all particletemplate/sphere {} atom_type {} density constant {:.9g} "
-                "radius constant {:.9g}\n",
-                pts, LiggghtsSeedPrime(seed++), k + 1, m.density_kgm3, r);
+                        m.name, m.diameter_m, sphere_volume(m.diameter_m));
+      sphere_template(pts, m.diameter_m);
     } else {
       const sim::ClumpTemplate t = sim::TemplateFor(card, i);
       const std::string solid = m.shape == "clump"
@@ -441,8 +440,8 @@ std::string LiggghtsTemplates(const ExportCard& e) {
                           s.radius);
       in << fmt::format(" type {}\n", ++body_type);
     }
-    in << fmt::format("fix {} all particledistribution/discrete {} 1 {} 1.0\n", pdd,
-                      LiggghtsSeedPrime(seed++), pts);
+    in << fmt::format("fix {} all particledistribution/discrete {} {}{}\n", pdd,
+                      LiggghtsSeedPrime(seed++), n_templates, weights);
   }
   return in.str();
 }

@@ -124,11 +124,10 @@ using EdgeColumns = std::vector<std::vector<EdgeCandidate>>;  // per image colum
 
 EdgeColumns FindEdgeCandidates(const cv::Mat& gy, const std::string& path) {
   const int W = gy.cols, H = gy.rows;
-  using Candidate = EdgeCandidate;
   EdgeColumns col(W);
   std::vector<double> strongest;
   for (int c = 2; c < W - 2; ++c) {
-    std::vector<Candidate> peaks;
+    std::vector<EdgeCandidate> peaks;
     for (int r = std::max(2, H / 5); r < H - 2; ++r) {
       const double v = std::abs(gy.at<float>(r, c));
       const double a = std::abs(gy.at<float>(r - 1, c)), d = std::abs(gy.at<float>(r + 1, c));
@@ -136,8 +135,9 @@ EdgeColumns FindEdgeCandidates(const cv::Mat& gy, const std::string& path) {
       const double den = a - 2 * v + d;
       peaks.push_back({r + (den < 0 ? 0.5 * (a - d) / den : 0.0), v});
     }
-    std::sort(peaks.begin(), peaks.end(),
-              [](const Candidate& x, const Candidate& y) { return x.strength > y.strength; });
+    std::sort(peaks.begin(), peaks.end(), [](const EdgeCandidate& x, const EdgeCandidate& y) {
+      return x.strength > y.strength;
+    });
     if (peaks.size() > 3) peaks.resize(3);
     if (!peaks.empty()) strongest.push_back(peaks[0].strength);
     col[c] = peaks;
@@ -148,7 +148,7 @@ EdgeColumns FindEdgeCandidates(const cv::Mat& gy, const std::string& path) {
   const double floor = 0.2 * strongest[strongest.size() / 2];
   for (auto& peaks : col)
     peaks.erase(std::remove_if(peaks.begin(), peaks.end(),
-                               [&](const Candidate& k) { return k.strength < floor; }),
+                               [&](const EdgeCandidate& k) { return k.strength < floor; }),
                 peaks.end());
   return col;
 }
@@ -193,7 +193,6 @@ bool SpansTheImage(const std::vector<double>& xs, int W) {
 // edge); otherwise from the outer 40 % of each side.
 PolyFit FindTableLine(const EdgeColumns& col, const std::string& path, bool across) {
   const int W = static_cast<int>(col.size());
-  using Candidate = EdgeCandidate;
   auto support = [&](double row0, double slope, std::vector<double>* xs, std::vector<double>* ys) {
     return LineSupport(col, row0, slope, xs, ys);
   };
@@ -208,8 +207,8 @@ PolyFit FindTableLine(const EdgeColumns& col, const std::string& path, bool acro
   for (int trial = 0; trial < 600; ++trial) {
     const int a = left(rng), b = right(rng);
     if (col[a].empty() || col[b].empty()) continue;
-    const Candidate& ka = col[a][rng() % col[a].size()];
-    const Candidate& kb = col[b][rng() % col[b].size()];
+    const EdgeCandidate& ka = col[a][rng() % col[a].size()];
+    const EdgeCandidate& kb = col[b][rng() % col[b].size()];
     const double slope = (kb.row - ka.row) / (b - a);
     if (std::abs(slope) > 0.2) continue;  // a table within ±11° of the image rows
     const double row0 = ka.row - slope * a;
