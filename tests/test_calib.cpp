@@ -64,6 +64,39 @@ TEST_CASE("Latin hypercube: one point per stratum of every axis", "[unit]") {
   }
 }
 
+TEST_CASE("bracketing: the fit asks for runs on each side of its optimum that no run covers",
+          "[unit]") {
+  auto col = [](std::vector<double> v) {
+    return Eigen::MatrixXd(Eigen::Map<Eigen::VectorXd>(v.data(), v.size()));
+  };
+  const Eigen::VectorXd x = Eigen::VectorXd::Constant(1, 0.3), delta = x.array() * 0 + 0.05;
+  // Design points far away: both sides, at x -+ delta.
+  auto b = calib::MissingBrackets({col({0.1, 0.5, 0.9})}, x, delta);
+  REQUIRE(b.size() == 2);
+  CHECK(b[0][0] == Approx(0.25));
+  CHECK(b[1][0] == Approx(0.35));
+  // A run 0.03 below covers the lower side; one 0.01 above (closer than delta / 4) does not.
+  b = calib::MissingBrackets({col({0.1, 0.27, 0.31, 0.9})}, x, delta);
+  REQUIRE(b.size() == 1);
+  CHECK(b[0][0] == Approx(0.35));
+  // Every fitted heap must have its bracket: the second heap has none.
+  b = calib::MissingBrackets({col({0.27, 0.33}), col({0.1, 0.9})}, x, delta);
+  CHECK(b.size() == 2);
+  // At the face of the cube only the inner side is bracketed.
+  b = calib::MissingBrackets({col({0.5})}, Eigen::VectorXd::Constant(1, 0.01), delta);
+  REQUIRE(b.size() == 1);
+  CHECK(b[0][0] == Approx(0.06));
+  // Two axes: a run beside x along axis 0 but far along axis 1 covers nothing.
+  Eigen::MatrixXd X(2, 2);
+  X << 0.53, 0.9,  // far along axis 1
+      0.5, 0.46;   // below along axis 1, beside x along axis 0
+  b = calib::MissingBrackets({X}, Eigen::Vector2d(0.5, 0.5), Eigen::Vector2d(0.05, 0.05));
+  REQUIRE(b.size() == 3);
+  CHECK(b[0].isApprox(Eigen::Vector2d(0.45, 0.5)));
+  CHECK(b[1].isApprox(Eigen::Vector2d(0.55, 0.5)));
+  CHECK(b[2].isApprox(Eigen::Vector2d(0.5, 0.55)));
+}
+
 TEST_CASE("run database: round trip through HDF5, failed runs kept, another problem refused",
           "[unit]") {
   const auto dir = test::ScratchDir("runs-db");

@@ -44,6 +44,7 @@ json FitSummary::ToJson() const {
           {"n_campaign_runs", n_campaign_runs},
           {"targets", targets},
           {"verified", verified},
+          {"brackets", brackets},
           {"seed_noise_deg", seed_noise_deg},
           {"surrogate", surrogate},
           {"identifiability", identifiability},
@@ -541,6 +542,36 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                     "(seed sd {:.3f}), best expected improvement {:.4f}",
                     it, p.ParamsJson(values).dump(), chi2, sd_star, s.seed_noise_deg, -neg_ei));
     if (sure && fresh_optimum) {
+      // Bracket the optimum before verifying it: DEM runs on both sides of x* along each axis,
+      // within δ = 3u (at least 5 %, at most 25 % of the range), so the local slope of the
+      // surrogate, which sets u, comes from runs rather than from an interpolation between
+      // distant design points. (Without it the 5000-sphere benchmark had runs at μr 0.012 and
+      // 0.279 only and fitted 0.292 ± 0.015 for a truth of 0.25; all verification runs sit at
+      // x* and check the angle there, not the slope.)
+      Eigen::VectorXd delta(d);
+      for (int i = 0; i < d; ++i)
+        delta[i] = std::clamp(3 * u[i] / (p.free[i].hi - p.free[i].lo), 0.05, 0.25);
+      std::vector<Eigen::MatrixXd> run_points;
+      for (const auto& id : ids) run_points.push_back(DataOf(p, runner.sequence(), id).X);
+      const std::vector<Eigen::VectorXd> brackets = MissingBrackets(run_points, x_star, delta);
+      const int bracket_runs = static_cast<int>(brackets.size() * fitted.size());
+      if (!brackets.empty() &&
+          runner.remaining() >= bracket_runs + o.verify_seeds * static_cast<int>(fitted.size())) {
+        json half_width = json::object();
+        for (int i = 0; i < d; ++i)
+          half_width[p.free[i].name] = delta[i] * (p.free[i].hi - p.free[i].lo);
+        runner.Say(fmt::format("fit: {} bracketing point(s) around the optimum (half-width {})",
+                               brackets.size(), half_width.dump()));
+        for (size_t b = 0; b < brackets.size(); ++b) {
+          s.brackets.push_back(
+              {{"params", p.ParamsJson(p.Values(brackets[b]))}, {"iteration", it}});
+          for (const auto* h : fitted)
+            runner.Run(*h, p.Values(brackets[b]), 4000 + 10 * it + b, "bracket");
+        }
+        continue;
+      }
+      if (!brackets.empty())
+        runner.Say("fit: no budget left to bracket the optimum; verifying it as it stands");
       if (runner.remaining() < o.verify_seeds * static_cast<int>(fitted.size())) {
         s.status = "budget_spent";
         s.message = "the budget ended before the optimum could be verified in the DEM";

@@ -30,6 +30,34 @@ Eigen::MatrixXd LatinHypercube(int n, int d, uint64_t seed, int tries) {
   return best;
 }
 
+std::vector<Eigen::VectorXd> MissingBrackets(const std::vector<Eigen::MatrixXd>& runs,
+                                             const Eigen::VectorXd& x,
+                                             const Eigen::VectorXd& delta) {
+  const int d = static_cast<int>(x.size());
+  std::vector<Eigen::VectorXd> missing;
+  for (int i = 0; i < d; ++i)
+    for (int side : {-1, 1}) {
+      const double target = std::clamp(x[i] + side * delta[i], 0.0, 1.0);
+      if (std::abs(target - x[i]) < 0.25 * delta[i]) continue;
+      bool covered = true;
+      for (const auto& X : runs) {
+        bool found = false;
+        for (int r = 0; r < X.rows() && !found; ++r) {
+          const Eigen::VectorXd off = X.row(r).transpose() - x;
+          found = side * off[i] >= 0.25 * delta[i] && side * off[i] <= delta[i] + 1e-12;
+          for (int j = 0; j < d && found; ++j)
+            if (j != i) found = std::abs(off[j]) <= delta[j];
+        }
+        covered &= found;
+      }
+      if (covered) continue;
+      Eigen::VectorXd b = x;
+      b[i] = target;
+      missing.push_back(b);
+    }
+  return missing;
+}
+
 MisfitModel::MisfitModel(SurrogatePrediction predict, Eigen::VectorXd targets,
                          Eigen::VectorXd noise_var)
     : predict_(std::move(predict)), t_(std::move(targets)), s2_(std::move(noise_var)) {

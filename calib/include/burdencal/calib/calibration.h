@@ -8,7 +8,9 @@
 //    its optimum is sure to within half a seed standard deviation or no run promises a gain.
 // 4. Fit: NLopt DIRECT-L on the surrogate's misfit, then a Ceres polish of the residuals (each
 //    weighted by measurement + seed + surrogate variance) with ceres::Covariance for u.
-// 5. Verify: `verify_seeds` real DEM heaps at the optimum; `converged` when every fitted heap's
+// 5. Bracket: before verifying, runs on both sides of the optimum along each axis within
+//    δ = 3u (5–25 % of the range) where no run lies yet, then the fit is repeated.
+// 6. Verify: `verify_seeds` real DEM heaps at the optimum; `converged` when every fitted heap's
 //    mean angle is within max(0.5°, 2 standard errors) of its measured angle. Else the
 //    verification runs join the data and the search goes on, within `budget` DEM runs.
 // Every run goes through the RunDatabase: a run already there is reused, never repeated, so a
@@ -47,6 +49,8 @@ struct FitSummary {
   int n_campaign_runs = 0;    // campaign runs of the database used beside them
   nlohmann::json targets;     // per fitted heap: measured angle left/right/mean and profile
   nlohmann::json verified;    // per fitted heap: the DEM rerun at the fitted point
+  nlohmann::json brackets =
+      nlohmann::json::array();  // points run around the optimum: params, iteration
   double seed_noise_deg = 0;
   nlohmann::json surrogate;  // kind, loo_rmse_deg, loo_q2 (per heap)
   nlohmann::json identifiability;

@@ -18,6 +18,15 @@ namespace burdencal::calib {
 // n points in [0, 1]^d, one per stratum of every axis.
 Eigen::MatrixXd LatinHypercube(int n, int d, uint64_t seed, int tries = 64);
 
+// The points that bracket x along each axis i before a fit is verified: x ± δᵢ eᵢ, clipped to
+// the cube, for each side that the runs do not cover yet. `runs` holds one matrix per fitted
+// heap (a row per finished run); a side is covered when every heap has a run on that side of
+// x at a distance in [δᵢ/4, δᵢ] along i and within δⱼ of x along every other axis j. A side
+// closer than δᵢ/4 to the cube's face needs no bracket.
+std::vector<Eigen::VectorXd> MissingBrackets(const std::vector<Eigen::MatrixXd>& runs,
+                                             const Eigen::VectorXd& x,
+                                             const Eigen::VectorXd& delta);
+
 // Predictions of every observable at a point: means and latent variances.
 using SurrogatePrediction =
     std::function<void(const Eigen::VectorXd& x, Eigen::VectorXd* mean, Eigen::VectorXd* var)>;
