@@ -106,6 +106,10 @@ void ExpectWithinHalfDegree(const nlohmann::json& extra, const char* what) {
       CHECK(std::abs(s.angle_deg - angle) <= 0.5);
       CHECK(s.table_angle_deg == Approx(spec["camera"]["rotation_deg"].get<double>()).margin(0.1));
       CHECK(s.polarity == spec.value("polarity", "dark"));  // auto found the heap's class
+      // A neck only where a funnel rests on the apex, and there just below the outlet.
+      const bool on_apex = spec.contains("funnel") && spec["funnel"].value("gap_m", 0.01) == 0;
+      CHECK((s.funnel_neck_px > 0) == on_apex);
+      if (on_apex) CHECK(s.funnel_neck_px * 0.5 >= 0.85 * 120);
     }
   }
 }
@@ -141,6 +145,14 @@ TEST_CASE("a coarse heap: particles of H/12, as pellets on a lab heap", "[accura
 
 TEST_CASE("the funnel and its stand in view above the apex", "[accuracy]") {
   ExpectWithinHalfDegree({{"funnel", {{"gap_m", 0.012}}}}, "funnel");
+}
+
+// The fixed-funnel method pours until the heap reaches the outlet: funnel, arm and stand join
+// the heap's silhouette, and the heap is cut at the neck below the outlet.
+TEST_CASE("a funnel resting on the apex: the heap cut at its neck", "[accuracy]") {
+  ExpectWithinHalfDegree({{"funnel", {{"gap_m", 0.0}}}}, "funnel on the apex");
+  ExpectWithinHalfDegree({{"funnel", {{"gap_m", 0.0}}}, {"polarity", "light"}},
+                         "light heap, funnel on the apex");
 }
 
 // A half-heap against a box side (lifted-gate test): light beads on a dark, cluttered box with

@@ -57,6 +57,7 @@ nlohmann::json HeapSummary::ToJson() const {
       {"table_angle_deg", table_angle_deg},
       {"camera_elevation_deg", camera_elevation_deg},
       {"table_band_px", table_band_px},
+      {"funnel_neck_px", funnel_neck_px > 0 ? nlohmann::json(funnel_neck_px) : nlohmann::json()},
       {"height_px", height_px},
       {"base_px", base_px},
       {"angle_height_base_deg", angle_height_base_deg},
@@ -261,6 +262,91 @@ double FindTableBand(const EdgeColumns& col, const PolyFit& table, int H, const 
   return std::abs(mean_offset) * std::cos(std::atan(table.coef[1]));
 }
 
+// A funnel resting on the apex (the fixed-funnel method: poured until the heap reaches the
+// outlet) joins the heap's silhouette: above the apex the component goes on as the outlet and
+// widens into the funnel, its arm and its stand. A heap narrows upward: from its widest row
+// in the component's lower half (the footing, or with the camera above table level the base
+// ellipse's widest row), the run of heap pixels in each row — the run that overlaps the one
+// below — never widens by more than the surface's roughness. When it does for 3 rows in a
+// row, by more than tol = max(6 px, 6 % of the footing) over the narrowest run below, that
+// narrowest run is the neck if it is at most a third of the footing and the widening starts
+// within max(tol, twice the neck's width) above it: the heap ends at the lowest row within
+// tol of the neck, and every pixel of the component above that row, with whatever only the
+// funnel connects (its arm, its stand), is no longer heap. Returns the neck's row, or -1
+// (nothing changed).
+int CutAtFunnelNeck(cv::Mat& labels, int heap) {
+  const int H = labels.rows, W = labels.cols;
+  auto runs_in = [&](int r) {
+    std::vector<std::pair<int, int>> runs;
+    for (int c = 0; c < W; ++c) {
+      if (labels.at<int>(r, c) != heap) continue;
+      int e = c;
+      while (e + 1 < W && labels.at<int>(r, e + 1) == heap) ++e;
+      runs.emplace_back(c, e);
+      c = e;
+    }
+    return runs;
+  };
+  int bottom = -1;
+  for (int r = H - 1; r >= 0 && bottom < 0; --r)
+    if (!runs_in(r).empty()) bottom = r;
+  if (bottom < 0) return -1;
+  // The footing: the widest run in the lower half of the component (with the camera above
+  // table level, the base ellipse widens upward from its lowest point to the heap's axis).
+  int top = 0;
+  while (top < bottom && runs_in(top).empty()) ++top;
+  std::pair<int, int> run{0, -1};
+  int start = bottom;
+  for (int r = bottom; r >= (top + bottom) / 2; --r)
+    for (const auto& q : runs_in(r))
+      if (q.second - q.first > run.second - run.first) run = q, start = r;
+  const double footing_width = run.second - run.first + 1;
+  const double tol = std::max(6.0, 0.06 * footing_width);
+  std::vector<std::pair<int, int>> path;  // the run of each row, from `start` upward
+  for (int r = start; r >= 0; --r) {
+    std::pair<int, int> best{0, -1};
+    int overlap = 0;
+    for (const auto& q : runs_in(r)) {
+      const int o = std::min(q.second, run.second) - std::max(q.first, run.first) + 1;
+      if (o > overlap) overlap = o, best = q;
+    }
+    if (overlap <= 0) break;
+    path.push_back(run = best);
+  }
+  auto width = [&](size_t i) { return path[i].second - path[i].first + 1.0; };
+  double narrowest = 1e300;
+  int wider = 0;
+  size_t widening = 0;
+  for (size_t i = 0; i < path.size() && !widening; ++i) {
+    if (width(i) > narrowest + tol) {
+      if (++wider == 3) widening = i;
+    } else {
+      wider = 0;
+    }
+    if (!wider) narrowest = std::min(narrowest, width(i));
+  }
+  if (!widening) return -1;
+  size_t neck = 0;
+  while (width(neck) > narrowest + tol) ++neck;
+  // An outlet is narrow beside the heap's footing and widens into its funnel at once; a wall
+  // or a rod beside a half-heap stays narrow far above the heap (whatever joins it higher up
+  // is no funnel).
+  if (narrowest > footing_width / 3 ||
+      static_cast<double>(widening - 2 - neck) > std::max(tol, 2 * narrowest))
+    return -1;
+  const int neck_row = start - static_cast<int>(neck);
+  // Above the neck nothing is heap; below it, only what still connects to the footing.
+  cv::Mat below = labels == heap;
+  below.rowRange(0, neck_row).setTo(0);
+  cv::Mat parts;
+  cv::connectedComponents(below, parts, 8, CV_32S);
+  const int footing = parts.at<int>(start, path.front().first);
+  for (int r = 0; r < H; ++r)
+    for (int c = 0; c < W; ++c)
+      if (labels.at<int>(r, c) == heap && parts.at<int>(r, c) != footing) labels.at<int>(r, c) = 0;
+  return neck_row;
+}
+
 // At camera level the heap ends at the table line: below it, under the heap, the table looks
 // as it does beside the heap. A heap that goes on below the line in its own grey stands on a
 // table top seen from above, and the line is the band's back edge: refused with the hint, so
@@ -420,9 +506,9 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
                                ? "no heap found on the table"
                                : "no heap found on the table (if the camera looks down on the "
                                  "table top, give --camera-elevation-deg)");
-  const int bx = stats.at<int>(heap, cv::CC_STAT_LEFT), bw = stats.at<int>(heap, cv::CC_STAT_WIDTH);
-  const int by = stats.at<int>(heap, cv::CC_STAT_TOP);
-  const int bh = stats.at<int>(heap, cv::CC_STAT_HEIGHT);
+  const int neck_row = CutAtFunnelNeck(labels, heap);
+  const cv::Rect box = cv::boundingRect(labels == heap);
+  const int bx = box.x, bw = box.width, by = box.y, bh = box.height;
   // Heights are measured from the row of the heap's base plane through its axis: the table
   // line at camera level; from above, R sin ε above the heap's lowest point (heap.h, 5), R
   // half the width (all of it for a half-heap).
@@ -459,6 +545,7 @@ HeapSummary MeasureHeap(const std::string& path, const HeapOptions& opt) {
     ph.push_back(h);
   }
   if (px.size() < 20) throw InputError(path, "heap too narrow to measure");
+  out.funnel_neck_px = neck_row >= 0 ? base_row - neck_row : 0;
   // Apex: maximum of a running median over ~1 % of the width.
   const int win = std::max(2, static_cast<int>(px.size() / 100));
   size_t apex = 0;

@@ -9,6 +9,8 @@
 //    (the dark one, the light one, or — `auto` — the one the backdrop's top rows are not),
 //    closed over the gaps between particles; of the components standing on the table the heap
 //    is the one with the widest footing, so stray particles and a funnel's stand are not heap.
+//    A funnel resting on the apex joins the heap; the heap is cut at the neck where the
+//    silhouette, narrowing upward, starts to widen again into the outlet and funnel.
 //    A heap touching the left, right or top border is an error (the flanks or the apex would be
 //    cut) — except on the wall's side of a half-heap measured on its one free flank.
 // 3. The profile h(x) is the height of the top edge above the table in each column, refined to
@@ -68,6 +70,8 @@ struct HeapSummary {
   double table_angle_deg = 0;       // camera roll seen through the table line
   double camera_elevation_deg = 0;  // as given; > 0: the flanks and height are corrected for it
   double table_band_px = 0;         // > 0: the table top's band (front to back edge) in px
+  // > 0: a funnel rested on the apex; the heap was cut at its neck, this height above the base
+  double funnel_neck_px = 0;
   double height_px = 0, base_px = 0;
   // atan(2H/B) of the silhouette: a cone's angle, cruder than the flanks (the toe and strays
   // widen B) but defined for heaps too flat for the flank rule (thesis Fig. 27 at μs 0.01).
