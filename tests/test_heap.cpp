@@ -2,6 +2,8 @@
 // roll).
 #include <catch2/catch.hpp>
 #include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
 
 #include "burdencal/datasets/lab.h"
@@ -310,6 +312,26 @@ TEST_CASE(
       } else {
         CHECK(s.height_px == Approx(level_height).epsilon(0.03));
         CHECK(s.table_band_px > 0);
+      }
+      if (eps >= 5) {
+        // The same view from a rolled camera (as the virtual lab rolls its photos): the band
+        // is found tilted, the table line gives the roll, the angle holds.
+        const double roll = eps == 5 ? 0.7 : -0.7;
+        const cv::Mat img = cv::imread(png, cv::IMREAD_GRAYSCALE);
+        cv::Mat rolled;
+        cv::warpAffine(img, rolled,
+                       cv::getRotationMatrix2D(
+                           cv::Point2f(0.5f * (img.cols - 1), 0.5f * (img.rows - 1)), roll, 1.0),
+                       img.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+        const std::string rolled_png =
+            (dir / fmt::format("cone-{}-{}-rolled.png", angle, eps)).string();
+        cv::imwrite(rolled_png, rolled);
+        const imaging::HeapSummary sr = imaging::MeasureHeap(rolled_png, o);
+        INFO("rolled " << roll << " deg: " << sr.angle_deg << ", table " << sr.table_angle_deg
+                       << " deg, band " << sr.table_band_px << " px");
+        CHECK(std::abs(sr.angle_deg - angle) <= 0.5);
+        CHECK(sr.table_angle_deg == Approx(roll).margin(0.1));
+        CHECK(sr.table_band_px == Approx(s.table_band_px).margin(2));
       }
       if (eps == 10.0) {
         o.camera_elevation_deg = 0.01;
