@@ -70,15 +70,6 @@ inline MeanAndError MeanOf(const std::vector<double>& v) {
   return {mean, std::sqrt(var / n)};
 }
 
-// The one-sided 95 % quantile of Student's t with `df` degrees of freedom (tables to 10, then
-// 1.645 + 1.6/df, within 0.006 of the tables from 11 on): equivalence claims are
-// |mean| + t·se <= T.
-inline double StudentT95(int df) {
-  static const double kTable[] = {6.314, 2.920, 2.353, 2.132, 2.015,
-                                  1.943, 1.895, 1.860, 1.833, 1.812};
-  return df >= 1 && df <= 10 ? kTable[df - 1] : 1.645 + 1.6 / df;
-}
-
 inline std::string RealData() { return BURDENCAL_REAL_DATA; }
 
 // The card of the sim tests: 14 mm pellets (Y reduced to 5e7 Pa) and a steel plate, one set of

@@ -73,6 +73,29 @@ std::vector<double> H5DumpNumbers(const std::string& args) {
 
 }  // namespace
 
+TEST_CASE("validate: the 1 deg target is claimed only with its 95 % bound", "[unit]") {
+  calib::HeapValidation v;
+  v.id = "heap/a";
+  v.angle_measured_deg = 30.5, v.angle_measured_u_deg = 0.2;
+  // Mean 31, sd 1, se 1/sqrt(3), t(2) = 2.920: 0.5 + 2.920 * sqrt(1/3 + 0.04) = 2.28 deg.
+  v.angle_liggghts_deg = {30, 31, 32};
+  json j = v.ToJson();
+  CHECK(j["residual_liggghts_deg"].get<double>() == Approx(0.5));
+  CHECK(j["residual_liggghts_bound_deg"].get<double>() == Approx(2.284).margin(0.002));
+  CHECK(j["within_1deg"] == false);  // the mean is within 1 deg, the claim is not shown
+  // Mean 30.5, se 0.0577, photo u 0.05: 2.920 * 0.0764 = 0.223 deg.
+  v.angle_liggghts_deg = {30.4, 30.5, 30.6};
+  v.angle_measured_u_deg = 0.05;
+  j = v.ToJson();
+  CHECK(j["residual_liggghts_bound_deg"].get<double>() == Approx(0.223).margin(0.002));
+  CHECK(j["within_1deg"] == true);
+  // One seed has no spread: no bound, no claim.
+  v.angle_liggghts_deg = {30.5};
+  j = v.ToJson();
+  CHECK(j["residual_liggghts_bound_deg"].is_null());
+  CHECK(j["within_1deg"] == false);
+}
+
 TEST_CASE("export: --pair arguments", "[unit]") {
   const auto v = calib::ParsePairArgument("pellet-coke:restitution=0.4,static_friction=0.5");
   REQUIRE(v.size() == 2);

@@ -6,6 +6,7 @@
 
 #include "burdencal/calib/heap_observables.h"
 #include "burdencal/datasets/side_view.h"
+#include "burdencal/imaging/fit.h"
 #include "burdencal/imaging/heap.h"
 #include "burdencal/sim/clump.h"
 #include "burdencal/sim/liggghts.h"
@@ -171,7 +172,7 @@ TEST_CASE(
   }
   auto bound_of = [](const std::vector<double>& v, test::MeanAndError* d) {
     *d = test::MeanOf(v);
-    return std::abs(d->mean) + test::StudentT95(static_cast<int>(v.size()) - 1) * d->se;
+    return std::abs(d->mean) + imaging::StudentT95(static_cast<int>(v.size()) - 1) * d->se;
   };
   test::MeanAndError d, p;
   const double bound = bound_of(diff, &d), bound_perturbed = bound_of(diff_perturbed, &p);

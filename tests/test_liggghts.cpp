@@ -2,6 +2,7 @@
 // in the test itself (issue #3: drop COR within 0.01 of LIGGGHTS; heap angle within 1.5°).
 #include <catch2/catch.hpp>
 
+#include "burdencal/imaging/fit.h"
 #include "burdencal/sim/clump.h"
 #include "burdencal/sim/liggghts.h"
 #include "helpers.h"
@@ -92,8 +93,8 @@ TEST_CASE(
     UNSCOPED_INFO("seed " << seed << ": ours at 1.3 mu_r " << ap << " deg");
     diff_perturbed.push_back(al - ap);
   }
-  const double t = test::StudentT95(diff.size() - 1);
-  const double tp = test::StudentT95(diff_perturbed.size() - 1);
+  const double t = imaging::StudentT95(diff.size() - 1);
+  const double tp = imaging::StudentT95(diff_perturbed.size() - 1);
   const test::MeanAndError d = test::MeanOf(diff), dp = test::MeanOf(diff_perturbed);
   INFO("LIGGGHTS − ours: " << d.mean << " ± " << d.se << " deg, bound "
                            << std::abs(d.mean) + t * d.se

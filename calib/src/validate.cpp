@@ -12,6 +12,7 @@
 
 #include "burdencal/calib/heap_observables.h"
 #include "burdencal/calib/problem.h"
+#include "burdencal/imaging/fit.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/liggghts.h"
@@ -80,6 +81,13 @@ json HeapValidation::ToJson() const {
   for (size_t k = 0; k < std::min(angle_liggghts_deg.size(), angle_ours_deg.size()); ++k)
     diff.push_back(angle_liggghts_deg[k] - angle_ours_deg[k]);
   const Stats d = StatsOf(diff);
+  // The 1° target as a demonstrated claim: |LIGGGHTS − measured| plus the one-sided 95 % bound
+  // of that difference (the seeds' standard error and the photo's own uncertainty).
+  const int n = static_cast<int>(angle_liggghts_deg.size());
+  const double bound = n >= 2 && std::isfinite(l.mean)
+                           ? std::abs(l.mean - angle_measured_deg) +
+                                 imaging::StudentT95(n - 1) * std::hypot(l.se, angle_measured_u_deg)
+                           : NAN;
   return {{"id", id},
           {"condition", condition},
           {"n_particles", n_particles},
@@ -98,7 +106,8 @@ json HeapValidation::ToJson() const {
           {"residual_ours_deg", Number(o.mean - angle_measured_deg)},
           {"liggghts_minus_ours_deg", Number(d.mean)},
           {"liggghts_minus_ours_se_deg", Number(d.se)},
-          {"within_1deg", std::isfinite(l.mean) && std::abs(l.mean - angle_measured_deg) <= 1},
+          {"residual_liggghts_bound_deg", Number(bound)},
+          {"within_1deg", std::isfinite(bound) && bound <= 1},
           {"profile_rms_mm", Number(p.mean)},
           {"profile_rms_seeds_mm", profile_rms_mm},
           {"n_lost_liggghts", n_lost_liggghts},
@@ -123,10 +132,11 @@ std::string ValidateSummary::BriefReport() const {
     };
     s += fmt::format(
         "  {:<20} measured {:.2f}  LIGGGHTS {} ± {} (np {}, n = {})  ours {} ± {}  profile "
-        "rms {} mm\n",
+        "rms {} mm  |LIGGGHTS − measured| + 95 % bound {} deg ({})\n",
         v.id, v.angle_measured_deg, num("angle_liggghts_deg"), num("angle_liggghts_sd_deg"), v.np,
         v.angle_liggghts_deg.size(), num("angle_ours_deg"), num("angle_ours_sd_deg"),
-        num("profile_rms_mm"));
+        num("profile_rms_mm"), num("residual_liggghts_bound_deg"),
+        j["within_1deg"].get<bool>() ? "within 1 deg" : "1 deg not shown");
   }
   return s;
 }

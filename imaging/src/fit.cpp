@@ -21,6 +21,12 @@ double PolyFit::Deriv(double t) const {
   return v;
 }
 
+double StudentT95(int df) {
+  static const double kTable[] = {6.314, 2.920, 2.353, 2.132, 2.015,
+                                  1.943, 1.895, 1.860, 1.833, 1.812};
+  return df >= 1 && df <= 10 ? kTable[df - 1] : 1.645 + 1.6 / df;
+}
+
 namespace {
 PolyFit FitMasked(const std::vector<double>& t, const std::vector<double>& y, int degree,
                   const std::vector<bool>& use) {

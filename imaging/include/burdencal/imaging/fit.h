@@ -1,5 +1,6 @@
 // Least-squares kernels shared by the measurements: polynomial fits with covariance, robust
-// (outlier-trimmed) fits, and the straight-path summary of a track.
+// (outlier-trimmed) fits, the straight-path summary of a track, and the Student t quantile of
+// the equivalence claims.
 //
 // Covariances are the textbook (JᵀJ)⁻¹ s², s² = SSR / (n − p), so an uncertainty reported
 // downstream comes from the scatter of the data actually fitted, not from a constant.
@@ -11,6 +12,11 @@
 #include "burdencal/imaging/tracker.h"
 
 namespace burdencal::imaging {
+
+// The one-sided 95 % quantile of Student's t with `df` ≥ 1 degrees of freedom (tables to 10,
+// then 1.645 + 1.6/df, within 0.006 of the tables from 11 on): an equivalence claim "A equals
+// B within T" holds when |mean difference| + t·se ≤ T.
+double StudentT95(int df);
 
 struct PolyFit {
   Eigen::VectorXd coef;  // c0 + c1 t + c2 t² + ...
