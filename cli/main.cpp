@@ -16,6 +16,7 @@
 #include "burdencal/calib/validate.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/drop.h"
+#include "burdencal/imaging/drum.h"
 #include "burdencal/imaging/fit.h"
 #include "burdencal/imaging/heap.h"
 #include "burdencal/imaging/roll.h"
@@ -243,6 +244,19 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   mheap->add_option("--json", he.json_out);
 
+  Common dm;
+  std::string drum_polarity = "dark";
+  std::vector<double> drum_circle;
+  auto* mdrum = measure->add_subcommand(
+      "drum", "dynamic angle of repose and free-surface profile from a rotating-drum photo");
+  mdrum->add_option("IMAGE", dm.media)->required();
+  mdrum->add_option("--mm-per-px", dm.mm_per_px, "image scale (profile in mm)");
+  mdrum->add_option("--polarity", drum_polarity, "powder dark (backlit drum) or light")
+      ->capture_default_str();
+  mdrum->add_option("--drum", drum_circle, "the drum's window cx,cy,r (px; default: found)")
+      ->delimiter(',');
+  mdrum->add_option("--json", dm.json_out);
+
   // --- synth ---
   auto* synth = app.add_subcommand("synth", "render an experiment with known truth (virtual lab)");
   std::string synth_exp, synth_truth, synth_out, synth_cache;
@@ -392,6 +406,20 @@ int main(int argc, char** argv) {
       o.camera_elevation_deg = heap_elevation_deg;
       const im::HeapSummary s = im::MeasureHeap(he.media, o);
       Emit(s.ToJson(), he.json_out);
+    } else if (*mdrum) {
+      im::DrumOptions o;
+      if (mdrum->count("--mm-per-px")) {
+        RequirePositive(dm.mm_per_px, "--mm-per-px", dm.media);
+        o.mm_per_px = dm.mm_per_px;
+      }
+      if (!drum_circle.empty()) {
+        if (drum_circle.size() != 3 || !(drum_circle[2] > 0))
+          throw InputError(dm.media, "--drum takes cx,cy,r (px, r > 0)");
+        o.drum_cx_px = drum_circle[0], o.drum_cy_px = drum_circle[1];
+        o.drum_radius_px = drum_circle[2];
+      }
+      o.polarity = drum_polarity;
+      Emit(im::MeasureDrum(dm.media, o).ToJson(), dm.json_out);
     } else if (*benchdiagnose) {
       burdencal::cli::RunBenchDiagnose(bench_diagnose_args);
     } else if (*benchdem) {

@@ -7,6 +7,7 @@ add_library(burdencal_imaging
   src/roll.cpp
   src/tilt.cpp
   src/heap.cpp
+  src/drum.cpp
   src/session.cpp
 )
 target_include_directories(burdencal_imaging PUBLIC include)

@@ -9,6 +9,7 @@ add_executable(burdencal_tests
   test_roll.cpp
   test_tilt.cpp
   test_heap.cpp
+  test_drum.cpp
   test_real_media.cpp
   test_cli.cpp
   test_sim.cpp
