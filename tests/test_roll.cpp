@@ -61,3 +61,38 @@ TEST_CASE("Eq. 17 reads the generator's mu_r exactly for a body without rotation
     CHECK(s.mu_r < mu - 0.05);
   }
 }
+
+// Issue #10: a camera rolled by ±0.5° tilts the slope in the image by the roll. The slope reads
+// against the scene's own level line — the bench the slope stands on — so the error limits of
+// the level camera hold; without a bench the reading is off by the roll (and says so).
+TEST_CASE("a rolled camera: the slope and mu_r against the bench's level line", "[accuracy]") {
+  for (const auto& [roll, mu] : {std::pair{0.5, 0.05}, std::pair{-0.5, 0.3}}) {
+    const auto dir = test::ScratchDir("roll-rolled");
+    nlohmann::json spec = {
+        {"mu_r", mu},    {"slope_deg", 30},    {"seed", 7 + static_cast<int>(mu * 100)},
+        {"frames", 250}, {"bench_z_m", -0.19}, {"camera", {{"rotation_deg", roll}}}};
+    auto measure = [&](const nlohmann::json& sp) {
+      const auto truth = datasets::SynthRoll(sp, dir.string());
+      const std::string media = (dir / truth["media"].get<std::string>()).string();
+      imaging::RollOptions o;
+      o.mm_per_px = truth["camera"]["mm_per_px"];
+      o.diameter_mm = 14;
+      return imaging::MeasureRoll(imaging::TrackParticle(media, 800), o, media);
+    };
+    const imaging::RollSummary s = measure(spec);
+    INFO("roll " << roll << ", mu_r " << mu << ": " << s.mu_r << ", slope " << s.slope_deg << " ("
+                 << s.slope_source << "), track " << s.slope_track_deg << ", level " << s.level_deg
+                 << " (" << s.level_source << ")");
+    CHECK(s.level_source == "scene");
+    CHECK(s.level_deg == Approx(roll).margin(0.05));
+    CHECK(s.slope_source == "line");
+    CHECK(s.slope_deg == Approx(30).margin(0.2));
+    CHECK(s.slope_track_deg == Approx(30).margin(0.2));
+    CHECK(std::abs(s.mu_r - mu) <= 0.02);
+    spec.erase("bench_z_m");
+    const imaging::RollSummary plain = measure(spec);
+    INFO("without the bench: slope " << plain.slope_deg << ", mu_r " << plain.mu_r);
+    CHECK(plain.level_source == "image");
+    CHECK(plain.slope_deg == Approx(30 - roll).margin(0.1));  // the roll, unnoticed
+  }
+}

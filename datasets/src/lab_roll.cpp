@@ -45,6 +45,10 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
   const CameraOptions cam = detail::Camera(spec, defaults, file);
   const double r = 0.5 * diameter;
   std::mt19937_64 rng(cam.seed);
+  // The bench the slope stands on: its top at z = bench_z_m (a level edge across the frame, the
+  // scene's own horizontal); absent unless given.
+  const bool bench = spec.contains("bench_z_m");
+  const double bench_z = bench ? Field(spec, "bench_z_m", -0.19, -10.0, 0.0, file) : 0.0;
   // Scene: wall and a wooden slope board below the line z = −x tanθ through the origin.
   cv::Mat scene = detail::Backdrop(cam, 0.75, rng);
   cv::Mat wood = SmoothNoise(cam.width, cam.height, 12.0, rng);
@@ -58,6 +62,16 @@ nlohmann::json SynthRoll(const nlohmann::json& spec, const std::string& out_dir,
         const float cv_ = cover.at<float>(rr, cc);
         const float board = 0.42f + 0.06f * wood.at<float>(rr, cc);
         scene.at<float>(rr, cc) = scene.at<float>(rr, cc) * (1 - cv_) + board * cv_;
+      }
+  }
+  if (bench) {
+    cv::Mat cover = cv::Mat::zeros(scene.size(), CV_32F);
+    detail::PaintWorld(cover, cam, 2,
+                       [&](double, double z, float) { return z < bench_z ? 1.0 : 0.0; });
+    for (int rr = 0; rr < scene.rows; ++rr)
+      for (int cc = 0; cc < scene.cols; ++cc) {
+        const float cv_ = cover.at<float>(rr, cc);
+        scene.at<float>(rr, cc) = scene.at<float>(rr, cc) * (1 - cv_) + 0.25f * cv_;
       }
   }
   CameraModel model(cam);

@@ -40,6 +40,8 @@ nlohmann::json RollSummary::ToJson() const {
           {"slope_u_deg", slope_u_deg},
           {"slope_source", slope_source},
           {"slope_track_deg", slope_track_deg},
+          {"level_deg", level_source == "scene" ? nlohmann::json(level_deg) : nlohmann::json()},
+          {"level_source", level_source},
           {"slope_line_deg",
            slope_line_deg > 0 ? nlohmann::json(slope_line_deg) : nlohmann::json(nullptr)},
           {"v1_mps", v1_mps},
@@ -58,10 +60,54 @@ nlohmann::json RollSummary::ToJson() const {
 
 namespace {
 
+// The signed angle (degrees, counter-clockwise on screen with y up) of a direction, oriented to
+// point right: a horizontal world line seen by a camera rolled by ρ reads ρ, a slope of θ
+// descending to the right reads ρ − θ.
+double SignedAngleDeg(Eigen::Vector2d dir) {
+  if (dir.x() < 0) dir = -dir;
+  return std::atan2(-dir.y(), dir.x()) * kDegPerRad;
+}
+
+// The scene's level line in the background image: the straight edge within 5° of the image's
+// horizontal that the most edge pixels support across at least 60 % of the width (the bench or
+// table the slope stands on; Hough transform on Canny edges, then a total-least-squares fit of
+// the edge pixels within 2 px of it). Returns false when the scene has none.
+bool LevelLineFromBackground(const Track& track, double* angle_deg) {
+  if (track.background.empty()) return false;
+  cv::Mat u8, edges;
+  track.background.convertTo(u8, CV_8U, 255.0);
+  cv::GaussianBlur(u8, u8, {5, 5}, 1.2);
+  cv::Canny(u8, edges, 20, 60);
+  std::vector<cv::Vec2f> lines;
+  cv::HoughLines(edges, lines, 1, CV_PI / 1800, static_cast<int>(0.6 * edges.cols), 0, 0,
+                 CV_PI / 2 - 5 * CV_PI / 180, CV_PI / 2 + 5 * CV_PI / 180);
+  if (lines.empty()) return false;  // the strongest comes first
+  const double rho = lines[0][0], theta = lines[0][1];
+  const Eigen::Vector2d nrm(std::cos(theta), std::sin(theta));
+  std::vector<Eigen::Vector2d> pts;
+  int c_min = edges.cols, c_max = -1;
+  for (int r = 0; r < edges.rows; ++r)
+    for (int c = 0; c < edges.cols; ++c)
+      if (edges.at<uint8_t>(r, c) && std::abs(nrm.dot(Eigen::Vector2d(c, r)) - rho) <= 2.0) {
+        pts.emplace_back(c, r);
+        c_min = std::min(c_min, c), c_max = std::max(c_max, c);
+      }
+  if (pts.size() < 30 || c_max - c_min < 0.6 * edges.cols) return false;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& q : pts) mean += q;
+  mean /= static_cast<double>(pts.size());
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (const auto& q : pts) cov += (q - mean) * (q - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
+  *angle_deg = SignedAngleDeg(es.eigenvectors().col(1));
+  return true;
+}
+
 // The slope surface in the background image: the straight edge parallel to the centre path
 // (within 3°) and one particle radius from it, on the side away from the image top. Edge
 // pixels (Canny) within ±2 px of the predicted surface line are fitted by total least squares;
-// returns false when no such edge exists (plain backdrop, no background model).
+// returns false when no such edge exists (plain backdrop, no background model). The angle is
+// signed (SignedAngleDeg).
 bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0,
                              const Eigen::Vector2d& u, double radius_px, double* angle_deg,
                              double* angle_u_deg) {
@@ -88,9 +134,8 @@ bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0,
   for (const auto& q : pts) cov += (q - mean) * (q - mean).transpose();
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
   const Eigen::Vector2d dir = es.eigenvectors().col(1);
-  const double ang = std::abs(std::atan2(-dir.y(), std::abs(dir.x()))) * kDegPerRad;
-  const double path_ang = std::abs(std::atan2(-u.y(), std::abs(u.x()))) * kDegPerRad;
-  if (std::abs(ang - path_ang) > 3.0) return false;
+  const double ang = SignedAngleDeg(dir);
+  if (std::abs(ang - SignedAngleDeg(u)) > 3.0) return false;
   // Angular standard error of a TLS line: σ_perp / (√n · σ_along).
   const double var_perp = es.eigenvalues()(0) / pts.size(),
                var_along = es.eigenvalues()(1) / pts.size();
@@ -139,16 +184,23 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
     q[i] = p.dot(nrm);
   }
   const PolyFit line = FitPolynomial(s, q, 1);  // residual slope (≈ 0) and its uncertainty
-  const double track_deg = std::abs(std::atan2(-u.y(), std::abs(u.x()))) * kDegPerRad;
+  RollSummary out;
+  // Angles are read against the scene's level line when it has one (a rolled camera tilts the
+  // slope and the level alike), else against the image's rows.
+  double level = 0;
+  if (LevelLineFromBackground(track, &level)) {
+    out.level_deg = level;
+    out.level_source = "scene";
+  }
+  const double track_deg = std::abs(SignedAngleDeg(u) - level);
   const double track_u_deg = std::sqrt(line.cov(1, 1)) * (opt.mm_per_px / 1000.0) * kDegPerRad;
 
-  RollSummary out;
   out.options = opt;
   out.slope_track_deg = track_deg;
   double line_deg = 0, line_u = 0;
   const double r_px = 0.5 * opt.diameter_mm / opt.mm_per_px;
   if (SlopeLineFromBackground(track, Eigen::Vector2d(xx[0], yy[0]), u, r_px, &line_deg, &line_u))
-    out.slope_line_deg = line_deg;
+    out.slope_line_deg = line_deg = std::abs(line_deg - level);
   if (opt.slope_deg > 0) {
     out.slope_deg = opt.slope_deg;
     out.slope_u_deg = 0;

@@ -8,7 +8,8 @@
 //   drop: ball released from rest at height_m above a particle plate; gravity, optional
 //         quadratic air drag, restitution per impact (optionally velocity-dependent).
 //   roll: sphere rolling from rest down a slope with rolling resistance μr:
-//         a = g (sin θ − μr cos θ) / (1 + I/(m r²)).
+//         a = g (sin θ − μr cos θ) / (1 + I/(m r²)); `bench_z_m` (< 0) adds the level bench
+//         the slope stands on, its top edge at that height across the frame.
 //   tilt: particle plate on a plane tilting at a constant rate: stick until tan θ = μs, then
 //         slide with kinetic friction μk.
 //   heap: still photo of a conical heap with particle-scale roughness, rounded apex, concave

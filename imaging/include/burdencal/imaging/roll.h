@@ -2,8 +2,10 @@
 //
 // The slope angle is --slope-deg when given, else the slope surface detected in the background
 // image (the straight edge parallel to the centre path one radius below it), else the direction
-// of the centre path itself (parallel to the surface); all three are reported. s(t) along the
-// path is fitted with a parabola (covariance from the residuals), v₁ and v₂ are the fitted
+// of the centre path itself (parallel to the surface); all three are reported. The detected
+// angles are read against the scene's level line (a bench or table edge across the frame) when
+// there is one, so a rolled camera does not tilt them; else against the image's rows. s(t) along
+// the path is fitted with a parabola (covariance from the residuals), v₁ and v₂ are the fitted
 // speeds at the first and last used frames and L the distance between them. The energy balance
 // of DESIGN.md, with the rotational energy of the rolling body,
 //   m g L sinθ − μr m g L cosθ = ½ m (1 + I/(m r²)) (v₂² − v₁²),
@@ -35,6 +37,11 @@ struct RollSummary {
   std::string slope_source;    // "given" | "line" (surface edge) | "track" (centre path)
   double slope_track_deg = 0;  // direction of the centre path
   double slope_line_deg = 0;   // surface edge found in the background (0: none)
+  // The scene's level line (a bench or table edge across the frame) in the image, degrees
+  // counter-clockwise: the camera's roll. Slopes are read against it ("scene"), or against the
+  // image's rows when the scene has none ("image").
+  double level_deg = 0;
+  std::string level_source = "image";
   double v1_mps = 0, v2_mps = 0, segment_m = 0;
   double accel_mps2 = 0, accel_u_mps2 = 0;
   double residual_rms_px = 0;
