@@ -68,16 +68,33 @@ double SignedAngleDeg(Eigen::Vector2d dir) {
   return std::atan2(-dir.y(), dir.x()) * kDegPerRad;
 }
 
+// Canny edges of the track's background image (the scene without the particle).
+cv::Mat BackgroundEdges(const Track& track) {
+  cv::Mat u8, edges;
+  track.background.convertTo(u8, CV_8U, 255.0);
+  cv::GaussianBlur(u8, u8, {5, 5}, 1.2);
+  cv::Canny(u8, edges, 20, 60);
+  return edges;
+}
+
+// The scatter matrix of points about their mean, decomposed: the last eigenvector is the
+// total-least-squares line's direction, the eigenvalues the scatter across and along it.
+Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> ScatterOf(const std::vector<Eigen::Vector2d>& pts) {
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& q : pts) mean += q;
+  mean /= static_cast<double>(pts.size());
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (const auto& q : pts) cov += (q - mean) * (q - mean).transpose();
+  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov);
+}
+
 // The scene's level line in the background image: the straight edge within 5° of the image's
 // horizontal that the most edge pixels support across at least 60 % of the width (the bench or
 // table the slope stands on; Hough transform on Canny edges, then a total-least-squares fit of
 // the edge pixels within 2 px of it). Returns false when the scene has none.
 bool LevelLineFromBackground(const Track& track, double* angle_deg) {
   if (track.background.empty()) return false;
-  cv::Mat u8, edges;
-  track.background.convertTo(u8, CV_8U, 255.0);
-  cv::GaussianBlur(u8, u8, {5, 5}, 1.2);
-  cv::Canny(u8, edges, 20, 60);
+  const cv::Mat edges = BackgroundEdges(track);
   std::vector<cv::Vec2f> lines;
   cv::HoughLines(edges, lines, 1, CV_PI / 1800, static_cast<int>(0.6 * edges.cols), 0, 0,
                  CV_PI / 2 - 5 * CV_PI / 180, CV_PI / 2 + 5 * CV_PI / 180);
@@ -93,12 +110,7 @@ bool LevelLineFromBackground(const Track& track, double* angle_deg) {
         c_min = std::min(c_min, c), c_max = std::max(c_max, c);
       }
   if (pts.size() < 30 || c_max - c_min < 0.6 * edges.cols) return false;
-  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-  for (const auto& q : pts) mean += q;
-  mean /= static_cast<double>(pts.size());
-  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-  for (const auto& q : pts) cov += (q - mean) * (q - mean).transpose();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es = ScatterOf(pts);
   *angle_deg = SignedAngleDeg(es.eigenvectors().col(1));
   return true;
 }
@@ -112,10 +124,7 @@ bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0,
                              const Eigen::Vector2d& u, double radius_px, double* angle_deg,
                              double* angle_u_deg) {
   if (track.background.empty()) return false;
-  cv::Mat u8, edges;
-  track.background.convertTo(u8, CV_8U, 255.0);
-  cv::GaussianBlur(u8, u8, {5, 5}, 1.2);
-  cv::Canny(u8, edges, 20, 60);
+  const cv::Mat edges = BackgroundEdges(track);
   Eigen::Vector2d nrm(-u.y(), u.x());
   if (nrm.y() < 0) nrm = -nrm;  // towards larger image y: below the path
   std::vector<Eigen::Vector2d> pts;
@@ -127,12 +136,7 @@ bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0,
         pts.push_back(Eigen::Vector2d(c, r));
     }
   if (pts.size() < 30) return false;
-  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-  for (const auto& q : pts) mean += q;
-  mean /= static_cast<double>(pts.size());
-  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-  for (const auto& q : pts) cov += (q - mean) * (q - mean).transpose();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es = ScatterOf(pts);
   const Eigen::Vector2d dir = es.eigenvectors().col(1);
   const double ang = SignedAngleDeg(dir);
   if (std::abs(ang - SignedAngleDeg(u)) > 3.0) return false;
