@@ -8,6 +8,7 @@ add_library(burdencal_imaging
   src/tilt.cpp
   src/heap.cpp
   src/drum.cpp
+  src/level.cpp
   src/session.cpp
 )
 target_include_directories(burdencal_imaging PUBLIC include)

@@ -24,3 +24,33 @@ TEST_CASE("static friction within 0.02, with and without a kinetic drop", "[accu
     }
   }
 }
+
+// Issue #10: a camera rolled by ±0.5° adds its roll to every plane angle (μs 0.6 reads 0.612 at
+// +0.5°). The plane angle reads against the scene's own level line — the fixed base below the
+// hinge — so the level camera's limit holds; without a base the roll goes unnoticed.
+TEST_CASE("a rolled camera: the plane angle against the base's level line", "[accuracy]") {
+  for (const auto& [roll, mu] : {std::pair{0.5, 0.6}, std::pair{-0.5, 0.3}}) {
+    const auto dir = test::ScratchDir("tilt-rolled");
+    nlohmann::json spec = {
+        {"mu_s", mu},      {"seed", 11},         {"start_deg", std::atan(mu) * 180 / M_PI - 1.5},
+        {"slide_m", 0.03}, {"base_z_m", -0.015}, {"camera", {{"rotation_deg", roll}}}};
+    auto measure = [&](const nlohmann::json& sp) {
+      const auto truth = datasets::SynthTilt(sp, dir.string());
+      return std::pair{truth,
+                       imaging::MeasureTilt((dir / truth["media"].get<std::string>()).string(),
+                                            truth["camera"]["fps"], {})};
+    };
+    const auto [truth, s] = measure(spec);
+    INFO("roll " << roll << ", mu_s " << mu << ": " << s.mu_s << ", onset " << s.onset_angle_deg
+                 << " deg, level " << s.level_deg << " (" << s.level_source << ")");
+    CHECK(s.level_source == "scene");
+    CHECK(s.level_deg == Approx(roll).margin(0.05));
+    CHECK(std::abs(s.mu_s - mu) <= 0.02);
+    CHECK(s.onset_angle_deg == Approx(truth["onset_angle_deg"].get<double>()).margin(0.5));
+    spec.erase("base_z_m");
+    const auto [truth_plain, plain] = measure(spec);
+    INFO("without the base: onset " << plain.onset_angle_deg << " deg");
+    CHECK(plain.level_source == "image");
+    CHECK(plain.onset_angle_deg - s.onset_angle_deg == Approx(roll).margin(0.15));
+  }
+}

@@ -25,6 +25,10 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
   const double plane_len = Field(spec, "plane_length_m", 0.35, 0.05, 2.0, file);
   const double s0 = Field(spec, "plate_start_m", 0.22, 0.05, 2.0, file);
   const double slide_max = Field(spec, "slide_m", 0.06, 0.005, 1.0, file);
+  // The fixed base below the hinge: its top at z = base_z_m (a level edge across the frame, the
+  // scene's own horizontal); absent unless given.
+  const bool base = spec.contains("base_z_m");
+  const double base_z = base ? Field(spec, "base_z_m", -0.015, -10.0, -0.013, file) : 0.0;
   CameraOptions defaults;
   defaults.width = 640;
   defaults.height = 360;
@@ -82,6 +86,7 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
           const double q = std::fmod(a - s, 2 * rp) - rp;
           if (q * q + (b - rp) * (b - rp) <= rp * rp) return 0.2;
         }
+        if (base && z < base_z) return 0.25;
         return bg;
       });
       acc += f;

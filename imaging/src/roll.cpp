@@ -7,6 +7,7 @@
 
 #include "burdencal/constants.h"
 #include "burdencal/imaging/fit.h"
+#include "burdencal/imaging/level.h"
 #include "burdencal/io/error.h"
 
 namespace burdencal::imaging {
@@ -60,61 +61,6 @@ nlohmann::json RollSummary::ToJson() const {
 
 namespace {
 
-// The signed angle (degrees, counter-clockwise on screen with y up) of a direction, oriented to
-// point right: a horizontal world line seen by a camera rolled by ρ reads ρ, a slope of θ
-// descending to the right reads ρ − θ.
-double SignedAngleDeg(Eigen::Vector2d dir) {
-  if (dir.x() < 0) dir = -dir;
-  return std::atan2(-dir.y(), dir.x()) * kDegPerRad;
-}
-
-// Canny edges of the track's background image (the scene without the particle).
-cv::Mat BackgroundEdges(const Track& track) {
-  cv::Mat u8, edges;
-  track.background.convertTo(u8, CV_8U, 255.0);
-  cv::GaussianBlur(u8, u8, {5, 5}, 1.2);
-  cv::Canny(u8, edges, 20, 60);
-  return edges;
-}
-
-// The scatter matrix of points about their mean, decomposed: the last eigenvector is the
-// total-least-squares line's direction, the eigenvalues the scatter across and along it.
-Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> ScatterOf(const std::vector<Eigen::Vector2d>& pts) {
-  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-  for (const auto& q : pts) mean += q;
-  mean /= static_cast<double>(pts.size());
-  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-  for (const auto& q : pts) cov += (q - mean) * (q - mean).transpose();
-  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov);
-}
-
-// The scene's level line in the background image: the straight edge within 5° of the image's
-// horizontal that the most edge pixels support across at least 60 % of the width (the bench or
-// table the slope stands on; Hough transform on Canny edges, then a total-least-squares fit of
-// the edge pixels within 2 px of it). Returns false when the scene has none.
-bool LevelLineFromBackground(const Track& track, double* angle_deg) {
-  if (track.background.empty()) return false;
-  const cv::Mat edges = BackgroundEdges(track);
-  std::vector<cv::Vec2f> lines;
-  cv::HoughLines(edges, lines, 1, CV_PI / 1800, static_cast<int>(0.6 * edges.cols), 0, 0,
-                 CV_PI / 2 - 5 * CV_PI / 180, CV_PI / 2 + 5 * CV_PI / 180);
-  if (lines.empty()) return false;  // the strongest comes first
-  const double rho = lines[0][0], theta = lines[0][1];
-  const Eigen::Vector2d nrm(std::cos(theta), std::sin(theta));
-  std::vector<Eigen::Vector2d> pts;
-  int c_min = edges.cols, c_max = -1;
-  for (int r = 0; r < edges.rows; ++r)
-    for (int c = 0; c < edges.cols; ++c)
-      if (edges.at<uint8_t>(r, c) && std::abs(nrm.dot(Eigen::Vector2d(c, r)) - rho) <= 2.0) {
-        pts.emplace_back(c, r);
-        c_min = std::min(c_min, c), c_max = std::max(c_max, c);
-      }
-  if (pts.size() < 30 || c_max - c_min < 0.6 * edges.cols) return false;
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es = ScatterOf(pts);
-  *angle_deg = SignedAngleDeg(es.eigenvectors().col(1));
-  return true;
-}
-
 // The slope surface in the background image: the straight edge parallel to the centre path
 // (within 3°) and one particle radius from it, on the side away from the image top. Edge
 // pixels (Canny) within ±2 px of the predicted surface line are fitted by total least squares;
@@ -124,7 +70,7 @@ bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0,
                              const Eigen::Vector2d& u, double radius_px, double* angle_deg,
                              double* angle_u_deg) {
   if (track.background.empty()) return false;
-  const cv::Mat edges = BackgroundEdges(track);
+  const cv::Mat edges = EdgeMap(track.background);
   Eigen::Vector2d nrm(-u.y(), u.x());
   if (nrm.y() < 0) nrm = -nrm;  // towards larger image y: below the path
   std::vector<Eigen::Vector2d> pts;
@@ -192,7 +138,7 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
   // Angles are read against the scene's level line when it has one (a rolled camera tilts the
   // slope and the level alike), else against the image's rows.
   double level = 0;
-  if (LevelLineFromBackground(track, &level)) {
+  if (!track.background.empty() && FindLevelLine(EdgeMap(track.background), &level)) {
     out.level_deg = level;
     out.level_source = "scene";
   }

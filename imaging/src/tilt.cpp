@@ -8,6 +8,7 @@
 
 #include "burdencal/constants.h"
 #include "burdencal/imaging/fit.h"
+#include "burdencal/imaging/level.h"
 #include "burdencal/imaging/media.h"
 #include "burdencal/io/error.h"
 
@@ -38,6 +39,8 @@ nlohmann::json TiltSummary::ToJson() const {
           {"onset_accel_u_px_s2", onset_accel_u_px_s2},
           {"tilt_rate_deg_s", tilt_rate_deg_s},
           {"plane_angle_rms_deg", plane_angle_rms_deg},
+          {"level_deg", level_source == "scene" ? nlohmann::json(level_deg) : nlohmann::json()},
+          {"level_source", level_source},
           {"frames", frames},
           {"frames_used", frames_used},
           {"per_frame_columns", {"t_s", "plane_angle_deg", "plate_along_plane_px"}},
@@ -144,11 +147,24 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
   TiltSummary out;
   cv::Mat f;
   int i = 0;
-  double range = 0;
+  double range = 0, centre_row = 0;
   while (reader->Next(f)) {
     double mn, mx;
     cv::minMaxLoc(f, &mn, &mx);
     range = std::max(range, mx - mn);
+    // The scene's level line, when the first frame shows one (a fixed base across the frame,
+    // else the angles read against the image's rows); the base below it is backdrop to the
+    // plane's segmentation.
+    if (i == 0 && FindLevelLine(EdgeMap(f), &out.level_deg, &centre_row))
+      out.level_source = "scene";
+    if (out.level_source == "scene") {
+      std::vector<float> v(f.begin<float>(), f.end<float>());
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      const double t = std::tan(out.level_deg / kDegPerRad), cc = 0.5 * (f.cols - 1);
+      for (int r = 0; r < f.rows; ++r)
+        for (int c = 0; c < f.cols; ++c)
+          if (r > centre_row - (c - cc) * t - 2) f.at<float>(r, c) = v[v.size() / 2];
+    }
     const FrameMeasure m = MeasureFrame(f);
     out.t_s.push_back(i / fps);
     out.angle_deg.push_back(m.ok ? m.angle_deg : NAN);
@@ -158,6 +174,10 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
   out.frames = i;
   if (i == 0) throw InputError(media, "media contains no frames");
   if (range < 1e-3) throw InputError(media, "all frames are blank (no contrast)");
+  // Plane angles read against the scene's level line (the fixed base), so a rolled camera
+  // does not tilt them.
+  if (out.level_source == "scene")
+    for (double& a : out.angle_deg) a -= out.level_deg;
   std::vector<double> t, a, s;
   for (size_t k = 0; k < out.t_s.size(); ++k)
     if (std::isfinite(out.angle_deg[k]))

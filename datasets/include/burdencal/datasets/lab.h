@@ -11,7 +11,8 @@
 //         a = g (sin θ − μr cos θ) / (1 + I/(m r²)); `bench_z_m` (< 0) adds the level bench
 //         the slope stands on, its top edge at that height across the frame.
 //   tilt: particle plate on a plane tilting at a constant rate: stick until tan θ = μs, then
-//         slide with kinetic friction μk.
+//         slide with kinetic friction μk; `base_z_m` (< −0.013) adds the fixed base below the
+//         hinge, its top edge at that height across the frame.
 //   heap: still photo of a conical heap with particle-scale roughness, rounded apex, concave
 //         foot, optional left/right asymmetry, on a table, seen by a slightly rotated camera.
 #pragma once

@@ -20,8 +20,8 @@
 namespace burdencal::imaging {
 
 struct DropOptions {
-  double mm_per_px = 0.0;       // required, > 0
-  bool fit_drag = false;        // fit the shared quadratic drag term
+  double mm_per_px = 0.0;  // required, > 0
+  bool fit_drag = false;   // fit the shared quadratic drag term
   // The drag is bounded below by 0 (physics); a diagnosis that tests k = 0 as a hypothesis
   // unbounds it, so that under no drag the estimate scatters about 0 instead of piling on it.
   bool drag_may_be_negative = false;

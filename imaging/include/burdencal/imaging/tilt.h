@@ -32,6 +32,11 @@ struct TiltSummary {
   // angle), g (μs − μk) cos θ₀ when it drops to μk at once. The diagnosis reads it.
   double onset_accel_px_s2 = 0, onset_accel_u_px_s2 = 0;
   double plane_angle_rms_deg = 0;  // scatter of per-frame angles about the line fit
+  // The scene's level line (the fixed base's edge across the frame) in the first frame,
+  // degrees counter-clockwise: the camera's roll. Plane angles are read against it ("scene"),
+  // or against the image's rows when the scene has none ("image").
+  double level_deg = 0;
+  std::string level_source = "image";
   int frames = 0, frames_used = 0;
   std::vector<double> t_s, angle_deg, slide_px;  // per frame (NaN where not measured)
   nlohmann::json ToJson() const;
