@@ -276,29 +276,26 @@ double FindTableBand(const EdgeColumns& col, const PolyFit& table, int H, const 
 // (nothing changed).
 int CutAtFunnelNeck(cv::Mat& labels, int heap) {
   const int H = labels.rows, W = labels.cols;
-  auto runs_in = [&](int r) {
-    std::vector<std::pair<int, int>> runs;
+  // The runs of heap pixels in each row, found once.
+  std::vector<std::vector<std::pair<int, int>>> runs_of(H);
+  int top = -1, bottom = -1;
+  for (int r = 0; r < H; ++r) {
     for (int c = 0; c < W; ++c) {
       if (labels.at<int>(r, c) != heap) continue;
       int e = c;
       while (e + 1 < W && labels.at<int>(r, e + 1) == heap) ++e;
-      runs.emplace_back(c, e);
+      runs_of[r].emplace_back(c, e);
       c = e;
     }
-    return runs;
-  };
-  int bottom = -1;
-  for (int r = H - 1; r >= 0 && bottom < 0; --r)
-    if (!runs_in(r).empty()) bottom = r;
+    if (!runs_of[r].empty()) bottom = r, top = top < 0 ? r : top;
+  }
   if (bottom < 0) return -1;
   // The footing: the widest run in the lower half of the component (with the camera above
   // table level, the base ellipse widens upward from its lowest point to the heap's axis).
-  int top = 0;
-  while (top < bottom && runs_in(top).empty()) ++top;
   std::pair<int, int> run{0, -1};
   int start = bottom;
   for (int r = bottom; r >= (top + bottom) / 2; --r)
-    for (const auto& q : runs_in(r))
+    for (const auto& q : runs_of[r])
       if (q.second - q.first > run.second - run.first) run = q, start = r;
   const double footing_width = run.second - run.first + 1;
   const double tol = std::max(6.0, 0.06 * footing_width);
@@ -306,7 +303,7 @@ int CutAtFunnelNeck(cv::Mat& labels, int heap) {
   for (int r = start; r >= 0; --r) {
     std::pair<int, int> best{0, -1};
     int overlap = 0;
-    for (const auto& q : runs_in(r)) {
+    for (const auto& q : runs_of[r]) {
       const int o = std::min(q.second, run.second) - std::max(q.first, run.first) + 1;
       if (o > overlap) overlap = o, best = q;
     }

@@ -63,14 +63,13 @@ namespace {
 
 // The slope surface in the background image: the straight edge parallel to the centre path
 // (within 3°) and one particle radius from it, on the side away from the image top. Edge
-// pixels (Canny) within ±2 px of the predicted surface line are fitted by total least squares;
-// returns false when no such edge exists (plain backdrop, no background model). The angle is
-// signed (SignedAngleDeg).
-bool SlopeLineFromBackground(const Track& track, const Eigen::Vector2d& p0,
+// pixels (`edges`, EdgeMap of the background; empty without one) within ±2 px of the predicted
+// surface line are fitted by total least squares; returns false when no such edge exists (plain
+// backdrop, no background model). The angle is signed (SignedAngleDeg).
+bool SlopeLineFromBackground(const cv::Mat& edges, const Eigen::Vector2d& p0,
                              const Eigen::Vector2d& u, double radius_px, double* angle_deg,
                              double* angle_u_deg) {
-  if (track.background.empty()) return false;
-  const cv::Mat edges = EdgeMap(track.background);
+  if (edges.empty()) return false;
   Eigen::Vector2d nrm(-u.y(), u.x());
   if (nrm.y() < 0) nrm = -nrm;  // towards larger image y: below the path
   std::vector<Eigen::Vector2d> pts;
@@ -137,8 +136,9 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
   RollSummary out;
   // Angles are read against the scene's level line when it has one (a rolled camera tilts the
   // slope and the level alike), else against the image's rows.
+  const cv::Mat edges = track.background.empty() ? cv::Mat() : EdgeMap(track.background);
   double level = 0;
-  if (!track.background.empty() && FindLevelLine(EdgeMap(track.background), &level)) {
+  if (!edges.empty() && FindLevelLine(edges, &level)) {
     out.level_deg = level;
     out.level_source = "scene";
   }
@@ -149,7 +149,7 @@ RollSummary MeasureRoll(const Track& track, const RollOptions& opt, const std::s
   out.slope_track_deg = track_deg;
   double line_deg = 0, line_u = 0;
   const double r_px = 0.5 * opt.diameter_mm / opt.mm_per_px;
-  if (SlopeLineFromBackground(track, Eigen::Vector2d(xx[0], yy[0]), u, r_px, &line_deg, &line_u))
+  if (SlopeLineFromBackground(edges, Eigen::Vector2d(xx[0], yy[0]), u, r_px, &line_deg, &line_u))
     out.slope_line_deg = line_deg = std::abs(line_deg - level);
   if (opt.slope_deg > 0) {
     out.slope_deg = opt.slope_deg;

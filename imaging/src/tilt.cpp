@@ -145,7 +145,7 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
     throw InputError(media, fmt::format("--fps must be > 0 (got {})", fps));
   auto reader = MediaReader::Open(media);
   TiltSummary out;
-  cv::Mat f;
+  cv::Mat f, below_level;  // below_level: the base under the level line, found in frame 0
   int i = 0;
   double range = 0, centre_row = 0;
   while (reader->Next(f)) {
@@ -155,15 +155,18 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
     // The scene's level line, when the first frame shows one (a fixed base across the frame,
     // else the angles read against the image's rows); the base below it is backdrop to the
     // plane's segmentation.
-    if (i == 0 && FindLevelLine(EdgeMap(f), &out.level_deg, &centre_row))
+    if (i == 0 && FindLevelLine(EdgeMap(f), &out.level_deg, &centre_row)) {
       out.level_source = "scene";
-    if (out.level_source == "scene") {
-      std::vector<float> v(f.begin<float>(), f.end<float>());
-      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
       const double t = std::tan(out.level_deg / kDegPerRad), cc = 0.5 * (f.cols - 1);
+      below_level = cv::Mat::zeros(f.size(), CV_8U);
       for (int r = 0; r < f.rows; ++r)
         for (int c = 0; c < f.cols; ++c)
-          if (r > centre_row - (c - cc) * t - 2) f.at<float>(r, c) = v[v.size() / 2];
+          if (r > centre_row - (c - cc) * t - 2) below_level.at<uint8_t>(r, c) = 255;
+    }
+    if (!below_level.empty()) {
+      std::vector<float> v(f.begin<float>(), f.end<float>());
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      f.setTo(v[v.size() / 2], below_level);
     }
     const FrameMeasure m = MeasureFrame(f);
     out.t_s.push_back(i / fps);
