@@ -2,6 +2,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 
+#include "burdencal/constants.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/scenarios.h"
 #include "burdencal/sim/step_restitution.h"
@@ -346,5 +347,40 @@ TEST_CASE("viscous rolling torque: a roll follows v = (A / lambda)(1 - exp(-lamb
     INFO("c " << c << ": v(" << t << ") = " << v << ", expected " << expected);
     // Measured agreement 3e-4 (EPSD2's start-up transient); c = 2 slows it by 24 %.
     CHECK(v == Approx(expected).epsilon(0.005));
+  }
+}
+
+TEST_CASE("SJKR cohesion from the card: a resting sphere sinks to the Hertz-plus-cohesion balance",
+          "[physics]") {
+  // A pellet at rest on the steel plate: (4/3) E* sqrt(R) d^(3/2) = m g + k pi (2 R d) (Hertz,
+  // and LIGGGHTS's sjkr F = k A with the contact area A = pi 2 R* d of a sphere on a plane,
+  // R* = R). The card's cohesion energy density k alone turns the piece on.
+  const double r = 0.007;
+  for (const double k : {0.0, 2e5}) {
+    nlohmann::json j = test::PelletSteelCard(0.3, 0.5, 0.1);
+    j["pairs"]["steel-pellet"]["cohesion_energy_density_jm3"] = k;
+    const MaterialCard card = MaterialCard::FromJson(j, "cohesion-card");
+    World w(card, FineSimOptions());
+    PlaneWall bottom;
+    bottom.material = 1;
+    w.AddPlane(bottom);
+    w.AddSphere({Vec3(0, 0, r), Vec3::Zero(), Vec3::Zero(), r, 0});
+    w.Advance(0.05);
+    const double y_star = 1 / ((1 - 0.24 * 0.24) / 5e7 + (1 - 0.3 * 0.3) / 2e11);
+    const double mg = 3990 * 4.0 / 3 * kPi * r * r * r * kG;
+    auto balance = [&](double d) {
+      return 4.0 / 3 * y_star * std::sqrt(r) * std::pow(d, 1.5) - k * kPi * 2 * r * d - mg;
+    };
+    double lo = 1e-9, hi = 1e-3;  // bisection on the monotone part (balance(lo) < 0 < balance(hi))
+    for (int i = 0; i < 200; ++i) (balance(0.5 * (lo + hi)) > 0 ? hi : lo) = 0.5 * (lo + hi);
+    const double expected = 0.5 * (lo + hi), overlap = r - w.x(0).z();
+    INFO("k " << k << ": overlap " << overlap << " m, balance " << expected << " m");
+    CHECK(overlap == Approx(expected).epsilon(0.005));
+    CHECK(std::abs(w.v(0).z()) < 1e-4);
+    if (k > 0) {
+      // Without the cohesion term the Hertz balance alone is 40 % shallower.
+      const double hertz = std::pow(mg / (4.0 / 3 * y_star * std::sqrt(r)), 2.0 / 3);
+      CHECK(overlap > 1.4 * hertz);
+    }
   }
 }

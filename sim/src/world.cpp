@@ -85,9 +85,13 @@ World::World(const MaterialCard& card, const SimOptions& options)
   // The extensions cost nothing where no pair or material uses them.
   for (int a = 0; a < card.material_count(); ++a) {
     use_drag_ = use_drag_ || card.material(a).air_drag_per_m > 0;
-    for (int b = 0; b < card.material_count(); ++b)
+    for (int b = 0; b < card.material_count(); ++b) {
       use_rolling_viscous_ =
           use_rolling_viscous_ || (table_.has(a, b) && table_(a, b).rolling_damping > 0);
+      // A card's cohesion energy density is a statement that the pair is cohesive (LIGGGHTS's
+      // cohesionEnergyDensity with `cohesion sjkr`): it acts without a separate switch.
+      use_cohesion_ = use_cohesion_ || (table_.has(a, b) && table_(a, b).cohesion > 0);
+    }
   }
 }
 
