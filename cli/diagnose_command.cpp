@@ -10,8 +10,10 @@
 
 #include "burdencal/calib/diagnosis.h"
 #include "burdencal/datasets/lab.h"
+#include "burdencal/imaging/session.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
+#include "fit_commands.h"
 
 namespace burdencal::cli {
 
@@ -27,14 +29,20 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
   cmd->add_option("--threads", a.threads, "clips measured in parallel")->capture_default_str();
   cmd->add_flag("--json", a.json, "print diagnosis.json to stdout instead of the report");
   cmd->add_flag("--quiet", a.quiet, "no progress lines on stderr");
+  cmd->add_option("--db", a.db, "heap fit: run database (default OUT/fit/runs.h5)");
+  cmd->add_option("--budget", a.budget, "heap fit: DEM heap runs it may use")
+      ->capture_default_str();
+  cmd->add_option("--seeds", a.seeds, "heap fit: seeds of the DEM verification")
+      ->capture_default_str();
   return cmd;
 }
 
 namespace {
 calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string& out, int threads,
-                                  bool progress) {
+                                  bool progress, const json& fit) {
   calib::DiagnoseOptions o;
   o.threads = threads;
+  o.fit = fit;
   if (progress) o.progress = [](const std::string& line) { std::cerr << line << "\n"; };
   std::string err;
   if (!o.IsValid(&err)) throw InputError("diagnose", err);
@@ -44,10 +52,26 @@ calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string&
   io::WriteJsonAtomic(fs::path(out) / "card.json", d.card);
   return d;
 }
+
+// Step 1 for heaps: a session whose manifest describes the materials a DEM heap needs and
+// holds heap photos is calibrated first (the fit of `burdencal fit`, reusing the database).
+json HeapFit(const DiagnoseArgs& a) {
+  if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
+  const json manifest = io::ReadJsonFile(fs::path(a.session) / "manifest.json");
+  bool heaps = false;
+  if (manifest.contains("experiments") && manifest["experiments"].is_array())
+    for (const auto& e : manifest["experiments"])
+      heaps |= e.is_object() && e.value("type", "") == "heap";
+  if (!heaps || !manifest.contains("materials")) return nullptr;
+  const json measured = imaging::RunSession(a.session);
+  return FitStage(a.session, measured, (fs::path(a.out) / "fit").string(), a.db, a.budget,
+                  a.threads, a.seeds)
+      .fit;
+}
 }  // namespace
 
 void RunDiagnose(const DiagnoseArgs& a) {
-  const calib::Diagnosis d = DiagnoseAndWrite(a.session, a.out, a.threads, !a.quiet);
+  const calib::Diagnosis d = DiagnoseAndWrite(a.session, a.out, a.threads, !a.quiet, HeapFit(a));
   if (a.json)
     std::cout << d.ToJson().dump(2) << "\n";
   else
@@ -55,9 +79,10 @@ void RunDiagnose(const DiagnoseArgs& a) {
               << " and card.json\n";
 }
 
-json RunDiagnoseStage(const std::string& session, const std::string& out, int threads) {
+json RunDiagnoseStage(const std::string& session, const std::string& out, int threads,
+                      const json& fit) {
   const fs::path dir = fs::path(out) / "diagnosis";
-  const calib::Diagnosis d = DiagnoseAndWrite(session, dir.string(), threads, false);
+  const calib::Diagnosis d = DiagnoseAndWrite(session, dir.string(), threads, false, fit);
   std::cout << d.BriefReport();
   return {{"verdict", d.verdict},
           {"cause", d.cause.empty() ? json(nullptr) : json(d.cause)},

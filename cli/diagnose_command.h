@@ -1,6 +1,8 @@
 // `burdencal diagnose SESSION --out DIR`: the discrepancy diagnosis of a lab session (issue #12,
 // calib/diagnosis.h, docs/cli.md). Writes DIR/diagnosis.json and DIR/card.json (the measured
-// card extended by the diagnosed cause); exit 0 whatever the verdict, 2 for bad input.
+// card extended by the diagnosed cause); exit 0 whatever the verdict, 2 for bad input. A session
+// with heaps and materials is first calibrated (`burdencal fit` into DIR/fit/, with --db,
+// --budget, --seeds), and its heaps are tested against our DEM at the fitted card.
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -13,13 +15,17 @@ struct DiagnoseArgs {
   std::string session, out;
   int threads = 2;
   bool json = false, quiet = false;
+  std::string db;  // the fit's run database (default DIR/fit/runs.h5)
+  int budget = 40, seeds = 3;
 };
 CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a);
 void RunDiagnose(const DiagnoseArgs& a);
 
 // The diagnosis stage of `burdencal run`: writes OUT/diagnosis/ and returns what results.json
-// records (verdict, cause, confounded_with); prints the verdict.
-nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& out, int threads);
+// records (verdict, cause, confounded_with); prints the verdict. `fit` is the fit stage's
+// fit.json (null: the session has no heap calibration and its heaps are not tested).
+nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& out, int threads,
+                                const nlohmann::json& fit);
 
 // `burdencal bench diagnose`: virtual sessions with a hidden effect picked by each seed
 // (`hidden: random`), each diagnosed; writes OUT/benchmark.json (per seed, the confusion

@@ -487,7 +487,8 @@ int main(int argc, char** argv) {
       // The diagnosis stage: what the base model gets wrong in the session's clips. A session
       // too thin for it is recorded (with what it would need), not an error of the run.
       try {
-        results["diagnosis"] = burdencal::cli::RunDiagnoseStage(run_session, run_out, run_threads);
+        results["diagnosis"] = burdencal::cli::RunDiagnoseStage(run_session, run_out, run_threads,
+                                                                fit ? fit->fit : json());
       } catch (const InputError& e) {
         results["diagnosis"] = {{"skipped", e.what()}};
         std::cout << "diagnosis: skipped (" << e.what() << ")\n";

@@ -130,12 +130,18 @@ inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<dou
 
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
 // (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
+// `hidden_pairs` (pair → values) is merged into the hidden card's pairs, `known` into the
+// manifest's known values.
 inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos,
                                              int n, const nlohmann::json& fit_block,
-                                             bool liggghts = false) {
+                                             bool liggghts = false,
+                                             const nlohmann::json& hidden_pairs = nullptr,
+                                             const nlohmann::json& known = nullptr) {
   const auto dir = ScratchDir(name);
   nlohmann::json card = PelletSteelCard(0.42, 0.4, 0.2);
   card["pairs"]["pellet-pellet"]["rolling_friction"] = mu_r;
+  if (!hidden_pairs.is_null())
+    for (const auto& [pair, v] : hidden_pairs.items()) card["pairs"][pair].update(v);
   const sim::MaterialCard hidden = sim::MaterialCard::FromJson(card, "hidden");
   nlohmann::json exps = nlohmann::json::array();
   for (int k = 0; k < photos; ++k) {
@@ -185,6 +191,8 @@ inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_
          {{"static_friction", 0.4}, {"rolling_friction", 0.2}, {"restitution", 0.42}}}}},
       {"experiments", exps}};
   if (!fit_block.is_null()) manifest["fit"] = fit_block;
+  if (!known.is_null())
+    for (const auto& [pair, v] : known.items()) manifest["known"][pair].update(v);
   std::ofstream(dir / "manifest.json") << manifest.dump(1);
   return dir;
 }

@@ -382,6 +382,14 @@ TEST_CASE(
   // the drag repeat by repeat).
   CHECK(results["diagnosis"]["verdict"] == "adequate");
   CHECK(std::filesystem::exists(out / "diagnosis" / "diagnosis.json"));
+  // Its heap side: every heap photo against our DEM at the fitted card (the sinter fit's
+  // verification, the pellet heap's validation), none beyond its noise.
+  const json dg = json::parse(test::Slurp(out / "diagnosis" / "diagnosis.json"));
+  REQUIRE(dg["evidence"]["heaps"].size() == 4);
+  for (const auto& h : dg["evidence"]["heaps"]) {
+    INFO(h.dump());
+    CHECK(std::abs(h["z"].get<double>()) < 3);
+  }
   CHECK(r.out.find("diagnosis: adequate") != std::string::npos);
   // The export and validate stages: the fitted card for LIGGGHTS, then run in it on 2 ranks
   // with the same 2 fillings as our DEM, every heap photo read by the same operator.

@@ -201,3 +201,131 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
   CHECK(card["pairs"]["pellet-pellet"]["restitution"].get<double>() ==
         Approx(drop["cor_first"].get<double>()).margin(0.002));
 }
+
+namespace {
+// A fit.json section for one heap condition: the DEM's seeds and views, the photos' readings.
+json DemHeap(double mean, double se, double view_sd, double view_u, int seeds) {
+  return {{"n_seeds", seeds},
+          {"angle_deg_mean", mean},
+          {"angle_deg_se", se},
+          {"angle_deg_sd", se * std::sqrt(seeds)},
+          {"view_angle_sd_deg", view_sd},
+          {"view_angle_u_deg", view_u}};
+}
+json Photos(const std::string& material, const std::vector<std::string>& ids,
+            const std::vector<double>& a, const std::vector<double>& u) {
+  return {{"experiment", {{"id", ids[0]}, {"material", material}}},
+          {"photos", ids},
+          {"photos_angle_deg", a},
+          {"photos_angle_u_deg", u}};
+}
+}  // namespace
+
+TEST_CASE("diagnose: heap photos against the DEM at the card, chi2 per group", "[unit]") {
+  // Fitted sinter (one free parameter, three photos) and a validating pellet heap.
+  json fit = {{"params", {{"sinter-sinter.rolling_friction", {{"value", 0.4}}}}},
+              {"targets",
+               {{"heap/s-1", Photos("sinter", {"heap/s-1", "heap/s-2", "heap/s-3"},
+                                    {31.0, 32.0, 29.0}, {1.0, 2.0, 1.0})}}},
+              {"verified", {{"heap/s-1", DemHeap(30.5, 0.3, 1.2, 1.5, 3)}}},
+              {"validation", json::object()}};
+  json pellet = DemHeap(24.0, 0.4, 1.0, 0.5, 3);
+  pellet.update(Photos("pellet", {"heap/p-1"}, {33.0}, {1.2}));
+  fit["validation"]["heap/p-1"] = pellet;
+  std::vector<std::string> skipped;
+  const auto groups = calib::CheckHeaps(fit, 1e-3, "fit.json", &skipped);
+  REQUIRE(groups.size() == 2);
+  CHECK(skipped.empty());
+  const auto& s = groups[0].group == "fitted" ? groups[0] : groups[1];
+  const auto& p = groups[0].group == "fitted" ? groups[1] : groups[0];
+  REQUIRE(s.photos.size() == 3);
+  CHECK(s.dof == 2);  // three photos, one free parameter
+  // sigma^2 = view_sd^2 + max(0, u^2 - view_u^2) + se^2: 1.44 + {0, 1.75, 0} + 0.09.
+  const double z1 = 0.5 / std::sqrt(1.53), z2 = 1.5 / std::sqrt(3.28), z3 = -1.5 / std::sqrt(1.53);
+  CHECK(s.photos[0].z == Approx(z1).epsilon(1e-12));
+  CHECK(s.photos[1].z == Approx(z2).epsilon(1e-12));
+  CHECK(s.photos[2].z == Approx(z3).epsilon(1e-12));
+  CHECK(s.chi2 == Approx(z1 * z1 + z2 * z2 + z3 * z3).epsilon(1e-12));
+  CHECK_FALSE(s.fails);
+  // The pellet heap: 9 deg above its DEM with sigma^2 = 1 + (1.44 - 0.25) + 0.16.
+  REQUIRE(p.photos.size() == 1);
+  CHECK(p.group == "validation:pellet");
+  CHECK(p.dof == 1);
+  CHECK(p.photos[0].z == Approx(9.0 / std::sqrt(2.35)).epsilon(1e-12));
+  CHECK(p.p < 1e-6);
+  CHECK(p.fails);
+  // 1.5 sigma is no discrepancy; a DEM of one seed has no spread and is left out, named.
+  fit["validation"]["heap/p-1"]["photos_angle_deg"] = {24.0 + 1.5 * std::sqrt(2.35)};
+  fit["verified"]["heap/s-1"]["n_seeds"] = 1;
+  skipped.clear();
+  const auto g2 = calib::CheckHeaps(fit, 1e-3, "fit.json", &skipped);
+  REQUIRE(g2.size() == 1);
+  CHECK(g2[0].chi2 == Approx(2.25).epsilon(1e-12));
+  CHECK(g2[0].p == Approx(0.1336).margin(2e-3));  // chi2(1) upper tail at 2.25
+  CHECK_FALSE(g2[0].fails);
+  REQUIRE(skipped.size() == 1);
+  CHECK(skipped[0].find("heap/s-1") != std::string::npos);
+  // Readings that do not match the photo list name the file and the field.
+  fit["validation"]["heap/p-1"]["photos_angle_u_deg"] = json::array();
+  CHECK_THROWS_WITH(calib::CheckHeaps(fit, 1e-3, "fit.json"),
+                    Catch::Contains("fit.json") && Catch::Contains("photos_angle_u_deg"));
+}
+
+TEST_CASE("diagnose: the chi2 tail against tabulated quantiles", "[unit]") {
+  // Upper 5 % and 0.1 % points of chi2(k) (Abramowitz and Stegun 1964, Table 26.8).
+  const std::vector<std::tuple<int, double, double>> table = {
+      {1, 3.841, 0.05},   {2, 5.991, 0.05},  {3, 7.815, 0.05},  {4, 9.488, 0.05},
+      {10, 18.307, 0.05}, {1, 10.828, 1e-3}, {5, 20.515, 1e-3}, {30, 59.703, 1e-3}};
+  for (const auto& [k, x, p] : table) {
+    INFO("k = " << k << ", chi2 = " << x);
+    CHECK(calib::Chi2UpperTail(x, k) == Approx(p).epsilon(2e-3));
+  }
+  CHECK(calib::Chi2UpperTail(0.0, 3) == 1.0);
+  CHECK(calib::Chi2UpperTail(5.0, 0) == 1.0);
+}
+
+TEST_CASE(
+    "diagnose: heaps of a hidden cohesion are a discrepancy, heaps of the card's own physics "
+    "adequate",
+    "[physics][calib]") {
+  // Two photos (side views of our DEM's heaps, 500 pellets) of a session whose card is complete
+  // (mu_r known: nothing to fit, the heaps validate it). Hidden: an SJKR cohesion energy density
+  // of 1 MJ/m^3 between pellets (LIGGGHTS's cohesion sjkr), which raises a 500-pellet heap from
+  // ~12.7 to ~18 deg. The card knows nothing of it.
+  const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
+  for (const bool cohesive : {true, false}) {
+    const json hidden =
+        cohesive ? json{{"pellet-pellet", {{"cohesion_energy_density_jm3", 1e6}}}} : json();
+    const auto dir = test::MakeHeapSession(cohesive ? "diag-heap-coh" : "diag-heap-ctl", 0.2, 2,
+                                           500, nullptr, false, hidden, known);
+    const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
+                                " --quiet --threads 2");
+    INFO(r.out << r.err);
+    REQUIRE(r.exit_code == 0);
+    const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
+    REQUIRE(d["evidence"]["heaps"].size() == 2);
+    json group;
+    for (const auto& q : d["evidence"]["base_chi2"])
+      if (q["quantity"] == "heap_angle") group = q;
+    REQUIRE(group["group"] == "validation:pellet");
+    CHECK(group["dof"] == 2);
+    INFO(d["evidence"].dump());
+    if (cohesive) {
+      // Every photo stands above the cohesionless DEM beyond its noise; no heap candidate can
+      // be tested on one heap size, so the cause is not forced onto a name.
+      for (const auto& h : d["evidence"]["heaps"]) CHECK(h["z"].get<double>() > 3);
+      CHECK(group["fails"] == true);
+      CHECK(d["verdict"] == "discrepancy");
+      CHECK(d["cause"] == "unexplained");
+      CHECK(d["separating_experiment"].get<std::string>().find("heaps of two sizes") !=
+            std::string::npos);
+      CHECK(r.out.find("the DEM does not reproduce them") != std::string::npos);
+    } else {
+      for (const auto& h : d["evidence"]["heaps"]) CHECK(std::abs(h["z"].get<double>()) < 3);
+      CHECK(group["fails"] == false);
+      CHECK(d["verdict"] == "adequate");
+      CHECK(d["cause"].is_null());
+    }
+    CHECK(fs::exists(dir / "out" / "fit" / "fit.json"));
+  }
+}

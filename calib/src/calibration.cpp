@@ -257,10 +257,15 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       validating.push_back(&h);
   }
   for (const auto* h : fitted)
-    s.targets[h->id] = {
-        {"angle_deg", h->angle_deg},           {"angle_u_deg", h->angle_u_deg},
-        {"angle_left_deg", h->angle_left_deg}, {"angle_right_deg", h->angle_right_deg},
-        {"profile", h->profile.ToJson()},      {"photos", h->repeat_ids}};
+    s.targets[h->id] = {{"angle_deg", h->angle_deg},
+                        {"angle_u_deg", h->angle_u_deg},
+                        {"angle_left_deg", h->angle_left_deg},
+                        {"angle_right_deg", h->angle_right_deg},
+                        {"profile", h->profile.ToJson()},
+                        {"photos", h->repeat_ids},
+                        {"photos_angle_deg", h->repeat_angle_deg},
+                        {"photos_angle_u_deg", h->repeat_angle_u_deg},
+                        {"experiment", h->ExperimentJson()}};
   auto finish = [&](const Eigen::VectorXd& values) {
     s.card = p.CardAt(values);
     s.card["provenance"] = p.provenance;
@@ -269,12 +274,18 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   // Runs `verify_seeds` heaps of `h` at `values`; fills the verified entry.
   auto verify = [&](const HeapExperiment& h, const Eigen::VectorXd& values, uint64_t seed0,
                     const char* stage) {
-    std::vector<double> a;
+    std::vector<double> a, views, views_u;
     std::vector<std::vector<double>> prof;
     for (int j = 0; j < o.verify_seeds; ++j) {
       const RunRecord r = runner.Run(h, values, seed0 + j, stage);
       if (!r.ok()) continue;
       a.push_back(r.observables["angle_deg"]);
+      for (const auto& w : r.observables.value("views", json::array()))
+        if (w.contains("angle_deg") && w["angle_deg"].is_number()) {
+          views.push_back(w["angle_deg"]);
+          if (w.contains("angle_u_deg") && w["angle_u_deg"].is_number())
+            views_u.push_back(w["angle_u_deg"]);
+        }
       std::vector<double> hv;
       for (const auto& v : r.observables["profile"]["h_mm"])
         hv.push_back(v.is_number() ? v.get<double>() : NAN);
@@ -296,6 +307,18 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       mean_prof.h_mm.push_back(n ? sum / n : NAN);
     }
     const double rms = ProfileRmsMm(mean_prof, h.profile);
+    // One photo is one view of one filling: its spread about the mean is that of single views
+    // over seeds and azimuths (seed and view noise), which the diagnosis's heap test needs.
+    double vm = 0, vss = 0;
+    for (double x : views) vm += x / views.size();
+    for (double x : views) vss += (x - vm) * (x - vm);
+    if (views.size() >= 2)
+      v["view_angle_sd_deg"] = std::sqrt(vss / (views.size() - 1)), v["n_views"] = views.size();
+    // The views' own regression u (root mean square): the part of that spread the operator
+    // adds, which a photo's own u replaces.
+    double uu = 0;
+    for (double x : views_u) uu += x * x / views_u.size();
+    if (!views_u.empty()) v["view_angle_u_deg"] = std::sqrt(uu);
     v.update({{"angle_deg_mean", m},
               {"angle_deg_sd", sd},
               {"angle_deg_se", sd / std::sqrt(a.size())},
@@ -309,6 +332,10 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     for (const auto* h : validating) {
       json v = verify(*h, values, 5000, "validation");
       v["angle_measured_deg"] = h->angle_deg;
+      v["experiment"] = h->ExperimentJson();
+      v["photos"] = h->repeat_ids;
+      v["photos_angle_deg"] = h->repeat_angle_deg;
+      v["photos_angle_u_deg"] = h->repeat_angle_u_deg;
       s.validation[h->id] = v;
     }
   };

@@ -43,6 +43,23 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
   return true;
 }
 
+// Abramowitz and Stegun 1964, 26.4.4 and 26.4.5 (exact for integer k):
+// with h = χ²/2, Q = e^−h Σ_{i<k/2} h^i / i! for even k, and
+// Q = erfc(√h) + e^−h Σ_{j=1}^{(k−1)/2} h^(j−½) / Γ(j+½) for odd k.
+double Chi2UpperTail(double chi2, int k) {
+  if (k <= 0 || chi2 <= 0) return 1.0;
+  const double h = chi2 / 2;
+  if (k % 2 == 0) {
+    double term = std::exp(-h), q = term;
+    for (int i = 1; i < k / 2; ++i) q += (term *= h / i);
+    return q;
+  }
+  double q = std::erfc(std::sqrt(h));
+  double term = std::sqrt(h) * std::exp(-h) * 2 / std::sqrt(kPi);  // j = 1: Γ(3/2) = √π / 2
+  for (int j = 1; j <= (k - 1) / 2; ++j) q += term, term *= h / (j + 0.5);
+  return q;
+}
+
 namespace {
 
 constexpr const char* kCor = "restitution";         // y = log e, x = log(v_in / 1 m/s)
@@ -93,6 +110,14 @@ const CauseInfo& Cause(const std::string& name) {
   for (const auto& c : Causes())
     if (name == c.name) return c;
   throw std::logic_error("unknown cause " + name);
+}
+
+// What would inform the heap-side causes, for a heap the base model cannot reproduce.
+std::string HeapCausesNeed() {
+  std::vector<std::string> v;
+  for (const char* c : {"cohesion", "shape", "size_distribution", "wall_friction"})
+    v.push_back(fmt::format("{} ({})", Cause(c).separating, c));
+  return fmt::format("{}", fmt::join(v, "; "));
 }
 
 // One linear model: a column per parameter, a feature per observation (0 when the column does
@@ -183,15 +208,6 @@ double Chi2(const LinearModel& m, const FitResult& fit,
     c += r * r;
   }
   return c;
-}
-
-// Upper tail of χ²(k) by the Wilson–Hilferty cube-root normal approximation (Johnson, Kotz
-// and Balakrishnan 1994, §18.5), adequate at the 1e-3 level for k >= 1.
-double Chi2UpperTail(double chi2, int k) {
-  if (k <= 0) return 1.0;
-  const double a = 2.0 / (9.0 * k);
-  const double z = (std::cbrt(chi2 / k) - (1 - a)) / std::sqrt(a);
-  return 0.5 * std::erfc(z / std::sqrt(2.0));
 }
 
 struct Clip {
@@ -369,6 +385,89 @@ imaging::Track TrackOf(const std::vector<sim::Sample>& samples, double mm_per_px
 }
 }  // namespace
 
+json HeapPhotoCheck::ToJson() const {
+  return {{"photo", photo},
+          {"condition", condition},
+          {"material", material},
+          {"fitted", fitted},
+          {"angle_deg", angle_deg},
+          {"angle_u_deg", angle_u_deg},
+          {"dem_angle_deg", dem_angle_deg},
+          {"dem_se_deg", dem_se_deg},
+          {"dem_seeds", dem_seeds},
+          {"view_sd_deg", view_sd_deg},
+          {"view_u_deg", view_u_deg},
+          {"sigma_deg", sigma_deg},
+          {"z", z}};
+}
+
+std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const std::string& file,
+                                       std::vector<std::string>* skipped) {
+  auto number = [&](const json& j, const char* key, const std::string& where) {
+    if (!j.contains(key) || !j[key].is_number())
+      throw InputError(file, fmt::format("{}: field '{}' missing or not a number", where, key));
+    return j[key].get<double>();
+  };
+  std::map<std::string, HeapGroupCheck> groups;
+  auto add = [&](const std::string& id, const json& dem, const json& photos, bool fitted) {
+    const std::string where = fmt::format("{}.{}", fitted ? "verified" : "validation", id);
+    if (dem.value("n_seeds", 0) < 2) {
+      if (skipped) skipped->push_back(fmt::format("{}: fewer than 2 DEM seeds", id));
+      return;
+    }
+    const std::string material = photos.at("experiment").at("material");
+    HeapGroupCheck& g = groups[fitted ? "fitted" : "validation:" + material];
+    g.group = fitted ? "fitted" : "validation:" + material;
+    g.material =
+        fitted ? (g.material.empty() || g.material == material ? material : "several") : material;
+    const json ids = photos.value("photos", json::array({id}));
+    const json a = photos.value("photos_angle_deg", json::array());
+    const json u = photos.value("photos_angle_u_deg", json::array());
+    if (a.size() != ids.size() || u.size() != ids.size())
+      throw InputError(file, fmt::format("{}: 'photos_angle_deg' and 'photos_angle_u_deg' must "
+                                         "list one reading per photo",
+                                         where));
+    for (size_t k = 0; k < ids.size(); ++k) {
+      HeapPhotoCheck c;
+      c.photo = ids[k], c.condition = id, c.material = material, c.fitted = fitted;
+      c.angle_deg = a[k], c.angle_u_deg = u[k];
+      c.dem_angle_deg = number(dem, "angle_deg_mean", where);
+      c.dem_se_deg = number(dem, "angle_deg_se", where);
+      c.dem_seeds = dem["n_seeds"];
+      // Older fit.json files lack the single views' spread: the seed spread of the 4-view mean
+      // stands in (smaller, so the test errs toward a discrepancy, never toward hiding one).
+      c.view_sd_deg = dem.contains("view_angle_sd_deg") ? dem["view_angle_sd_deg"].get<double>()
+                                                        : number(dem, "angle_deg_sd", where);
+      // The views' spread already holds the operator's regression noise on rendered views
+      // (view_angle_u_deg); the photo adds only what its own u exceeds it by.
+      c.view_u_deg = dem.value("view_angle_u_deg", 0.0);
+      const double extra =
+          std::max(0.0, c.angle_u_deg * c.angle_u_deg - c.view_u_deg * c.view_u_deg);
+      c.sigma_deg = std::sqrt(c.view_sd_deg * c.view_sd_deg + extra + c.dem_se_deg * c.dem_se_deg);
+      c.z = (c.angle_deg - c.dem_angle_deg) / c.sigma_deg;
+      g.chi2 += c.z * c.z;
+      g.photos.push_back(c);
+    }
+  };
+  auto object = [&](const char* key) {  // fit.json leaves an empty section null
+    return fit.contains(key) && fit[key].is_object() ? fit[key] : json::object();
+  };
+  const json targets = object("targets"), verified = object("verified"),
+             validation = object("validation");
+  for (const auto& [id, dem] : verified.items())
+    if (targets.contains(id)) add(id, dem, targets[id], true);
+  for (const auto& [id, dem] : validation.items()) add(id, dem, dem, false);
+  std::vector<HeapGroupCheck> out;
+  const int free = static_cast<int>(object("params").size());
+  for (auto& [name, g] : groups) {
+    g.dof = static_cast<int>(g.photos.size()) - (g.group == "fitted" ? free : 0);
+    g.p = Chi2UpperTail(g.chi2, g.dof);
+    g.fails = g.dof > 0 && g.p < adequacy_p;
+    out.push_back(g);
+  }
+  return out;
+}
+
 json Candidate::ToJson() const {
   json j = {{"name", name},
             {"quantities", quantities},
@@ -421,6 +520,15 @@ std::string Diagnosis::BriefReport() const {
     s += fmt::format("  {:32s} gain {:+6.1f} % ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, 100 * k.gain,
                      k.gain_sigma, k.criterion, k.significant ? "  significant" : "");
   }
+  if (evidence.contains("base_chi2"))
+    for (const auto& q : evidence["base_chi2"])
+      if (q.value("quantity", "") == "heap_angle")
+        s += fmt::format("  heaps {:<20} chi2 {:.1f} on {} dof (p = {:.2g}){}\n",
+                         q["group"].get<std::string>(), q["chi2"].get<double>(),
+                         q["dof"].get<int>(), q["p"].get<double>(),
+                         q["fails"].get<bool>() ? "  the DEM does not reproduce them" : "");
+  if (evidence.contains("heap_discrepancies"))
+    for (const auto& h : evidence["heap_discrepancies"]) s += "    " + h.get<std::string>() + "\n";
   if (!separating_experiment.is_null())
     s += "  would separate: " + separating_experiment.get<std::string>() + "\n";
   if (verification.contains("chi2_base"))
@@ -534,6 +642,35 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                           {"p", p},
                           {"fails", fails}});
     }
+  // The heaps against our DEM at the calibrated card.
+  std::vector<HeapGroupCheck> heap_checks;
+  if (!opt.fit.is_null()) {
+    std::vector<std::string> skipped;
+    heap_checks = CheckHeaps(opt.fit, opt.adequacy_p, "fit.json", &skipped);
+    json photos = json::array(), unexplained = json::array();
+    for (const auto& g : heap_checks) {
+      json ids = json::array();
+      for (const auto& c : g.photos) photos.push_back(c.ToJson()), ids.push_back(c.photo);
+      adequacy.push_back({{"pair", g.material},
+                          {"quantity", "heap_angle"},
+                          {"group", g.group},
+                          {"experiments", ids},
+                          {"n", g.photos.size()},
+                          {"chi2", g.chi2},
+                          {"dof", g.dof},
+                          {"p", g.p},
+                          {"fails", g.fails}});
+      base_fails |= g.fails;
+      if (g.fails)
+        for (const auto& c : g.photos)
+          if (std::abs(c.z) > 3)
+            unexplained.push_back(fmt::format("{}: photo {:.2f}°, DEM {:.2f}° (z {:+.1f})", c.photo,
+                                              c.angle_deg, c.dem_angle_deg, c.z));
+    }
+    d.evidence["heaps"] = photos;
+    if (!skipped.empty()) d.evidence["heaps_skipped"] = skipped;
+    if (!unexplained.empty()) d.evidence["heap_discrepancies"] = unexplained;
+  }
   d.evidence["base_chi2"] = adequacy;
 
   // Candidates per pair (a pair's name is added when the session has several).
@@ -623,13 +760,15 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   for (const char* heap_cause : {"cohesion", "shape", "size_distribution", "wall_friction"}) {
     Candidate c;
     c.name = heap_cause;
-    c.reason = fmt::format("needs {}; the heap-side diagnosis (DEM heaps) is not built yet",
-                           Cause(heap_cause).needs);
+    c.reason = fmt::format(
+        "needs {}; the heap-side candidates (DEM heaps with the extension) "
+        "are not built yet",
+        Cause(heap_cause).needs);
     d.candidates.push_back(c);
   }
   bool any_informed = false;
   for (const auto& c : d.candidates) any_informed |= c.informed;
-  if (!any_informed) {
+  if (!any_informed && heap_checks.empty()) {
     std::vector<std::string> needs;
     for (const auto& c : Causes()) needs.push_back(fmt::format("{} ({})", c.needs, c.name));
     throw InputError(mf, fmt::format("too thin to diagnose: no candidate can be tested; it needs "
@@ -671,6 +810,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
     } else if (base_fails) {
       d.verdict = "discrepancy";
       d.cause = "unexplained";
+      if (d.evidence.contains("heap_discrepancies")) d.separating_experiment = HeapCausesNeed();
     } else {
       d.verdict = "adequate";
     }

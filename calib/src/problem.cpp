@@ -240,6 +240,7 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       h.error = err.what();
     }
     h.repeat_ids = {h.id};
+    h.repeat_angle_deg = {h.angle_deg}, h.repeat_angle_u_deg = {h.angle_u_deg};
     // A repeat of an earlier condition joins it.
     HeapExperiment* same = nullptr;
     for (auto& q : p.heaps) {
@@ -264,6 +265,8 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
           std::isfinite(hb) ? mix(same->profile.h_mm[b], hb) : same->profile.h_mm[b];
     }
     same->repeat_ids.push_back(h.id);
+    same->repeat_angle_deg.push_back(h.angle_deg);
+    same->repeat_angle_u_deg.push_back(h.angle_u_deg);
   }
 
   // Free parameters.

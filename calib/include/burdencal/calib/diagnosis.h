@@ -18,8 +18,12 @@
 // per datum is ≥ `min_sigma` (3) standard errors of its own spread, and the Bayesian information
 // criterion falls by ≥ `min_bic` (10). Two significant candidates whose held-out errors on the
 // union of their observables differ by less than `min_sigma` standard errors are confounded.
-// Heap-side causes (cohesion, shape, size distribution, wall friction) need DEM heaps and are
-// listed as not informed until that half exists.
+// Heaps: given the heap calibration's result (`fit`, fit.json), every heap photo is tested
+// against our DEM's heaps of its experiment at the calibrated card (CheckHeaps); a heap the
+// model cannot reproduce is a discrepancy even when every clip fits. The heap-side causes
+// (cohesion, shape, size distribution, wall friction) need DEM heaps with each extension and
+// are listed as not informed until that half exists, so such a discrepancy is `unexplained`,
+// with the experiments that would inform them.
 #pragma once
 
 #include <functional>
@@ -36,6 +40,9 @@ struct DiagnoseOptions {
   double min_bic = 10;       // ... and the BIC reduction on all data
   double adequacy_p = 1e-3;  // base χ² of a quantity below this p-value is a discrepancy
   std::function<void(const std::string&)> progress;  // one line per measured clip
+  // The heap calibration of the session (fit.json: targets, verified, validation); null: the
+  // heaps are not tested.
+  nlohmann::json fit = nullptr;
   bool IsValid(std::string* error) const;
 };
 
@@ -80,6 +87,41 @@ struct Diagnosis {
   nlohmann::json ToJson() const;
   std::string BriefReport() const;
 };
+
+// One heap photo against our DEM's heaps of its experiment at the calibrated card: the mean of
+// the fit's verification runs (fitted heaps) or validation runs (the others). The photo is one
+// view of one filling, so its noise is the spread of single side views over seeds and azimuths
+// (view_sd, which holds the operator's own noise on a rendered view, view_u) ⊕ what the photo's
+// regression u exceeds view_u by ⊕ the standard error of the DEM's mean:
+// σ² = view_sd² + max(0, u² − view_u²) + se².
+struct HeapPhotoCheck {
+  std::string photo, condition, material;  // condition: the fit's heap (one experiment)
+  bool fitted = false;                     // a free parameter was fitted to it
+  double angle_deg = 0, angle_u_deg = 0;   // the photo's reading
+  double dem_angle_deg = 0, dem_se_deg = 0, view_sd_deg = 0, view_u_deg = 0;
+  int dem_seeds = 0;
+  double sigma_deg = 0, z = 0;  // z = (photo − DEM) / sigma
+  nlohmann::json ToJson() const;
+};
+
+// χ² of a group of photos: the fitted heaps together (dof = photos − free parameters), each
+// validating material apart (dof = photos).
+struct HeapGroupCheck {
+  std::string group, material;  // group: "fitted" or "validation:MATERIAL"
+  std::vector<HeapPhotoCheck> photos;
+  double chi2 = 0, p = 1;
+  int dof = 0;
+  bool fails = false;  // p < adequacy_p
+};
+
+// P(χ²(k) > chi2), exact for integer k; 1 for k <= 0.
+double Chi2UpperTail(double chi2, int k);
+
+// The heap checks of a fit.json; a heap whose DEM has fewer than 2 seeds is left out and named
+// in `skipped`. InputError naming `file` when fit.json lacks a field it needs.
+std::vector<HeapGroupCheck> CheckHeaps(const nlohmann::json& fit, double adequacy_p,
+                                       const std::string& file,
+                                       std::vector<std::string>* skipped = nullptr);
 
 // Measures and diagnoses the session. InputError (exit 2) for a bad manifest or a session too
 // thin to inform any candidate (the message lists what would be needed).

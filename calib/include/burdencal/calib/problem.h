@@ -54,6 +54,8 @@ struct HeapExperiment {
   // (runs are keyed by the first id); the target is their mean angle and mean profile, and
   // `angle_u_deg` the root-mean-square of their own uncertainties.
   std::vector<std::string> repeat_ids;
+  // Each photo's own reading (aligned with repeat_ids): the diagnosis tests photo by photo.
+  std::vector<double> repeat_angle_deg, repeat_angle_u_deg;
   nlohmann::json ExperimentJson() const;  // geometry and count: part of a run's inputs
 };
 
