@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "burdencal/constants.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/imaging/heap.h"
@@ -28,7 +29,7 @@ std::pair<nlohmann::json, imaging::HeapSummary> RolledHeap(double angle, int see
   const auto truth = datasets::SynthHeap(spec, dir.string());
   imaging::HeapOptions o;
   o.mm_per_px = 0.5;
-  return {spec, imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o)};
+  return {truth, imaging::MeasureHeap((dir / truth["media"].get<std::string>()).string(), o)};
 }
 }  // namespace
 
@@ -108,10 +109,22 @@ void ExpectWithinHalfDegree(const nlohmann::json& extra, const char* what) {
       CHECK(std::abs(s.angle_deg - angle) <= 0.5);
       CHECK(s.table_angle_deg == Approx(spec["camera"]["rotation_deg"].get<double>()).margin(0.1));
       CHECK(s.polarity == spec.value("polarity", "dark"));  // auto found the heap's class
-      // A neck only where a funnel rests on the apex, and there just below the outlet.
+      // A neck only where a funnel rests on the apex, and there in the band where the
+      // generator's silhouette is the heap's tip, narrower than the outlet: from r_out tan(angle)
+      // below the outlet (where the cone is as wide as the outlet) up to the outlet, within
+      // 2 px (1 mm, the anti-aliased edge).
       const bool on_apex = spec.contains("funnel") && spec["funnel"].value("gap_m", 0.01) == 0;
       CHECK((s.funnel_neck_px > 0) == on_apex);
-      if (on_apex) CHECK(s.funnel_neck_px * 0.5 >= 0.85 * 120);
+      if (on_apex) {
+        const double outlet_mm = 1000 * spec["funnel_outlet_height_m"].get<double>();
+        const double r_out_mm = 500 * spec["funnel"].value("outlet_diameter_m", 0.03);
+        const double band_mm = r_out_mm * std::tan(angle * kPi / 180);
+        const double neck_mm = s.funnel_neck_px * 0.5;
+        INFO("neck at " << neck_mm << " mm, outlet at " << outlet_mm << " mm, band " << band_mm
+                        << " mm");
+        CHECK(neck_mm >= outlet_mm - band_mm - 1.0);
+        CHECK(neck_mm <= outlet_mm + 1.0);
+      }
     }
   }
 }

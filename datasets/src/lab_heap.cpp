@@ -209,6 +209,7 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   }
   // The funnel, lifted `gap_m` above the apex, and its stand (a rod on a foot plate beside the
   // heap, an arm to the funnel), of dark steel.
+  double funnel_outlet_px = -1;  // the outlet's height above the table (truth)
   if (spec.contains("funnel")) {
     const auto& f = spec.at("funnel");
     if (!f.is_object()) throw InputError(file, "field 'funnel' must be an object");
@@ -223,6 +224,7 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
     for (int c = 0; c < W; ++c)
       if (z[c] > top_z) top_z = z[c], apex_c = c;
     const double y_out = y_table - top_z - gap, y_top = y_out - fh;
+    funnel_outlet_px = top_z + gap;
     const std::vector<cv::Point> cone = {
         {static_cast<int>(apex_c - r_out), static_cast<int>(y_out)},
         {static_cast<int>(apex_c + r_out), static_cast<int>(y_out)},
@@ -298,6 +300,7 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
   truth["height_m"] = H;
   truth["particle_diameter_m"] = d;
   truth["apex_round_fraction"] = apex_frac;
+  if (funnel_outlet_px >= 0) truth["funnel_outlet_height_m"] = funnel_outlet_px / px_per_m;
   truth["foot_round_fraction"] = foot_frac;
   truth["strays"] = n_strays;
   truth["strays_diameter_m"] = ds;
