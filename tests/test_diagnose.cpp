@@ -76,10 +76,10 @@ void CheckNamed(const std::string& cause, int seed) {
   const json& v = d.verification;
   REQUIRE(v.is_object());
   CHECK(v["cause"] == cause);
-  if (cause == "air_drag" || cause == "rolling_damping") {
+  if (cause == "air_drag" || cause == "rolling_damping" || cause == "kinetic_friction") {
     REQUIRE(v.contains("chi2_extended"));
     const double n = v["n"].get<double>();
-    CHECK(n >= 4);
+    CHECK(n >= (cause == "kinetic_friction" ? 2 : 4));  // the session films two tilts
     CHECK(v["chi2_base"].get<double>() > n + 3 * std::sqrt(2 * n));
     CHECK(v["chi2_extended"].get<double>() < 0.3 * v["chi2_base"].get<double>());
   } else {

@@ -384,3 +384,47 @@ TEST_CASE("SJKR cohesion from the card: a resting sphere sinks to the Hertz-plus
     }
   }
 }
+
+TEST_CASE("kinetic friction: a slipping pellet is held at mu_k, a sticking one at mu_s",
+          "[physics]") {
+  // A pellet glued to its plate (no rolling) on a steel incline at 30 deg, tan 30 = 0.577
+  // between mu_k = 0.5 and mu_s = 0.65. At rest it sticks; launched down the slope it keeps
+  // slipping and accelerates at g (sin - mu_k cos) = +0.657 m/s^2, where Coulomb's single
+  // limit (mu_k = mu_s) decelerates it at g (sin - mu_s cos) = -0.615 m/s^2.
+  const double r = 0.007, th = 30 * kPi / 180;
+  const Vec3 n(std::sin(th), 0, std::cos(th)), down(std::cos(th), 0, -std::sin(th));
+  auto slide = [&](double mu_k, double v0, double* v_end) {
+    nlohmann::json j = test::PelletSteelCard(0.3, 0.65, 0.1);
+    j["pairs"]["steel-pellet"]["kinetic_friction"] = mu_k;
+    const MaterialCard card = MaterialCard::FromJson(j, "mu-k-card");
+    World w(card, FineSimOptions());
+    PlaneWall plane;
+    plane.normal = n;
+    plane.material = 1;
+    w.AddPlane(plane);
+    SphereSpec s;
+    s.x = r * n, s.v = v0 * down, s.radius = r, s.lock_rotation = true;
+    w.AddSphere(s);
+    w.Advance(0.05);  // seated on the plane
+    const double v1 = w.v(0).dot(down);
+    w.Advance(0.15);
+    *v_end = w.v(0).dot(down);
+    return (*v_end - v1) / 0.15;
+  };
+  double v_end = 0;
+  for (const double mu_k : {0.5, 0.65}) {
+    const double a = slide(mu_k, 0.3, &v_end);
+    const double expected = kG * (std::sin(th) - mu_k * std::cos(th));
+    INFO("mu_k " << mu_k << ": a " << a << " m/s^2, expected " << expected);
+    CHECK(a == Approx(expected).epsilon(0.01));
+    CHECK(v_end > 0.15);  // still slipping after 0.2 s
+  }
+  // From rest it sticks: the slip needs mu_s.
+  slide(0.5, 0.0, &v_end);
+  CHECK(std::abs(v_end) < 1e-4);
+  // mu_k above mu_s is refused, naming the field.
+  nlohmann::json bad = test::PelletSteelCard(0.3, 0.65, 0.1);
+  bad["pairs"]["steel-pellet"]["kinetic_friction"] = 0.7;
+  CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "bad-card"),
+                    Catch::Contains("bad-card") && Catch::Contains("kinetic_friction"));
+}

@@ -5,6 +5,7 @@
 #include <fmt/ranges.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -299,7 +300,24 @@ void MeasureClip(Clip& c) {
   } else if (c.type == "tilt") {
     const imaging::TiltSummary s = imaging::MeasureTilt(c.media, e["fps"].get<double>(), {});
     add(kMuS, s.mu_s, s.mu_s_u);
-    c.summary = {{"mu_s", s.mu_s}, {"mu_s_u", s.mu_s_u}};
+    // The slide's scatter before the onset (1.4826 MAD of the first tenth of the frames): the
+    // DEM rerun's series gets as much (see TrackOf).
+    std::vector<double> early;
+    for (size_t k = 0; k < s.slide_px.size() / 10; ++k)
+      if (std::isfinite(s.slide_px[k])) early.push_back(s.slide_px[k]);
+    double noise_px = 0;
+    if (early.size() >= 3) {
+      std::vector<double> dev(early);
+      std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
+      const double med = dev[dev.size() / 2];
+      for (auto& x : dev) x = std::abs(x - med);
+      std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
+      noise_px = 1.4826 * dev[dev.size() / 2];
+    }
+    c.summary = {{"mu_s", s.mu_s},
+                 {"mu_s_u", s.mu_s_u},
+                 {"tilt_rate_deg_s", s.tilt_rate_deg_s},
+                 {"noise_px", noise_px}};
     if (e.contains("mm_per_px")) {
       // The slide runs down the plane (negative along it): a₀ = g (μs − μk) cos θ₀.
       const double scale = e["mm_per_px"].get<double>() / 1000.0 /
@@ -867,7 +885,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
           {"law", "z'' = -g - k |v| v: k (1/m)"}};
     } else if (chosen->name == "kinetic_friction") {
       const double mus = d.card["pairs"][pair].value(kMuS, 0.0);
-      put("kinetic_friction", mus - p["static_minus_kinetic"]["value"].get<double>(),
+      // The card's rule (0 <= mu_k <= mu_s, sim/card.h): a slide faster than mu_s allows
+      // cannot come from friction above mu_s.
+      put("kinetic_friction",
+          std::clamp(mus - p["static_minus_kinetic"]["value"].get<double>(), 0.0, mus),
           p["static_minus_kinetic"]["u"], "sliding friction below sticking: mu_k");
     } else if (chosen->name == "rolling_damping") {
       put("rolling_friction", p["rolling_friction"]["value"], p["rolling_friction"]["u"],
@@ -905,7 +926,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                       {"dem_extended", ext},
                       {"sigma", o.sigma}});
     };
-    if (chosen->name == "air_drag" || chosen->name == "rolling_damping") {
+    if (chosen->name == "air_drag" || chosen->name == "rolling_damping" ||
+        chosen->name == "kinetic_friction") {
       for (const auto& c : clips) {
         if (!c.error.empty() || c.pair != pair) continue;
         const json& e = c.entry;
@@ -917,7 +939,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
         // the rolling torques act in flight and in steady rolling, not within the impact.
         so.sim.rayleigh_fraction = 0.05;
         so.sample_fps = e["fps"].get<double>();
-        const double mmpx = e["mm_per_px"].get<double>();
+        const double mmpx = e.value("mm_per_px", 0.0);  // a tilt may lack it (no Δμ then)
+        if (!(mmpx > 0)) continue;
         auto measured = [&](const char* q) -> const Observation* {
           for (const auto& o : d.observations)
             if (o.experiment == c.id && o.quantity == q) return &o;
@@ -969,6 +992,36 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
           }
           if (const auto* o = measured(kDecel)) compare(*o, lam[0], lam[1], kDecel);
           if (const auto* o = measured(kMuR)) compare(*o, mur[0], mur[1], kMuR);
+        } else if (chosen->name == "kinetic_friction" && c.type == "tilt") {
+          // The plate glued to the plane from 3° below the onset at the clip's tilt rate, its
+          // slide sampled at the clip's frame rate for 0.5 s after the onset and read by the
+          // tilt's own onset and hinge fits (imaging::AnalyzeTiltSeries).
+          const double mus = pv.value(kMuS, 0.5);
+          ext["pairs"][pair]["kinetic_friction"] =
+              std::clamp(pv.value("kinetic_friction", mus), 0.0, mus);
+          const double rate = std::abs(c.summary.value("tilt_rate_deg_s", 2.0));
+          const double start = std::atan(mus) * kDegPerRad - 3;
+          std::mt19937_64 rng(20261217);
+          std::normal_distribution<double> jitter(0.0,
+                                                  std::max(c.summary.value("noise_px", 0.0), 1e-6));
+          double dmu[2];
+          for (int v = 0; v < 2; ++v) {
+            const sim::MaterialCard card = sim::MaterialCard::FromJson(v ? ext : base, "dem");
+            so.material = card.MaterialIndex(mat, "dem");
+            so.surface = card.MaterialIndex(pair.substr(pair.find('-') + 1), "dem");
+            const sim::TiltResult r = sim::SimulateTilt(card, so, start, rate, 80, 0.5);
+            imaging::TiltSummary ts;
+            for (size_t k = 0; k < r.trajectory.size(); ++k) {
+              ts.t_s.push_back(r.trajectory[k].t_s);
+              ts.angle_deg.push_back(r.plane_deg[k]);
+              // SimulateTilt's s runs up the plane, as the tilt operator's.
+              ts.slide_px.push_back(r.slide_m[k] * 1000 / mmpx + jitter(rng));
+            }
+            imaging::AnalyzeTiltSeries(&ts, so.sample_fps, {}, "dem tilt");
+            dmu[v] = -ts.onset_accel_px_s2 * mmpx / 1000 /
+                     (kStandardGravity * std::cos(ts.onset_angle_deg / kDegPerRad));
+          }
+          if (const auto* o = measured(kDmu)) compare(*o, dmu[0], dmu[1], kDmu);
         }
         if (opt.progress) opt.progress(fmt::format("verified {} in the DEM", c.id));
       }

@@ -181,6 +181,19 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
   // does not tilt them.
   if (out.level_source == "scene")
     for (double& a : out.angle_deg) a -= out.level_deg;
+  AnalyzeTiltSeries(&out, fps, opt, media);
+  return out;
+}
+
+void AnalyzeTiltSeries(TiltSummary* summary, double fps, const TiltOptions& opt,
+                       const std::string& media) {
+  TiltSummary& out = *summary;
+  std::string err;
+  if (!opt.IsValid(&err)) throw InputError(media, err);
+  if (!(fps > 0) || !std::isfinite(fps))
+    throw InputError(media, fmt::format("--fps must be > 0 (got {})", fps));
+  if (out.angle_deg.size() != out.t_s.size() || out.slide_px.size() != out.t_s.size())
+    throw InputError(media, "the tilt series must give an angle and a slide for every time");
   std::vector<double> t, a, s;
   for (size_t k = 0; k < out.t_s.size(); ++k)
     if (std::isfinite(out.angle_deg[k]))
@@ -275,7 +288,6 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
   out.mu_s = std::tan(th);
   out.mu_s_u = out.onset_angle_u_deg / kDegPerRad / std::pow(std::cos(th), 2);
   out.onset_angle_deg = std::abs(out.onset_angle_deg);
-  return out;
 }
 
 }  // namespace burdencal::imaging

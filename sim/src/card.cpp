@@ -125,6 +125,8 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
       PairParameters pp;
       pp.restitution = Get(p, path, "restitution", 0, 1, true, file);
       pp.static_friction = Get(p, path, "static_friction", 0, 10, false, file);
+      pp.kinetic_friction =
+          Get(p, path, "kinetic_friction", 0, pp.static_friction, false, file, &pp.static_friction);
       const double zero = 0;
       pp.rolling_friction = Get(p, path, "rolling_friction", 0, 10, false, file, &zero);
       pp.cohesion_energy_density_jm3 =

@@ -29,6 +29,7 @@ PairTable::PairTable(const MaterialCard& card, double youngs_scale) : n_(card.ma
         const PairParameters& p = card.Pair(a, b);
         c.beta = HertzBeta(p.restitution);
         c.mu_s = p.static_friction;
+        c.mu_k = p.kinetic_friction;
         c.mu_r = p.rolling_friction;
         c.cohesion = p.cohesion_energy_density_jm3;
         c.restitution = p.restitution;
@@ -51,6 +52,7 @@ ContactConstants ContactConstants::From(const PairCoefficients& c, double r_star
   k.gn0 = -2 * kSqrt56 * c.beta * std::sqrt(2 * c.y_star * m_star) * qr;
   k.gt0 = -2 * kSqrt56 * c.beta * std::sqrt(8 * c.g_star * m_star) * qr;
   k.mu_s = c.mu_s;
+  k.mu_k = c.mu_k;
   k.mu_r = c.mu_r;
   k.cohesion_area = c.cohesion * kPi * 2 * r_star;
   k.rolling_viscous = c.rolling_damping * m_star * r_star * r_star;

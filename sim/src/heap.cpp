@@ -176,6 +176,12 @@ uint64_t CardFingerprint(const MaterialCard& card, const ScenarioOptions& o) {
         const PairParameters& p = card.Pair(a, b);
         text += fmt::format(" {:a} {:a} {:a} {:a}", p.restitution, p.static_friction,
                             p.rolling_friction, p.cohesion_energy_density_jm3);
+        // The later pieces only where they act, so the fingerprints of cards without them
+        // stay what they were.
+        if (p.kinetic_friction != p.static_friction)
+          text += fmt::format(" mu_k {:a}", p.kinetic_friction);
+        if (p.rolling_damping_per_s > 0)
+          text += fmt::format(" rolling_damping {:a}", p.rolling_damping_per_s);
       } catch (const InputError&) {
       }
     }

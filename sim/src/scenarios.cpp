@@ -117,7 +117,7 @@ bool SlideOnset::Add(double t, double v) {
 }
 
 TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,
-                        double rate_deg_s, double max_deg) {
+                        double rate_deg_s, double max_deg, double after_onset_s) {
   if (!(rate_deg_s > 0)) throw InputError(card.file(), "tilt rate must be > 0");
   World world(card, o.sim);
   const double r = 0.5 * DiameterOf(card, o);
@@ -145,7 +145,8 @@ TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, doub
   double s_prev = 0;
   bool have_prev = false;
   SlideOnset onset;
-  while (world.time() < t_max) {
+  double t_stop = t_max;
+  while (world.time() < t_stop) {
     const PlaneWall w = world.WallAt(0, world.time());
     const Vec3 dir = w.normal.cross(w.rot_axis).normalized();  // along the plane
     const double s = world.x(0).dot(dir);
@@ -156,9 +157,11 @@ TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, doub
       out.slide_m.push_back(s);
       next_sample += 1.0 / o.sample_fps;
     }
-    if (have_prev && onset.Add(world.time(), std::abs(s - s_prev) / world.dt())) {
+    if (out.onset_angle_deg < 0 && have_prev &&
+        onset.Add(world.time(), std::abs(s - s_prev) / world.dt())) {
       out.onset_angle_deg = start_deg + rate_deg_s * onset.time_s();
-      break;
+      if (!(after_onset_s > 0)) break;
+      t_stop = world.time() + after_onset_s;
     }
     s_prev = s;
     have_prev = true;

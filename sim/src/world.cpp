@@ -478,6 +478,7 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
   ContactHistory h;
   h.shear = {b->shear[0][m], b->shear[1][m], b->shear[2][m]};
   h.rolling = {b->roll[0][m], b->roll[1][m], b->roll[2][m]};
+  h.sliding = b->sliding[m];
   double kt = 0, gt = 0;
   const double fn_hertz = NormalHertz::Calculate(c, s, &kt, &gt);
   const double fn = fn_hertz + on_c * CohesionSjkr::Calculate(c, s);
@@ -491,6 +492,7 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
   const V3 shear = on_t * h.shear, roll = on_r * h.rolling;
   b->shear[0][m] = shear.x, b->shear[1][m] = shear.y, b->shear[2][m] = shear.z;
   b->roll[0][m] = roll.x, b->roll[1][m] = roll.y, b->roll[2][m] = roll.z;
+  b->sliding[m] = on_t * h.sliding;
   b->force[0][m] = force.x, b->force[1][m] = force.y, b->force[2][m] = force.z;
   b->torque_i[0][m] = ti.x, b->torque_i[1][m] = ti.y, b->torque_i[2][m] = ti.z;
   b->torque_j[0][m] = tj.x, b->torque_j[1][m] = tj.y, b->torque_j[2][m] = tj.z;
@@ -516,7 +518,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void World::PairKer
     for (int m = 0; m < count; ++m) {
       ContactConstants c;
       c.kn0 = b->kn0[m], c.gn0 = b->gn0[m], c.kt0 = b->kt0[m], c.gt0 = b->gt0[m];
-      c.mu_s = b->mu_s[m], c.mu_r = b->mu_r[m], c.r_star = b->r_star[m];
+      c.mu_s = b->mu_s[m], c.mu_k = b->mu_k[m], c.mu_r = b->mu_r[m], c.r_star = b->r_star[m];
       c.cohesion_area = b->cohesion_area[m];
       c.rolling_viscous = b->rolling_viscous[m];
       ContactLane(m, c, dt, on_t, on_r, on_c, on_v, b);
@@ -564,6 +566,7 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       }
       b->shear[0][m] = h.shear.x, b->shear[1][m] = h.shear.y, b->shear[2][m] = h.shear.z;
       b->roll[0][m] = h.rolling.x, b->roll[1][m] = h.rolling.y, b->roll[2][m] = h.rolling.z;
+      b->sliding[m] = h.sliding;
       b->ri[m] = pa.r, b->rj[m] = pb.r;
       b->kind[m] = p.constants;
       uniform = uniform && p.constants == b->kind[0];
@@ -574,7 +577,7 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       for (int m = 0; m < count; ++m) {
         const ContactConstants& c = pair_constants_[b->kind[m]];
         b->kn0[m] = c.kn0, b->gn0[m] = c.gn0, b->kt0[m] = c.kt0, b->gt0[m] = c.gt0;
-        b->mu_s[m] = c.mu_s, b->mu_r[m] = c.mu_r, b->r_star[m] = c.r_star;
+        b->mu_s[m] = c.mu_s, b->mu_k[m] = c.mu_k, b->mu_r[m] = c.mu_r, b->r_star[m] = c.r_star;
         b->cohesion_area[m] = c.cohesion_area;
         b->rolling_viscous[m] = c.rolling_viscous;
       }
@@ -588,6 +591,7 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       ContactHistory& h = pair_hist_[k];
       h.shear = {b->shear[0][m], b->shear[1][m], b->shear[2][m]};
       h.rolling = {b->roll[0][m], b->roll[1][m], b->roll[2][m]};
+      h.sliding = b->sliding[m];
       Load& li = load[p.i];
       Load& lj = load[p.j];
       const Vec3 f(b->force[0][m], b->force[1][m], b->force[2][m]);

@@ -13,7 +13,7 @@
 namespace burdencal::sim {
 
 namespace {
-constexpr char kTag[] = "burdencal-world-state/1";
+constexpr char kTag[] = "burdencal-world-state/2";  // 2: contact histories hold `sliding`
 
 class Writer {
  public:

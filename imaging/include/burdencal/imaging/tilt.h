@@ -44,4 +44,11 @@ struct TiltSummary {
 
 TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions& options);
 
+// The fits of MeasureTilt on a series already read: `summary`'s t_s, angle_deg (against the
+// level) and slide_px (along the plane, up the slope positive; NaN where not measured), at
+// `fps`, fill the rest. A simulated tilt is read this way, by the same onset and hinge fits as
+// a clip. InputError naming `media` as MeasureTilt's.
+void AnalyzeTiltSeries(TiltSummary* summary, double fps, const TiltOptions& options,
+                       const std::string& media);
+
 }  // namespace burdencal::imaging

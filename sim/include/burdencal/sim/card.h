@@ -41,6 +41,9 @@ struct Material {
 struct PairParameters {
   double restitution = 0.5;
   double static_friction = 0.5;
+  // Sliding friction, μk ≤ μs: a contact that slips is held at μk Fn until it sticks again,
+  // and must reach μs Fn to slip anew (issue #12's kinetic_friction). Defaults to μs.
+  double kinetic_friction = 0.5;
   double rolling_friction = 0.0;
   double cohesion_energy_density_jm3 = 0.0;  // LIGGGHTS sjkr k; 0 = off
   // A viscous rolling torque beside EPSD2, M = −c m* R*² ω_r (1/s; LIGGGHTS epsd3's damping

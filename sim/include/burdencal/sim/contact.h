@@ -34,7 +34,7 @@ using Vec3 = Eigen::Vector3d;
 // Constants of one material pair, built once.
 struct PairCoefficients {
   double y_star = 0, g_star = 0, beta = 0;
-  double mu_s = 0, mu_r = 0, cohesion = 0;
+  double mu_s = 0, mu_k = 0, mu_r = 0, cohesion = 0;
   double restitution = 0;
   double rolling_damping = 0;  // c (1/s)
 };
@@ -59,8 +59,8 @@ class PairTable {
 struct ContactConstants {
   double r_star = 0;
   double kn0 = 0, gn0 = 0, kt0 = 0, gt0 = 0;
-  double mu_s = 0, mu_r = 0, cohesion_area = 0;  // cohesion_area = k_c·2πR*
-  double rolling_viscous = 0;                    // η = c m* R*² (N m s)
+  double mu_s = 0, mu_k = 0, mu_r = 0, cohesion_area = 0;  // cohesion_area = k_c·2πR*
+  double rolling_viscous = 0;                              // η = c m* R*² (N m s)
   static ContactConstants From(const PairCoefficients& c, double r_star, double m_star);
 };
 
@@ -86,8 +86,9 @@ inline Vec3 ToVec3(const V3& v) { return Vec3(v.x, v.y, v.z); }
 
 // Per-contact state: named history slots (LIGGGHTS style), reset when the contact ends.
 struct ContactHistory {
-  V3 shear;    // tangential spring elongation δₜ (m)
-  V3 rolling;  // EPSD2 rolling torque (N m)
+  V3 shear;            // tangential spring elongation δₜ (m)
+  V3 rolling;          // EPSD2 rolling torque (N m)
+  double sliding = 0;  // 1 while the tangential spring slips (held at μk), else 0
 };
 
 // Geometry and kinematics of one contact, filled by the caller.
@@ -144,13 +145,18 @@ struct TangentialHistory {
     ProjectKeepingLength(h.shear, s.n);
     h.shear = h.shear + dt * s.vt;
     const V3 spring = -kt * h.shear;
-    const double cap = c.mu_s * std::max(fn, 0.0);
+    const double fn_pos = std::max(fn, 0.0);
+    const double cap_k = c.mu_k * fn_pos;
+    // A sticking contact slips at μs Fn; a slipping one keeps slipping while its spring
+    // exceeds μk Fn (static above kinetic friction; with μk = μs, Coulomb's single limit).
+    const double limit = h.sliding > 0.5 ? cap_k : c.mu_s * fn_pos;
     const double f2 = Dot(spring, spring);
-    // Coulomb (Eq. 13): beyond the friction limit the spring is truncated to it; sliding, no
-    // damping.
-    const bool slide = f2 > cap * cap;
-    const double ratio = cap / std::sqrt(f2);  // used only when sliding (then f2 > 0)
+    // Coulomb (Eq. 13): beyond the limit the spring is truncated to the sliding force μk Fn;
+    // sliding, no damping.
+    const bool slide = f2 > limit * limit;
+    const double ratio = cap_k / std::sqrt(f2);  // used only when sliding (then f2 > 0)
     h.shear = Select(slide, ratio * h.shear, h.shear);
+    h.sliding = slide ? 1.0 : 0.0;
     return Select(slide, ratio * spring, spring - gamma_t * s.vt);
   }
 };

@@ -69,8 +69,9 @@ struct TiltResult {
   double dt_s = 0;
   long steps = 0;
 };
+// Stops at the onset, or `after_onset_s` later (the slide sampled, as a clip films it).
 TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,
-                        double rate_deg_s, double max_deg = 80);
+                        double rate_deg_s, double max_deg = 80, double after_onset_s = 0);
 
 // The instant sliding starts on a tilting plane, from the speed along the plane. With μk = μs
 // the speed grows as (t − t₀)² after onset, so t₀ is back-extrapolated from the first instants

@@ -207,8 +207,9 @@ class World {
     using Column = double[kSize];
     alignas(64) Column d[3], dv[3], wi[3], wj[3], ri, rj;
     alignas(64) int kind[kSize];  // index into pair_constants_
-    alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_r, r_star, cohesion_area, rolling_viscous;
-    alignas(64) Column shear[3], roll[3];
+    alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_k, mu_r, r_star, cohesion_area;
+    alignas(64) Column rolling_viscous;
+    alignas(64) Column shear[3], roll[3], sliding;
     alignas(64) Column force[3], torque_i[3], torque_j[3];
   };
   // The contact laws (contact.h) for the block's first count contacts, with the constants
