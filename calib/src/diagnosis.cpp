@@ -317,6 +317,7 @@ void MeasureClip(Clip& c) {
     c.summary = {{"mu_s", s.mu_s},
                  {"mu_s_u", s.mu_s_u},
                  {"tilt_rate_deg_s", s.tilt_rate_deg_s},
+                 {"start_deg", s.onset_angle_deg - std::abs(s.tilt_rate_deg_s) * s.onset_t_s},
                  {"noise_px", noise_px}};
     if (e.contains("mm_per_px")) {
       // The slide runs down the plane (negative along it): a₀ = g (μs − μk) cos θ₀.
@@ -993,14 +994,19 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
           if (const auto* o = measured(kDecel)) compare(*o, lam[0], lam[1], kDecel);
           if (const auto* o = measured(kMuR)) compare(*o, mur[0], mur[1], kMuR);
         } else if (chosen->name == "kinetic_friction" && c.type == "tilt") {
-          // The plate glued to the plane from 3° below the onset at the clip's tilt rate, its
-          // slide sampled at the clip's frame rate for 0.5 s after the onset and read by the
-          // tilt's own onset and hinge fits (imaging::AnalyzeTiltSeries).
+          // The plate glued to the plane from the clip's first angle (or lower, below) at its
+          // tilt rate, its slide sampled at the clip's frame rate for 0.5 s after the onset and
+          // read by the tilt's own onset and hinge fits (imaging::AnalyzeTiltSeries).
           const double mus = pv.value(kMuS, 0.5);
           ext["pairs"][pair]["kinetic_friction"] =
               std::clamp(pv.value("kinetic_friction", mus), 0.0, mus);
           const double rate = std::abs(c.summary.value("tilt_rate_deg_s", 2.0));
-          const double start = std::atan(mus) * kDegPerRad - 3;
+          // Seated below atan(μk) − 2°: the plate is set down on the plane, and a contact that
+          // slips while it seats above atan(μk) would go on slipping (as a plate dropped on a
+          // steep plane does).
+          const double mu_k = ext["pairs"][pair]["kinetic_friction"].get<double>();
+          const double start =
+              std::min(c.summary.value("start_deg", 90.0), std::atan(mu_k) * kDegPerRad - 2);
           std::mt19937_64 rng(20261217);
           std::normal_distribution<double> jitter(0.0,
                                                   std::max(c.summary.value("noise_px", 0.0), 1e-6));

@@ -69,7 +69,9 @@ struct TiltResult {
   double dt_s = 0;
   long steps = 0;
 };
-// Stops at the onset, or `after_onset_s` later (the slide sampled, as a clip films it).
+// Stops at the onset, or `after_onset_s` later (the slide sampled, as a clip films it). The
+// plate is set down on the plane at start_deg: with μk < μs, start below atan(μk), or a slip
+// while it seats goes on as a slide.
 TiltResult SimulateTilt(const MaterialCard& card, const ScenarioOptions& o, double start_deg,
                         double rate_deg_s, double max_deg = 80, double after_onset_s = 0);
 
