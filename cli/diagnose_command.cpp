@@ -63,10 +63,17 @@ json HeapFit(const DiagnoseArgs& a) {
     for (const auto& e : manifest["experiments"])
       heaps |= e.is_object() && e.value("type", "") == "heap";
   if (!heaps || !manifest.contains("materials")) return nullptr;
-  const json measured = imaging::RunSession(a.session);
-  return FitStage(a.session, measured, (fs::path(a.out) / "fit").string(), a.db, a.budget,
-                  a.threads, a.seeds)
-      .fit;
+  // A heap fit that cannot run (a photo that cannot be measured, a bad funnel) leaves the
+  // clips' diagnosis standing: the reason is recorded, the heaps are not tested.
+  try {
+    const json measured = imaging::RunSession(a.session);
+    return FitStage(a.session, measured, (fs::path(a.out) / "fit").string(), a.db, a.budget,
+                    a.threads, a.seeds, !a.quiet)
+        .fit;
+  } catch (const InputError& e) {
+    if (!a.quiet) std::cerr << "burdencal: heap fit skipped: " << e.what() << "\n";
+    return {{"error", e.what()}};
+  }
 }
 }  // namespace
 

@@ -56,7 +56,8 @@ json CardScope(const calib::CalibrationProblem& problem, const json& measured) {
 }  // namespace
 
 FitStageResult FitStage(const std::string& session, const json& measured, const std::string& out,
-                        const std::string& db_arg, int budget, int threads, int seeds) {
+                        const std::string& db_arg, int budget, int threads, int seeds,
+                        bool progress) {
   calib::FitOptions o;
   o.budget = budget, o.threads = threads, o.verify_seeds = seeds;
   o.scratch = (fs::path(out) / ".runs").string();
@@ -78,7 +79,8 @@ FitStageResult FitStage(const std::string& session, const json& measured, const 
     }
   }
   calib::RunDatabase db(db_path, problem.Fingerprint());
-  o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
+  if (progress)
+    o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
   fs::create_directories(out);
   FitStageResult r{calib::Calibrate(problem, db, o), json()};
   r.fit = r.summary.ToJson();

@@ -24,9 +24,10 @@ struct FitStageResult {
   calib::FitSummary summary;
   nlohmann::json fit;  // fit.json
 };
+// `progress`: the fit's progress lines on stderr (runs done of the budget, best so far, ETA).
 FitStageResult FitStage(const std::string& session, const nlohmann::json& measured,
                         const std::string& out, const std::string& db, int budget, int threads,
-                        int seeds);
+                        int seeds, bool progress = true);
 // Returns the exit code: 0 converged | ambiguous, 3 budget_spent, 4 failed.
 int RunFit(const FitArgs& a);
 

@@ -200,6 +200,28 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
   CHECK(card["format"] == "burdencal.card/1");
   CHECK(card["pairs"]["pellet-pellet"]["restitution"].get<double>() ==
         Approx(drop["cor_first"].get<double>()).margin(0.002));
+
+  // With materials and a heap whose photo is missing, the heap fit cannot run: the clips are
+  // still diagnosed, and the evidence says why the heaps were not tested.
+  json m = test::PelletSteelCard(0.42, 0.4, 0.2);
+  const json heap = {{"id", "heap/a"},    {"type", "heap"},       {"media", "no-such/heap.png"},
+                     {"mm_per_px", 1.0},  {"material", "pellet"}, {"surface", "steel"},
+                     {"n_particles", 300}};
+  io::WriteJsonAtomic(thin / "manifest.json",
+                      {{"format", "burdencal.session/1"},
+                       {"materials", m["materials"]},
+                       {"known", {{"pellet-steel", m["pairs"]["steel-pellet"]}}},
+                       {"experiments", {one, two, heap}}});
+  r = test::RunCli(
+      fmt::format("diagnose {} --out {} --quiet", thin.string(), (dir / "o4").string()));
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  CHECK(r.err.empty());  // --quiet: no progress, of the clips or of the fit
+  const json dh = io::ReadJsonFile(dir / "o4" / "diagnosis.json");
+  CHECK(dh["verdict"] == "adequate");
+  REQUIRE(dh["evidence"].contains("heaps_skipped"));
+  CHECK(dh["evidence"]["heaps_skipped"][0].get<std::string>().find("heap fit failed") !=
+        std::string::npos);
 }
 
 namespace {

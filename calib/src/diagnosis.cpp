@@ -663,7 +663,9 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
     }
   // The heaps against our DEM at the calibrated card.
   std::vector<HeapGroupCheck> heap_checks;
-  if (!opt.fit.is_null()) {
+  if (opt.fit.is_object() && opt.fit.contains("error")) {
+    d.evidence["heaps_skipped"] = {"the heap fit failed: " + opt.fit["error"].get<std::string>()};
+  } else if (!opt.fit.is_null()) {
     std::vector<std::string> skipped;
     heap_checks = CheckHeaps(opt.fit, opt.adequacy_p, "fit.json", &skipped);
     json photos = json::array(), unexplained = json::array();

@@ -41,7 +41,7 @@ struct DiagnoseOptions {
   double adequacy_p = 1e-3;  // base χ² of a quantity below this p-value is a discrepancy
   std::function<void(const std::string&)> progress;  // one line per measured clip
   // The heap calibration of the session (fit.json: targets, verified, validation); null: the
-  // heaps are not tested.
+  // heaps are not tested; {"error": why}: the fit could not run (recorded in the evidence).
   nlohmann::json fit = nullptr;
   bool IsValid(std::string* error) const;
 };
