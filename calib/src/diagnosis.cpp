@@ -300,25 +300,12 @@ void MeasureClip(Clip& c) {
   } else if (c.type == "tilt") {
     const imaging::TiltSummary s = imaging::MeasureTilt(c.media, e["fps"].get<double>(), {});
     add(kMuS, s.mu_s, s.mu_s_u);
-    // The slide's scatter before the onset (1.4826 MAD of the first tenth of the frames): the
-    // DEM rerun's series gets as much (see TrackOf).
-    std::vector<double> early;
-    for (size_t k = 0; k < s.slide_px.size() / 10; ++k)
-      if (std::isfinite(s.slide_px[k])) early.push_back(s.slide_px[k]);
-    double noise_px = 0;
-    if (early.size() >= 3) {
-      std::vector<double> dev(early);
-      std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
-      const double med = dev[dev.size() / 2];
-      for (auto& x : dev) x = std::abs(x - med);
-      std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
-      noise_px = 1.4826 * dev[dev.size() / 2];
-    }
+    // The slide's scatter before the onset: the DEM rerun's series gets as much (see TrackOf).
     c.summary = {{"mu_s", s.mu_s},
                  {"mu_s_u", s.mu_s_u},
                  {"tilt_rate_deg_s", s.tilt_rate_deg_s},
                  {"start_deg", s.onset_angle_deg - std::abs(s.tilt_rate_deg_s) * s.onset_t_s},
-                 {"noise_px", noise_px}};
+                 {"noise_px", s.slide_noise_px}};
     if (e.contains("mm_per_px")) {
       // The slide runs down the plane (negative along it): a₀ = g (μs − μk) cos θ₀.
       const double scale = e["mm_per_px"].get<double>() / 1000.0 /

@@ -36,6 +36,7 @@ nlohmann::json TiltSummary::ToJson() const {
           {"onset_t_s", onset_t_s},
           {"onset_t_u_s", onset_t_u_s},
           {"onset_accel_px_s2", onset_accel_px_s2},
+          {"slide_noise_px", slide_noise_px},
           {"onset_accel_u_px_s2", onset_accel_u_px_s2},
           {"tilt_rate_deg_s", tilt_rate_deg_s},
           {"plane_angle_rms_deg", plane_angle_rms_deg},
@@ -216,7 +217,8 @@ void AnalyzeTiltSeries(TiltSummary* summary, double fps, const TiltOptions& opt,
   std::vector<double> dev;
   for (size_t k = 0; k < n0; ++k) dev.push_back(std::abs(s[k] - s_early));
   std::nth_element(dev.begin(), dev.begin() + n0 / 2, dev.end());
-  const double noise = std::max(1.4826 * dev[n0 / 2], 0.02);
+  out.slide_noise_px = 1.4826 * dev[n0 / 2];
+  const double noise = std::max(out.slide_noise_px, 0.02);
   size_t moved = t.size();
   for (size_t k = 0; k < t.size(); ++k)
     if (std::abs(s[k] - s_early) > std::max(8 * noise, 1.0)) {

@@ -31,6 +31,8 @@ struct TiltSummary {
   // fit covariance): 0 when sliding friction equals μs (the drive grows from zero with the
   // angle), g (μs − μk) cos θ₀ when it drops to μk at once. The diagnosis reads it.
   double onset_accel_px_s2 = 0, onset_accel_u_px_s2 = 0;
+  // The slide's scatter before the onset: 1.4826 MAD over the first tenth of the frames (px).
+  double slide_noise_px = 0;
   double plane_angle_rms_deg = 0;  // scatter of per-frame angles about the line fit
   // The scene's level line (the fixed base's edge across the frame) in the first frame,
   // degrees counter-clockwise: the camera's roll. Plane angles are read against it ("scene"),
