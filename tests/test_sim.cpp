@@ -428,3 +428,55 @@ TEST_CASE("kinetic friction: a slipping pellet is held at mu_k, a sticking one a
   CHECK_THROWS_WITH(MaterialCard::FromJson(bad, "bad-card"),
                     Catch::Contains("bad-card") && Catch::Contains("kinetic_friction"));
 }
+
+TEST_CASE("velocity-dependent restitution: each impact rebounds with e (v / 1 m/s)^-p",
+          "[physics]") {
+  // e = 0.6, p = 0.1 (the diagnosis's power law, issue #12): 0.677 at 0.3 m/s, 0.6 at 1 m/s,
+  // 0.538 at 3 m/s — apart by more than the tolerance 0.01 from the constant e, so a piece that
+  // did nothing would fail. Head on at the fine step, on the steel plate and pellet on pellet.
+  const double e0 = 0.6, p = 0.1, r = 0.007;
+  nlohmann::json j = test::PelletSteelCard(e0, 0.5, 0.1);
+  for (const char* pair : {"pellet-pellet", "steel-pellet"})
+    j["pairs"][pair]["restitution_velocity_exponent"] = p;
+  const MaterialCard card = MaterialCard::FromJson(j, "e-v-card");
+  SimOptions so = FineSimOptions();
+  so.gravity = Vec3::Zero();
+  for (const double v : {0.3, 1.0, 3.0}) {
+    const double expected = e0 * std::pow(v, -p);
+    for (const bool wall : {true, false}) {
+      World w(card, so);
+      if (wall) {
+        PlaneWall plate;
+        plate.material = 1;
+        w.AddPlane(plate);
+        w.AddSphere({Vec3(0, 0, r + 1e-4), Vec3(0, 0, -v), Vec3::Zero(), r, 0});
+      } else {
+        w.AddSphere({Vec3(-r - 5e-5, 0, 0), Vec3(v / 2, 0, 0), Vec3::Zero(), r, 0});
+        w.AddSphere({Vec3(r + 5e-5, 0, 0), Vec3(-v / 2, 0, 0), Vec3::Zero(), r, 0});
+      }
+      w.Advance(0.01);
+      REQUIRE(w.contact_count() == 0);
+      const double cor = wall ? w.v(0).z() / v : (w.v(1).x() - w.v(0).x()) / v;
+      INFO("v " << v << (wall ? " on the plate" : " pellet on pellet") << ": COR " << cor
+                << ", law " << expected);
+      CHECK(std::abs(cor - expected) < 0.01);
+    }
+  }
+  // A drop's successive bounces come in slower and rebound livelier, each by the law at its
+  // own impact speed (the contact keeps the damping of its first touch).
+  ScenarioOptions o;
+  o.surface = 1;
+  const DropResult drop = SimulateDrop(card, o, 0.5, 3);
+  REQUIRE(drop.impacts.size() == 3);
+  for (const auto& im : drop.impacts) {
+    INFO("impact at " << im.v_in_mps << " m/s: COR " << im.cor);
+    CHECK(std::abs(im.cor - e0 * std::pow(im.v_in_mps, -p)) < 0.01);
+  }
+  CHECK(drop.impacts[2].cor > drop.impacts[0].cor + 0.03);
+  // The law scales the dashpot: a card without one (e = 1) is refused, naming the field.
+  nlohmann::json bad = test::PelletSteelCard(1.0, 0.5, 0.1);
+  bad["pairs"]["steel-pellet"]["restitution_velocity_exponent"] = p;
+  CHECK_THROWS_WITH(
+      MaterialCard::FromJson(bad, "bad-card"),
+      Catch::Contains("bad-card") && Catch::Contains("restitution_velocity_exponent"));
+}

@@ -132,6 +132,11 @@ MaterialCard MaterialCard::FromJson(const nlohmann::json& j, const std::string& 
       pp.cohesion_energy_density_jm3 =
           Get(p, path, "cohesion_energy_density_jm3", 0, 1e9, false, file, &zero);
       pp.rolling_damping_per_s = Get(p, path, "rolling_damping_per_s", 0, 1e4, false, file, &zero);
+      pp.restitution_velocity_exponent =
+          Get(p, path, "restitution_velocity_exponent", -0.5, 0.5, false, file, &zero);
+      // The law scales the pair's dashpot, so there must be one (e < 1) to scale.
+      if (pp.restitution_velocity_exponent != 0 && !(pp.restitution < 1))
+        throw InputError(file, path + ".restitution_velocity_exponent needs restitution < 1");
       card.pairs_[{std::min(a, b), std::max(a, b)}] = pp;
     }
   }

@@ -1,6 +1,7 @@
 // Contact sub-models: see contact.h.
 #include "burdencal/sim/contact.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "burdencal/sim/step_restitution.h"
@@ -34,6 +35,7 @@ PairTable::PairTable(const MaterialCard& card, double youngs_scale) : n_(card.ma
         c.cohesion = p.cohesion_energy_density_jm3;
         c.restitution = p.restitution;
         c.rolling_damping = p.rolling_damping_per_s;
+        c.velocity_exponent = p.restitution_velocity_exponent;
         set_[a * n_ + b] = true;
       } catch (...) {
         // Pair absent from the card: only an error if a contact of this pair occurs.
@@ -56,7 +58,16 @@ ContactConstants ContactConstants::From(const PairCoefficients& c, double r_star
   k.mu_r = c.mu_r;
   k.cohesion_area = c.cohesion * kPi * 2 * r_star;
   k.rolling_viscous = c.rolling_damping * m_star * r_star * r_star;
+  k.restitution = c.restitution;
+  k.velocity_exponent = c.velocity_exponent;
   return k;
+}
+
+double ContactConstants::ImpactDampingScale(double vn) const {
+  if (velocity_exponent == 0) return 1.0;
+  const double v = std::clamp(std::abs(vn), 0.1, 10.0);
+  const double e = std::clamp(restitution * std::pow(v, -velocity_exponent), 0.01, 0.99);
+  return HertzBeta(e) / HertzBeta(restitution);
 }
 
 bool ContactModelOptions::IsValid(std::string* error) const {

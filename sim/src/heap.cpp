@@ -182,6 +182,8 @@ uint64_t CardFingerprint(const MaterialCard& card, const ScenarioOptions& o) {
           text += fmt::format(" mu_k {:a}", p.kinetic_friction);
         if (p.rolling_damping_per_s > 0)
           text += fmt::format(" rolling_damping {:a}", p.rolling_damping_per_s);
+        if (p.restitution_velocity_exponent != 0)
+          text += fmt::format(" e_exponent {:a}", p.restitution_velocity_exponent);
       } catch (const InputError&) {
       }
     }

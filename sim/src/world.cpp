@@ -42,6 +42,16 @@ bool FarFromFunnel(const FunnelWall& w, const Vec3& x, double reach) {
   return rin > 0 && dx * dx + dy * dy < rin * rin;
 }
 
+// Runs body(tid) on nt threads, or on this one when nt is 1. An OpenMP region costs a team
+// set-up (an allocation and a barrier, some microseconds) even when its `if` clause is false,
+// as much as a whole step of a single-particle scene; so a one-thread world never enters one.
+template <class Body>
+void OnThreads(int nt, const Body& body) {
+  if (nt <= 1) return body(0);
+#pragma omp parallel num_threads(nt)
+  body(ThreadId());
+}
+
 // Thread tid's contiguous share [begin, end) of n items split over nt threads: the shares
 // joined in thread order are 0 … n−1, so per-thread results join into the serial order.
 std::pair<long, long> ThreadShare(long n, int tid, int nt) {
@@ -91,6 +101,8 @@ World::World(const MaterialCard& card, const SimOptions& options)
       // A card's cohesion energy density is a statement that the pair is cohesive (LIGGGHTS's
       // cohesionEnergyDensity with `cohesion sjkr`): it acts without a separate switch.
       use_cohesion_ = use_cohesion_ || (table_.has(a, b) && table_(a, b).cohesion > 0);
+      use_impact_damping_ =
+          use_impact_damping_ || (table_.has(a, b) && table_(a, b).velocity_exponent != 0);
     }
   }
 }
@@ -479,6 +491,7 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
   h.shear = {b->shear[0][m], b->shear[1][m], b->shear[2][m]};
   h.rolling = {b->roll[0][m], b->roll[1][m], b->roll[2][m]};
   h.sliding = b->sliding[m];
+  s.damping = b->damping[m];
   double kt = 0, gt = 0;
   const double fn_hertz = NormalHertz::Calculate(c, s, &kt, &gt);
   const double fn = fn_hertz + on_c * CohesionSjkr::Calculate(c, s);
@@ -557,13 +570,19 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       const Place& pb = place_[p.j];
       const Motion& ma = motion_[p.i];
       const Motion& mb = motion_[p.j];
-      const ContactHistory& h = pair_hist_[k];
+      ContactHistory& h = pair_hist_[k];
       for (int q = 0; q < 3; ++q) {
         b->d[q][m] = pa.x[q] - pb.x[q];
         b->dv[q][m] = ma.v[q] - mb.v[q];
         b->wi[q][m] = ma.w[q];
         b->wj[q][m] = mb.w[q];
       }
+      if (use_impact_damping_ && h.damping == 0) {
+        // First touch: the impact speed along the line of centres (spin adds none for spheres).
+        const Vec3 d = pa.x - pb.x, dv = ma.v - mb.v;
+        h.damping = pair_constants_[p.constants].ImpactDampingScale(dv.dot(d) / d.norm());
+      }
+      b->damping[m] = use_impact_damping_ ? h.damping : 1.0;
       b->shear[0][m] = h.shear.x, b->shear[1][m] = h.shear.y, b->shear[2][m] = h.shear.z;
       b->roll[0][m] = h.rolling.x, b->roll[1][m] = h.rolling.y, b->roll[2][m] = h.rolling.z;
       b->sliding[m] = h.sliding;
@@ -633,6 +652,10 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
   s.vn = vrel.dot(n);
   s.vt = ToV3(vrel - s.vn * n);
   s.w_rel = ToV3(motion_[i].w - w.omega * w.rot_axis);
+  if (use_impact_damping_) {
+    if (h.damping == 0) h.damping = c.ImpactDampingScale(s.vn);
+    s.damping = h.damping;
+  }
   double kt = 0, gt = 0;
   double fn = NormalHertz::Calculate(c, s, &kt, &gt);
   if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
@@ -727,9 +750,9 @@ void World::ComputeForces() {
   int wall_touching = 0;
   // Each thread owns one contiguous range of spheres in every loop, so the loops need no
   // barriers between them.
-#pragma omp parallel num_threads(nt) if (nt > 1) reduction(+ : wall_touching)
-  {
-    const int tid = ThreadId();
+  std::vector<int> wall_touching_of(nt, 0);
+  OnThreads(nt, [&](int tid) {
+    int& wall_touching = wall_touching_of[tid];
     const auto [i0, i1] = ThreadShare(n, tid, nt);
     if (nt > 1) {
       for (int i = i0; i < i1; ++i) {
@@ -763,13 +786,15 @@ void World::ComputeForces() {
       const auto [first, last] = mine(nplanes + k);
       for (auto it = first; it != last; ++it) wall_touching += FunnelContact(k, *it);
     }
-  }
+  });
+  for (int t : wall_touching_of) wall_touching += t;
   wall_contacts_ = wall_touching;
   ClumpForces(nt);
 }
 
 void World::ClumpForces(int nt) {
   const int nc = clump_count();
+  if (nc == 0) return;
 #pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
   for (int k = 0; k < nc; ++k) {
     Clump& c = clumps_[k];
@@ -799,6 +824,7 @@ void FreeRotate(int k, double tau, const Vec3& inertia, Eigen::Quaterniond& q, V
 void World::IntegrateClumpsFirstHalf(int nt) {
   const int nc = clump_count();
   const double h = 0.5 * dt_;
+  if (nc == 0) return;
 #pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
   for (int k = 0; k < nc; ++k) {
     Clump& c = clumps_[k];
@@ -887,15 +913,22 @@ void World::Step() {
     }
     kick_h_ = h;
   }
-  double max_disp2 = 0;
-#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
-  for (int i = 0; i < n; ++i) {
-    const Kick& k = kick_[i];
-    motion_[i].v += k.v * load_[i].f;
-    motion_[i].w += k.w * load_[i].t;
-    place_[i].x += k.x * motion_[i].v;
-    if (track) max_disp2 = std::max(max_disp2, (place_[i].x - x_at_build_[i]).squaredNorm());
-  }
+  // The sphere loops split into contiguous shares (OnThreads); each sphere is updated on its
+  // own, and the largest displacement is a max, so any split gives the same bits.
+  std::vector<double> max_disp2_of(nt, 0.0);
+  OnThreads(nt, [&](int tid) {
+    const auto [i0, i1] = ThreadShare(n, tid, nt);
+    double m = 0;
+    for (long i = i0; i < i1; ++i) {
+      const Kick& k = kick_[i];
+      motion_[i].v += k.v * load_[i].f;
+      motion_[i].w += k.w * load_[i].t;
+      place_[i].x += k.x * motion_[i].v;
+      if (track) m = std::max(m, (place_[i].x - x_at_build_[i]).squaredNorm());
+    }
+    max_disp2_of[tid] = m;
+  });
+  double max_disp2 = *std::max_element(max_disp2_of.begin(), max_disp2_of.end());
   IntegrateClumpsFirstHalf(nt);
   if (track && clump_count() > 0) {
 #pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static) reduction(max : max_disp2)
@@ -906,12 +939,15 @@ void World::Step() {
   if (4 * max_disp2 > skin_ * skin_) dirty_ = true;
   time_ += dt_;
   ComputeForces();
-#pragma omp parallel for num_threads(nt) if (nt > 1) schedule(static)
-  for (int i = 0; i < n; ++i) {
-    motion_[i].v += kick_[i].v * load_[i].f;
-    motion_[i].w += kick_[i].w * load_[i].t;
-  }
+  OnThreads(nt, [&](int tid) {
+    const auto [i0, i1] = ThreadShare(n, tid, nt);
+    for (long i = i0; i < i1; ++i) {
+      motion_[i].v += kick_[i].v * load_[i].f;
+      motion_[i].w += kick_[i].w * load_[i].t;
+    }
+  });
   const int nc = clump_count();
+  if (nc == 0) return;
 #pragma omp parallel for num_threads(nt) if (nt > 1 && nc > 64) schedule(static)
   for (int k = 0; k < nc; ++k) {
     Clump& c = clumps_[k];

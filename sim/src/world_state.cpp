@@ -13,7 +13,7 @@
 namespace burdencal::sim {
 
 namespace {
-constexpr char kTag[] = "burdencal-world-state/2";  // 2: contact histories hold `sliding`
+constexpr char kTag[] = "burdencal-world-state/3";  // 2: histories hold `sliding`, 3: `damping`
 
 class Writer {
  public:

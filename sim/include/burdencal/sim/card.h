@@ -49,6 +49,11 @@ struct PairParameters {
   // A viscous rolling torque beside EPSD2, M = −c m* R*² ω_r (1/s; LIGGGHTS epsd3's damping
   // in a form whose coefficient a roll measures directly); 0 = off (issue #12).
   double rolling_damping_per_s = 0.0;
+  // Velocity-dependent restitution, e(v) = e (v / 1 m/s)^(−p) at a contact's impact speed v
+  // (issue #12's velocity_dependent_restitution; the diagnosis's law, a power-law fit of
+  // Ramírez et al. 1999's viscoelastic 1 − a v^(1/5) over a lab's speed range); 0 = off. See
+  // contact.h for how it acts and where it is held constant.
+  double restitution_velocity_exponent = 0.0;
 };
 
 class MaterialCard {

@@ -15,6 +15,12 @@
 //   SJKR cohesion (off by default): F = k_c·A, A = π(2R*δ) the contact area (LIGGGHTS sjkr).
 //   Viscous rolling (off by default): M = −c m* R*² ω_r beside EPSD2 (issue #12's
 //   rolling_damping; a sphere rolling on a plane decelerates by an extra c v / (1 + I/mr²)).
+//   Velocity-dependent restitution (off by default; issue #12): at first touch a contact
+//   takes e(v) = e (v/1 m/s)^(−p) at its normal impact speed v and keeps, for its whole life,
+//   both dashpots scaled by β(e(v))/β(e) — the continuous impact then rebounds with e(v)
+//   exactly (the scale is that of β, so the step correction made for e is carried over).
+//   v is held to [0.1, 10] m/s and e(v) to [0.01, 0.99]: a contact formed at rest keeps a
+//   dashpot, and the law is not carried beyond speeds a lab drop reaches.
 // The kernels are inline: they run once per contact per step and dominate the engine's time.
 // Every stiffness and damping scales with a power of δ, so a contact needs √δ and δ^¼ only.
 #pragma once
@@ -36,7 +42,8 @@ struct PairCoefficients {
   double y_star = 0, g_star = 0, beta = 0;
   double mu_s = 0, mu_k = 0, mu_r = 0, cohesion = 0;
   double restitution = 0;
-  double rolling_damping = 0;  // c (1/s)
+  double rolling_damping = 0;    // c (1/s)
+  double velocity_exponent = 0;  // p of e(v) = e (v/1 m/s)^(−p); 0: constant e
 };
 
 // Builds the table for every material pair of the card (missing pairs left unset and reported
@@ -61,7 +68,11 @@ struct ContactConstants {
   double kn0 = 0, gn0 = 0, kt0 = 0, gt0 = 0;
   double mu_s = 0, mu_k = 0, mu_r = 0, cohesion_area = 0;  // cohesion_area = k_c·2πR*
   double rolling_viscous = 0;                              // η = c m* R*² (N m s)
+  double restitution = 0, velocity_exponent = 0;           // e and p of e(v); not in kernels
   static ContactConstants From(const PairCoefficients& c, double r_star, double m_star);
+  // The factor on both dashpots of a contact that begins at normal impact speed |vn| (m/s):
+  // β(e(v))/β(e); 1 when p = 0.
+  double ImpactDampingScale(double vn) const;
 };
 
 // A 3-vector of plain doubles for the contact kernels. It holds no SIMD intrinsics (Eigen's
@@ -89,6 +100,7 @@ struct ContactHistory {
   V3 shear;            // tangential spring elongation δₜ (m)
   V3 rolling;          // EPSD2 rolling torque (N m)
   double sliding = 0;  // 1 while the tangential spring slips (held at μk), else 0
+  double damping = 0;  // the dashpots' factor from the impact speed (e(v)); 0: not yet set
 };
 
 // Geometry and kinematics of one contact, filled by the caller.
@@ -100,6 +112,7 @@ struct ContactState {
   double vn = 0;           // relative normal velocity (v_i − v_j)·n
   V3 vt;                   // relative tangential velocity at the contact point
   V3 w_rel;                // ω_i − ω_j
+  double damping = 1;      // factor on both dashpots (ContactHistory::damping; 1: constant e)
 };
 
 // The kernels below are branch-free (choices are blends): they run in vectorised loops.
@@ -127,7 +140,7 @@ struct NormalHertz {
   // limitForce); sets kt and gamma_t for the tangential piece.
   BURDENCAL_LANE static double Calculate(const ContactConstants& c, const ContactState& s,
                                          double* kt, double* gamma_t) {
-    const double q = s.root4_delta;
+    const double q = s.root4_delta * s.damping;
     *kt = c.kt0 * s.sqrt_delta;
     *gamma_t = c.gt0 * q;
     return c.kn0 * s.sqrt_delta * s.delta - c.gn0 * q * s.vn;

@@ -209,7 +209,7 @@ class World {
     alignas(64) int kind[kSize];  // index into pair_constants_
     alignas(64) Column kn0, gn0, kt0, gt0, mu_s, mu_k, mu_r, r_star, cohesion_area;
     alignas(64) Column rolling_viscous;
-    alignas(64) Column shear[3], roll[3], sliding;
+    alignas(64) Column shear[3], roll[3], sliding, damping;
     alignas(64) Column force[3], torque_i[3], torque_j[3];
   };
   // The contact laws (contact.h) for the block's first count contacts, with the constants
@@ -267,6 +267,7 @@ class World {
   bool pairs_checked_ = false;
   bool use_tangential_ = true, use_rolling_ = true, use_cohesion_ = false;
   bool use_rolling_viscous_ = false, use_drag_ = false;  // some pair / material has it
+  bool use_impact_damping_ = false;                      // some pair has e(v)
   double skin_ = 0;
   bool dirty_ = true;
   bool forces_ready_ = false;
