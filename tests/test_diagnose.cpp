@@ -72,19 +72,16 @@ void CheckNamed(const std::string& cause, int seed) {
   for (const auto& other : d.candidates)
     if (other.name != cause) CHECK_FALSE(other.significant);
   // Step 4, our DEM rerun with the base and the extended card, read by the clips' operators:
-  // where the DEM has the piece, the extended run must explain the measured observables.
+  // the DEM has every clip cause's piece, and the extended run must explain the measured
+  // observables the base run misses.
   const json& v = d.verification;
   REQUIRE(v.is_object());
   CHECK(v["cause"] == cause);
-  if (cause == "air_drag" || cause == "rolling_damping" || cause == "kinetic_friction") {
-    REQUIRE(v.contains("chi2_extended"));
-    const double n = v["n"].get<double>();
-    CHECK(n >= (cause == "kinetic_friction" ? 2 : 4));  // the session films two tilts
-    CHECK(v["chi2_base"].get<double>() > n + 3 * std::sqrt(2 * n));
-    CHECK(v["chi2_extended"].get<double>() < 0.3 * v["chi2_base"].get<double>());
-  } else {
-    CHECK(v.contains("skipped"));
-  }
+  REQUIRE(v.contains("chi2_extended"));
+  const double n = v["n"].get<double>();
+  CHECK(n >= (cause == "kinetic_friction" ? 2 : 4));  // the session films two tilts
+  CHECK(v["chi2_base"].get<double>() > n + 3 * std::sqrt(2 * n));
+  CHECK(v["chi2_extended"].get<double>() < 0.3 * v["chi2_base"].get<double>());
   // The extension's parameter against the generator's truth, |Δ| + 1.645 u <= T.
   const json& p = h.truth["parameters"];
   if (cause == "velocity_dependent_restitution") {

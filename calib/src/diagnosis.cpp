@@ -862,7 +862,9 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
     if (chosen->name == "velocity_dependent_restitution") {
       const double le = p["log_restitution"]["value"], leu = p["log_restitution"]["u"];
       put("restitution", std::exp(le), std::exp(le) * leu, "e(v) = e0 (v / 1 m/s)^-p: e0");
-      put("restitution_velocity_exponent", p["velocity_exponent"]["value"],
+      // Within the card's range (sim/card.h): a lab's drops are far inside it.
+      put("restitution_velocity_exponent",
+          std::clamp(p["velocity_exponent"]["value"].get<double>(), -0.5, 0.5),
           p["velocity_exponent"]["u"], "e(v) = e0 (v / 1 m/s)^-p: p");
     } else if (chosen->name == "air_drag") {
       // A material's property (the particle in air), not a pair's.
@@ -917,7 +919,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                       {"sigma", o.sigma}});
     };
     if (chosen->name == "air_drag" || chosen->name == "rolling_damping" ||
-        chosen->name == "kinetic_friction") {
+        chosen->name == "kinetic_friction" || chosen->name == "velocity_dependent_restitution") {
       for (const auto& c : clips) {
         if (!c.error.empty() || c.pair != pair) continue;
         const json& e = c.entry;
@@ -955,6 +957,51 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                            .drag_per_m;
           }
           if (const auto* o = measured(kDrag)) compare(*o, k_dem[0], k_dem[1], kDrag);
+        } else if (chosen->name == "velocity_dependent_restitution" && c.type == "drop") {
+          // The base card's e is the base model's constant (the extension refits it as e0);
+          // each bounce of the DEM's drop, read by the drop operator, against the clip's
+          // bounce of the same index.
+          const auto e_obs = select(pair, {kCor});
+          base["pairs"][pair]["restitution"] = std::exp(FitWls(BaseModel({kCor}), e_obs).theta[0]);
+          ext["pairs"][pair]["restitution"] = pv.value(kCor, 0.5);
+          ext["pairs"][pair]["restitution_velocity_exponent"] =
+              pv.value("restitution_velocity_exponent", 0.0);
+          // The single-particle step (0.01 t_R): at 0.05 t_R the stepped dashpot's own drift of
+          // e with impact speed (step_restitution.h) is as large as the law's.
+          so.sim.rayleigh_fraction = 0.01;
+          // Without the lab's materials the default card's soft contact (5e7 Pa, ~2 ms) loses
+          // 0.3-0.6 % of e to gravity within the contact, more than the law's drift between
+          // bounces; a pellet's stiffness order (5 GPa) resolves the law to 0.05 %.
+          for (json* cj : {&base, &ext})
+            for (auto& [name, m] : (*cj)["materials"].items())
+              if (!(manifest.contains("materials") && manifest["materials"].contains(name) &&
+                    manifest["materials"][name].contains("youngs_modulus_pa")))
+                m["youngs_modulus_pa"] = 5e9;
+          int bounces = 0;
+          for (const auto& o : d.observations)
+            if (o.experiment == c.id && o.quantity == kCor) bounces = std::max(bounces, o.slot + 1);
+          std::vector<double> log_e[2];
+          for (int v = 0; v < 2; ++v) {
+            const sim::MaterialCard card = sim::MaterialCard::FromJson(v ? ext : base, "dem");
+            so.material = card.MaterialIndex(mat, "dem");
+            so.surface = card.MaterialIndex(pair.substr(pair.find('-') + 1), "dem");
+            const sim::DropResult r =
+                sim::SimulateDrop(card, so, e["height_m"].get<double>(), bounces + 1);
+            imaging::DropOptions o;
+            o.mm_per_px = mmpx;
+            o.fit_drag = true;
+            o.drag_may_be_negative = true;
+            o.drop_height_m = e["height_m"].get<double>();
+            for (const auto& im : imaging::MeasureDrop(TrackOf(r.trajectory, mmpx, 128, 720,
+                                                               c.summary.value("noise_px", 0.0)),
+                                                       o, "dem drop")
+                                      .impacts)
+              log_e[v].push_back(std::log(im.cor));
+          }
+          for (const auto& o : d.observations)
+            if (o.experiment == c.id && o.quantity == kCor &&
+                o.slot < static_cast<int>(std::min(log_e[0].size(), log_e[1].size())))
+              compare(o, log_e[0][o.slot], log_e[1][o.slot], kCor);
         } else if (chosen->name == "rolling_damping" && c.type == "roll") {
           // The base card's μr is the base model's (the extension refits it beside λ).
           const auto mu_obs = select(pair, {kMuR});
