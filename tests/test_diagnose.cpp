@@ -309,8 +309,8 @@ TEST_CASE(
     "[physics][calib]") {
   // Two photos (side views of our DEM's heaps, 500 pellets) of a session whose card is complete
   // (mu_r known: nothing to fit, the heaps validate it). Hidden: an SJKR cohesion energy density
-  // of 1 MJ/m^3 between pellets (LIGGGHTS's cohesion sjkr), which raises a 500-pellet heap from
-  // ~12.7 to ~18 deg. The card knows nothing of it.
+  // of 1 MJ/m^3 between pellets (LIGGGHTS's cohesion sjkr), which turns a 500-pellet heap of
+  // ~12 deg into a dome read at ~53-56 deg. The card knows nothing of it.
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   for (const bool cohesive : {true, false}) {
     const json hidden =
