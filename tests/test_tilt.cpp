@@ -54,3 +54,44 @@ TEST_CASE("a rolled camera: the plane angle against the base's level line", "[ac
     CHECK(plain.onset_angle_deg - s.onset_angle_deg == Approx(roll).margin(0.15));
   }
 }
+
+// Issue #10: the level line is the fixed base's only if the last frame shows it too. A long
+// plane (0.55 m of the 0.64 m frame) starting 2° from level passes for a level line in the
+// first frame; taken for it, μs 0.3 read 0.265 (onset 14.85° for 16.70°) with a camera rolled
+// by 0.5°, and from 0.5° the base mask hid the plate ("never slides"). The plane has turned
+// away by the last frame, so the line is refused there.
+TEST_CASE("a long plane that starts near level is not taken for the level line", "[accuracy]") {
+  const double roll = 0.5, mu = 0.3;
+  for (const bool base : {false, true}) {
+    const auto dir = test::ScratchDir("tilt-near-level");
+    nlohmann::json spec = {{"mu_s", mu},
+                           {"seed", 11},
+                           {"start_deg", 2.0},
+                           {"tilt_rate_deg_s", 4.0},
+                           {"slide_m", 0.03},
+                           {"plane_length_m", 0.55},
+                           {"camera", {{"rotation_deg", roll}, {"fps", 50}, {"supersample", 2}}}};
+    if (base) spec["base_z_m"] = -0.015;
+    const auto truth = datasets::SynthTilt(spec, dir.string());
+    const imaging::TiltSummary s = imaging::MeasureTilt(
+        (dir / truth["media"].get<std::string>()).string(), truth["camera"]["fps"], {});
+    INFO((base ? "with" : "without")
+         << " the base: mu_s " << s.mu_s << ", onset " << s.onset_angle_deg << " deg (truth "
+         << truth["onset_angle_deg"] << "), level " << s.level_deg << " (" << s.level_source
+         << ")");
+    const double onset = truth["onset_angle_deg"].get<double>();
+    if (base) {
+      // The base's line is in both frames: the roll is read and removed.
+      CHECK(s.level_source == "scene");
+      CHECK(s.level_deg == Approx(roll).margin(0.05));
+      CHECK(std::abs(s.mu_s - mu) <= 0.02);
+      CHECK(s.onset_angle_deg == Approx(onset).margin(0.5));
+    } else {
+      // No level line: the image's rows, so the roll stays in the angle, within the onset's
+      // usual 0.5°.
+      CHECK(s.level_source == "image");
+      CHECK(s.onset_angle_deg - onset == Approx(roll).margin(0.5));
+      CHECK(std::abs(s.mu_s - mu) <= 0.02);
+    }
+  }
+}

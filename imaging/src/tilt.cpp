@@ -144,40 +144,63 @@ TiltSummary MeasureTilt(const std::string& media, double fps, const TiltOptions&
   if (!opt.IsValid(&err)) throw InputError(media, err);
   if (!(fps > 0) || !std::isfinite(fps))
     throw InputError(media, fmt::format("--fps must be > 0 (got {})", fps));
-  auto reader = MediaReader::Open(media);
-  TiltSummary out;
-  cv::Mat f, below_level;  // below_level: the base under the level line, found in frame 0
-  int i = 0;
-  double range = 0, centre_row = 0;
-  while (reader->Next(f)) {
-    double mn, mx;
-    cv::minMaxLoc(f, &mn, &mx);
-    range = std::max(range, mx - mn);
-    // The scene's level line, when the first frame shows one (a fixed base across the frame,
-    // else the angles read against the image's rows); the base below it is backdrop to the
-    // plane's segmentation.
-    if (i == 0 && FindLevelLine(EdgeMap(f), &out.level_deg, &centre_row)) {
+  // One pass over the clip. The level line is the first frame's (level_from < 0) or one given
+  // (its angle and centre row); the base below it is backdrop to the plane's segmentation.
+  // Returns the last frame as read (the level check below needs it).
+  auto pass = [&](TiltSummary& out, int level_from, double level_deg, double level_row) {
+    auto reader = MediaReader::Open(media);
+    cv::Mat f, last, below_level;
+    int i = 0;
+    double range = 0;
+    auto mask_below = [&](double angle, double row) {
       out.level_source = "scene";
-      const double t = std::tan(out.level_deg / kDegPerRad), cc = 0.5 * (f.cols - 1);
+      out.level_deg = angle;
+      out.level_row_px = row;
+      const double t = std::tan(angle / kDegPerRad), cc = 0.5 * (f.cols - 1);
       below_level = cv::Mat::zeros(f.size(), CV_8U);
       for (int r = 0; r < f.rows; ++r)
         for (int c = 0; c < f.cols; ++c)
-          if (r > centre_row - (c - cc) * t - 2) below_level.at<uint8_t>(r, c) = 255;
+          if (r > row - (c - cc) * t - 2) below_level.at<uint8_t>(r, c) = 255;
+    };
+    while (reader->Next(f)) {
+      double mn, mx;
+      cv::minMaxLoc(f, &mn, &mx);
+      range = std::max(range, mx - mn);
+      f.copyTo(last);
+      if (i == 0) {
+        double angle = 0, row = 0;
+        if (level_from < 0 && FindLevelLine(EdgeMap(f), &angle, &row)) mask_below(angle, row);
+        if (level_from > 0) mask_below(level_deg, level_row);
+      }
+      if (!below_level.empty()) {
+        std::vector<float> v(f.begin<float>(), f.end<float>());
+        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+        f.setTo(v[v.size() / 2], below_level);
+      }
+      const FrameMeasure m = MeasureFrame(f);
+      out.t_s.push_back(i / fps);
+      out.angle_deg.push_back(m.ok ? m.angle_deg : NAN);
+      out.slide_px.push_back(m.ok ? m.along_px : NAN);
+      ++i;
     }
-    if (!below_level.empty()) {
-      std::vector<float> v(f.begin<float>(), f.end<float>());
-      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-      f.setTo(v[v.size() / 2], below_level);
-    }
-    const FrameMeasure m = MeasureFrame(f);
-    out.t_s.push_back(i / fps);
-    out.angle_deg.push_back(m.ok ? m.angle_deg : NAN);
-    out.slide_px.push_back(m.ok ? m.along_px : NAN);
-    ++i;
+    out.frames = i;
+    if (i == 0) throw InputError(media, "media contains no frames");
+    if (range < 1e-3) throw InputError(media, "all frames are blank (no contrast)");
+    return last;
+  };
+  TiltSummary out;
+  const cv::Mat last = pass(out, -1, 0, 0);
+  // The level line must be the fixed base's: the same line in the last frame. A plane that
+  // starts within 5 deg of level can pass for it in the first frame and has turned away by
+  // the last; then the last frame's own level line is used (or none, the image's rows).
+  double angle = 0, row = 0;
+  const bool found_last = out.level_source == "scene" && FindLevelLine(EdgeMap(last), &angle, &row);
+  const bool confirmed =
+      found_last && std::abs(angle - out.level_deg) <= 0.3 && std::abs(row - out.level_row_px) <= 3;
+  if (out.level_source == "scene" && !confirmed) {
+    out = TiltSummary();
+    pass(out, found_last ? 1 : 0, angle, row);
   }
-  out.frames = i;
-  if (i == 0) throw InputError(media, "media contains no frames");
-  if (range < 1e-3) throw InputError(media, "all frames are blank (no contrast)");
   // Plane angles read against the scene's level line (the fixed base), so a rolled camera
   // does not tilt them.
   if (out.level_source == "scene")

@@ -34,10 +34,13 @@ struct TiltSummary {
   // The slide's scatter before the onset: 1.4826 MAD over the first tenth of the frames (px).
   double slide_noise_px = 0;
   double plane_angle_rms_deg = 0;  // scatter of per-frame angles about the line fit
-  // The scene's level line (the fixed base's edge across the frame) in the first frame,
-  // degrees counter-clockwise: the camera's roll. Plane angles are read against it ("scene"),
-  // or against the image's rows when the scene has none ("image").
+  // The scene's level line (the fixed base's edge across the frame), degrees
+  // counter-clockwise: the camera's roll. Plane angles are read against it ("scene"), or
+  // against the image's rows when the scene has none ("image"). It is the first frame's line
+  // when the last frame shows the same one (within 0.3 deg and 3 px); otherwise the last
+  // frame's (a plane that starts near level passes for a level line only while it is level).
   double level_deg = 0;
+  double level_row_px = 0;  // its row at the image's centre column
   std::string level_source = "image";
   int frames = 0, frames_used = 0;
   std::vector<double> t_s, angle_deg, slide_px;  // per frame (NaN where not measured)
