@@ -248,6 +248,17 @@ void CheckEntry(Clip& c, const std::string& dir, const std::string& mf) {
   }
 }
 
+// The drop operator as the diagnosis reads every drop, clip or DEM rerun: the drag term fitted
+// and allowed below zero (noise about no drag), the release height from the manifest.
+imaging::DropOptions DiagnosisDropOptions(const json& entry, double mm_per_px) {
+  imaging::DropOptions o;
+  o.mm_per_px = mm_per_px;
+  o.fit_drag = true;
+  o.drag_may_be_negative = true;
+  o.drop_height_m = entry["height_m"].get<double>();
+  return o;
+}
+
 void MeasureClip(Clip& c) {
   const json& e = c.entry;
   auto add = [&](const char* q, double y, double u, double x = 0, int slot = 0) {
@@ -259,11 +270,7 @@ void MeasureClip(Clip& c) {
   };
   if (c.type == "drop") {
     const imaging::Track t = imaging::TrackParticle(c.media, e["fps"].get<double>());
-    imaging::DropOptions o;
-    o.mm_per_px = e["mm_per_px"].get<double>();
-    o.fit_drag = true;
-    o.drag_may_be_negative = true;
-    o.drop_height_m = e["height_m"].get<double>();
+    const imaging::DropOptions o = DiagnosisDropOptions(e, e["mm_per_px"].get<double>());
     const imaging::DropSummary s = imaging::MeasureDrop(t, o, c.media);
     json imps = json::array();
     for (size_t j = 0; j < s.impacts.size(); ++j) {
@@ -946,11 +953,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
             so.material = card.MaterialIndex(mat, "dem");
             so.surface = card.MaterialIndex(pair.substr(pair.find('-') + 1), "dem");
             const sim::DropResult r = sim::SimulateDrop(card, so, e["height_m"].get<double>(), 4);
-            imaging::DropOptions o;
-            o.mm_per_px = mmpx;
-            o.fit_drag = true;
-            o.drag_may_be_negative = true;
-            o.drop_height_m = e["height_m"].get<double>();
+            const imaging::DropOptions o = DiagnosisDropOptions(e, mmpx);
             k_dem[v] = imaging::MeasureDrop(
                            TrackOf(r.trajectory, mmpx, 128, 720, c.summary.value("noise_px", 0.0)),
                            o, "dem drop")
@@ -987,11 +990,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
             so.surface = card.MaterialIndex(pair.substr(pair.find('-') + 1), "dem");
             const sim::DropResult r =
                 sim::SimulateDrop(card, so, e["height_m"].get<double>(), bounces + 1);
-            imaging::DropOptions o;
-            o.mm_per_px = mmpx;
-            o.fit_drag = true;
-            o.drag_may_be_negative = true;
-            o.drop_height_m = e["height_m"].get<double>();
+            const imaging::DropOptions o = DiagnosisDropOptions(e, mmpx);
             for (const auto& im : imaging::MeasureDrop(TrackOf(r.trajectory, mmpx, 128, 720,
                                                                c.summary.value("noise_px", 0.0)),
                                                        o, "dem drop")
