@@ -9,6 +9,7 @@
 #include <map>
 
 #include "burdencal/calib/diagnosis.h"
+#include "burdencal/calib/heap_candidates.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/session.h"
 #include "burdencal/io/atomic_file.h"
@@ -37,12 +38,28 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
   return cmd;
 }
 
+json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget, int threads,
+                         int seeds, bool progress) {
+  calib::HeapCandidateOptions o;
+  o.fit.budget = budget, o.fit.threads = threads, o.fit.verify_seeds = seeds;
+  o.fit.scratch = (fs::path(out) / ".candidate-runs").string();
+  if (progress)
+    o.fit.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
+  // Beside the fit's database: OUT/fit/runs.h5 → OUT/fit/runs-cohesion-MATERIAL.h5.
+  const fs::path db(fit.db);
+  const std::string prefix = (db.parent_path() / db.stem()).string();
+  json c = calib::FitHeapCandidates(fit.problem, fit.fit, prefix, o);
+  fs::remove_all(o.fit.scratch);
+  return c;
+}
+
 namespace {
 calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string& out, int threads,
-                                  bool progress, const json& fit) {
+                                  bool progress, const json& fit, const json& heap_candidates) {
   calib::DiagnoseOptions o;
   o.threads = threads;
   o.fit = fit;
+  o.heap_candidates = heap_candidates;
   if (progress) o.progress = [](const std::string& line) { std::cerr << line << "\n"; };
   std::string err;
   if (!o.IsValid(&err)) throw InputError("diagnose", err);
@@ -55,30 +72,36 @@ calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string&
 
 // Step 1 for heaps: a session whose manifest describes the materials a DEM heap needs and
 // holds heap photos is calibrated first (the fit of `burdencal fit`, reusing the database).
-json HeapFit(const DiagnoseArgs& a) {
+struct HeapStage {
+  json fit = nullptr, candidates = nullptr;
+};
+HeapStage HeapFit(const DiagnoseArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
   const json manifest = io::ReadJsonFile(fs::path(a.session) / "manifest.json");
   bool heaps = false;
   if (manifest.contains("experiments") && manifest["experiments"].is_array())
     for (const auto& e : manifest["experiments"])
       heaps |= e.is_object() && e.value("type", "") == "heap";
-  if (!heaps || !manifest.contains("materials")) return nullptr;
+  if (!heaps || !manifest.contains("materials")) return {};
   // A heap fit that cannot run (a photo that cannot be measured, a bad funnel) leaves the
   // clips' diagnosis standing: the reason is recorded, the heaps are not tested.
   try {
     const json measured = imaging::RunSession(a.session);
-    return FitStage(a.session, measured, (fs::path(a.out) / "fit").string(), a.db, a.budget,
-                    a.threads, a.seeds, !a.quiet)
-        .fit;
+    const std::string out = (fs::path(a.out) / "fit").string();
+    const FitStageResult r =
+        FitStage(a.session, measured, out, a.db, a.budget, a.threads, a.seeds, !a.quiet);
+    return {r.fit, HeapCandidatesStage(r, out, a.budget, a.threads, a.seeds, !a.quiet)};
   } catch (const InputError& e) {
     if (!a.quiet) std::cerr << "burdencal: heap fit skipped: " << e.what() << "\n";
-    return {{"error", e.what()}};
+    return {{{"error", e.what()}}, nullptr};
   }
 }
 }  // namespace
 
 void RunDiagnose(const DiagnoseArgs& a) {
-  const calib::Diagnosis d = DiagnoseAndWrite(a.session, a.out, a.threads, !a.quiet, HeapFit(a));
+  const HeapStage heaps = HeapFit(a);
+  const calib::Diagnosis d =
+      DiagnoseAndWrite(a.session, a.out, a.threads, !a.quiet, heaps.fit, heaps.candidates);
   if (a.json)
     std::cout << d.ToJson().dump(2) << "\n";
   else
@@ -87,9 +110,10 @@ void RunDiagnose(const DiagnoseArgs& a) {
 }
 
 json RunDiagnoseStage(const std::string& session, const std::string& out, int threads,
-                      const json& fit) {
+                      const json& fit, const json& heap_candidates) {
   const fs::path dir = fs::path(out) / "diagnosis";
-  const calib::Diagnosis d = DiagnoseAndWrite(session, dir.string(), threads, false, fit);
+  const calib::Diagnosis d =
+      DiagnoseAndWrite(session, dir.string(), threads, false, fit, heap_candidates);
   std::cout << d.BriefReport();
   return {{"verdict", d.verdict},
           {"cause", d.cause.empty() ? json(nullptr) : json(d.cause)},

@@ -9,6 +9,8 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "fit_commands.h"
+
 namespace burdencal::cli {
 
 struct DiagnoseArgs {
@@ -25,7 +27,14 @@ void RunDiagnose(const DiagnoseArgs& a);
 // records (verdict, cause, confounded_with); prints the verdict. `fit` is the fit stage's
 // fit.json (null: the session has no heap calibration and its heaps are not tested).
 nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& out, int threads,
-                                const nlohmann::json& fit);
+                                const nlohmann::json& fit,
+                                const nlohmann::json& heap_candidates = nullptr);
+
+// After the heap fit (`fit`, written to `out`): the heap-side candidates (calib's
+// FitHeapCandidates; DEM heaps only when a validating material's heaps fail the heap test), their
+// runs in databases beside the fit's. The array for DiagnoseOptions::heap_candidates.
+nlohmann::json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget,
+                                   int threads, int seeds, bool progress);
 
 // `burdencal bench diagnose`: virtual sessions with a hidden effect picked by each seed
 // (`hidden: random`), each diagnosed; writes OUT/benchmark.json (per seed, the confusion

@@ -82,7 +82,7 @@ FitStageResult FitStage(const std::string& session, const json& measured, const 
   if (progress)
     o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
   fs::create_directories(out);
-  FitStageResult r{calib::Calibrate(problem, db, o), json()};
+  FitStageResult r{calib::Calibrate(problem, db, o), json(), problem, db_path};
   r.fit = r.summary.ToJson();
   r.fit["session"] = session;
   r.fit["db"] = db_path;

@@ -23,6 +23,8 @@ CLI::App* AddFitCommand(CLI::App& app, FitArgs& a);
 struct FitStageResult {
   calib::FitSummary summary;
   nlohmann::json fit;  // fit.json
+  calib::CalibrationProblem problem;
+  std::string db;  // the run database used
 };
 // `progress`: the fit's progress lines on stderr (runs done of the budget, best so far, ETA).
 FitStageResult FitStage(const std::string& session, const nlohmann::json& measured,

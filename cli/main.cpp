@@ -487,8 +487,11 @@ int main(int argc, char** argv) {
       // The diagnosis stage: what the base model gets wrong in the session's clips. A session
       // too thin for it is recorded (with what it would need), not an error of the run.
       try {
-        results["diagnosis"] = burdencal::cli::RunDiagnoseStage(run_session, run_out, run_threads,
-                                                                fit ? fit->fit : json());
+        const json candidates = fit ? burdencal::cli::HeapCandidatesStage(
+                                          *fit, run_out, run_budget, run_threads, run_seeds, true)
+                                    : json();
+        results["diagnosis"] = burdencal::cli::RunDiagnoseStage(
+            run_session, run_out, run_threads, fit ? fit->fit : json(), candidates);
       } catch (const InputError& e) {
         results["diagnosis"] = {{"skipped", e.what()}};
         std::cout << "diagnosis: skipped (" << e.what() << ")\n";

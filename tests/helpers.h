@@ -131,12 +131,13 @@ inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<dou
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
 // (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
 // `hidden_pairs` (pair → values) is merged into the hidden card's pairs, `known` into the
-// manifest's known values.
+// manifest's known values; `sizes`, when given, is each photo's particle count instead of n.
 inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_r, int photos,
                                              int n, const nlohmann::json& fit_block,
                                              bool liggghts = false,
                                              const nlohmann::json& hidden_pairs = nullptr,
-                                             const nlohmann::json& known = nullptr) {
+                                             const nlohmann::json& known = nullptr,
+                                             const std::vector<int>& sizes = {}) {
   const auto dir = ScratchDir(name);
   nlohmann::json card = PelletSteelCard(0.42, 0.4, 0.2);
   card["pairs"]["pellet-pellet"]["rolling_friction"] = mu_r;
@@ -147,7 +148,8 @@ inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_
   for (int k = 0; k < photos; ++k) {
     sim::ScenarioOptions o = HeapScenario();
     o.surface = 1;
-    sim::HeapOptions h = HeapRun(n);
+    const int count = sizes.empty() ? n : sizes.at(k);
+    sim::HeapOptions h = HeapRun(count);
     h.seed = 500 + k;
     sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
     REQUIRE(hr.at_rest);
@@ -179,7 +181,7 @@ inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_
                     {"mm_per_px", vo.mm_per_px},
                     {"material", "pellet"},
                     {"surface", "steel"},
-                    {"n_particles", n}});
+                    {"n_particles", count}});
   }
   nlohmann::json manifest = {
       {"format", "burdencal.session/1"},

@@ -348,3 +348,62 @@ TEST_CASE(
     CHECK(fs::exists(dir / "out" / "fit" / "fit.json"));
   }
 }
+
+TEST_CASE(
+    "diagnose: heaps of two sizes name a hidden cohesion and measure it; without it, adequate",
+    "[physics][calib]") {
+  // Four photos of our DEM's heaps (two of 300 pellets, two of 600), the card complete (mu_r
+  // 0.2 known). Hidden: an SJKR cohesion of 1 MJ/m^3 between pellets (3.5 k_W, the Bond scale of
+  // a 14 mm pellet), which lifts both sizes far above the cohesionless heaps. Leave one size
+  // out: the cohesion fitted on the other size must predict it (held-out gain), the value's
+  // interval must exclude 0, and the DEM on both sizes at the value fitted on both must come
+  // within the photos' noise. The control (no cohesion) never tries the extension.
+  const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
+  const std::vector<int> sizes = {300, 300, 600, 600};
+  for (const bool cohesive : {true, false}) {
+    const json hidden =
+        cohesive ? json{{"pellet-pellet", {{"cohesion_energy_density_jm3", 7e5}}}} : json();
+    const auto dir = test::MakeHeapSession(cohesive ? "diag-coh2" : "diag-coh2-ctl", 0.2, 4, 0,
+                                           nullptr, false, hidden, known, sizes);
+    const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
+                                " --threads 2 --budget 24");
+    INFO(r.out << r.err);
+    REQUIRE(r.exit_code == 0);
+    const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
+    INFO(d.dump(1));
+    json coh;
+    for (const auto& c : d["candidates"])
+      if (c["name"] == "cohesion") coh = c;
+    REQUIRE(coh.is_object());
+    if (cohesive) {
+      CHECK(d["verdict"] == "discrepancy");
+      CHECK(d["cause"] == "cohesion");
+      REQUIRE(coh["informed"] == true);
+      CHECK(coh["n_data"] == 4);
+      CHECK(coh["gain"].get<double>() >= 0.3);
+      CHECK(coh["excludes_off"] == true);
+      const double k = coh["params"]["cohesion_energy_density_jm3"]["value"];
+      const double u = coh["params"]["cohesion_energy_density_jm3"]["u"];
+      // The response has a threshold (a 300-pellet heap stays near 10 deg up to ~5e5 J/m^3 and
+      // reads ~42 deg at 1e6): the value must lie above the threshold and within 30 % of the
+      // truth, its 95 % bound included.
+      CHECK(std::abs(k - 7e5) + 1.96 * u <= 2.1e5);
+      // Step 4: the DEM at the fitted value against every photo.
+      const json& v = d["verification"];
+      REQUIRE(v["cause"] == "cohesion");
+      CHECK(v["n"] == 4);
+      CHECK(v["chi2_base"].get<double>() > 100);
+      CHECK(v["chi2_extended"].get<double>() < 4 + 3 * std::sqrt(8.0));
+      const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
+      CHECK(card["pairs"]["pellet-pellet"]["cohesion_energy_density_jm3"] == k);
+      CHECK(card["provenance"]["pairs.pellet-pellet.cohesion_energy_density_jm3"]["source"] ==
+            "diagnosed");
+      CHECK(fs::exists(dir / "out" / "fit" / "runs-cohesion-pellet.h5"));
+    } else {
+      CHECK(d["verdict"] == "adequate");
+      CHECK(coh["informed"] == false);
+      CHECK(coh["reason"].get<std::string>().find("agree with the DEM") != std::string::npos);
+      CHECK(!fs::exists(dir / "out" / "fit" / "runs-cohesion-pellet.h5"));
+    }
+  }
+}

@@ -121,6 +121,74 @@ std::string HeapCausesNeed() {
   return fmt::format("{}", fmt::join(v, "; "));
 }
 
+// The held-out judgement of a candidate from each datum's held-out χ² term under the base
+// model and under the extension; `c`'s criterion and excludes_off must be set. A relative gain
+// on data the base already fits within their noise means nothing: the base's held-out χ² must
+// exceed its expectation n by min_sigma of its spread √(2n).
+void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ext,
+                  const DiagnoseOptions& opt, Candidate* c) {
+  const double n = static_cast<double>(base.size());
+  double sb = 0, sc = 0, mean = 0, var = 0;
+  for (size_t i = 0; i < base.size(); ++i)
+    sb += base[i], sc += ext[i], mean += (base[i] - ext[i]) / n;
+  for (size_t i = 0; i < base.size(); ++i) var += std::pow(base[i] - ext[i] - mean, 2);
+  var /= std::max(1.0, n - 1);
+  c->base_heldout_error = sb;
+  c->heldout_error = sc;
+  c->gain = sb > 0 ? (sb - sc) / sb : 0;
+  const double se = std::sqrt(var / n);
+  c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
+  c->base_fails = sb > n + opt.min_sigma * std::sqrt(2 * n);
+  c->significant = c->base_fails && c->gain >= opt.min_gain && c->gain_sigma >= opt.min_sigma &&
+                   -c->criterion >= opt.min_bic && c->excludes_off;
+  c->suggestive = !c->significant && c->base_fails && c->gain >= opt.min_gain &&
+                  c->gain_sigma >= 0.5 * opt.min_sigma;
+}
+
+// A heap-side candidate from its DEM fits (FitHeapCandidates' entry): the base's held-out error
+// is each photo's χ² against the DEM at the card (nothing was fitted to it), the extension's
+// each photo's χ² against the DEM at the value fitted on the other sizes.
+Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
+  Candidate c;
+  c.name = e.at("name");
+  c.quantities = {"heap_angle"};
+  c.reason = e.value("reason", "");
+  if (!e.value("informed", false)) return c;
+  std::map<std::string, double> z_base, z_held;
+  for (const auto& ph : e.at("base")) z_base[ph.at("photo")] = ph.at("z");
+  for (const auto& f : e.at("folds"))
+    for (const auto& ph : f.at("photos")) z_held[ph.at("photo")] = ph.at("z");
+  std::vector<double> base, held;
+  for (const auto& [photo, zb] : z_base) {
+    if (!z_held.count(photo)) {
+      c.reason +=
+          fmt::format("; photo {} has no held-out DEM heaps (fewer than 2 seeds finished)", photo);
+      return c;
+    }
+    base.push_back(zb * zb), held.push_back(z_held[photo] * z_held[photo]);
+  }
+  const json& all = e.at("all");
+  if (base.empty() || !all.contains("value") || !all["u"].is_number()) {
+    c.reason += "; the fit on every size gave no value";
+    return c;
+  }
+  c.informed = true;
+  const double n = static_cast<double>(base.size());
+  c.n_data = static_cast<int>(base.size());
+  double chi2_base = 0, chi2_all = 0;
+  for (double x : base) chi2_base += x;
+  for (const auto& ph : all.at("photos")) chi2_all += std::pow(ph.at("z").get<double>(), 2);
+  c.criterion = (chi2_all + std::log(n)) - chi2_base;  // one parameter more than the card's none
+  const double value = all["value"], u = all["u"];
+  // The off value (no cohesion) is the bound: one-sided, as the value cannot go below it.
+  c.excludes_off = value > 1.645 * u;
+  const std::string param = e.at("param").get<std::string>();
+  const std::string field = param.substr(param.find('.') + 1);
+  c.params = {{field, {{"value", value}, {"u", u}, {"off", 0.0}}}, {"pair", e.at("pair")}};
+  JudgeHeldOut(base, held, opt, &c);
+  return c;
+}
+
 // One linear model: a column per parameter, a feature per observation (0 when the column does
 // not touch it); an observation no column touches is predicted 0.
 struct LinearModel {
@@ -733,19 +801,6 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       for (const auto* o : obs) ids.insert(o->experiment);
       c.reason = fmt::format("{} ({} observations in {} conditions of {}: {})", pair, obs.size(),
                              folds.size(), pair, fmt::join(ids, ", "));
-      double sb = 0, sc = 0;
-      std::vector<double> diff(obs.size());
-      for (size_t i = 0; i < obs.size(); ++i) sb += rb[i], sc += rc[i], diff[i] = rb[i] - rc[i];
-      double mean = 0, var = 0;
-      for (double x : diff) mean += x;
-      mean /= diff.size();
-      for (double x : diff) var += (x - mean) * (x - mean);
-      var /= std::max<size_t>(1, diff.size() - 1);
-      c.base_heldout_error = sb;
-      c.heldout_error = sc;
-      c.gain = sb > 0 ? (sb - sc) / sb : 0;
-      const double se = std::sqrt(var / diff.size());
-      c.gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
       const FitResult fb = FitWls(base, obs), fc = FitWls(spec.model, obs);
       const double n = static_cast<double>(obs.size());
       c.criterion = (Chi2(spec.model, fc, obs) + spec.model.columns.size() * std::log(n)) -
@@ -760,13 +815,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                                           {"u", std::sqrt(std::max(0.0, fc.cov(q, q)))}};
       c.params[spec.model.params[k]]["off"] = 0.0;
       c.params["pair"] = pair;
-      // A relative gain on data the base already fits within their noise means nothing: the
-      // base's held-out χ² must exceed its expectation n by min_sigma of its spread √(2n).
-      c.base_fails = sb > n + opt.min_sigma * std::sqrt(2 * n);
-      c.significant = c.base_fails && c.gain >= opt.min_gain && c.gain_sigma >= opt.min_sigma &&
-                      -c.criterion >= opt.min_bic && c.excludes_off;
-      c.suggestive = !c.significant && c.base_fails && c.gain >= opt.min_gain &&
-                     c.gain_sigma >= 0.5 * opt.min_sigma;
+      JudgeHeldOut(rb, rc, opt, &c);
       if (!any || c.gain > best.gain) best = c;
       any = true;
     }
@@ -779,6 +828,17 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
         "needs {}; the heap-side candidates (DEM heaps with the extension) "
         "are not built yet",
         Cause(heap_cause).needs);
+    bool tried = false;
+    if (opt.heap_candidates.is_array())
+      for (const auto& e : opt.heap_candidates) {
+        if (e.value("name", "") != heap_cause) continue;
+        Candidate h = HeapCandidateOf(e, opt);
+        // Over materials, as over pairs: the one with the largest held-out gain speaks.
+        if (!tried || (h.informed && (!c.informed || h.gain > c.gain))) c = h;
+        tried = true;
+      }
+    if (tried && !c.informed)
+      c.reason = fmt::format("needs {}: {}", Cause(heap_cause).needs, c.reason);
     d.candidates.push_back(c);
   }
   bool any_informed = false;
@@ -840,6 +900,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       for (double x : r2) d.base_heldout_error += x;
     }
   }
+  // A heap cause's photos join the session's held-out error (the base predicts them without a
+  // fit, so their base χ² is held out as it stands).
+  const bool heap_cause = chosen && chosen->quantities == std::vector<std::string>{"heap_angle"};
+  if (heap_cause) d.base_heldout_error += chosen->base_heldout_error;
   d.extended_heldout_error = d.base_heldout_error;
   if (chosen) d.extended_heldout_error += chosen->heldout_error - chosen->base_heldout_error;
 
@@ -889,6 +953,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       put("kinetic_friction",
           std::clamp(mus - p["static_minus_kinetic"]["value"].get<double>(), 0.0, mus),
           p["static_minus_kinetic"]["u"], "sliding friction below sticking: mu_k");
+    } else if (chosen->name == "cohesion") {
+      put("cohesion_energy_density_jm3", p["cohesion_energy_density_jm3"]["value"],
+          p["cohesion_energy_density_jm3"]["u"],
+          "SJKR: F = k A, A = 2 pi R* delta (LIGGGHTS cohesion sjkr): k (J/m^3)");
     } else if (chosen->name == "rolling_damping") {
       put("rolling_friction", p["rolling_friction"]["value"], p["rolling_friction"]["u"],
           "constant rolling torque beside the viscous one");
@@ -1071,6 +1139,43 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       d.verification["chi2_base"] = chi2_base;
       d.verification["chi2_extended"] = chi2_ext;
       d.verification["gain"] = chi2_base > 0 ? (chi2_base - chi2_ext) / chi2_base : 0.0;
+    } else if (chosen->name == "cohesion") {
+      // The DEM heaps at the card (the fit's validation runs) and at the cohesion fitted on
+      // every size (that fit's verification runs), each photo against both.
+      for (const auto& e : opt.heap_candidates) {
+        if (e.value("name", "") != "cohesion" || e.value("pair", "") != pair) continue;
+        std::map<std::string, json> ext;
+        for (const auto& ph : e["all"]["photos"]) ext[ph["photo"]] = ph;
+        for (const auto& b : e["base"]) {
+          if (!ext.count(b["photo"])) continue;
+          const json& x = ext[b["photo"]];
+          const double zb = b["z"], zx = x["z"];
+          chi2_base += zb * zb, chi2_ext += zx * zx, ++n;
+          runs.push_back({{"experiment", b["photo"]},
+                          {"condition", b["condition"]},
+                          {"quantity", "heap_angle"},
+                          {"measured", b["angle_deg"]},
+                          {"dem_base", b["dem_angle_deg"]},
+                          {"dem_extended", x["dem_angle_deg"]},
+                          {"sigma_base", b["sigma_deg"]},
+                          {"sigma_extended", x["sigma_deg"]}});
+        }
+        d.verification["status"] = e["all"].value("status", "");
+        d.verification["n_dem_runs"] = e.value("n_dem_runs", 0);
+        d.verification["n_dem_runs_reused"] = e.value("n_dem_runs_reused", 0);
+        if (runs.empty())
+          d.verification["skipped"] = fmt::format(
+              "the cohesion fit on every size ended ({}) without DEM heaps at its value; a "
+              "larger --budget lets it verify",
+              e["all"].value("status", ""));
+      }
+      if (!runs.empty()) {
+        d.verification["runs"] = runs;
+        d.verification["n"] = n;
+        d.verification["chi2_base"] = chi2_base;
+        d.verification["chi2_extended"] = chi2_ext;
+        d.verification["gain"] = chi2_base > 0 ? (chi2_base - chi2_ext) / chi2_base : 0.0;
+      }
     } else {
       d.verification["skipped"] =
           "our DEM has no " + chosen->name + " piece yet (sim/); the fit above is not rerun";

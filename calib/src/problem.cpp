@@ -403,13 +403,19 @@ json HeapRunCard(const json& full, const std::string& material, const std::strin
 
 json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
                    const Eigen::VectorXd& values, uint64_t seed) {
-  return {{"card", HeapRunCard(p.CardAt(values), h.material, h.surface)},
-          {"experiment", h.ExperimentJson()},
-          {"params", h.fitted ? p.ParamsJson(values) : json::object()},
-          {"seed", seed},
-          {"rayleigh_fraction", 0.15},
-          {"views", 4},
-          {"px_per_particle", 12}};
+  json in = {{"card", HeapRunCard(p.CardAt(values), h.material, h.surface)},
+             {"experiment", h.ExperimentJson()},
+             {"params", h.fitted ? p.ParamsJson(values) : json::object()},
+             {"seed", seed},
+             {"rayleigh_fraction", 0.15},
+             {"views", 4},
+             {"px_per_particle", 12}};
+  // Before 2026-12-16 our DEM read a card's cohesion and left it off; the keys of cohesive runs
+  // carry the model, so no database can hand out such a run as a cohesive one (the others'
+  // keys are unchanged).
+  for (const auto& [key, v] : in["card"]["pairs"].items())
+    if (v.value("cohesion_energy_density_jm3", 0.0) > 0) in["cohesion"] = "sjkr";
+  return in;
 }
 
 HeapDemRun SimulateHeapDem(const json& in, int threads) {

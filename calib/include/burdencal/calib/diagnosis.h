@@ -22,8 +22,10 @@
 // against our DEM's heaps of its experiment at the calibrated card (CheckHeaps); a heap the
 // model cannot reproduce is a discrepancy even when every clip fits. The heap-side causes
 // (cohesion, shape, size distribution, wall friction) need DEM heaps with each extension and
-// are listed as not informed until that half exists, so such a discrepancy is `unexplained`,
-// with the experiments that would inform them.
+// are listed as not informed unless `heap_candidates` brings them (cohesion, for validating
+// heaps of two or more sizes: heap_candidates.h); its held-out error is the χ² of each size's
+// photos against the DEM at the cohesion fitted on the other sizes. A heap discrepancy no
+// candidate explains is `unexplained`, with the experiments that would inform the others.
 #pragma once
 
 #include <functional>
@@ -43,6 +45,9 @@ struct DiagnoseOptions {
   // The heap calibration of the session (fit.json: targets, verified, validation); null: the
   // heaps are not tested; {"error": why}: the fit could not run (recorded in the evidence).
   nlohmann::json fit = nullptr;
+  // The heap-side candidates fitted on DEM heaps (FitHeapCandidates, heap_candidates.h); null:
+  // not tried, and those causes are listed as not informed.
+  nlohmann::json heap_candidates = nullptr;
   bool IsValid(std::string* error) const;
 };
 

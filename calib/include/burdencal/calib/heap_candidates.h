@@ -1,0 +1,52 @@
+// The heap-side candidates of the discrepancy diagnosis (issue #12): extensions that only DEM
+// heaps with the extension can test. Today: `cohesion`, the SJKR cohesion energy density of a
+// material's self pair (LIGGGHTS's `cohesion sjkr`, sim/contact.h).
+//
+// It is tried for a material whose heaps validate a complete card (its rolling friction known or
+// measured, nothing fitted to them), fail the diagnosis's heap test (CheckHeaps, p below
+// `adequacy_p`), and were photographed at two or more sizes (experiments that differ in particle
+// count or funnel): one size alone cannot tell cohesion from a wrong card, because any value
+// that lifts one heap explains it. Leave one size out: the cohesion is fitted by the heap
+// calibration (Calibrate: design, GP surrogate, NLopt + Ceres, DEM verification) on the other
+// sizes, and the left-out size's photos are compared with DEM heaps at that value (held out);
+// then it is fitted on every size, and the DEM at that value is step 4's verification. The
+// bounds are [0, max_bond · k_W], k_W the energy density at which the SJKR force of two
+// particles at their weight's Hertz overlap equals the weight (Bond number 1; 2.8e5 J/m³ for a
+// 14 mm pellet of 3990 kg/m³ at 5e7 Pa): a 300-pellet heap's angle starts to rise at about 2.5
+// k_W (measured, docs/cli.md).
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "burdencal/calib/calibration.h"
+#include "burdencal/calib/problem.h"
+
+namespace burdencal::calib {
+
+struct HeapCandidateOptions {
+  FitOptions
+      fit;  // threads, verification seeds, scratch, progress; budget per heap condition fitted
+  double max_bond = 4;       // upper bound of the cohesion, in units of k_W
+  double adequacy_p = 1e-3;  // the heap test (CheckHeaps) that must fail first
+  bool IsValid(std::string* error) const;
+};
+
+// k_W of a material's self pair (J/m³): W / (2π R* δ_W), W = ρ g π d³ / 6, R* = d / 4,
+// δ_W = (3 W / (4 E* √R*))^(2/3) (Hertz), E* = E / (2 (1 − ν²)); SJKR's area is 2π R* δ.
+double CohesionBondScale(const nlohmann::json& material);
+
+// The candidates of the session's heaps: an array with one entry per validating material,
+//   {name: "cohesion", material, pair, informed, reason, param, lo, hi, bond_scale_jm3,
+//    base: [per photo: photo, condition, angle_deg, dem_angle_deg, sigma_deg, z] (the card),
+//    folds: [{held_out: [conditions], fitted_on: [conditions], value, u, status,
+//             photos: [... the held-out photos against the DEM at value]}],
+//    all: {value, u, status, photos: [... every photo against the DEM at value]},
+//    n_dem_runs, n_dem_runs_reused, db}
+// `fit` is the session's fit.json (its validation runs are the base); each material's runs go to
+// the run database DB_PREFIX-cohesion-MATERIAL.h5 (created; a second call reuses its runs).
+// InputError for bad options or a budget below a fit's start design.
+nlohmann::json FitHeapCandidates(const CalibrationProblem& problem, const nlohmann::json& fit,
+                                 const std::string& db_prefix, const HeapCandidateOptions& options);
+
+}  // namespace burdencal::calib
