@@ -336,7 +336,7 @@ TEST_CASE(
       CHECK(group["fails"] == true);
       CHECK(d["verdict"] == "discrepancy");
       CHECK(d["cause"] == "unexplained");
-      CHECK(d["separating_experiment"].get<std::string>().find("heaps of two sizes") !=
+      CHECK(d["separating_experiment"].get<std::string>().find("heaps of another size") !=
             std::string::npos);
       CHECK(r.out.find("the DEM does not reproduce them") != std::string::npos);
     } else {
@@ -406,4 +406,30 @@ TEST_CASE(
       CHECK(!fs::exists(dir / "out" / "fit" / "runs-cohesion-pellet.h5"));
     }
   }
+}
+
+TEST_CASE("diagnose: a wrong known mu_r on heaps of two sizes is not named cohesion",
+          "[physics][calib]") {
+  // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
+  // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
+  // size does not predict the other within 3 sigma of its held-out gain, so the diagnosis may
+  // point at cohesion as suggestive but must not name it (measured: gain 94 % at 1.6 sigma,
+  // `not_identifiable`).
+  const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
+  const std::vector<int> sizes = {300, 300, 600, 600};
+  const auto dir =
+      test::MakeHeapSession("diag-mur", 0.45, 4, 0, nullptr, false, nullptr, known, sizes);
+  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
+                              " --quiet --threads 2 --budget 24");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
+  INFO(d.dump(1));
+  CHECK(d["verdict"] != "adequate");
+  CHECK(d["cause"] != "cohesion");
+  json coh;
+  for (const auto& c : d["candidates"])
+    if (c["name"] == "cohesion") coh = c;
+  REQUIRE(coh["informed"] == true);
+  CHECK(coh["significant"] == false);
 }

@@ -101,7 +101,8 @@ const std::vector<CauseInfo>& Causes() {
        "a tilt filmed for longer after the onset (the slide's acceleration)"},
       {"rolling_damping", "rolls of one pair on >= 2 slopes",
        "rolls on a third slope, or from a higher start speed"},
-      {"cohesion", "heaps of two sizes", "heaps of two sizes (or a sjkr LIGGGHTS heap)"},
+      {"cohesion", "heaps of two sizes",
+       "heaps of another size (a third when two were photographed), or more repeats of each"},
       {"shape", "heaps with porosity boxes", "the heap's porosity boxes (Fig. 30)"},
       {"size_distribution", "heaps with porosity boxes", "a sieve analysis of the sample"},
       {"wall_friction", "heaps with their base radius", "a heap on a second table surface"}};
