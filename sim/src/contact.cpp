@@ -60,6 +60,7 @@ ContactConstants ContactConstants::From(const PairCoefficients& c, double r_star
   k.rolling_viscous = c.rolling_damping * m_star * r_star * r_star;
   k.restitution = c.restitution;
   k.velocity_exponent = c.velocity_exponent;
+  k.beta = c.beta;
   return k;
 }
 
@@ -67,7 +68,7 @@ double ContactConstants::ImpactDampingScale(double vn) const {
   if (velocity_exponent == 0) return 1.0;
   const double v = std::clamp(std::abs(vn), 0.1, 10.0);
   const double e = std::clamp(restitution * std::pow(v, -velocity_exponent), 0.01, 0.99);
-  return HertzBeta(e) / HertzBeta(restitution);
+  return HertzBeta(e) / beta;
 }
 
 bool ContactModelOptions::IsValid(std::string* error) const {

@@ -571,15 +571,15 @@ void World::PairForces(const std::vector<int>& touching, ContactBlock* b, Load* 
       const Motion& ma = motion_[p.i];
       const Motion& mb = motion_[p.j];
       ContactHistory& h = pair_hist_[k];
+      const Vec3 d = pa.x - pb.x, dv = ma.v - mb.v;
       for (int q = 0; q < 3; ++q) {
-        b->d[q][m] = pa.x[q] - pb.x[q];
-        b->dv[q][m] = ma.v[q] - mb.v[q];
+        b->d[q][m] = d[q];
+        b->dv[q][m] = dv[q];
         b->wi[q][m] = ma.w[q];
         b->wj[q][m] = mb.w[q];
       }
       if (use_impact_damping_ && h.damping == 0) {
         // First touch: the impact speed along the line of centres (spin adds none for spheres).
-        const Vec3 d = pa.x - pb.x, dv = ma.v - mb.v;
         h.damping = pair_constants_[p.constants].ImpactDampingScale(dv.dot(d) / d.norm());
       }
       b->damping[m] = use_impact_damping_ ? h.damping : 1.0;
@@ -812,12 +812,21 @@ namespace {
 // Free rotation of a rigid body about its principal axis k for time tau (Miller et al. 2002):
 // the orientation turns by φ = tau·l_k/I_k about body axis k and the body-frame angular
 // momentum turns by −φ about it (the world-frame momentum is unchanged).
+// One sine and cosine of φ/2 serve both turns (cos φ = 1 − 2 sin²(φ/2), sin φ = 2 sin cos):
+// a clump heap calls this five times per clump and step, and Eigen's angle-axis forms took a
+// quarter of its time in trigonometry.
 void FreeRotate(int k, double tau, const Vec3& inertia, Eigen::Quaterniond& q, Vec3& l) {
   const double phi = tau * l[k] / inertia[k];
   if (phi == 0) return;
-  const Vec3 axis = Vec3::Unit(k);
-  q = q * Eigen::Quaterniond(Eigen::AngleAxisd(phi, axis));
-  l = Eigen::AngleAxisd(-phi, axis) * l;
+  const double s = std::sin(0.5 * phi), c = std::cos(0.5 * phi);
+  Eigen::Quaterniond turn(c, 0, 0, 0);
+  turn.coeffs()[k] = s;  // coeffs() is (x, y, z, w)
+  q = q * turn;
+  const double cp = 1 - 2 * s * s, sp = 2 * s * c;
+  const int a = (k + 1) % 3, b = (k + 2) % 3;
+  const double la = l[a], lb = l[b];
+  l[a] = cp * la + sp * lb;  // a turn by −φ about axis k
+  l[b] = cp * lb - sp * la;
 }
 }  // namespace
 

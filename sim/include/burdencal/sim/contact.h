@@ -69,6 +69,7 @@ struct ContactConstants {
   double mu_s = 0, mu_k = 0, mu_r = 0, cohesion_area = 0;  // cohesion_area = k_c·2πR*
   double rolling_viscous = 0;                              // η = c m* R*² (N m s)
   double restitution = 0, velocity_exponent = 0;           // e and p of e(v); not in kernels
+  double beta = 0;                                         // β(e), the pair's damping ratio
   static ContactConstants From(const PairCoefficients& c, double r_star, double m_star);
   // The factor on both dashpots of a contact that begins at normal impact speed |vn| (m/s):
   // β(e(v))/β(e); 1 when p = 0.
