@@ -105,6 +105,40 @@ TEST_CASE(
   CHECK(a_ours > 15);
 }
 
+TEST_CASE("SJKR cohesion in our LIGGGHTS decks: a resting pellet sinks to the same balance",
+          "[physics][liggghts]") {
+  // The drop deck of a cohesive card (k = 2e5 J/m^3 on pellet-steel) run by LIGGGHTS from
+  // 0.1 mm: the pellet comes to rest at (4/3) E* sqrt(R) d^(3/2) = m g + k A (LIGGGHTS's
+  // sjkr, A = pi 2 R d for a sphere on a plane to first order in d), as ours does
+  // (test_sim.cpp). A deck that left the cohesion out would stop at the Hertz overlap, 40 %
+  // shallower.
+  const double r = 0.007, k = 2e5;
+  nlohmann::json j = test::PelletSteelCard(0.3, 0.5, 0.1);
+  j["pairs"]["steel-pellet"]["cohesion_energy_density_jm3"] = k;
+  const MaterialCard card = MaterialCard::FromJson(j, "cohesion-card");
+  ScenarioOptions o;
+  o.surface = 1;
+  const DropResult ours = SimulateDrop(card, o, 1e-4, 1);
+  const auto dir = test::ScratchDir("liggghts-sjkr-rest");
+  const std::string deck = WriteLiggghtsDropDeck(card, o, 1e-4, ours.dt_s, 0.1, dir.string());
+  CHECK(test::Slurp(deck).find("cohesion sjkr") != std::string::npos);
+  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.drop > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const DropResult lig = ReadLiggghtsDrop(dir.string(), r);
+  REQUIRE(!lig.trajectory.empty());
+  const double y_star = 1 / ((1 - 0.24 * 0.24) / 5e7 + (1 - 0.3 * 0.3) / 2e11);
+  const double mg = 3990 * 4.0 / 3 * M_PI * r * r * r * 9.80665;
+  auto balance = [&](double d) {
+    return 4.0 / 3 * y_star * std::sqrt(r) * std::pow(d, 1.5) - k * M_PI * 2 * r * d - mg;
+  };
+  double lo = 1e-9, hi = 1e-3;
+  for (int i = 0; i < 200; ++i) (balance(0.5 * (lo + hi)) > 0 ? hi : lo) = 0.5 * (lo + hi);
+  const double expected = 0.5 * (lo + hi), overlap = r - lig.trajectory.back().x.z();
+  INFO("LIGGGHTS overlap " << overlap << " m, balance " << expected << " m");
+  CHECK(overlap == Approx(expected).epsilon(0.005));
+  CHECK(std::abs(lig.trajectory.back().v.z()) < 1e-4);
+}
+
 TEST_CASE("rolling acceleration (EPSD2) agrees with LIGGGHTS within 1%", "[physics][liggghts]") {
   const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.65, 0.24), "card");
   ScenarioOptions o;

@@ -16,6 +16,20 @@
 namespace burdencal::sim {
 
 namespace {
+// SJKR cohesion (LIGGGHTS's `cohesion sjkr`, F = k A) is on in a deck when the particle's pair
+// with itself or with the surface has it, as it is in our engine (contact.h).
+bool Cohesive(const MaterialCard& card, const ScenarioOptions& o) {
+  return card.Pair(o.material, o.material).cohesion_energy_density_jm3 > 0 ||
+         card.Pair(o.material, o.surface).cohesion_energy_density_jm3 > 0;
+}
+std::string ContactModel(const MaterialCard& card, const ScenarioOptions& o) {
+  return std::string("model hertz tangential history") +
+         (Cohesive(card, o) ? " cohesion sjkr" : "") + " rolling_friction epsd2";
+}
+std::string WallModel(const MaterialCard& card, const ScenarioOptions& o) {
+  return "wall/gran " + ContactModel(card, o);
+}
+
 // Materials of a two-type deck (1: the particle, 2: the surface) and the contact model, the
 // restitutions those our engine uses at step dt_s (step_restitution.h).
 std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o, double dt_s) {
@@ -51,15 +65,19 @@ std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o, do
              "fix m5 all property/global coefficientRollingFriction peratomtypepair 2 {} {} {} "
              "{}\n",
              pp.rolling_friction, ps.rolling_friction, ps.rolling_friction, ss.rolling_friction) +
-         "pair_style gran model hertz tangential history rolling_friction epsd2\npair_coeff * *\n";
+         (Cohesive(card, o)
+              ? fmt::format("fix m6 all property/global cohesionEnergyDensity peratomtypepair 2 "
+                            "{:.9g} {:.9g} {:.9g} {:.9g}\n",
+                            pp.cohesion_energy_density_jm3, ps.cohesion_energy_density_jm3,
+                            ps.cohesion_energy_density_jm3, ss.cohesion_energy_density_jm3)
+              : std::string()) +
+         "pair_style gran " + ContactModel(card, o) + "\npair_coeff * *\n";
 }
 
 // Every deck: granular atoms with a map, fixed boundaries, SI units.
 constexpr const char* kDeckPreamble =
     "atom_style granular\natom_modify map array\nboundary f f f\nnewton off\n"
     "communicate single vel yes\nunits si\n";
-constexpr const char* kWallModel =
-    "wall/gran model hertz tangential history rolling_friction epsd2";
 
 // The part every one-particle deck (drop, roll, tilt) shares: the box `region_block` (the
 // arguments of `region reg block`), neighbour settings, materials, time step.
@@ -120,7 +138,7 @@ std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOption
      << OneParticleHead(card, o, fmt::format("-0.1 0.1 -0.1 0.1 -0.01 {}", height_m + d + 0.1),
                         dt_s)
      << fmt::format("fix gravi all gravity {} vector 0.0 0.0 -1.0\n", -o.sim.gravity.z())
-     << "fix plate all " << kWallModel << " primitive type 2 zplane 0.0\n"
+     << "fix plate all " << WallModel(card, o) << " primitive type 2 zplane 0.0\n"
      << OneParticleAt(card, o, height_m + 0.5 * d) << "fix integr all nve/sphere\n"
      << "variable t equal time\nvariable z equal z[1]\nvariable vz equal vz[1]\n"
      << "fix out all print 1 \"${t} ${z} ${vz}\" file traj.txt screen no\n"
@@ -141,7 +159,7 @@ std::string WriteLiggghtsRollDeck(const MaterialCard& card, const ScenarioOption
      << OneParticleHead(card, o, "-0.05 2.0 -0.05 0.05 -0.01 0.1", dt_s)
      << fmt::format("fix gravi all gravity {} vector {:.12g} 0.0 {:.12g}\n", g, std::sin(th),
                     -std::cos(th))
-     << "fix slope all " << kWallModel << " primitive type 2 zplane 0.0\n"
+     << "fix slope all " << WallModel(card, o) << " primitive type 2 zplane 0.0\n"
      << OneParticleAt(card, o, 0.5 * d) << "fix integr all nve/sphere\n"
      << "variable t equal time\nvariable x equal x[1]\nvariable z equal z[1]\n"
      << "variable vx equal vx[1]\n"
@@ -175,8 +193,8 @@ std::string WriteLiggghtsTiltDeck(const MaterialCard& card, const ScenarioOption
      << rate_deg_s << " deg/s (gravity turns, the plane is z = 0)\n"
      << OneParticleHead(card, o, "-0.05 1.0 -0.05 0.05 -0.01 0.1", dt_s)
      << fmt::format("variable tilt equal {:.12g}+{:.12g}*time\n", start_deg, rate_deg_s)
-     << fmt::format("fix gravi all gravity {} chute v_tilt\n", g) << "fix plane all " << kWallModel
-     << " primitive type 2 zplane 0.0\n"
+     << fmt::format("fix gravi all gravity {} chute v_tilt\n", g) << "fix plane all "
+     << WallModel(card, o) << " primitive type 2 zplane 0.0\n"
      << OneParticleAt(card, o, 0.5 * d)
      << "# translation only: the particle is glued to its plate and cannot roll\n"
      << "fix integr all nve\n"
@@ -315,7 +333,7 @@ namespace {
 std::string HeapWalls(const MaterialCard& card, const ScenarioOptions& o, const HeapResult& heap,
                       const LiggghtsMaterials& m) {
   const bool own = m.include_path.empty();
-  const std::string wall = own ? std::string(kWallModel) : "wall/gran ${bc_wall_model}";
+  const std::string wall = own ? WallModel(card, o) : "wall/gran ${bc_wall_model}";
   const std::string materials =
       own ? MaterialBlock(card, o, heap.dt_s) : "include " + m.include_path + "\n";
   // LIGGGHTS refuses a granular run whose types in use do not start at 1 ("Atom types must
