@@ -336,6 +336,13 @@ void RunSim(const SimArgs& a) {
                           {{"t_s", t}, {"speed_mps", speed}});
     summary["vtk"] = "trajectory.vtk";
   }
+  if (summary.contains("liggghts_deck")) {
+    // What the deck could not carry is said, not dropped in silence.
+    const std::vector<std::string> lost = sim::LiggghtsCannotExpress(card, o);
+    summary["liggghts_not_expressed"] = lost;
+    for (const auto& l : lost)
+      std::cerr << "burdencal: warning: not in LIGGGHTS 3.8: " << l << "\n";
+  }
   io::WriteJsonAtomic(std::filesystem::path(a.out) / "summary.json", summary);
   std::cout << summary.dump(2) << "\n";
 }

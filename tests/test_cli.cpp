@@ -212,6 +212,45 @@ TEST_CASE("sim tilt: onset at atan(mu_s), trajectory, LIGGGHTS deck", "[cli]") {
   CHECK(deck.find("fix integr all nve\n") != std::string::npos);
 }
 
+TEST_CASE("sim --emit-liggghts: what LIGGGHTS 3.8 cannot express is said, not dropped", "[cli]") {
+  // mu_k < mu_s and e(v) on the pellet-steel pair, air drag on the pellet: the deck keeps mu_s
+  // and the constant e and has no drag, and says so in comments, in summary.json and on stderr;
+  // the same card without them gives an empty list and no warning.
+  const auto dir = test::ScratchDir("sim-emit-lost");
+  for (const bool extended : {true, false}) {
+    nlohmann::json card = test::PelletSteelCard(0.5, 0.65, 0.1);
+    if (extended) {
+      card["pairs"]["steel-pellet"]["kinetic_friction"] = 0.5;
+      card["pairs"]["steel-pellet"]["restitution_velocity_exponent"] = 0.1;
+      card["materials"]["pellet"]["air_drag_per_m"] = 0.02;
+    }
+    const auto name = extended ? std::string("ext") : std::string("plain");
+    std::ofstream(dir / (name + ".json")) << card.dump();
+    const auto r =
+        test::RunCli("sim drop --params " + (dir / (name + ".json")).string() + " --out " +
+                     (dir / name).string() + " --surface steel --height-m 0.2 --emit-liggghts " +
+                     (dir / (name + "-lig")).string());
+    INFO(r.err);
+    REQUIRE(r.exit_code == 0);
+    const auto s = nlohmann::json::parse(test::Slurp(dir / name / "summary.json"));
+    const std::string deck = test::Slurp(dir / (name + "-lig") / "in.drop");
+    if (extended) {
+      REQUIRE(s["liggghts_not_expressed"].size() == 3);
+      CHECK(s["liggghts_not_expressed"][0].get<std::string>().find("kinetic_friction 0.5") !=
+            std::string::npos);
+      CHECK(deck.find("# not in LIGGGHTS 3.8: pellet-steel restitution_velocity_exponent 0.1") !=
+            std::string::npos);
+      CHECK(deck.find("# not in LIGGGHTS 3.8: pellet air_drag_per_m 0.02") != std::string::npos);
+      CHECK(r.err.find("warning: not in LIGGGHTS 3.8: pellet-steel kinetic_friction") !=
+            std::string::npos);
+    } else {
+      CHECK(s["liggghts_not_expressed"].empty());
+      CHECK(deck.find("not in LIGGGHTS") == std::string::npos);
+      CHECK(r.err.find("warning") == std::string::npos);
+    }
+  }
+}
+
 TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck, progress", "[cli]") {
   const auto dir = test::ScratchDir("sim-heap-cli");
   std::ofstream(dir / "card.json") << test::PelletSteelCard(0.42, 0.4, 0.2).dump();

@@ -15,6 +15,33 @@
 
 namespace burdencal::sim {
 
+std::vector<std::string> LiggghtsCannotExpress(const MaterialCard& card, const ScenarioOptions& o) {
+  std::vector<std::string> out;
+  const Material& m = card.material(o.material);
+  for (const int other : {o.material, o.surface}) {
+    const PairParameters& p = card.Pair(o.material, other);
+    const std::string pair = m.name + "-" + card.material(other).name;
+    if (p.kinetic_friction < p.static_friction)
+      out.push_back(
+          fmt::format("{} kinetic_friction {} < static_friction {}: the deck slides at "
+                      "mu_s",
+                      pair, p.kinetic_friction, p.static_friction));
+    if (p.restitution_velocity_exponent != 0)
+      out.push_back(
+          fmt::format("{} restitution_velocity_exponent {}: the deck's restitution is "
+                      "the constant e at 1 m/s",
+                      pair, p.restitution_velocity_exponent));
+    if (p.rolling_damping_per_s > 0)
+      out.push_back(fmt::format("{} rolling_damping_per_s {}: the deck has EPSD2 alone", pair,
+                                p.rolling_damping_per_s));
+    if (other == o.material && o.surface == o.material) break;
+  }
+  if (m.air_drag_per_m > 0)
+    out.push_back(
+        fmt::format("{} air_drag_per_m {}: the deck has no drag", m.name, m.air_drag_per_m));
+  return out;
+}
+
 namespace {
 // SJKR cohesion (LIGGGHTS's `cohesion sjkr`, F = k A) is on in a deck when the particle's pair
 // with itself or with the surface has it, as it is in our engine (contact.h).
@@ -28,6 +55,13 @@ std::string ContactModel(const MaterialCard& card, const ScenarioOptions& o) {
 }
 std::string WallModel(const MaterialCard& card, const ScenarioOptions& o) {
   return "wall/gran " + ContactModel(card, o);
+}
+
+std::string NotExpressedComments(const MaterialCard& card, const ScenarioOptions& o) {
+  std::string s;
+  for (const auto& line : LiggghtsCannotExpress(card, o))
+    s += "# not in LIGGGHTS 3.8: " + line + "\n";
+  return s;
 }
 
 // Materials of a two-type deck (1: the particle, 2: the surface) and the contact model, the
@@ -50,7 +84,8 @@ std::string MaterialBlock(const MaterialCard& card, const ScenarioOptions& o, do
   const double e_ps = StepCorrectedRestitution(card, o.material, o.surface, b.radius, b.mass, 0, 0,
                                                dt_s, o.sim.youngs_scale, v_ref);
   const double scale = o.sim.youngs_scale;
-  return fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g} {:.9g}\n",
+  return NotExpressedComments(card, o) +
+         fmt::format("fix m1 all property/global youngsModulus peratomtype {:.9g} {:.9g}\n",
                      p.youngs_modulus_pa * scale, s.youngs_modulus_pa * scale) +
          fmt::format("fix m2 all property/global poissonsRatio peratomtype {} {}\n",
                      p.poisson_ratio, s.poisson_ratio) +

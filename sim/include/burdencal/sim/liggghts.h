@@ -8,10 +8,17 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "burdencal/sim/scenarios.h"
 
 namespace burdencal::sim {
+
+// What the card gives the particle that LIGGGHTS 3.8's gran models cannot express, one line each
+// with the nearest equivalent the decks use: μk < μs (sliding friction μs), e(v) (the constant e
+// at 1 m/s), a viscous rolling torque (EPSD2 alone), air drag (none). Every deck lists them in
+// comments; empty when the decks are exact.
+std::vector<std::string> LiggghtsCannotExpress(const MaterialCard& card, const ScenarioOptions& o);
 
 // Writes DIR/in.drop; returns its path.
 std::string WriteLiggghtsDropDeck(const MaterialCard& card, const ScenarioOptions& o,
