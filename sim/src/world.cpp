@@ -921,20 +921,33 @@ void World::Step() {
                   free ? dt_ : 0.0};
     }
     kick_h_ = h;
+    free_runs_.clear();
+    for (int i = 0; i < n; ++i)
+      if (body_[i] < 0) {
+        if (free_runs_.empty() || free_runs_.back().second != i) free_runs_.push_back({i, i});
+        free_runs_.back().second = i + 1;
+      }
   }
+  // A thread's share of the free spheres: its contiguous share of all spheres, cut to the runs.
+  auto over_free = [&](int tid, auto&& body) {
+    const auto [i0, i1] = ThreadShare(n, tid, nt);
+    for (const auto& [b, e] : free_runs_)
+      for (long i = std::max<long>(b, i0), end = std::min<long>(e, i1); i < end; ++i) body(i);
+  };
   // The sphere loops split into contiguous shares (OnThreads); each sphere is updated on its
   // own, and the largest displacement is a max, so any split gives the same bits.
   std::vector<double> max_disp2_of(nt, 0.0);
+  // A member's displacement is taken after its clump has moved it (below); before, it is the
+  // last step's, already checked then.
   OnThreads(nt, [&](int tid) {
-    const auto [i0, i1] = ThreadShare(n, tid, nt);
     double m = 0;
-    for (long i = i0; i < i1; ++i) {
+    over_free(tid, [&](long i) {
       const Kick& k = kick_[i];
       motion_[i].v += k.v * load_[i].f;
       motion_[i].w += k.w * load_[i].t;
       place_[i].x += k.x * motion_[i].v;
       if (track) m = std::max(m, (place_[i].x - x_at_build_[i]).squaredNorm());
-    }
+    });
     max_disp2_of[tid] = m;
   });
   double max_disp2 = *std::max_element(max_disp2_of.begin(), max_disp2_of.end());
@@ -949,11 +962,10 @@ void World::Step() {
   time_ += dt_;
   ComputeForces();
   OnThreads(nt, [&](int tid) {
-    const auto [i0, i1] = ThreadShare(n, tid, nt);
-    for (long i = i0; i < i1; ++i) {
+    over_free(tid, [&](long i) {
       motion_[i].v += kick_[i].v * load_[i].f;
       motion_[i].w += kick_[i].w * load_[i].t;
-    }
+    });
   });
   const int nc = clump_count();
   if (nc == 0) return;

@@ -237,6 +237,9 @@ class World {
     double v, w, x;  // h/m, h/I (0 if locked), dt; all 0 for a clump's member
   };
   std::vector<Kick> kick_;  // built in Step for the half step kick_h_
+  // The runs [begin, end) of free spheres (not a clump's members), built with kick_: the sphere
+  // loops of Step skip the members, which their clumps place (in a clump heap, 19 of 20).
+  std::vector<std::pair<int, int>> free_runs_;
   double kick_h_ = 0;
   std::vector<double> m_, inertia_;
   std::vector<int> mat_, species_, body_;
