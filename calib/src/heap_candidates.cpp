@@ -11,6 +11,7 @@
 #include "burdencal/calib/run_database.h"
 #include "burdencal/constants.h"
 #include "burdencal/io/error.h"
+#include "burdencal/sim/card.h"
 
 using nlohmann::json;
 
@@ -24,11 +25,8 @@ bool HeapCandidateOptions::IsValid(std::string* error) const {
   return true;
 }
 
-double CohesionBondScale(const json& m) {
-  const double rho = m.at("density_kgm3").get<double>(),
-               e = m.at("youngs_modulus_pa").get<double>();
-  const double nu = m.at("poisson_ratio").get<double>();
-  const double d = m.at("shape").at("diameter_m").get<double>();
+double CohesionBondScale(const sim::Material& m, double d) {
+  const double rho = m.density_kgm3, e = m.youngs_modulus_pa, nu = m.poisson_ratio;
   const double weight = rho * kStandardGravity * M_PI * d * d * d / 6;
   const double r_eff = d / 4, e_eff = e / (2 * (1 - nu * nu));
   // Hertz: F = (4/3) E* √R* δ^(3/2) (Johnson 1985, Eq. 4.22) at F = W.
@@ -91,18 +89,22 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
     // The variant problems: the card as validated, the pair's cohesion free, only this
     // material's heaps (the others do not depend on it).
     CalibrationProblem q = p;
+    q.heaps.clear();
+    for (const auto& h : p.heaps)
+      if (h.material == m && !h.fitted && h.measured && h.n_particles > 0) q.heaps.push_back(h);
     q.free.clear();
     FreeParameter f;
     f.name = pair + ".cohesion_energy_density_jm3";
     f.card_path = fmt::format("/pairs/{}/cohesion_energy_density_jm3", pair);
     f.pair_a = f.pair_b = m;
     f.lo = 0;
-    const double k_w = CohesionBondScale(p.card["materials"][m]);
+    // The card with any free values set (LoadProblem checked it is complete there).
+    const sim::MaterialCard materials = sim::MaterialCard::FromJson(
+        p.CardAt(p.Values(Eigen::VectorXd::Constant(p.free.size(), 0.5))), p.manifest);
+    const double k_w = CohesionBondScale(materials.material(materials.MaterialIndex(m, "heap")),
+                                         q.heaps.front().diameter_m);
     f.hi = o.max_bond * k_w;
     q.free.push_back(f);
-    q.heaps.clear();
-    for (const auto& h : p.heaps)
-      if (h.material == m && !h.fitted && h.measured && h.n_particles > 0) q.heaps.push_back(h);
     const std::string db_path = fmt::format("{}-cohesion-{}.h5", db_prefix, m);
     e.update({{"param", f.name},
               {"lo", f.lo},
@@ -135,18 +137,26 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
       r["photos"] = PhotosOf(checks, held_out.empty() ? "fitted" : "validation:" + m);
       return r;
     };
-    for (const auto& [size, heaps] : by_size) {
-      std::set<std::string> held_out;
-      json fitted_on = json::array(), left = json::array();
-      for (const auto* h : heaps) held_out.insert(h->id), left.push_back(h->id);
-      for (const auto& h : q.heaps)
-        if (!held_out.count(h.id)) fitted_on.push_back(h.id);
-      json r = fit_on(held_out);
-      r["held_out"] = left;
-      r["fitted_on"] = fitted_on;
-      e["folds"].push_back(r);
+    try {
+      for (const auto& [size, heaps] : by_size) {
+        std::set<std::string> held_out;
+        json fitted_on = json::array(), left = json::array();
+        for (const auto* h : heaps) held_out.insert(h->id), left.push_back(h->id);
+        for (const auto& h : q.heaps)
+          if (!held_out.count(h.id)) fitted_on.push_back(h.id);
+        json r = fit_on(held_out);
+        r["held_out"] = left;
+        r["fitted_on"] = fitted_on;
+        e["folds"].push_back(r);
+      }
+      e["all"] = fit_on({});
+    } catch (const InputError& x) {
+      // A fit that cannot run (a budget below its start design, say) leaves the candidate
+      // untested; the diagnosis of everything else stands.
+      e["reason"] = fmt::format("the cohesion fits could not run: {}", x.what());
+      out.push_back(e);
+      continue;
     }
-    e["all"] = fit_on({});
     e["informed"] = true;
     e["n_dem_runs"] = new_runs;
     e["n_dem_runs_reused"] = reused;

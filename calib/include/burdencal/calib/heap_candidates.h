@@ -21,6 +21,7 @@
 
 #include "burdencal/calib/calibration.h"
 #include "burdencal/calib/problem.h"
+#include "burdencal/sim/card.h"
 
 namespace burdencal::calib {
 
@@ -32,9 +33,10 @@ struct HeapCandidateOptions {
   bool IsValid(std::string* error) const;
 };
 
-// k_W of a material's self pair (J/m³): W / (2π R* δ_W), W = ρ g π d³ / 6, R* = d / 4,
-// δ_W = (3 W / (4 E* √R*))^(2/3) (Hertz), E* = E / (2 (1 − ν²)); SJKR's area is 2π R* δ.
-double CohesionBondScale(const nlohmann::json& material);
+// k_W of a material's self pair (J/m³), for spheres of its diameter d: W / (2π R* δ_W),
+// W = ρ g π d³ / 6, R* = d / 4, δ_W = (3 W / (4 E* √R*))^(2/3) (Hertz), E* = E / (2 (1 − ν²));
+// SJKR's area is 2π R* δ. A scale for the bound, not a model of a clump's contacts.
+double CohesionBondScale(const sim::Material& material, double diameter_m);
 
 // The candidates of the session's heaps: an array with one entry per validating material,
 //   {name: "cohesion", material, pair, informed, reason, param, lo, hi, bond_scale_jm3,
