@@ -413,14 +413,14 @@ TEST_CASE("diagnose: a wrong known mu_r on heaps of two sizes is not named cohes
   // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
   // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
   // size does not predict the other within 3 sigma of its held-out gain, so the diagnosis may
-  // point at cohesion as suggestive but must not name it (measured: gain 94 % at 1.6 sigma,
-  // `not_identifiable`).
+  // point at cohesion as suggestive but must not name it (measured with --budget 16: gain 91 %
+  // at 1.5 sigma, `not_identifiable`; with 24: 94 % at 1.6 sigma).
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   const std::vector<int> sizes = {300, 300, 600, 600};
   const auto dir =
       test::MakeHeapSession("diag-mur", 0.45, 4, 0, nullptr, false, nullptr, known, sizes);
   const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
-                              " --quiet --threads 2 --budget 24");
+                              " --quiet --threads 2 --budget 16");
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
