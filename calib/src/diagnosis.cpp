@@ -903,8 +903,9 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   }
   // A heap cause's photos join the session's held-out error (the base predicts them without a
   // fit, so their base χ² is held out as it stands).
-  const bool heap_cause = chosen && chosen->quantities == std::vector<std::string>{"heap_angle"};
-  if (heap_cause) d.base_heldout_error += chosen->base_heldout_error;
+  const bool chosen_is_heap =
+      chosen && chosen->quantities == std::vector<std::string>{"heap_angle"};
+  if (chosen_is_heap) d.base_heldout_error += chosen->base_heldout_error;
   d.extended_heldout_error = d.base_heldout_error;
   if (chosen) d.extended_heldout_error += chosen->heldout_error - chosen->base_heldout_error;
 
