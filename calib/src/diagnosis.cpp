@@ -838,8 +838,6 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
         if (!tried || (h.informed && (!c.informed || h.gain > c.gain))) c = h;
         tried = true;
       }
-    if (tried && !c.informed)
-      c.reason = fmt::format("needs {}: {}", Cause(heap_cause).needs, c.reason);
     d.candidates.push_back(c);
   }
   bool any_informed = false;
