@@ -44,3 +44,22 @@ include(CTest)
 if(BUILD_TESTING)
   add_subdirectory(tests)
 endif()
+
+# Precompiled headers: the standard, JSON, fmt and Eigen headers that most files include take about
+# half of each file's compile time; CI builds twice (Release and the sanitizers), from scratch.
+# Every file still includes what it uses, so a build with the option OFF checks that.
+option(BURDENCAL_PCH "Precompile the common headers of each target" ON)
+if(BURDENCAL_PCH)
+  set(burdencal_common_headers <algorithm> <cmath> <filesystem> <map> <string> <vector>
+      <fmt/format.h> <nlohmann/json.hpp> <Eigen/Dense>)
+  foreach(target burdencal_imaging burdencal_datasets burdencal_calib burdencal)
+    target_precompile_headers(${target} PRIVATE ${burdencal_common_headers})
+  endforeach()
+  if(BUILD_TESTING)
+    target_precompile_headers(burdencal_tests PRIVATE ${burdencal_common_headers} <catch2/catch.hpp>)
+    # Catch2's main is compiled from the header under CATCH_CONFIG_MAIN, which a precompiled
+    # catch.hpp would have seen without.
+    set_source_files_properties(tests/test_main.cpp TARGET_DIRECTORY burdencal_tests
+                                PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+  endif()
+endif()
