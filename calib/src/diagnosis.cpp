@@ -599,8 +599,12 @@ std::string Diagnosis::BriefReport() const {
                    extended_heldout_error);
   for (const auto& k : candidates) {
     if (!k.informed) continue;
-    s += fmt::format("  {:32s} gain {:+6.1f} % ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, 100 * k.gain,
-                     k.gain_sigma, k.criterion, k.significant ? "  significant" : "");
+    // An extension that extrapolates wildly on a held-out fold (e(v) from repeats of one height)
+    // has a gain of minus thousands of per cent; its factor reads better.
+    const std::string gain = k.gain >= -9.99 ? fmt::format("{:+6.1f} %", 100 * k.gain)
+                                             : fmt::format("held-out error × {:.3g}", 1 - k.gain);
+    s += fmt::format("  {:32s} gain {} ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, gain, k.gain_sigma,
+                     k.criterion, k.significant ? "  significant" : "");
   }
   if (evidence.contains("base_chi2"))
     for (const auto& q : evidence["base_chi2"])
