@@ -12,6 +12,7 @@
 #include <random>
 #include <set>
 #include <thread>
+#include <tuple>
 
 #include "burdencal/calib/calibration.h"
 #include "burdencal/calib/design.h"
@@ -378,9 +379,52 @@ TEST_CASE(
   CHECK(results.contains("fit"));
   CHECK(std::filesystem::exists(out / "runs.h5"));
   CHECK(r.out.find("sinter-sinter.rolling_friction") != std::string::npos);
-  // The diagnosis stage: the shipped clips hold no hidden effect (two drops of one height test
-  // the drag repeat by repeat).
-  CHECK(results["diagnosis"]["verdict"] == "adequate");
+  // Five particles per pair, each with its own value (specs/*.json, drawn from thesis Tables
+  // 4–5): the combined value is their mean and its u the standard error of their spread. Each
+  // clip reads its particle to ~1e-3 or better, so mean and u must agree with the truths' mean
+  // and SD/√5 to within 0.003 (u: 10 % of it); a u from the clips' own fits (~1e-4) fails.
+  const auto session_truth = [&](const std::string& prefix, const char* key) {
+    std::vector<double> v;
+    for (int i = 1; i <= 5; ++i)
+      v.push_back(json::parse(test::Slurp(fmt::format("{}/specs/{}-0{}.json", session, prefix, i)))
+                      .at(key)
+                      .get<double>());
+    double m = 0, s2 = 0;
+    for (double x : v) m += x / v.size();
+    for (double x : v) s2 += (x - m) * (x - m) / (v.size() - 1);
+    return std::pair{m, std::sqrt(s2 / v.size())};
+  };
+  for (const auto& [pair, quantity, prefix, key] :
+       {std::tuple{"pellet-steel", "restitution", "drop-p-steel", "cor"},
+        std::tuple{"pellet-pellet", "static_friction", "tilt-p-p", "mu_s"},
+        std::tuple{"pellet-pellet", "rolling_friction", "roll-p-p", "mu_r"}}) {
+    const auto [truth_mean, truth_se] = session_truth(prefix, key);
+    const json& prov = card["provenance"][fmt::format("pairs.{}.{}", pair, quantity)];
+    const double value = card["pairs"][pair][quantity];
+    INFO(pair << " " << quantity << ": " << value << " ± " << prov["u"] << ", truth " << truth_mean
+              << " ± " << truth_se);
+    CHECK(prov["from"].size() == 5);
+    CHECK(std::abs(value - truth_mean) <= 0.003);
+    CHECK(std::abs(prov["u"].get<double>() - truth_se) <= std::max(0.003, 0.1 * truth_se));
+  }
+  // The diagnosis stage. Hidden in the tilts: each plate slides at mu_k = mu_s − 0.1
+  // (specs/tilt-*.json), which the base model (mu_k = mu_s) lacks; it must be named and measured,
+  // its 95 % bound included, within 0.02 of the generator's 0.1. The particles' spread is the
+  // repeats' scatter: no clip candidate but the kinetic friction may be significant.
+  CHECK(results["diagnosis"]["verdict"] == "discrepancy");
+  CHECK(results["diagnosis"]["cause"] == "kinetic_friction");
+  {
+    const json dg = json::parse(test::Slurp(out / "diagnosis" / "diagnosis.json"));
+    for (const auto& c : dg["candidates"]) {
+      INFO(c.dump());
+      CHECK(c["significant"] == (c["name"] == "kinetic_friction"));
+      if (c["name"] != "kinetic_friction") continue;
+      const double dmu = c["params"]["static_minus_kinetic"]["value"];
+      const double dmu_u = c["params"]["static_minus_kinetic"]["u"];
+      CHECK(c["n_data"] == 5);
+      CHECK(std::abs(dmu - 0.1) + 1.96 * dmu_u <= 0.02);
+    }
+  }
   CHECK(std::filesystem::exists(out / "diagnosis" / "diagnosis.json"));
   // Its heap side: every heap photo against our DEM at the fitted card (the sinter fit's
   // verification, the pellet heap's validation), none beyond its noise.
@@ -390,7 +434,7 @@ TEST_CASE(
     INFO(h.dump());
     CHECK(std::abs(h["z"].get<double>()) < 3);
   }
-  CHECK(r.out.find("diagnosis: adequate") != std::string::npos);
+  CHECK(r.out.find("diagnosis: discrepancy — cause kinetic_friction") != std::string::npos);
   // The export and validate stages: the fitted card for LIGGGHTS, then run in it on 2 ranks
   // with the same 2 fillings as our DEM, every heap photo read by the same operator.
   for (const char* f : {"materials.in", "templates.in", "types.json", "card.json", "card.h5"})
