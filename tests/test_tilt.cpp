@@ -95,3 +95,42 @@ TEST_CASE("a long plane that starts near level is not taken for the level line",
     }
   }
 }
+
+// Issue #10: a tilting plane as labs build it — a dark plane before a light textured wall, a
+// block (or a plate of glued particles) on it, a fixed base below, 30 fps, 2°/s — was refused
+// ("no tilting plane with a particle plate found": the plane was sought as the light class).
+// The plane is now the bar of either class; a dark block merged into a dark plane does not
+// tilt it (its pose comes from the lower face), and a textured wall's blotches are not taken
+// for the plate. Truth: the generator's slide physics (onset at tan θ = μs).
+TEST_CASE("a lab's plain tilting plane: dark plane, light textured wall, block or particles",
+          "[accuracy]") {
+  struct Scene {
+    double mu_s;
+    const char* plate;
+    double block_shade, roll;
+  };
+  for (const Scene& sc : {Scene{0.3, "block", 0.5, 0.0}, Scene{0.6, "particles", 0.0, 0.0},
+                          Scene{0.9, "block", 0.3, 0.5}, Scene{0.45, "block", 0.5, -0.5}}) {
+    const auto dir = test::ScratchDir("tilt-lab");
+    nlohmann::json spec = {{"mu_s", sc.mu_s},
+                           {"mu_k", 0.85 * sc.mu_s},
+                           {"seed", static_cast<int>(sc.mu_s * 20)},
+                           {"plane_shade", 0.22},
+                           {"wall_shade", 0.78},
+                           {"plate", sc.plate},
+                           {"base_z_m", -0.015},
+                           {"camera", {{"fps", 30}, {"texture", 0.1}, {"rotation_deg", sc.roll}}}};
+    if (sc.block_shade > 0) spec["block_shade"] = sc.block_shade;
+    const auto truth = datasets::SynthTilt(spec, dir.string());
+    const imaging::TiltSummary s = imaging::MeasureTilt(
+        (dir / truth["media"].get<std::string>()).string(), truth["camera"]["fps"], {});
+    INFO("mu_s " << sc.mu_s << ", " << sc.plate << ", roll " << sc.roll << ": " << s.mu_s
+                 << ", onset " << s.onset_angle_deg << " deg (truth " << truth["onset_angle_deg"]
+                 << "), level " << s.level_deg << " (" << s.level_source << ")");
+    CHECK(s.level_source == "scene");
+    CHECK(s.level_deg == Approx(sc.roll).margin(0.05));
+    CHECK(std::abs(s.mu_s - sc.mu_s) <= 0.02);
+    CHECK(s.onset_angle_deg == Approx(truth["onset_angle_deg"].get<double>()).margin(0.5));
+    CHECK(s.tilt_rate_deg_s == Approx(2.0).epsilon(0.02));
+  }
+}

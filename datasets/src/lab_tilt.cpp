@@ -8,6 +8,7 @@
 
 #include "burdencal/datasets/lab.h"
 #include "burdencal/io/atomic_file.h"
+#include "burdencal/io/json_fields.h"
 #include "lab_common.h"
 
 namespace burdencal::datasets {
@@ -29,6 +30,18 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
   // scene's own horizontal); absent unless given.
   const bool base = spec.contains("base_z_m");
   const double base_z = base ? Field(spec, "base_z_m", -0.015, -10.0, -0.013, file) : 0.0;
+  // The scene's shades (0 black, 1 white): by default a light plane before a mid-grey backdrop;
+  // a lab's plain scene is a dark plate before a light textured wall (plane_shade 0.22,
+  // wall_shade 0.78). The slider is a plank of glued particles (`plate: particles`) or a solid
+  // block of block_length_m × block_height_m (`plate: block`).
+  const double plane_shade = Field(spec, "plane_shade", 0.86, 0.0, 1.0, file);
+  const double wall_shade = Field(spec, "wall_shade", 0.5, 0.0, 1.0, file);
+  const double base_shade = Field(spec, "base_shade", 0.25, 0.0, 1.0, file);
+  const bool block =
+      io::JsonChoice(spec, "plate", {"particles", "block"}, "particles", file, "") == "block";
+  const double block_shade = Field(spec, "block_shade", 0.5, 0.0, 1.0, file);
+  const double block_len = Field(spec, "block_length_m", 0.04, 0.005, 0.5, file);
+  const double block_h = Field(spec, "block_height_m", 0.02, 0.002, 0.2, file);
   CameraOptions defaults;
   defaults.width = 640;
   defaults.height = 360;
@@ -64,7 +77,7 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
     return slide[i].second;
   };
   std::mt19937_64 rng(cam.seed);
-  const cv::Mat back = detail::Backdrop(cam, 0.5, rng);
+  const cv::Mat back = detail::Backdrop(cam, wall_shade, rng);
   const cv::Mat grain = SmoothNoise(cam.width, cam.height, 3.0, rng);
   Sensor sensor(cam, rng);
   MediaWriter writer(out_dir, "tilt", cam);
@@ -79,14 +92,16 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
       cv::Mat f = back.clone();
       detail::PaintWorld(f, cam, cam.supersample, [&](double x, double z, float bg) -> double {
         const double a = x * ux + z * uz, b = -x * uz + z * ux;
-        if (a >= 0 && a <= plane_len && b <= 0 && b >= -thick) return 0.86;
-        if (a >= s && a <= s + plate_len) {
+        if (a >= 0 && a <= plane_len && b <= 0 && b >= -thick) return plane_shade;
+        if (block) {
+          if (a >= s && a <= s + block_len && b >= 0 && b <= block_h) return block_shade;
+        } else if (a >= s && a <= s + plate_len) {
           if (b >= 2 * rp && b <= 2 * rp + plank) return 0.28;
           // Glued particles in a row, touching the plane.
           const double q = std::fmod(a - s, 2 * rp) - rp;
           if (q * q + (b - rp) * (b - rp) <= rp * rp) return 0.2;
         }
-        if (base && z < base_z) return 0.25;
+        if (base && z < base_z) return base_shade;
         return bg;
       });
       acc += f;
@@ -103,6 +118,7 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
   truth["tilt_rate_deg_s"] = rate;
   truth["start_deg"] = start;
   truth["onset_angle_deg"] = onset;
+  truth["plate"] = block ? "block" : "particles";
   truth["onset_t_s"] = t_on;
   truth["frames"] = frames;
   truth["camera"] = cam.ToJson();

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <nlopt.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -66,32 +67,107 @@ int LargestComponent(const cv::Mat& mask, cv::Mat& labels, cv::Mat& stats) {
   return best;
 }
 
+// The plane's pose in the image: centre of its mid-line, direction (y down), half thickness and
+// half length (px).
+struct PlanePose {
+  bool ok = false;
+  double cx = 0, cy = 0, phi = 0, half_thick = 0, half_len = 0;
+};
+
+// A component is a plane when it is a bar: its second moments' axes differ by a factor of 20.
+bool IsBar(const cv::Moments& m) {
+  const double l1 = m.mu20 + m.mu02,
+               l2 = std::sqrt(4 * m.mu11 * m.mu11 + std::pow(m.mu20 - m.mu02, 2));
+  return (l1 - l2) > 0 && (l1 + l2) / (l1 - l2) >= 20;
+}
+
+// A light plane (the rendered rigs): its pose from the second moments of its component, which
+// the dark plate on it does not join.
+PlanePose PoseFromMoments(const cv::Moments& pm) {
+  PlanePose p;
+  p.cx = pm.m10 / pm.m00, p.cy = pm.m01 / pm.m00;
+  p.phi = 0.5 * std::atan2(2 * pm.mu11, pm.mu20 - pm.mu02);
+  const double l1 = pm.mu20 + pm.mu02,
+               l2 = std::sqrt(4 * pm.mu11 * pm.mu11 + std::pow(pm.mu20 - pm.mu02, 2));
+  p.half_thick = std::sqrt(3.0 * (l1 - l2) / 2 / pm.m00);  // from the minor moment
+  p.half_len = std::sqrt(3.0 * (l1 + l2) / 2 / pm.m00);
+  p.ok = true;
+  return p;
+}
+
+// A dark plane before a light wall (a lab's plain scene): a dark block on it joins its
+// component and would tilt its moments, so the pose comes from the plane's lower face, which the
+// slider never touches. The moments give a first axis; along it, the lowest pixel of each
+// 1-px column of the component is a point of the lower face; a robust line through them is the
+// face; the thickness is the median extent of the columns (the block covers a minority).
+PlanePose PoseFromLowerFace(const cv::Mat& mask, const cv::Moments& pm) {
+  const PlanePose rough = PoseFromMoments(pm);
+  const double ux = std::cos(rough.phi), uy = std::sin(rough.phi);
+  double nx = -uy, ny = ux;  // normal, oriented up (−y)
+  if (ny > 0) nx = -nx, ny = -ny;
+  std::map<int, std::pair<double, double>> columns;  // a bin -> (lowest b, highest b)
+  for (int r = 0; r < mask.rows; ++r) {
+    const uint8_t* row = mask.ptr<uint8_t>(r);
+    for (int c = 0; c < mask.cols; ++c) {
+      if (!row[c]) continue;
+      const double a = (c - rough.cx) * ux + (r - rough.cy) * uy;
+      const double b = (c - rough.cx) * nx + (r - rough.cy) * ny;
+      auto [it, fresh] = columns.try_emplace(static_cast<int>(std::lround(a)), b, b);
+      if (!fresh)
+        it->second.first = std::min(it->second.first, b),
+        it->second.second = std::max(it->second.second, b);
+    }
+  }
+  PlanePose p;
+  if (columns.size() < 20) return p;
+  std::vector<double> a, lower, extent;
+  for (const auto& [k, v] : columns)
+    a.push_back(k), lower.push_back(v.first), extent.push_back(v.second - v.first + 1);
+  const PolyFit face = FitPolynomialRobust(a, lower, 1);
+  std::nth_element(extent.begin(), extent.begin() + extent.size() / 2, extent.end());
+  const double thick = extent[extent.size() / 2];
+  const double slope = face.coef[1], a_mid = 0.5 * (a.front() + a.back());
+  // The face's direction in the image, and the mid-line's centre half a thickness above it.
+  p.phi = std::atan2(uy + slope * ny, ux + slope * nx);
+  const double b_mid = face.Eval(a_mid) + 0.5 * thick;
+  p.cx = rough.cx + a_mid * ux + b_mid * nx;
+  p.cy = rough.cy + a_mid * uy + b_mid * ny;
+  p.half_thick = 0.5 * thick;
+  p.half_len = 0.5 * (a.back() - a.front() + 1);
+  p.ok = true;
+  return p;
+}
+
 FrameMeasure MeasureFrame(const cv::Mat& gray) {
   FrameMeasure m;
   cv::Mat u8;
   gray.convertTo(u8, CV_8U, 255.0);
   cv::Mat bright;
   cv::threshold(u8, bright, 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
-  cv::Mat labels, stats;
-  const int plane = LargestComponent(bright, labels, stats);
-  if (plane < 0) return m;
-  cv::Mat plane_mask = labels == plane;
-  const cv::Moments pm = cv::moments(plane_mask, true);
-  if (pm.m00 < 100) return m;
-  const double cx = pm.m10 / pm.m00, cy = pm.m01 / pm.m00;
-  const double phi = 0.5 * std::atan2(2 * pm.mu11, pm.mu20 - pm.mu02);  // y down
-  // Elongation check: a plane is a bar, not a blob.
-  const double l1 = pm.mu20 + pm.mu02,
-               l2 = std::sqrt(4 * pm.mu11 * pm.mu11 + std::pow(pm.mu20 - pm.mu02, 2));
-  if ((l1 - l2) <= 0 || (l1 + l2) / (l1 - l2) < 20) return m;
+  // The plane is the largest component of one Otsu class that is a bar: the light class first
+  // (a light plane before a darker backdrop), else the dark one (a dark plane before a light
+  // wall).
+  PlanePose pose;
+  for (const bool light : {true, false}) {
+    cv::Mat labels, stats;
+    const cv::Mat cls = light ? bright : ~bright;
+    const int plane = LargestComponent(cls, labels, stats);
+    if (plane < 0) continue;
+    const cv::Mat plane_mask = labels == plane;
+    const cv::Moments pm = cv::moments(plane_mask, true);
+    if (pm.m00 < 100 || !IsBar(pm)) continue;
+    pose = light ? PoseFromMoments(pm) : PoseFromLowerFace(plane_mask, pm);
+    break;
+  }
+  if (!pose.ok) return m;
+  const double cx = pose.cx, cy = pose.cy, phi = pose.phi;
   m.angle_deg = -phi * kDegPerRad;
   // The plate sits on the plane: search a band above the plane's top face, as deep as the plane
   // is long / 6, and take the dark Otsu class of that band.
   const double ux = std::cos(phi), uy = std::sin(phi);  // along the plane, image axes
   double nx = -uy, ny = ux;                             // normal; orient it upwards (−y)
   if (ny > 0) nx = -nx, ny = -ny;
-  const double half_thick = std::sqrt(3.0 * (l1 - l2) / 2 / pm.m00);  // from the minor moment
-  const double half_len = std::sqrt(3.0 * (l1 + l2) / 2 / pm.m00);
+  const double half_thick = pose.half_thick, half_len = pose.half_len;
   const double depth = std::max(10.0, half_len / 3);
   cv::Mat band(u8.size(), CV_8U, cv::Scalar(0));
   std::vector<uint8_t> vals;
@@ -105,12 +181,35 @@ FrameMeasure MeasureFrame(const cv::Mat& gray) {
     }
   if (vals.size() < 50) return m;
   cv::Mat v(vals, false);
-  const double t_dark = cv::threshold(v, v.clone(), 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
+  double t_dark = cv::threshold(v, v.clone(), 0, 255, cv::THRESH_BINARY | cv::THRESH_OTSU);
+  // Before a textured wall Otsu can split the wall's own blotches (the plate is a small part of
+  // the band): the plate must also lie 4 robust sigmas below the band's median, the wall's level.
+  {
+    std::vector<uint8_t> w = vals;
+    std::nth_element(w.begin(), w.begin() + w.size() / 2, w.end());
+    const double median = w[w.size() / 2];
+    for (auto& x : w) x = static_cast<uint8_t>(std::abs(x - median));
+    std::nth_element(w.begin(), w.begin() + w.size() / 2, w.end());
+    t_dark = std::min(t_dark, median - 4 * 1.4826 * std::max<double>(1, w[w.size() / 2]));
+  }
   cv::Mat dark = (u8 < t_dark) & band;
   cv::morphologyEx(dark, dark, cv::MORPH_OPEN,
                    cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
-  cv::Mat dl, ds;
-  const int plate = LargestComponent(dark, dl, ds);
+  // The plate rests on the plane: the largest dark component with pixels within 4 px of the top
+  // face (a dark blotch of a textured wall in the band does not touch it).
+  cv::Mat dl, ds, centroids;
+  const int n = cv::connectedComponentsWithStats(dark, dl, ds, centroids, 8, CV_32S);
+  std::vector<uint8_t> on_face(n, 0);
+  for (int r = 0; r < dl.rows; ++r)
+    for (int c = 0; c < dl.cols; ++c) {
+      const int k = dl.at<int>(r, c);
+      if (k <= 0 || on_face[k]) continue;
+      if ((c - cx) * nx + (r - cy) * ny < half_thick + 5) on_face[k] = 1;
+    }
+  int plate = -1, area = 0;
+  for (int k = 1; k < n; ++k)
+    if (on_face[k] && ds.at<int>(k, cv::CC_STAT_AREA) > area)
+      area = ds.at<int>(k, cv::CC_STAT_AREA), plate = k;
   if (plate < 0) return m;
   const cv::Moments qm = cv::moments(dl == plate, true);
   if (qm.m00 < 20) return m;
