@@ -260,9 +260,9 @@ int main(int argc, char** argv) {
   // --- synth ---
   auto* synth = app.add_subcommand("synth", "render an experiment with known truth (virtual lab)");
   std::string synth_exp, synth_truth, synth_out, synth_cache;
-  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap | session")
+  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap | drum | session")
       ->required()
-      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap", "session"}));
+      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap", "drum", "session"}));
   synth->add_option("--truth", synth_truth, "truth specification (JSON)")->required();
   synth->add_option("--out", synth_out, "output directory")->required();
   synth->add_option("--cache", synth_cache,

@@ -5,6 +5,7 @@ add_library(burdencal_datasets
   src/lab_roll.cpp
   src/lab_tilt.cpp
   src/lab_heap.cpp
+  src/lab_drum.cpp
   src/lab_session.cpp
   src/side_view.cpp
 )

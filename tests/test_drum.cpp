@@ -4,66 +4,52 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <random>
 
+#include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/drum.h"
 #include "burdencal/io/error.h"
 #include "helpers.h"
 
 using namespace burdencal;
 
-namespace {
-// A backlit drum window (radius 230 px in a 500 x 500 photo, centre offset by (dx, dy)): light
-// air, dark powder below the surface y = −tan(angle) x + a x³ / R² (x right, y up, from the
-// centre; a = 0: a straight surface, a > 0: an S), a dark rim, blurred and noisy. The surface's
-// tangent through the centre is at `angle_deg` (rising to the left).
-std::string RenderDrum(const std::filesystem::path& dir, double angle_deg, double a, double dx,
-                       double dy, unsigned seed) {
-  const int N = 500;
-  const double R = 230, cx = 250 + dx, cy = 250 + dy, t = std::tan(angle_deg * M_PI / 180);
-  cv::Mat img(N, N, CV_32F, cv::Scalar(0.96));
-  for (int r = 0; r < N; ++r)
-    for (int c = 0; c < N; ++c) {
-      const double x = c + 0.5 - cx, y = cy - (r + 0.5);
-      if (std::hypot(x, y) < R && y < -t * x + a * x * x * x / (R * R)) img.at<float>(r, c) = 0.1f;
-    }
-  cv::circle(img, cv::Point(static_cast<int>(cx), static_cast<int>(cy)), static_cast<int>(R), 0.3,
-             2, cv::LINE_AA);
-  cv::GaussianBlur(img, img, {0, 0}, 2.0);
-  std::mt19937 rng(seed);
-  std::normal_distribution<float> noise(0, 0.02f);
-  for (int r = 0; r < N; ++r)
-    for (int c = 0; c < N; ++c)
-      img.at<float>(r, c) = std::clamp(img.at<float>(r, c) + noise(rng), 0.0f, 1.0f);
-  cv::Mat out;
-  img.convertTo(out, CV_8U, 255);
-  const std::string path = (dir / fmt::format("drum-{}-{}-{}.png", angle_deg, a, seed)).string();
-  cv::imwrite(path, out);
-  return path;
-}
-}  // namespace
-
-TEST_CASE("measure drum: the surface's angle through the centre within 0.5 deg on rendered drums",
+// Truth from the virtual lab's drum (synth drum): the surface an S-curve
+// y = y₀ − tan θ x + k x³ (units of R) whose slope at the centre is θ, at a known fill fraction.
+// Straight surfaces (k 0) and S-shapes up to k 0.6 (0.6 R off the tangent at the wall: the
+// 45-rpm GranuDrum photo's), rising left and right, dark powder and light, the window off the
+// photo's centre. A line through the surface within ±0.3 R (the rule before) is biased by
+// 0.054 k in slope: −0.52 deg at 40 deg and k 0.3, −1.0 deg at k 0.6, beyond the 0.2 deg here.
+TEST_CASE("measure drum: the surface's slope at the centre within 0.2 deg on synth drums",
           "[accuracy]") {
-  // Straight surfaces and S-shaped ones (a = 0.1: 0.1 R off the straight line at the walls;
-  // a line over ±0.3 R of an S is biased by 0.6 a (0.3)² in slope, 0.2 deg at 40 deg).
   const auto dir = test::ScratchDir("drum");
   for (const double angle : {25.0, 40.0, 55.0})
-    for (const double a : {0.0, 0.1})
-      for (const unsigned seed : {1u, 2u}) {
-        const std::string png =
-            RenderDrum(dir, angle, a, seed == 1 ? 3 : -4, seed == 1 ? -2 : 5, seed);
-        const imaging::DrumSummary s = imaging::MeasureDrum(png, {});
-        INFO(png << ": " << s.angle_deg << " ± " << s.angle_u_deg << ", drum (" << s.cx_px << ", "
-                 << s.cy_px << ") r " << s.radius_px);
-        CHECK(std::abs(s.angle_deg - angle) <= 0.5);
-        CHECK(s.surface_rises_to == "left");
-        CHECK(std::hypot(s.cx_px - (250 + (seed == 1 ? 3 : -4)),
-                         s.cy_px - (250 + (seed == 1 ? -2 : 5))) <= 3);
-        CHECK(std::abs(s.radius_px - 230) <= 3);
-        CHECK(std::abs(s.fill_fraction - 0.5) <= 0.03);  // the surfaces pass through the centre
+    for (const double k : {0.0, 0.3, 0.6})
+      for (const int seed : {1, 2}) {
+        const nlohmann::json spec = {{"angle_deg", angle},
+                                     {"s_shape", k},
+                                     {"fill_fraction", seed == 1 ? 0.5 : 0.42},
+                                     {"rises_to", seed == 1 ? "left" : "right"},
+                                     {"polarity", seed == 1 ? "dark" : "light"},
+                                     {"centre_x_px", seed == 1 ? 205.5 : 198.5},
+                                     {"centre_y_px", seed == 1 ? 200.5 : 207.5},
+                                     {"seed", seed}};
+        const auto out = dir / fmt::format("{}-{}-{}", angle, k, seed);
+        const nlohmann::json truth = datasets::SynthDrum(spec, out.string());
+        imaging::DrumOptions o;
+        o.polarity = truth["polarity"];
+        const imaging::DrumSummary s =
+            imaging::MeasureDrum((out / truth["media"].get<std::string>()).string(), o);
+        INFO(out << ": " << s.angle_deg << " ± " << s.angle_u_deg << ", fill " << s.fill_fraction
+                 << ", drum (" << s.cx_px << ", " << s.cy_px << ") r " << s.radius_px
+                 << ", truth r " << truth["drum_radius_px"]);
+        CHECK(std::abs(s.angle_deg - angle) <= 0.2);
+        CHECK(s.surface_rises_to == truth["rises_to"]);
+        CHECK(std::hypot(s.cx_px - truth["drum_cx_px"].get<double>(),
+                         s.cy_px - truth["drum_cy_px"].get<double>()) <= 3);
+        CHECK(std::abs(s.radius_px - truth["drum_radius_px"].get<double>()) <= 3);
+        CHECK(std::abs(s.fill_fraction - truth["fill_fraction"].get<double>()) <= 0.01);
       }
 }
 
@@ -106,7 +92,13 @@ TEST_CASE("measure drum: the real GranuDrum photos (10-45 rpm)", "[real]") {
 
 TEST_CASE("measure drum CLI: errors name the file and what is wrong, exit 2", "[cli]") {
   const auto dir = test::ScratchDir("drum-cli");
-  const std::string png = RenderDrum(dir, 35, 0, 0, 0, 1);
+  const nlohmann::json truth =
+      datasets::SynthDrum({{"angle_deg", 35},
+                           {"s_shape", 0},
+                           {"radius_fraction", 0.46},
+                           {"camera", {{"width", 500}, {"height", 500}}}},
+                          dir.string());  // a window of 230 px in a 500 x 500 photo
+  const std::string png = (dir / truth["media"].get<std::string>()).string();
   CHECK(test::RunCli("measure drum " + (dir / "nothing.png").string()).exit_code == 2);
   auto r = test::RunCli("measure drum " + png + " --drum 250,250");
   CHECK(r.exit_code == 2);
@@ -128,6 +120,15 @@ TEST_CASE("measure drum CLI: errors name the file and what is wrong, exit 2", "[
   r = test::RunCli("measure drum " + (dir / "ramp.png").string());
   CHECK(r.exit_code == 2);
   CHECK_THAT(r.err, Catch::Contains("ramp.png") && Catch::Contains("no drum window found"));
+  // synth drum: a field outside its range names the spec and the field.
+  {
+    std::ofstream(dir / "bad-spec.json") << R"({"angle_deg": 80})";
+    r = test::RunCli("synth drum --truth " + (dir / "bad-spec.json").string() + " --out " +
+                     (dir / "bad").string());
+    CHECK(r.exit_code == 2);
+    CHECK_THAT(r.err, Catch::Contains("bad-spec.json") && Catch::Contains("'angle_deg' = 80"));
+    CHECK(!std::filesystem::exists(dir / "bad" / "drum.png"));
+  }
   // The JSON keys.
   r = test::RunCli("measure drum " + png + " --mm-per-px 0.5");
   REQUIRE(r.exit_code == 0);

@@ -2,13 +2,16 @@
 #pragma once
 
 #include <cmath>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <random>
 #include <string>
 
 #include "burdencal/constants.h"
 #include "burdencal/datasets/camera.h"
+#include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 
 namespace burdencal::datasets::detail {
@@ -74,6 +77,22 @@ void PaintWorld(cv::Mat& img, const CameraOptions& o, int ss, Shade&& shade) {
       row[c] = static_cast<float>(acc / (ss * ss));
     }
   }
+}
+
+// Writes a still photo (`cam.codec` jpg, png or tiff16) as OUT_DIR/STEM.EXT through a temporary
+// name; returns the final path.
+inline std::filesystem::path WriteStill(const std::string& out_dir, const std::string& stem,
+                                        const CameraOptions& cam, const cv::Mat& image) {
+  std::filesystem::create_directories(out_dir);
+  const std::string ext = cam.codec == "tiff16" ? ".tif" : "." + cam.codec;
+  const auto path = std::filesystem::path(out_dir) / (stem + ext);
+  const auto tmp = io::TempPathFor(path);
+  std::vector<int> params;
+  if (cam.codec == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, cam.jpeg_quality};
+  if (!cv::imwrite(tmp.string(), image, params))
+    throw InputError(path.string(), "cannot write image");
+  io::CommitTemp(tmp, path);
+  return path;
 }
 
 }  // namespace burdencal::datasets::detail

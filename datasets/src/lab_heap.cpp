@@ -280,15 +280,7 @@ nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
         cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar::all(cam.codec == "tiff16" ? 65535 : 255),
         std::max(1, static_cast<int>(2 * scale)), cv::LINE_AA);
   }
-  std::filesystem::create_directories(out_dir);
-  const std::string ext = cam.codec == "tiff16" ? ".tif" : "." + cam.codec;
-  const auto path = std::filesystem::path(out_dir) / ("heap" + ext);
-  const auto tmp = io::TempPathFor(path);
-  std::vector<int> params;
-  if (cam.codec == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, cam.jpeg_quality};
-  if (!cv::imwrite(tmp.string(), out, params))
-    throw InputError(path.string(), "cannot write image");
-  io::CommitTemp(tmp, path);
+  const auto path = detail::WriteStill(out_dir, "heap", cam, out);
 
   nlohmann::json truth = spec;
   truth["experiment"] = "heap";
@@ -317,9 +309,10 @@ nlohmann::json Synth(const std::string& experiment, const nlohmann::json& spec,
   if (experiment == "roll") return SynthRoll(spec, out_dir, spec_file);
   if (experiment == "tilt") return SynthTilt(spec, out_dir, spec_file);
   if (experiment == "heap") return SynthHeap(spec, out_dir, spec_file);
+  if (experiment == "drum") return SynthDrum(spec, out_dir, spec_file);
   if (experiment == "session") return SynthSession(spec, out_dir, spec_file);
-  throw InputError(spec_file,
-                   "unknown experiment '" + experiment + "' (drop, roll, tilt, heap, session)");
+  throw InputError(
+      spec_file, "unknown experiment '" + experiment + "' (drop, roll, tilt, heap, drum, session)");
 }
 
 }  // namespace burdencal::datasets

@@ -41,7 +41,7 @@ nlohmann::json DrumSummary::ToJson() const {
                       {"fill_fraction", fill_fraction},
                       {"max_profile_radius", max_profile_radius},
                       {"profile_r", prof},
-                      {"angle_rule", "line through the surface within +-0.3 R of the centre"}};
+                      {"angle_rule", "slope at the centre of a cubic through the surface within +-0.4 R"}};
   j["mm_per_px"] = mm_per_px > 0 ? nlohmann::json(mm_per_px) : nlohmann::json();
   j["radius_mm"] = mm_per_px > 0 ? nlohmann::json(radius_px * mm_per_px) : nlohmann::json();
   return j;
@@ -138,18 +138,18 @@ DrumSummary MeasureDrum(const std::string& path, const DrumOptions& opt) {
       throw InputError(path, fmt::format("the surface near the drum centre has only {} columns "
                                          "(within {:.1f} R)",
                                          x.size(), half_width));
-    const PolyFit f = FitPolynomial(x, y, 1);
+    const PolyFit f = FitPolynomial(x, y, 3);
     if (se) *se = std::sqrt(f.cov(1, 1));
     return f.coef[1];
   };
   double se = 0;
-  const double m = slope_in(0.3, &se);
+  const double m = slope_in(0.4, &se);
   out.angle_deg = std::atan(std::abs(m)) * kDegPerRad;
   out.surface_rises_to = m < 0 ? "left" : "right";
   out.angle_u_fit_deg = se / (1 + m * m) * kDegPerRad;
   double sum = 0, ss = 0;
   std::vector<double> alternatives = {out.angle_deg};
-  for (const double w : {0.2, 0.4})
+  for (const double w : {0.3, 0.5})
     alternatives.push_back(std::atan(std::abs(slope_in(w, nullptr))) * kDegPerRad);
   for (double a : alternatives) sum += a / alternatives.size();
   for (double a : alternatives) ss += (a - sum) * (a - sum) / (alternatives.size() - 1);

@@ -31,6 +31,10 @@ nlohmann::json SynthTilt(const nlohmann::json& spec, const std::string& out_dir,
                          const std::string& spec_file = "truth");
 nlohmann::json SynthHeap(const nlohmann::json& spec, const std::string& out_dir,
                          const std::string& spec_file = "truth");
+// A GranuDrum-style averaged photo of a rotating drum: the free surface an S-curve of known
+// angle at the drum's centre and fill fraction (docs/virtual-lab.md).
+nlohmann::json SynthDrum(const nlohmann::json& spec, const std::string& out_dir,
+                         const std::string& spec_file = "truth");
 
 // A whole lab session (drops at several heights, rolls on several slopes, tilts) for one
 // material, with at most one effect hidden in the generator's physics: `hidden` is "none", one

@@ -8,10 +8,11 @@
 // 3. Free surface: in each column the first crossing from air into powder going down, refined
 //    to sub-pixel by interpolating the threshold crossing; columns whose crossing lies within
 //    0.05 R of the window's edge (where the surface meets the wall) are not surface.
-// 4. The angle: a least-squares line through the surface points within ±0.3 R (horizontally)
-//    of the drum centre — the tangent of the S-shaped surface through the centre, the dynamic
-//    angle GranuDrum users calibrate on. Its uncertainty combines the regression's standard
-//    error and the SD over windows of ±0.2 R and ±0.4 R.
+// 4. The angle: the slope at the centre of a least-squares cubic through the surface points
+//    within ±0.4 R (horizontally) of the drum centre — the tangent of the S-shaped surface
+//    through the centre, the dynamic angle GranuDrum users calibrate on (a line there would
+//    flatten an S: its slope is off by 0.054 k for a surface −tan θ x + k x³). Its uncertainty
+//    combines the regression's standard error and the SD over windows of ±0.3 R and ±0.5 R.
 // 5. The profile: every surface point relative to the centre in units of R (x right, y up),
 //    the observable of a profile calibration; the fill fraction is the powder's share of the
 //    window (inside 0.97 R).
