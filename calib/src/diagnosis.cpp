@@ -605,6 +605,15 @@ std::string Diagnosis::BriefReport() const {
                                              : fmt::format("held-out error × {:.3g}", 1 - k.gain);
     s += fmt::format("  {:32s} gain {} ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, gain, k.gain_sigma,
                      k.criterion, k.significant ? "  significant" : "");
+    // What a significant extension measured: its parameters with their u.
+    if (k.significant)
+      for (const auto& [name, v] : k.params.items())
+        if (v.is_object() && v.contains("value") && v["value"].is_number())
+          s += fmt::format("      {} = {:.4g} ± {:.2g}{}\n", name, v["value"].get<double>(),
+                           v.value("u", NAN),
+                           k.params.contains("pair") && k.params["pair"].is_string()
+                               ? " (" + k.params["pair"].get<std::string>() + ")"
+                               : "");
   }
   if (evidence.contains("base_chi2"))
     for (const auto& q : evidence["base_chi2"])
