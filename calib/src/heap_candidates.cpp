@@ -75,10 +75,14 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
       out.push_back(e);
       continue;
     }
-    std::map<std::string, std::vector<const HeapExperiment*>> by_size;
+    // The variant problems: the card as validated, the pair's cohesion free, only this
+    // material's heaps (the others do not depend on it).
+    CalibrationProblem q = p;
+    q.heaps.clear();
     for (const auto& h : p.heaps)
-      if (h.material == m && !h.fitted && h.measured && h.n_particles > 0)
-        by_size[SizeOf(h)].push_back(&h);
+      if (h.material == m && !h.fitted && h.measured && h.n_particles > 0) q.heaps.push_back(h);
+    std::map<std::string, std::vector<const HeapExperiment*>> by_size;
+    for (const auto& h : q.heaps) by_size[SizeOf(h)].push_back(&h);
     if (by_size.size() < 2 || !p.card["pairs"].contains(pair)) {
       e["reason"] = fmt::format(
           "needs heaps of {} at two sizes (particle count or funnel); the session has {}", m,
@@ -86,12 +90,6 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
       out.push_back(e);
       continue;
     }
-    // The variant problems: the card as validated, the pair's cohesion free, only this
-    // material's heaps (the others do not depend on it).
-    CalibrationProblem q = p;
-    q.heaps.clear();
-    for (const auto& h : p.heaps)
-      if (h.material == m && !h.fitted && h.measured && h.n_particles > 0) q.heaps.push_back(h);
     q.free.clear();
     FreeParameter f;
     f.name = pair + ".cohesion_energy_density_jm3";
