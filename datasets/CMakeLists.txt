@@ -10,4 +10,6 @@ add_library(burdencal_datasets
   src/side_view.cpp
 )
 target_include_directories(burdencal_datasets PUBLIC include)
-target_link_libraries(burdencal_datasets PUBLIC burdencal_io Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
+find_package(OpenMP REQUIRED)
+target_link_libraries(burdencal_datasets PUBLIC burdencal_io Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json
+                      PRIVATE OpenMP::OpenMP_CXX)

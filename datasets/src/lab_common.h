@@ -51,27 +51,45 @@ inline cv::Mat Backdrop(const CameraOptions& o, double level, std::mt19937_64& r
   return out;
 }
 
-// Inverse camera mapping: world (x, z) of an image point (px) under the camera roll.
+// Inverse camera mapping: world (x, z) of an image point (px) under the camera roll. The roll's
+// sine and cosine are taken once per mapping (a frame's painting asks millions of points).
+struct WorldMapping {
+  explicit WorldMapping(const CameraOptions& o)
+      : o_(o),
+        c_(std::cos(o.rotation_deg * M_PI / 180.0)),
+        s_(std::sin(o.rotation_deg * M_PI / 180.0)),
+        cx_(0.5 * (o.width - 1)),
+        cy_(0.5 * (o.height - 1)) {}
+  cv::Point2d operator()(double u, double v) const {
+    const double du = u - cx_, dv = v - cy_;
+    const double u0 = cx_ + c_ * du - s_ * dv, v0 = cy_ + s_ * du + c_ * dv;
+    return {(u0 - o_.origin_x_px) * o_.mm_per_px / 1000.0,
+            (o_.origin_y_px - v0) * o_.mm_per_px / 1000.0};
+  }
+
+ private:
+  const CameraOptions& o_;
+  double c_, s_, cx_, cy_;
+};
 inline cv::Point2d ToWorld(const CameraOptions& o, double u, double v) {
-  const double c = std::cos(o.rotation_deg * M_PI / 180.0),
-               s = std::sin(o.rotation_deg * M_PI / 180.0);
-  const double cx = 0.5 * (o.width - 1), cy = 0.5 * (o.height - 1);
-  const double du = u - cx, dv = v - cy;
-  const double u0 = cx + c * du - s * dv, v0 = cy + s * du + c * dv;
-  return {(u0 - o.origin_x_px) * o.mm_per_px / 1000.0, (o.origin_y_px - v0) * o.mm_per_px / 1000.0};
+  return WorldMapping(o)(u, v);
 }
 
 // Paints every pixel by a world-space classifier `shade(x, z, bg) -> value`, averaging
-// ss×ss samples per pixel (anti-aliased edges of static or moving rigid shapes).
+// ss×ss samples per pixel (anti-aliased edges of static or moving rigid shapes). Rows are
+// painted in parallel: `shade` must only read, and each pixel's value is the same whatever the
+// thread count.
 template <typename Shade>
 void PaintWorld(cv::Mat& img, const CameraOptions& o, int ss, Shade&& shade) {
+  const WorldMapping to_world(o);
+#pragma omp parallel for schedule(static)
   for (int r = 0; r < img.rows; ++r) {
     float* row = img.ptr<float>(r);
     for (int c = 0; c < img.cols; ++c) {
       double acc = 0;
       for (int sy = 0; sy < ss; ++sy)
         for (int sx = 0; sx < ss; ++sx) {
-          const cv::Point2d w = ToWorld(o, c + (sx + 0.5) / ss - 0.5, r + (sy + 0.5) / ss - 0.5);
+          const cv::Point2d w = to_world(c + (sx + 0.5) / ss - 0.5, r + (sy + 0.5) / ss - 0.5);
           acc += shade(w.x, w.y, row[c]);
         }
       row[c] = static_cast<float>(acc / (ss * ss));
