@@ -20,15 +20,21 @@ using namespace burdencal;
 // Straight surfaces (k 0) and S-shapes up to k 0.6 (0.6 R off the tangent at the wall: the
 // 45-rpm GranuDrum photo's), rising left and right, dark powder and light, the window off the
 // photo's centre. A line through the surface within ±0.3 R (the rule before) is biased by
-// 0.054 k in slope: −0.52 deg at 40 deg and k 0.3, −1.0 deg at k 0.6, beyond the 0.2 deg here.
-TEST_CASE("measure drum: the surface's slope at the centre within 0.2 deg on synth drums",
+// 0.054 k in slope: −0.52 deg at 40 deg and k 0.3, −1.0 deg at k 0.6, beyond the 0.1 deg here.
+// Seed 3 draws the S as (tan θ / a) tanh(a x), a family the fit does not contain: a cubic
+// through ±0.4 R (the rule before) read it 0.14 deg low at k 0.6 and 25 deg (0.08 at 40), the
+// quintic within 0.07 deg everywhere. The window is found to sub-pixel (Hough's circle took the
+// rim's outer edge on the powder side: +0.9 px in radius, 1 px in centre).
+TEST_CASE("measure drum: the surface's slope at the centre within 0.1 deg on synth drums",
           "[accuracy]") {
   const auto dir = test::ScratchDir("drum");
   for (const double angle : {25.0, 40.0, 55.0})
     for (const double k : {0.0, 0.3, 0.6})
-      for (const int seed : {1, 2}) {
+      for (const int seed : {1, 2, 3}) {
+        if (seed == 3 && k == 0) continue;  // a tanh S of k 0 is the straight surface
         const nlohmann::json spec = {{"angle_deg", angle},
                                      {"s_shape", k},
+                                     {"surface", seed == 3 ? "tanh" : "cubic"},
                                      {"fill_fraction", seed == 1 ? 0.5 : 0.42},
                                      {"rises_to", seed == 1 ? "left" : "right"},
                                      {"polarity", seed == 1 ? "dark" : "light"},
@@ -44,11 +50,11 @@ TEST_CASE("measure drum: the surface's slope at the centre within 0.2 deg on syn
         INFO(out << ": " << s.angle_deg << " ± " << s.angle_u_deg << ", fill " << s.fill_fraction
                  << ", drum (" << s.cx_px << ", " << s.cy_px << ") r " << s.radius_px
                  << ", truth r " << truth["drum_radius_px"]);
-        CHECK(std::abs(s.angle_deg - angle) <= 0.2);
+        CHECK(std::abs(s.angle_deg - angle) <= 0.1);
         CHECK(s.surface_rises_to == truth["rises_to"]);
         CHECK(std::hypot(s.cx_px - truth["drum_cx_px"].get<double>(),
-                         s.cy_px - truth["drum_cy_px"].get<double>()) <= 3);
-        CHECK(std::abs(s.radius_px - truth["drum_radius_px"].get<double>()) <= 3);
+                         s.cy_px - truth["drum_cy_px"].get<double>()) <= 0.5);
+        CHECK(std::abs(s.radius_px - truth["drum_radius_px"].get<double>()) <= 0.5);
         CHECK(std::abs(s.fill_fraction - truth["fill_fraction"].get<double>()) <= 0.01);
       }
 }

@@ -4,9 +4,11 @@
 // exposures, is the S-curve y(x) = y₀ − σ tan θ x + σ k x³ (x, y in units of R from the centre,
 // y up; σ = +1 when the rotation lifts the powder on the left, −1 on the right). Its slope at
 // the centre is the dynamic angle θ; k > 0 flattens it towards the wall, as the cascading
-// regime does. y₀ is set so the powder fills `fill_fraction` of the window inside 0.97 R (the
-// share measure drum reports). The averaging blurs the surface: across it the powder's share
-// follows a normal CDF of width `surface_blur` (units of R).
+// regime does. `surface: tanh` draws the S as y₀ − σ (tan θ / a) tanh(a x) instead, a = √(3k / tan
+// θ) (the same slope at the centre and the same x³ term, but every odd power beyond: an S that is
+// not the cubic measure drum fits). y₀ is set so the powder fills `fill_fraction` of the window
+// inside 0.97 R (the share measure drum reports). The averaging blurs the surface: across it the
+// powder's share follows a normal CDF of width `surface_blur` (units of R).
 #include <cmath>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
@@ -23,14 +25,26 @@ using detail::Field;
 
 namespace {
 
-// Powder share of the disk of radius `r` under y(x) (the curve's surface, sharp).
-double FillFraction(double r, double y0, double t, double k) {
+// The surface's height at x (units of R, x along the rising side): the cubic S, or the tanh S
+// with the same slope t at the centre and the same x³ coefficient k.
+struct SurfaceCurve {
+  double t, k;
+  bool tanh_form;
+  double operator()(double x) const {
+    if (!tanh_form || k == 0) return -t * x + k * x * x * x;
+    const double a = std::sqrt(3 * k / t);
+    return -t * std::tanh(a * x) / a;
+  }
+};
+
+// Powder share of the disk of radius `r` under y₀ + curve(x) (the surface sharp).
+double FillFraction(double r, double y0, const SurfaceCurve& curve) {
   const int n = 4000;
   double powder = 0;
   for (int i = 0; i < n; ++i) {
     const double x = -r + (i + 0.5) * 2 * r / n;
     const double h = std::sqrt(r * r - x * x);
-    const double ys = y0 - t * x + k * x * x * x;
+    const double ys = y0 + curve(x);
     powder += std::clamp(ys + h, 0.0, 2 * h);
   }
   return powder * (2 * r / n) / (M_PI * r * r);
@@ -47,6 +61,7 @@ nlohmann::json SynthDrum(const nlohmann::json& spec, const std::string& out_dir,
   const double radius_frac = Field(spec, "radius_fraction", 0.47, 0.32, 0.49, file);
   const std::string rises = io::JsonChoice(spec, "rises_to", {"left", "right"}, "left", file, "");
   const std::string polarity = io::JsonChoice(spec, "polarity", {"dark", "light"}, "dark", file);
+  const std::string form = io::JsonChoice(spec, "surface", {"cubic", "tanh"}, "cubic", file);
   CameraOptions defaults;
   defaults.width = 406;
   defaults.height = 406;
@@ -59,12 +74,12 @@ nlohmann::json SynthDrum(const nlohmann::json& spec, const std::string& out_dir,
   if (cam.codec != "jpg" && cam.codec != "png" && cam.codec != "tiff16")
     throw InputError(file, "field 'camera.codec' for a drum photo must be jpg, png or tiff16");
   const double sigma = rises == "left" ? 1.0 : -1.0;
-  const double t = std::tan(angle * M_PI / 180);
+  const SurfaceCurve curve{std::tan(angle * M_PI / 180), k, form == "tanh"};
   // y₀ by bisection: the share grows with y₀.
   double lo = -1.5, hi = 1.5;
   for (int it = 0; it < 60; ++it) {
     const double mid = 0.5 * (lo + hi);
-    (FillFraction(0.97, mid, t, k) < fill ? lo : hi) = mid;
+    (FillFraction(0.97, mid, curve) < fill ? lo : hi) = mid;
   }
   const double y0 = 0.5 * (lo + hi);
   const double R = radius_frac * std::min(cam.width, cam.height);
@@ -90,8 +105,7 @@ nlohmann::json SynthDrum(const nlohmann::json& spec, const std::string& out_dir,
           } else if (q > 1) {
             val = rim;
           } else {
-            const double xs = sigma * x;
-            const double ys = y0 - t * xs + k * xs * xs * xs;
+            const double ys = y0 + curve(sigma * x);
             const double share =
                 blur > 0 ? 0.5 * std::erfc(-(ys - y) / (blur * M_SQRT2)) : (y < ys ? 1.0 : 0.0);
             val = air + (powder - air) * share;
@@ -110,6 +124,7 @@ nlohmann::json SynthDrum(const nlohmann::json& spec, const std::string& out_dir,
   truth["experiment"] = "drum";
   truth["angle_deg"] = angle;
   truth["s_shape"] = k;
+  truth["surface"] = form;
   truth["fill_fraction"] = fill;
   truth["surface_blur"] = blur;
   truth["surface_offset"] = y0;

@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
@@ -13,6 +14,67 @@
 #include "burdencal/io/error.h"
 
 namespace burdencal::imaging {
+
+namespace {
+
+// The window's edge to sub-pixel, from Hough's circle (quantized to a pixel, and drawn to
+// whichever edge of a dark rim its accumulator prefers: the window's or the rim's outer one,
+// a rim's width further out). Along 360 rays from the centre, the radial intensity within
+// ±8 px of Hough's radius; the edge is the innermost local maximum of |dI/dr| above
+// `min_step` (per px, over one pixel), refined by a parabola through its
+// neighbours. A circle fitted to those points by least squares (Kåsa's algebraic fit) gives
+// the centre and radius; with fewer than 90 rays seen, Hough's circle stands.
+void RefineWindowEdge(const cv::Mat& gray, double min_step, DrumSummary* d) {
+  // No smoothing: a dark rim a few pixels wide has two edges, and a blur merges them into one
+  // peak (at the outer edge where the powder, darker than the rim, meets it).
+  const cv::Mat& smooth = gray;
+  const double step = 0.25, half = 8;
+  const int n = static_cast<int>(2 * half / step) + 1;
+  std::vector<double> xs, ys;
+  for (int k = 0; k < 360; ++k) {
+    const double th = k * kPi / 180, ux = std::cos(th), uy = std::sin(th);
+    std::vector<double> v(n);
+    bool inside = true;
+    for (int i = 0; i < n && inside; ++i) {
+      const double r = d->radius_px - half + i * step;
+      const double x = d->cx_px + r * ux, y = d->cy_px + r * uy;
+      inside = x >= 0 && y >= 0 && x <= smooth.cols - 2 && y <= smooth.rows - 2;
+      if (!inside) break;
+      const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+      const double fx = x - x0, fy = y - y0;
+      v[i] = (1 - fy) * ((1 - fx) * smooth.at<float>(y0, x0) + fx * smooth.at<float>(y0, x0 + 1)) +
+             fy * ((1 - fx) * smooth.at<float>(y0 + 1, x0) + fx * smooth.at<float>(y0 + 1, x0 + 1));
+    }
+    if (!inside) continue;
+    // |dI/dr| per px by central differences over one pixel (four samples).
+    std::vector<double> g(n, 0.0);
+    for (int i = 2; i + 2 < n; ++i) g[i] = std::abs(v[i + 2] - v[i - 2]) / (4 * step);
+    for (int i = 3; i + 3 < n; ++i) {
+      if (g[i] < min_step || g[i] < g[i - 1] || g[i] < g[i + 1]) continue;
+      const double den = g[i - 1] - 2 * g[i] + g[i + 1];
+      const double off = den < 0 ? 0.5 * (g[i - 1] - g[i + 1]) / den : 0.0;
+      const double r = d->radius_px - half + (i + off) * step;
+      xs.push_back(d->cx_px + r * ux), ys.push_back(d->cy_px + r * uy);
+      break;
+    }
+  }
+  if (xs.size() < 90) return;
+  // Kåsa: x² + y² + D x + E y + F = 0 in the least-squares sense.
+  Eigen::MatrixXd A(xs.size(), 3);
+  Eigen::VectorXd b(xs.size());
+  for (size_t i = 0; i < xs.size(); ++i) {
+    A(i, 0) = xs[i], A(i, 1) = ys[i], A(i, 2) = 1;
+    b(i) = -(xs[i] * xs[i] + ys[i] * ys[i]);
+  }
+  const Eigen::Vector3d p = A.colPivHouseholderQr().solve(b);
+  const double cx = -p(0) / 2, cy = -p(1) / 2, r2 = cx * cx + cy * cy - p(2);
+  if (!(r2 > 0)) return;
+  const double r = std::sqrt(r2);
+  if (std::hypot(cx - d->cx_px, cy - d->cy_px) > half || std::abs(r - d->radius_px) > half) return;
+  d->cx_px = cx, d->cy_px = cy, d->radius_px = r;
+}
+
+}  // namespace
 
 bool DrumOptions::IsValid(std::string* error) const {
   auto fail = [&](const std::string& m) {
@@ -31,17 +93,18 @@ bool DrumOptions::IsValid(std::string* error) const {
 nlohmann::json DrumSummary::ToJson() const {
   nlohmann::json prof = nlohmann::json::array();
   for (const auto& [x, y] : profile) prof.push_back({x, y});
-  nlohmann::json j = {{"angle_deg", angle_deg},
-                      {"angle_u_deg", angle_u_deg},
-                      {"angle_u_fit_deg", angle_u_fit_deg},
-                      {"angle_u_window_deg", angle_u_window_deg},
-                      {"surface_rises_to", surface_rises_to},
-                      {"drum", {{"cx_px", cx_px}, {"cy_px", cy_px}, {"radius_px", radius_px}}},
-                      {"drum_source", drum_source},
-                      {"fill_fraction", fill_fraction},
-                      {"max_profile_radius", max_profile_radius},
-                      {"profile_r", prof},
-                      {"angle_rule", "slope at the centre of a cubic through the surface within +-0.4 R"}};
+  nlohmann::json j = {
+      {"angle_deg", angle_deg},
+      {"angle_u_deg", angle_u_deg},
+      {"angle_u_fit_deg", angle_u_fit_deg},
+      {"angle_u_window_deg", angle_u_window_deg},
+      {"surface_rises_to", surface_rises_to},
+      {"drum", {{"cx_px", cx_px}, {"cy_px", cy_px}, {"radius_px", radius_px}}},
+      {"drum_source", drum_source},
+      {"fill_fraction", fill_fraction},
+      {"max_profile_radius", max_profile_radius},
+      {"profile_r", prof},
+      {"angle_rule", "slope at the centre of a quintic through the surface within +-0.4 R"}};
   j["mm_per_px"] = mm_per_px > 0 ? nlohmann::json(mm_per_px) : nlohmann::json();
   j["radius_mm"] = mm_per_px > 0 ? nlohmann::json(radius_px * mm_per_px) : nlohmann::json();
   return j;
@@ -82,6 +145,7 @@ DrumSummary MeasureDrum(const std::string& path, const DrumOptions& opt) {
                                         [](const auto& a, const auto& b) { return a[2] < b[2]; });
     out.cx_px = best[0], out.cy_px = best[1], out.radius_px = best[2];
     out.drum_source = "hough";
+    RefineWindowEdge(gray, 0.05 * (mx - mn), &out);
   }
   const double R = out.radius_px, cx = out.cx_px, cy = out.cy_px, inner = 0.97 * R;
 
@@ -138,7 +202,7 @@ DrumSummary MeasureDrum(const std::string& path, const DrumOptions& opt) {
       throw InputError(path, fmt::format("the surface near the drum centre has only {} columns "
                                          "(within {:.1f} R)",
                                          x.size(), half_width));
-    const PolyFit f = FitPolynomial(x, y, 3);
+    const PolyFit f = FitPolynomial(x, y, 5);
     if (se) *se = std::sqrt(f.cov(1, 1));
     return f.coef[1];
   };
