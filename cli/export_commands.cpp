@@ -32,6 +32,9 @@ CLI::App* AddExportCommand(CLI::App& app, ExportArgs& a) {
   cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction,
                   "recommended step as a fraction of the Rayleigh time (default: the heap "
                   "calibration's 0.15)");
+  cmd->add_option("--diagnosis", a.diagnosis,
+                  "diagnose's output folder (diagnosis.json, card.json): its findings beyond the "
+                  "card are listed in README.txt and the json/hdf5 export");
   cmd->add_option("--template", a.template_kind,
                   "slot-throat | sector-throat: a burden-charging deck (Table 6) instead")
       ->check(CLI::IsMember({"slot-throat", "sector-throat"}));
@@ -68,11 +71,21 @@ calib::ExportOptions ExportOptionsOf(const std::vector<std::string>& pairs,
   o.derive_unlike_pairs = !no_derive;
   return o;
 }
+
+// A diagnosis folder (diagnosis.json and its card.json) into the export options.
+void ReadDiagnosis(const std::string& dir, calib::ExportOptions* o) {
+  if (dir.empty()) return;
+  const fs::path d(dir);
+  o->diagnosis_file = (d / "diagnosis.json").string();
+  o->diagnosis = io::ReadJsonFile(o->diagnosis_file);
+  o->diagnosis_card = io::ReadJsonFile((d / "card.json").string());
+}
 }  // namespace
 
 void RunExport(const ExportArgs& a) {
   calib::ExportOptions o = ExportOptionsOf(a.pairs, a.roles, a.no_derive);
   o.rayleigh_fraction = a.rayleigh_fraction;
+  ReadDiagnosis(a.diagnosis, &o);
   const calib::ExportCard e = calib::PrepareExport(io::ReadJsonFile(a.card), a.card, o);
   if (!a.template_kind.empty()) {
     calib::FurnaceDeckOptions d = a.deck;
@@ -104,6 +117,11 @@ void RunExport(const ExportArgs& a) {
     std::cout << "completed " << p << " ("
               << e.card["provenance"][p + ".restitution"].value("source", "") << ")\n";
   for (const auto& u : e.unsupported) std::cout << "not in LIGGGHTS: " << u << "\n";
+  if (e.diagnosis.is_object())
+    for (const auto& b : e.diagnosis["beyond_card"])
+      std::cout << fmt::format("diagnosed beyond the card: {} = {:.4g} ({})\n",
+                               b["key"].get<std::string>(), b["value"].get<double>(),
+                               b["liggghts"].get<std::string>());
   std::cout << fmt::format("time step {:.4g} s ({:.3g} x Rayleigh time)\n", e.dt_s,
                            e.dt_s / e.rayleigh_time_s);
   for (const auto& p : written) std::cout << "wrote " << p << "\n";
@@ -158,9 +176,11 @@ int RunValidate(const ValidateArgs& a) {
 }
 
 nlohmann::json RunExportStages(const std::string& card_path, const std::string& session,
-                               const std::string& out, int np, int seeds, int threads) {
-  const calib::ExportCard e =
-      calib::PrepareExport(io::ReadJsonFile(card_path), card_path, calib::ExportOptions());
+                               const std::string& out, int np, int seeds, int threads,
+                               const std::string& diagnosis_dir) {
+  calib::ExportOptions eo;
+  ReadDiagnosis(diagnosis_dir, &eo);
+  const calib::ExportCard e = calib::PrepareExport(io::ReadJsonFile(card_path), card_path, eo);
   const fs::path dir = fs::absolute(out) / "export";
   calib::WriteLiggghtsExport(e, dir.string());
   io::WriteJsonAtomic(dir / "card.json", calib::ExportJson(e));
@@ -169,6 +189,7 @@ nlohmann::json RunExportStages(const std::string& card_path, const std::string& 
                        {{"dir", dir.string()},
                         {"completed_pairs", e.completed},
                         {"unsupported", e.unsupported},
+                        {"diagnosis", e.diagnosis},
                         {"dt_s", e.dt_s}}}};
   std::cout << "export: " << dir.string() << " (materials.in, templates.in, types.json, "
             << "card.json, card.h5; " << e.completed.size() << " pair(s) completed)\n";

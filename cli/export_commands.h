@@ -17,6 +17,7 @@ struct ExportArgs {
   bool no_derive = false;
   double rayleigh_fraction = 0.15;
   std::string template_kind;  // --template slot-throat | sector-throat
+  std::string diagnosis;      // --diagnosis DIR: diagnose's output folder
   calib::FurnaceDeckOptions deck;
 };
 CLI::App* AddExportCommand(CLI::App& app, ExportArgs& a);
@@ -35,9 +36,11 @@ int RunValidate(const ValidateArgs& a);
 
 // The export and validation stages of `burdencal run` on its fitted card: OUT/export (the
 // LIGGGHTS include and templates, card.json, card.h5), then, when `seeds` > 0, the card in
-// LIGGGHTS on `np` ranks on every heap of the session (OUT/validate.json). Returns what
-// results.json records; calib::EngineError when LIGGGHTS fails.
+// LIGGGHTS on `np` ranks on every heap of the session (OUT/validate.json). `diagnosis_dir`
+// (the run's diagnosis/, or empty) lists what the diagnosis found beyond the card in the
+// export. Returns what results.json records; calib::EngineError when LIGGGHTS fails.
 nlohmann::json RunExportStages(const std::string& card_path, const std::string& session,
-                               const std::string& out, int np, int seeds, int threads);
+                               const std::string& out, int np, int seeds, int threads,
+                               const std::string& diagnosis_dir);
 
 }  // namespace burdencal::cli

@@ -502,7 +502,10 @@ int main(int argc, char** argv) {
         try {
           results.update(burdencal::cli::RunExportStages(
               (std::filesystem::path(run_out) / "card.json").string(), run_session, run_out, run_np,
-              run_validate_seeds, run_threads));
+              run_validate_seeds, run_threads,
+              results["diagnosis"].contains("verdict")
+                  ? (std::filesystem::path(run_out) / "diagnosis").string()
+                  : std::string()));
         } catch (const burdencal::calib::EngineError& e) {
           io::WriteJsonAtomic(std::filesystem::path(run_out) / "results.json", results);
           std::cerr << "burdencal: " << e.what() << "\n";

@@ -168,7 +168,14 @@ TEST_CASE("export CLI: bad cards are one-line errors, exit 2, nothing written", 
       {"--pair of an unknown material", "--pair: pellet-ore: unknown material 'ore'",
        "--pair pellet-ore:restitution=0.3", [](json&) {}},
       {"--role unknown", "--role", "--role pellet=slag", [](json&) {}},
+      {"a diagnosis without a verdict", "field 'verdict' missing",
+       "--diagnosis " + (dir / "diag-bad").string(), [](json&) {}},
+      {"a diagnosis folder without diagnosis.json", "diagnosis.json",
+       "--diagnosis " + (dir / "diag-none").string(), [](json&) {}},
   };
+  std::filesystem::create_directories(dir / "diag-bad");
+  std::ofstream(dir / "diag-bad" / "diagnosis.json") << R"({"cause": null})";
+  std::ofstream(dir / "diag-bad" / "card.json") << R"({"format": "burdencal.card/1"})";
   for (size_t k = 0; k < cases.size(); ++k) {
     INFO(cases[k].what);
     json card = FurnaceCard();
@@ -183,6 +190,63 @@ TEST_CASE("export CLI: bad cards are one-line errors, exit 2, nothing written", 
     CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
     CHECK(!std::filesystem::exists(out));
   }
+}
+
+TEST_CASE(
+    "export --diagnosis: what the diagnosis measured beyond the card is listed, the values stay "
+    "the card's",
+    "[unit][cli]") {
+  // A diagnosis folder as `diagnose --out` writes it: μk below μs on pellet-pellet (LIGGGHTS
+  // 3.8 cannot express it) and a cohesion on pellet-steel (it can, but this card has none).
+  const auto dir = test::ScratchDir("export-diag");
+  std::ofstream(dir / "card.json") << FurnaceCard().dump();
+  std::filesystem::create_directories(dir / "diagnosis");
+  std::ofstream(dir / "diagnosis" / "diagnosis.json")
+      << R"({"format": "burdencal.diagnosis/1", "verdict": "discrepancy", "cause": "kinetic_friction"})";
+  const json diag_card = {
+      {"format", "burdencal.card/1"},
+      {"pairs",
+       {{"pellet-pellet", {{"static_friction", 0.65}, {"kinetic_friction", 0.55}}},
+        {"pellet-steel", {{"cohesion_energy_density_jm3", 2e5}}}}},
+      {"provenance",
+       {{"pairs.pellet-pellet.static_friction", {{"source", "measured"}, {"u", 0.01}}},
+        {"pairs.pellet-pellet.kinetic_friction",
+         {{"source", "diagnosed"}, {"u", 0.005}, {"cause", "kinetic_friction"}, {"law", "mu_k"}}},
+        {"pairs.pellet-steel.cohesion_energy_density_jm3",
+         {{"source", "diagnosed"}, {"u", 3e4}, {"cause", "cohesion"}, {"law", "SJKR"}}}}}};
+  std::ofstream(dir / "diagnosis" / "card.json") << diag_card.dump();
+  const auto r = test::RunCli(fmt::format(
+      "export {} --format liggghts,json,hdf5 --out {} --diagnosis {}", (dir / "card.json").string(),
+      (dir / "x").string(), (dir / "diagnosis").string()));
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  CHECK(r.out.find("diagnosed beyond the card: pairs.pellet-pellet.kinetic_friction = 0.55") !=
+        std::string::npos);
+  const std::string readme = test::Slurp(dir / "x" / "README.txt");
+  CHECK(readme.find("diagnosis.json): discrepancy, cause kinetic_friction") != std::string::npos);
+  CHECK(readme.find("pairs.pellet-pellet.kinetic_friction = 0.55 ± 0.005 (kinetic_friction: "
+                    "mu_k); not in this export: LIGGGHTS 3.8 has one coefficientFriction") !=
+        std::string::npos);
+  CHECK(readme.find("pairs.pellet-steel.cohesion_energy_density_jm3 = 200000 ± 3e+04") !=
+        std::string::npos);
+  const json j = io::ReadJsonFile(dir / "x" / "card.json");
+  REQUIRE(j["diagnosis"]["beyond_card"].size() == 2);
+  CHECK(j["diagnosis"]["verdict"] == "discrepancy");
+  // The exported values are the card's: the diagnosis's μs and cohesion are not merged in.
+  CHECK(j["pairs"]["pellet-pellet"] == FurnaceCard()["pairs"]["pellet-pellet"]);
+  CHECK(!j["pairs"]["pellet-steel"].contains("cohesion_energy_density_jm3"));
+  CHECK(test::Slurp(dir / "x" / "materials.in").find("cohesion") == std::string::npos);
+  const std::string h5 = (dir / "x" / "card.h5").string();
+  const std::string cmd =
+      "h5dump -a /diagnosis_json " + h5 + " > " + (dir / "h5dump.txt").string() + " 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  CHECK(test::Slurp(dir / "h5dump.txt").find("kinetic_friction") != std::string::npos);
+  // Without --diagnosis the export says nothing of one.
+  const auto plain = test::RunCli(fmt::format("export {} --format liggghts,json --out {}",
+                                              (dir / "card.json").string(), (dir / "y").string()));
+  REQUIRE(plain.exit_code == 0);
+  CHECK(test::Slurp(dir / "y" / "README.txt").find("diagnosis") == std::string::npos);
+  CHECK(io::ReadJsonFile(dir / "y" / "card.json")["diagnosis"].is_null());
 }
 
 TEST_CASE("export hdf5: the card's values, provenance and matrices read back by h5dump",

@@ -55,6 +55,40 @@ std::string NearestLiggghts(const std::string& key) {
   return "no LIGGGHTS 3.8 equivalent: not exported";
 }
 
+// What a diagnosis measured beyond the card (provenance `diagnosed` in its card), each with
+// what LIGGGHTS 3.8 does instead; InputError naming the file when it is not a diagnosis.
+json DiagnosisBeyondCard(const json& diagnosis, const json& card, const std::string& file) {
+  if (!diagnosis.is_object() || !diagnosis.contains("verdict") || !diagnosis["verdict"].is_string())
+    throw InputError(file, "field 'verdict' missing: not a burdencal diagnosis (diagnosis.json)");
+  json beyond = json::array();
+  if (card.is_object() && card.contains("provenance"))
+    for (const auto& [path, prov] : card["provenance"].items()) {
+      if (!prov.is_object() || prov.value("source", "") != "diagnosed") continue;
+      // "pairs.A-B.key" or "materials.M.key": the value sits at card[group][name][key].
+      const auto a = path.find('.'), b = path.rfind('.');
+      if (a == std::string::npos || b == a) continue;
+      const std::string group = path.substr(0, a), name = path.substr(a + 1, b - a - 1),
+                        key = path.substr(b + 1);
+      if (!card.contains(group) || !card[group].contains(name) ||
+          !card[group][name].contains(key) || !card[group][name][key].is_number())
+        throw InputError(file, fmt::format("'{}' has a provenance but no value", path));
+      const bool expressed = group == "pairs" && FindPairField(key) != nullptr;
+      beyond.push_back(
+          {{"key", path},
+           {"value", card[group][name][key]},
+           {"u", prov.contains("u") ? prov["u"] : json()},
+           {"cause", prov.value("cause", "")},
+           {"law", prov.value("law", "")},
+           {"liggghts", expressed ? "LIGGGHTS 3.8 expresses it; this export carries the card's "
+                                    "value, so export a card that holds the diagnosed one to use it"
+                                  : NearestLiggghts(key)}});
+    }
+  return {{"file", file},
+          {"verdict", diagnosis["verdict"]},
+          {"cause", diagnosis.contains("cause") ? diagnosis["cause"] : json()},
+          {"beyond_card", beyond}};
+}
+
 std::string DefaultRole(const sim::Material& m) {
   if (!(m.diameter_m > 0)) return "wall";
   const std::string& n = m.name;
@@ -161,6 +195,9 @@ ExportCard PrepareExport(const json& card_in, const std::string& file,
   ExportCard e;
   e.file = file;
   e.card = card_in;
+  if (!options.diagnosis.is_null())
+    e.diagnosis =
+        DiagnosisBeyondCard(options.diagnosis, options.diagnosis_card, options.diagnosis_file);
   if (!e.card.contains("pairs")) e.card["pairs"] = json::object();
   if (!e.card.contains("provenance")) e.card["provenance"] = json::object();
 
@@ -529,6 +566,21 @@ std::vector<std::string> WriteLiggghtsExport(const ExportCard& e, const std::str
               "rolling_friction epsd2"
            << (e.cohesion ? " / cohesion sjkr" : "") << "\n";
   for (const auto& u : e.unsupported) readme << "  " << u << "\n";
+  if (e.diagnosis.is_object()) {
+    readme << fmt::format(
+        "\nThe session's diagnosis ({}): {}{}\n", e.diagnosis["file"].get<std::string>(),
+        e.diagnosis["verdict"].get<std::string>(),
+        e.diagnosis["cause"].is_string() ? ", cause " + e.diagnosis["cause"].get<std::string>()
+                                         : std::string());
+    if (e.diagnosis["beyond_card"].empty()) readme << "  nothing measured beyond this card\n";
+    for (const auto& b : e.diagnosis["beyond_card"])
+      readme << fmt::format(
+          "  {} = {:.6g}{} ({}: {}); not in this export: {}\n", b["key"].get<std::string>(),
+          b["value"].get<double>(),
+          b["u"].is_number() ? fmt::format(" ± {:.2g}", b["u"].get<double>()) : std::string(),
+          b["cause"].get<std::string>(), b["law"].get<std::string>(),
+          b["liggghts"].get<std::string>());
+  }
 
   fs::create_directories(dir);
   const fs::path d(dir);
@@ -569,6 +621,7 @@ json ExportJson(const ExportCard& e) {
   j["scope"] = scope;
   j["reproduce"] = e.card.contains("reproduce") ? e.card["reproduce"] : json();
   j["exported_from"] = e.file;
+  j["diagnosis"] = e.diagnosis;
   return j;
 }
 
@@ -589,6 +642,7 @@ void WriteHdf5Export(const ExportCard& e, const std::string& path) {
     WriteStringAttr(file, "reproduce",
                     full["reproduce"].is_string() ? full["reproduce"].get<std::string>() : "");
     WriteStringAttr(file, "scope_json", full["scope"].dump());
+    if (e.diagnosis.is_object()) WriteStringAttr(file, "diagnosis_json", e.diagnosis.dump());
     WriteNumberAttr(file, "dt_s", e.dt_s);
     WriteNumberAttr(file, "rayleigh_time_s", e.rayleigh_time_s);
     WriteStrings(file, "types", e.types);

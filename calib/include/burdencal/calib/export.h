@@ -44,6 +44,13 @@ struct ExportOptions {
   // The recommended time step as a fraction of the smallest Rayleigh time: by default the step
   // the heap calibration ran at (sim::SimOptions), so the exported set acts as it was fitted.
   double rayleigh_fraction = 0.15;
+  // A diagnosis of the session the card came from (`burdencal diagnose`'s diagnosis.json and its
+  // card.json, read from `diagnosis_file`'s folder), or null. Its verdict and every value it
+  // measured beyond the card (provenance `diagnosed`, e.g. μk < μs) are listed in README.txt and
+  // in the json and HDF5 exports, each with what LIGGGHTS 3.8 does instead. The exported values
+  // stay the card's: the card is what was validated.
+  nlohmann::json diagnosis, diagnosis_card;
+  std::string diagnosis_file;
 
   bool IsValid(std::string* error) const;
 };
@@ -60,6 +67,9 @@ struct ExportCard {
   bool cohesion = false;                 // some pair has a cohesion energy density
   double rayleigh_time_s = 0, dt_s = 0;  // smallest Rayleigh time, recommended step
   std::string dt_from;                   // the particle (material, radius) that sets it
+  // The session's diagnosis (ExportOptions::diagnosis): `file`, `verdict`, `cause`,
+  // `beyond_card` (each `key`, `value`, `u`, `cause`, `law`, `liggghts`); null without one.
+  nlohmann::json diagnosis;
 
   sim::MaterialCard Card() const { return sim::MaterialCard::FromJson(card, file); }
   int TypeOf(const std::string& material) const;  // 1-based; InputError when absent
