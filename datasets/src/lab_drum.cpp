@@ -27,14 +27,14 @@ namespace {
 
 // The surface's height at x (units of R, x along the rising side): the cubic S, or the tanh S
 // with the same slope t at the centre and the same x³ coefficient k.
+// (Called for every sample of every pixel: the tanh's a is taken once.)
 struct SurfaceCurve {
-  double t, k;
-  bool tanh_form;
+  SurfaceCurve(double t, double k, bool tanh_form)
+      : t(t), k(k), a(tanh_form && k > 0 ? std::sqrt(3 * k / t) : 0) {}
   double operator()(double x) const {
-    if (!tanh_form || k == 0) return -t * x + k * x * x * x;
-    const double a = std::sqrt(3 * k / t);
-    return -t * std::tanh(a * x) / a;
+    return a > 0 ? -t * std::tanh(a * x) / a : -t * x + k * x * x * x;
   }
+  double t, k, a;  // a = 0: the cubic
 };
 
 // Powder share of the disk of radius `r` under y₀ + curve(x) (the surface sharp).

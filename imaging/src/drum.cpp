@@ -25,9 +25,8 @@ namespace {
 // neighbours. A circle fitted to those points by least squares (Kåsa's algebraic fit) gives
 // the centre and radius; with fewer than 90 rays seen, Hough's circle stands.
 void RefineWindowEdge(const cv::Mat& gray, double min_step, DrumSummary* d) {
-  // No smoothing: a dark rim a few pixels wide has two edges, and a blur merges them into one
-  // peak (at the outer edge where the powder, darker than the rim, meets it).
-  const cv::Mat& smooth = gray;
+  // Sampled from the photo as it is: a dark rim a few pixels wide has two edges, and a blur
+  // merges them into one peak (at the outer edge where the powder, darker than the rim, meets it).
   const double step = 0.25, half = 8;
   const int n = static_cast<int>(2 * half / step) + 1;
   std::vector<double> xs, ys;
@@ -38,12 +37,12 @@ void RefineWindowEdge(const cv::Mat& gray, double min_step, DrumSummary* d) {
     for (int i = 0; i < n && inside; ++i) {
       const double r = d->radius_px - half + i * step;
       const double x = d->cx_px + r * ux, y = d->cy_px + r * uy;
-      inside = x >= 0 && y >= 0 && x <= smooth.cols - 2 && y <= smooth.rows - 2;
+      inside = x >= 0 && y >= 0 && x <= gray.cols - 2 && y <= gray.rows - 2;
       if (!inside) break;
       const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
       const double fx = x - x0, fy = y - y0;
-      v[i] = (1 - fy) * ((1 - fx) * smooth.at<float>(y0, x0) + fx * smooth.at<float>(y0, x0 + 1)) +
-             fy * ((1 - fx) * smooth.at<float>(y0 + 1, x0) + fx * smooth.at<float>(y0 + 1, x0 + 1));
+      v[i] = (1 - fy) * ((1 - fx) * gray.at<float>(y0, x0) + fx * gray.at<float>(y0, x0 + 1)) +
+             fy * ((1 - fx) * gray.at<float>(y0 + 1, x0) + fx * gray.at<float>(y0 + 1, x0 + 1));
     }
     if (!inside) continue;
     // |dI/dr| per px by central differences over one pixel (four samples).

@@ -14,8 +14,8 @@
 //    within ±0.4 R (horizontally) of the drum centre — the tangent of the S-shaped surface
 //    through the centre, the dynamic angle GranuDrum users calibrate on. A line there would
 //    flatten an S (its slope is off by 0.054 k for a surface −tan θ x + k x³); a cubic is exact
-//    for that S but not for one with higher odd powers: on (tan θ / a) tanh(a x) it reads up to
-//    0.4° low at 25° and k 0.6, the quintic within 0.05°. Its uncertainty
+//    for that S but not for one with higher odd powers: on (tan θ / a) tanh(a x) it read 0.14°
+//    low at 25° and k 0.6 (synth drum), the quintic within 0.07° on every synth photo. Its uncertainty
 //    combines the regression's standard error and the SD over windows of ±0.3 R and ±0.5 R.
 // 5. The profile: every surface point relative to the centre in units of R (x right, y up),
 //    the observable of a profile calibration; the fill fraction is the powder's share of the
