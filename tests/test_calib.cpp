@@ -452,18 +452,17 @@ TEST_CASE(
   }
   CHECK(results["validate"]["heaps"].size() == 4);
   CHECK(results["export"]["completed_pairs"].size() == 2);  // pellet-sinter, steel-steel
-  // The export lists what the diagnosis measured beyond the card: μk, the generator's
-  // μs − 0.1 of each tilt (its mean over the five), within 0.02 with its 95 % bound; the
-  // exported static friction stays the card's.
+  // The export lists what the diagnosis measured beyond the card: μk, against the mean of the
+  // generator's μk of the five tilts (specs), within 0.02 with its 95 % bound; the exported
+  // static friction stays the card's.
   {
     const json& diag = results["export"]["diagnosis"];
     REQUIRE(diag["beyond_card"].size() == 1);
     const json& b = diag["beyond_card"][0];
     CHECK(b["key"] == "pairs.pellet-pellet.kinetic_friction");
-    const double mus_truth = session_truth("tilt-p-p", "mu_s").first;
-    INFO("diagnosed mu_k " << b["value"] << " ± " << b["u"] << ", truth " << mus_truth - 0.1);
-    CHECK(std::abs(b["value"].get<double>() - (mus_truth - 0.1)) + 1.96 * b["u"].get<double>() <=
-          0.02);
+    const double muk_truth = session_truth("tilt-p-p", "mu_k").first;
+    INFO("diagnosed mu_k " << b["value"] << " ± " << b["u"] << ", truth " << muk_truth);
+    CHECK(std::abs(b["value"].get<double>() - muk_truth) + 1.96 * b["u"].get<double>() <= 0.02);
     CHECK(test::Slurp(out / "export" / "README.txt")
               .find("pairs.pellet-pellet.kinetic_friction = ") != std::string::npos);
     const json ex = json::parse(test::Slurp(out / "export" / "card.json"));
