@@ -46,7 +46,7 @@ CLI::App* AddSimCommand(CLI::App& app, SimArgs& a) {
   cmd->add_option("--youngs-scale", a.youngs_scale, "factor on every Young's modulus")
       ->capture_default_str();
   cmd->add_option("--rayleigh-fraction", a.rayleigh_fraction,
-                  "time step / Rayleigh time (default 0.01, heap 0.15)")
+                  "time step / Rayleigh time (default 0.01; heap 0.15, a heap of clumps 0.5)")
       ->capture_default_str();
   cmd->add_option("--n", a.n, "heap: number of spheres")->capture_default_str();
   cmd->add_option("--threads", a.threads, "heap: OpenMP threads")->capture_default_str();
@@ -115,7 +115,7 @@ void RunSim(const SimArgs& a) {
   if (a.rayleigh_fraction > 0)
     o.sim.rayleigh_fraction = a.rayleigh_fraction;
   else if (a.experiment == "heap")
-    o.sim.rayleigh_fraction = sim::SimOptions().rayleigh_fraction;
+    o.sim.rayleigh_fraction = sim::HeapRayleighFraction(card, o.material);
   o.sample_fps = a.sample_fps;
   std::string err;
   if (!o.sim.IsValid(&err)) throw InputError(a.params, err);
@@ -195,6 +195,8 @@ void RunSim(const SimArgs& a) {
       const calib::HeapExperiment h = calib::ParseHeapExperiment(found, card, mf, a.session);
       o.material = card.MaterialIndex(h.material, "experiment material");
       o.surface = card.MaterialIndex(h.surface, "experiment surface");
+      if (a.rayleigh_fraction == 0)
+        o.sim.rayleigh_fraction = sim::HeapRayleighFraction(card, o.material);
       card.Pair(o.material, o.surface);
       if (h.n_particles == 0)
         throw InputError(mf, fmt::format("experiment '{}': field 'n_particles' (or 'mass_kg') is "
@@ -220,6 +222,7 @@ void RunSim(const SimArgs& a) {
     ho.checkpoint = a.checkpoint;
     ho.checkpoint_every_s = a.checkpoint_every_s;
     ho.stop_at_s = a.stop_at_s;
+    summary["rayleigh_fraction"] = o.sim.rayleigh_fraction;
     const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
     if (hr.stopped) {
       // Nothing else is written: the outputs of a finished heap only.

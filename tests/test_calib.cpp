@@ -98,6 +98,18 @@ TEST_CASE("bracketing: the fit asks for runs on each side of its optimum that no
   CHECK(b[2].isApprox(Eigen::Vector2d(0.5, 0.55)));
 }
 
+TEST_CASE("heap runs step as the sim's heaps do: 0.15 t_R for spheres, 0.5 for clumps", "[unit]") {
+  json card = test::PelletSteelCard(0.42, 0.4, 0.2);
+  CHECK(calib::HeapRunRayleighFraction(card, "pellet") == 0.15);
+  CHECK(calib::HeapRunRayleighFraction(card, "steel") == 0.15);  // no shape: a sphere
+  for (const char* kind : {"cylinder", "cone"}) {
+    card["materials"]["pellet"]["shape"] = {{"kind", kind}, {"diameter_m", 0.014}};
+    CHECK(calib::HeapRunRayleighFraction(card, "pellet") == sim::kClumpHeapRayleighFraction);
+    const sim::MaterialCard mc = sim::MaterialCard::FromJson(card, "card");
+    CHECK(sim::HeapRayleighFraction(mc, 0) == 0.5);
+  }
+}
+
 TEST_CASE("run database: round trip through HDF5, failed runs kept, another problem refused",
           "[unit]") {
   const auto dir = test::ScratchDir("runs-db");

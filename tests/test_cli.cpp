@@ -268,6 +268,7 @@ TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck, progre
         "coordination_mean", "n_particles", "wall_s", "gate_to_rest_wall_s"})
     CHECK(s.contains(k));
   CHECK(s["n_particles"] == 400);
+  CHECK(s["rayleigh_fraction"] == 0.15);  // a heap of spheres: the sphere heaps' step
   CHECK(s["bpd"].size() == 5);
   CHECK(s["angle_deg"].get<double>() > 5);
   // The angle is the mean of four views, each kept, with its standard error.
@@ -294,6 +295,28 @@ TEST_CASE("sim heap: summary keys, HDF5 and VTK particles, LIGGGHTS deck, progre
   CHECK(points == 400);
   for (const char* f : {"in.heap", "heap.data", "funnel.stl"})
     CHECK(std::filesystem::exists(dir / "lig" / f));
+}
+
+TEST_CASE("sim heap of cones: the clump heaps' step (0.5 t_R) unless --rayleigh-fraction is given",
+          "[cli]") {
+  const auto dir = test::ScratchDir("sim-heap-cone-step");
+  nlohmann::json card = test::PelletSteelCard(0.42, 0.4, 0.2);
+  card["materials"]["pellet"]["shape"] = {{"kind", "cone"}, {"diameter_m", 0.014}};
+  std::ofstream(dir / "card.json") << card.dump();
+  const std::string cmd = "sim heap --params " + (dir / "card.json").string() +
+                          " --surface steel --n 10 --threads 2 --out ";
+  const auto a = test::RunCli(cmd + (dir / "default").string());
+  const auto b = test::RunCli(cmd + (dir / "fine").string() + " --rayleigh-fraction 0.15");
+  INFO(a.err << b.err);
+  REQUIRE(a.exit_code == 0);
+  REQUIRE(b.exit_code == 0);
+  const auto sa = nlohmann::json::parse(test::Slurp(dir / "default" / "summary.json"));
+  const auto sb = nlohmann::json::parse(test::Slurp(dir / "fine" / "summary.json"));
+  CHECK(sa["rayleigh_fraction"] == sim::kClumpHeapRayleighFraction);
+  CHECK(sa["rayleigh_fraction"] == 0.5);
+  CHECK(sb["rayleigh_fraction"] == 0.15);
+  CHECK(sa["dt_s"].get<double>() == Approx(sb["dt_s"].get<double>() * 0.5 / 0.15).epsilon(1e-12));
+  CHECK(sa["at_rest"] == true);
 }
 
 TEST_CASE("bench dem: both engines on the same bed, rates and ratios, the no-rolling pair",

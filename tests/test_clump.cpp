@@ -118,3 +118,83 @@ TEST_CASE("a dropped cylinder clump comes to rest on its flat face or its side",
     CHECK((flat || side));
   }
 }
+
+namespace {
+// A 14 × 10 mm cone (20-sphere template, as in a heap) dropped from rest, its centre 30 mm above
+// a steel table (impact at ~0.65 m/s), tilted by `tilt` about x: its first rebound (the largest
+// upward speed of the centre after the impact over the impact speed) and, after 1 s, its rest
+// height (when `rest`). `dt_s` 0 steps at `fraction` of the Rayleigh time of the smallest member.
+struct ConeDrop {
+  double rebound = 0, rest_z = 0, dt = 0;
+};
+ConeDrop DropCone(double tilt, double fraction, double dt_s = 0, bool rest = false) {
+  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.4, 0.2), "card");
+  SimOptions so;
+  so.rayleigh_fraction = fraction;
+  so.dt_s = dt_s;
+  World w(card, so);
+  PlaneWall floor;
+  floor.material = 1;
+  w.AddPlane(floor);
+  ClumpSpec s;
+  s.x = Vec3(0, 0, 0.03);
+  s.q = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, Vec3::UnitX()));
+  w.AddClump(ConeTemplate(0.014, 0.010, 20), s);
+  ConeDrop d;
+  d.dt = w.dt();
+  double v_in = 0, v_up = 0;
+  bool rising = false;
+  while (w.time() < 0.3) {
+    w.Step();
+    const double vz = w.clump_v(0).z();
+    if (!rising) {
+      v_in = std::min(v_in, vz);
+      rising = vz > 0;
+    }
+    if (rising) {
+      v_up = std::max(v_up, vz);
+      if (vz < v_up - 0.02) break;  // in free flight: gravity alone slows it
+    }
+  }
+  d.rebound = v_up / -v_in;
+  if (!rest) return d;
+  w.Advance(1.0 - w.time());
+  d.rest_z = w.clump_x(0).z();
+  return d;
+}
+}  // namespace
+
+// A clump heap steps at kClumpHeapRayleighFraction (0.5) of its smallest member's Rayleigh time,
+// 3.3 times the sphere heaps' 0.15 (scenarios.h says why: a member's contacts carry the body's
+// mass). Here the contacts that step must resolve: a cone's impacts on the table — tip, base,
+// flank and edges first, seven tilts — against a step 50 times shorter (0.01 t_R, the
+// single-particle scenarios' step). The first rebound within 0.02 (measured: up to 0.016 at
+// 0.5 t_R, edge impacts where several members touch in turn; 0.008 at 0.15 t_R), below the
+// restitution's own uncertainty from a lab's drops (Table 4's SDs 0.013–0.069; the shipped
+// session's pellet–steel e ± 0.031); the rest height after 1 s within 1 µm of that at 0.15 t_R:
+// the same rest pose (base, flank and tip differ by ≥ 1.8 mm) and the same static overlap. The
+// test's power: four times the clump heap's step misses the rebound by more than 0.02 (a
+// base-first impact, several members at once, then gains energy).
+TEST_CASE("a cone clump's impacts at the clump heap's step rebound as at a step 50 times shorter",
+          "[physics]") {
+  REQUIRE(kClumpHeapRayleighFraction == 0.5);
+  double worst = 0, worst_long = 0;
+  for (const double tilt : {0.0, kPi, 0.6, 1.2, 1.8, 2.3, 2.8}) {
+    const ConeDrop fine = DropCone(tilt, 0.01);
+    const ConeDrop heap = DropCone(tilt, kClumpHeapRayleighFraction, 0, true);
+    const ConeDrop spheres_step = DropCone(tilt, kHeapRayleighFraction, 0, true);
+    const ConeDrop longer = DropCone(tilt, 0.5, 4 * heap.dt);
+    INFO("tilt " << tilt << ": rebound " << fine.rebound << " (dt " << fine.dt << " s), "
+                 << heap.rebound << " (dt " << heap.dt << " s), " << longer.rebound << " (dt "
+                 << longer.dt << " s); rest z " << spheres_step.rest_z << ", " << heap.rest_z);
+    CHECK(heap.dt == Approx(50 * fine.dt).epsilon(1e-9));
+    CHECK(fine.rebound > 0.05);
+    CHECK(std::abs(heap.rebound - fine.rebound) <= 0.02);
+    CHECK(std::abs(heap.rest_z - spheres_step.rest_z) <= 1e-6);
+    worst = std::max(worst, std::abs(heap.rebound - fine.rebound));
+    worst_long = std::max(worst_long, std::abs(longer.rebound - fine.rebound));
+  }
+  INFO("largest rebound error: " << worst << " at the clump heap's step, " << worst_long
+                                 << " at four times it");
+  CHECK(worst_long > 0.02);
+}

@@ -401,13 +401,20 @@ json HeapRunCard(const json& full, const std::string& material, const std::strin
   return card;
 }
 
+double HeapRunRayleighFraction(const json& run_card, const std::string& material) {
+  const json& m = run_card.at("materials").at(material);
+  const bool sphere = !m.contains("shape") || m["shape"].value("kind", "sphere") == "sphere";
+  return sphere ? sim::kHeapRayleighFraction : sim::kClumpHeapRayleighFraction;
+}
+
 json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
                    const Eigen::VectorXd& values, uint64_t seed) {
-  json in = {{"card", HeapRunCard(p.CardAt(values), h.material, h.surface)},
+  const json card = HeapRunCard(p.CardAt(values), h.material, h.surface);
+  json in = {{"card", card},
              {"experiment", h.ExperimentJson()},
              {"params", h.fitted ? p.ParamsJson(values) : json::object()},
              {"seed", seed},
-             {"rayleigh_fraction", 0.15},
+             {"rayleigh_fraction", HeapRunRayleighFraction(card, h.material)},
              {"views", 4},
              {"px_per_particle", 12}};
   // Before 2026-12-16 our DEM read a card's cohesion and left it off; the keys of cohesive runs

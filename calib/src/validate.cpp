@@ -206,9 +206,12 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
       if (ch == '/' || ch == ' ') ch = '-';
     for (int k = 1; k <= o.seeds; ++k) {
       const fs::path dir = fs::path(o.work_dir) / slug / fmt::format("seed-{}", k);
-      const json inputs = {{"card", run_card},          {"experiment", h.ExperimentJson()},
-                           {"params", json::object()},  {"seed", k},
-                           {"rayleigh_fraction", 0.15}, {"views", 4},
+      const json inputs = {{"card", run_card},
+                           {"experiment", h.ExperimentJson()},
+                           {"params", json::object()},
+                           {"seed", k},
+                           {"rayleigh_fraction", HeapRunRayleighFraction(run_card, h.material)},
+                           {"views", 4},
                            {"px_per_particle", 12}};
       const auto t_ours = Clock::now();
       const HeapDemRun run = SimulateHeapDem(inputs, o.threads);

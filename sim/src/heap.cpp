@@ -108,6 +108,11 @@ HeapGeometry HeapGeometryFor(int n, double d, double particle_volume, double fil
   return g;
 }
 
+double HeapRayleighFraction(const MaterialCard& card, int material) {
+  return card.material(material).shape == "sphere" ? kHeapRayleighFraction
+                                                   : kClumpHeapRayleighFraction;
+}
+
 bool FunnelSpec::IsValid(std::string* error) const {
   auto fail = [&](const char* what) {
     *error = what;

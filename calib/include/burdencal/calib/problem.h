@@ -90,6 +90,10 @@ CalibrationProblem LoadProblem(const std::string& session_dir, const nlohmann::j
 nlohmann::json HeapRunCard(const nlohmann::json& full_card, const std::string& material,
                            const std::string& surface);
 
+// The time step of a heap run of `material` (a fraction of the Rayleigh time): the sim's rule
+// (sim::HeapRayleighFraction), read off a run card: 0.15 for spheres, 0.5 for clumps.
+double HeapRunRayleighFraction(const nlohmann::json& run_card, const std::string& material);
+
 // The inputs of one heap run, as stored in the run database and hashed into its key.
 nlohmann::json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
                              const Eigen::VectorXd& values, uint64_t seed);

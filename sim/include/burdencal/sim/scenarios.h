@@ -108,6 +108,19 @@ struct FunnelSpec {
   bool IsValid(std::string* error) const;
 };
 
+// The heap's time step as a fraction of the Rayleigh time of the smallest sphere
+// (SimOptions::rayleigh_fraction): kHeapRayleighFraction for spheres, the step the LIGGGHTS
+// equivalence tests use, and kClumpHeapRayleighFraction for a clump material (cylinder, cone,
+// clump). Why a clump may step longer: the Rayleigh time is that of its smallest member (a
+// 1.2 mm tip sphere of a 14 × 10 mm cone), but a member's contacts carry the whole body's mass
+// (World::AddClump), so a Hertz impact of two cone tips at 0.5 m/s lasts ~110 steps of 0.15 t_R
+// where one of two 14 mm spheres lasts ~21 (t_c = 2.87 (m*² / (R* E*² v))^⅕, Johnson 1985); at
+// 0.5 t_R it lasts ~33. The measured effect on the heap: bench/clump-heap-step.sh, in
+// docs/cli.md ("sim heap").
+inline constexpr double kHeapRayleighFraction = 0.15;
+inline constexpr double kClumpHeapRayleighFraction = 0.5;
+double HeapRayleighFraction(const MaterialCard& card, int material);
+
 struct HeapOptions {
   int n_particles = 5000;
   std::optional<FunnelSpec> funnel;  // unset: the default funnel sized by n and d (below)
