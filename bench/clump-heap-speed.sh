@@ -14,20 +14,7 @@ n="${N:-500}"
 threads="${THREADS:-2}"
 repeats="${REPEATS:-2}"
 seed="${SEED:-1}"
-python3 - "$work/card.json" <<'EOF'
-import json, sys
-json.dump({"format": "burdencal.card/1",
-           "materials": {"pellet": {"density_kgm3": 3990, "youngs_modulus_pa": 5e7,
-                                    "poisson_ratio": 0.24,
-                                    "shape": {"kind": "cone", "diameter_m": 0.014,
-                                              "height_m": 0.01}},
-                         "steel": {"density_kgm3": 7850, "youngs_modulus_pa": 5e7,
-                                   "poisson_ratio": 0.3}},
-           "pairs": {"pellet-pellet": {"static_friction": 0.3, "rolling_friction": 0.4,
-                                       "restitution": 0.42},
-                     "pellet-steel": {"static_friction": 0.5, "rolling_friction": 0.1,
-                                      "restitution": 0.5}}}, open(sys.argv[1], "w"))
-EOF
+cp "$(dirname "$0")/cone-pellet-card.json" "$work/card.json"
 for r in $(seq 1 "$repeats"); do
   for which in old new; do
     bin="$old"
