@@ -115,8 +115,8 @@ struct FunnelSpec {
 // 1.2 mm tip sphere of a 14 × 10 mm cone), but a member's contacts carry the whole body's mass
 // (World::AddClump), so a Hertz impact of two cone tips at 0.5 m/s lasts ~110 steps of 0.15 t_R
 // where one of two 14 mm spheres lasts ~21 (t_c = 2.87 (m*² / (R* E*² v))^⅕, Johnson 1985); at
-// 0.5 t_R it lasts ~33. The measured effect on the heap: bench/clump-heap-step.sh, in
-// docs/cli.md ("sim heap").
+// 0.5 t_R it lasts ~33. The measured effect on the heap (bench/clump-heap-step.sh): docs/cli.md,
+// "Clump heaps: the time step".
 inline constexpr double kHeapRayleighFraction = 0.15;
 inline constexpr double kClumpHeapRayleighFraction = 0.5;
 double HeapRayleighFraction(const MaterialCard& card, int material);
