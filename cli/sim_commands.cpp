@@ -110,12 +110,9 @@ void RunSim(const SimArgs& a) {
   o.material = a.material.empty() ? 0 : card.MaterialIndex(a.material, "--material");
   o.surface = a.surface.empty() ? o.material : card.MaterialIndex(a.surface, "--surface");
   o.sim.youngs_scale = a.youngs_scale;
-  // Single-particle scenarios step finely (FineSimOptions); heaps at the engine default.
+  // Single-particle scenarios step finely (FineSimOptions); heaps at their own step (below).
   if (a.rayleigh_fraction < 0) throw InputError(a.params, "--rayleigh-fraction must be > 0");
-  if (a.rayleigh_fraction > 0)
-    o.sim.rayleigh_fraction = a.rayleigh_fraction;
-  else if (a.experiment == "heap")
-    o.sim.rayleigh_fraction = sim::HeapRayleighFraction(card, o.material);
+  if (a.rayleigh_fraction > 0) o.sim.rayleigh_fraction = a.rayleigh_fraction;
   o.sample_fps = a.sample_fps;
   std::string err;
   if (!o.sim.IsValid(&err)) throw InputError(a.params, err);
@@ -195,8 +192,6 @@ void RunSim(const SimArgs& a) {
       const calib::HeapExperiment h = calib::ParseHeapExperiment(found, card, mf, a.session);
       o.material = card.MaterialIndex(h.material, "experiment material");
       o.surface = card.MaterialIndex(h.surface, "experiment surface");
-      if (a.rayleigh_fraction == 0)
-        o.sim.rayleigh_fraction = sim::HeapRayleighFraction(card, o.material);
       card.Pair(o.material, o.surface);
       if (h.n_particles == 0)
         throw InputError(mf, fmt::format("experiment '{}': field 'n_particles' (or 'mass_kg') is "
@@ -222,6 +217,9 @@ void RunSim(const SimArgs& a) {
     ho.checkpoint = a.checkpoint;
     ho.checkpoint_every_s = a.checkpoint_every_s;
     ho.stop_at_s = a.stop_at_s;
+    // The heap's own step unless one was given (the session may have changed the material).
+    if (a.rayleigh_fraction == 0)
+      o.sim.rayleigh_fraction = sim::HeapRayleighFraction(card, o.material);
     summary["rayleigh_fraction"] = o.sim.rayleigh_fraction;
     const sim::HeapResult hr = sim::SimulateHeap(card, o, ho);
     if (hr.stopped) {

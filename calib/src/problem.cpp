@@ -402,9 +402,8 @@ json HeapRunCard(const json& full, const std::string& material, const std::strin
 }
 
 double HeapRunRayleighFraction(const json& run_card, const std::string& material) {
-  const json& m = run_card.at("materials").at(material);
-  const bool sphere = !m.contains("shape") || m["shape"].value("kind", "sphere") == "sphere";
-  return sphere ? sim::kHeapRayleighFraction : sim::kClumpHeapRayleighFraction;
+  const sim::MaterialCard card = sim::MaterialCard::FromJson(run_card, "run card");
+  return sim::HeapRayleighFraction(card, card.MaterialIndex(material, "experiment.material"));
 }
 
 json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
