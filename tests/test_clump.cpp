@@ -12,7 +12,19 @@ using namespace burdencal::sim;
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
+
+// A steel table (material 1) and one clump of `t` above it, its centre 30 mm up, tilted by
+// `tilt` about x, at rest.
+void AddClumpOverTable(World& w, const ClumpTemplate& t, double tilt) {
+  PlaneWall floor;
+  floor.material = 1;
+  w.AddPlane(floor);
+  ClumpSpec s;
+  s.x = Vec3(0, 0, 0.03);
+  s.q = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, Vec3::UnitX()));
+  w.AddClump(t, s);
 }
+}  // namespace
 
 TEST_CASE("union of overlapping spheres: volume and inertia of the union, not the sum", "[unit]") {
   const double r = 0.005, d = 0.006;
@@ -100,13 +112,7 @@ TEST_CASE("a dropped cylinder clump comes to rest on its flat face or its side",
   const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.3, 0.5, 0.05), "card");
   for (const double tilt : {0.2, 1.3}) {  // nearly upright, nearly on its side
     World w(card, SimOptions{});
-    PlaneWall floor;
-    floor.material = 1;
-    w.AddPlane(floor);
-    ClumpSpec s;
-    s.x = Vec3(0, 0, 0.03);
-    s.q = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, Vec3::UnitX()));
-    w.AddClump(CylinderTemplate(0.014, 0.010, 18), s);
+    AddClumpOverTable(w, CylinderTemplate(0.014, 0.010, 18), tilt);
     w.Advance(1.5);
     const Vec3 axis = w.clump_q(0) * Vec3::UnitZ();  // principal axis of the cylinder
     const double z = w.clump_x(0).z();
@@ -133,13 +139,7 @@ ConeDrop DropCone(double tilt, double fraction, double dt_s = 0, bool rest = fal
   so.rayleigh_fraction = fraction;
   so.dt_s = dt_s;
   World w(card, so);
-  PlaneWall floor;
-  floor.material = 1;
-  w.AddPlane(floor);
-  ClumpSpec s;
-  s.x = Vec3(0, 0, 0.03);
-  s.q = Eigen::Quaterniond(Eigen::AngleAxisd(tilt, Vec3::UnitX()));
-  w.AddClump(ConeTemplate(0.014, 0.010, 20), s);
+  AddClumpOverTable(w, ConeTemplate(0.014, 0.010, 20), tilt);
   ConeDrop d;
   d.dt = w.dt();
   double v_in = 0, v_up = 0;
