@@ -2,6 +2,7 @@
 // rigid-body rotation (issue #3, "Physics" and "Validation").
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <random>
 
 #include "burdencal/sim/clump.h"
 #include "burdencal/sim/world.h"
@@ -163,6 +164,60 @@ ConeDrop DropCone(double tilt, double fraction, double dt_s = 0, bool rest = fal
   return d;
 }
 }  // namespace
+
+TEST_CASE(
+    "neighbour list of a mixed cloud: exactly the pairs within r_i + r_j + skin, not of one body",
+    "[unit]") {
+  // Cones, cylinders and free spheres of three sizes, interleaved and packed so that bodies
+  // overlap, in random orientations. The list is searched body by body (world.cpp); it must be
+  // the brute-force list over member spheres, for one thread and for two.
+  const MaterialCard card = MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.4, 0.2), "card");
+  const ClumpTemplate cone = ConeTemplate(0.014, 0.010, 12);
+  const ClumpTemplate cyl = CylinderTemplate(0.014, 0.010, 18);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-0.03, 0.03), a(0, 2 * kPi);
+  for (const int threads : {1, 2}) {
+    SimOptions opt;
+    opt.gravity = Vec3::Zero();
+    World w(card, opt);
+    w.SetThreads(threads);
+    rng.seed(7);
+    for (int k = 0; k < 120; ++k) {
+      const Vec3 x(u(rng), u(rng), u(rng));
+      if (k % 3 == 2) {
+        SphereSpec s;
+        s.x = x;
+        s.radius = 0.002 + 0.002 * (k % 4);
+        w.AddSphere(s);
+      } else {
+        ClumpSpec c;
+        c.x = x;
+        c.q =
+            Eigen::Quaterniond(Eigen::AngleAxisd(a(rng), Vec3(u(rng), u(rng), 0.01).normalized()));
+        w.AddClump(k % 3 == 0 ? cone : cyl, c);
+      }
+    }
+    std::vector<Vec3> x0(w.size());
+    double rmax = 0;
+    for (int i = 0; i < w.size(); ++i) x0[i] = w.x(i), rmax = std::max(rmax, w.radius(i));
+    const double skin = opt.skin_fraction * 2 * rmax;
+    int want = 0, same_body = 0;
+    for (int i = 0; i < w.size(); ++i)
+      for (int j = i + 1; j < w.size(); ++j) {
+        const double cut = w.radius(i) + w.radius(j) + skin;
+        if ((x0[i] - x0[j]).norm() >= cut) continue;
+        if (w.body_of(i) >= 0 && w.body_of(i) == w.body_of(j))
+          ++same_body;
+        else
+          ++want;
+      }
+    w.Step();  // builds the list from the positions before the step
+    INFO(threads << " thread(s): " << w.size() << " spheres, " << same_body
+                 << " pairs inside one body left out");
+    CHECK(want > 2000);  // the cloud is dense enough to test the search
+    CHECK(w.neighbour_pair_count() == want);
+  }
+}
 
 // A clump heap steps at kClumpHeapRayleighFraction (0.5) of its smallest member's Rayleigh time,
 // 3.3 times the sphere heaps' 0.15 (scenarios.h says why: a member's contacts carry the body's

@@ -271,31 +271,58 @@ void World::RebuildNeighbours() {
   const int n = size();
   std::vector<PairIndex> fresh;
   if (n >= 2) {
+    // The search runs over bodies — each free sphere, and each clump whose members are
+    // contiguous — bounded by a sphere about the body's centre that holds every member. Two
+    // members within rᵢ + rⱼ + skin lie in bodies whose centres are within reachA + reachB + skin,
+    // so the list is the one a search over member spheres gives, at a fraction of its distance
+    // checks: a cell of a 10 000-cone heap held ~60 member spheres, 27 cells of them per member.
+    struct BodyRange {
+      int first, count;
+      Vec3 centre;
+      double reach;
+    };
+    std::vector<BodyRange> bodies;
+    bodies.reserve(clumps_.empty() ? n : clumps_.size() + n / 8);
+    for (int i = 0; i < n;) {
+      if (body_[i] < 0) {
+        bodies.push_back({i, 1, place_[i].x, place_[i].r});
+        ++i;
+        continue;
+      }
+      const Clump& c = clumps_[body_[i]];
+      double reach = 0;
+      for (int k = c.first; k < c.first + c.count; ++k)
+        reach = std::max(reach, (place_[k].x - c.x).norm() + place_[k].r);
+      bodies.push_back({c.first, c.count, c.x, reach});
+      i = c.first + c.count;
+    }
+    const int nb = static_cast<int>(bodies.size());
     double rmax = 0;
-    for (const auto& p : place_) rmax = std::max(rmax, p.r);
+    for (const auto& b : bodies) rmax = std::max(rmax, b.reach);
     const double cell = 2 * rmax + skin_;
-    Vec3 lo = place_[0].x, hi = place_[0].x;
-    for (const auto& p : place_) lo = lo.cwiseMin(p.x), hi = hi.cwiseMax(p.x);
+    Vec3 lo = bodies[0].centre, hi = bodies[0].centre;
+    for (const auto& b : bodies) lo = lo.cwiseMin(b.centre), hi = hi.cwiseMax(b.centre);
     const int nx = static_cast<int>((hi.x() - lo.x()) / cell) + 1;
     const int ny = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
     const int nz = static_cast<int>((hi.z() - lo.z()) / cell) + 1;
-    // Linked cells: head per cell, next per sphere (ascending order inside a cell).
-    std::vector<int> head(static_cast<size_t>(nx) * ny * nz, -1), next(n, -1), cidx(n);
+    // Linked cells: head per cell, next per body (ascending order inside a cell).
+    std::vector<int> head(static_cast<size_t>(nx) * ny * nz, -1), next(nb, -1), cidx(nb);
     std::vector<int> tail(head.size(), -1);
-    for (int i = 0; i < n; ++i) {
-      const int cx = std::min(nx - 1, static_cast<int>((place_[i].x.x() - lo.x()) / cell));
-      const int cy = std::min(ny - 1, static_cast<int>((place_[i].x.y() - lo.y()) / cell));
-      const int cz = std::min(nz - 1, static_cast<int>((place_[i].x.z() - lo.z()) / cell));
+    for (int a = 0; a < nb; ++a) {
+      const Vec3& x = bodies[a].centre;
+      const int cx = std::min(nx - 1, static_cast<int>((x.x() - lo.x()) / cell));
+      const int cy = std::min(ny - 1, static_cast<int>((x.y() - lo.y()) / cell));
+      const int cz = std::min(nz - 1, static_cast<int>((x.z() - lo.z()) / cell));
       const int c = (cz * ny + cy) * nx + cx;
-      cidx[i] = c;
+      cidx[a] = c;
       if (head[c] < 0)
-        head[c] = i;
+        head[c] = a;
       else
-        next[tail[c]] = i;
-      tail[c] = i;
+        next[tail[c]] = a;
+      tail[c] = a;
     }
-    // Each thread searches one contiguous range of i into its own list; the lists joined in
-    // thread order are the serial list (sorted by (i, j)) for any thread count.
+    // Each thread searches one contiguous range of bodies (so of i) into its own list; the
+    // lists joined in thread order are the serial list (sorted by (i, j)) for any thread count.
     const int nt = EffectiveThreads();
     std::vector<std::vector<PairIndex>> part(nt);
     const int ns = static_cast<int>(species_list_.size());
@@ -303,12 +330,13 @@ void World::RebuildNeighbours() {
     {
       const int tid = ThreadId();
       std::vector<PairIndex>& mine = part[tid];
-      std::vector<int> js;
-      const auto [i0, i1] = ThreadShare(n, tid, nt);
-      for (int i = i0; i < i1; ++i) {
-        const int c = cidx[i];
+      std::vector<int> near;
+      const auto [a0, a1] = ThreadShare(nb, tid, nt);
+      for (int a = a0; a < a1; ++a) {
+        const BodyRange& A = bodies[a];
+        const int c = cidx[a];
         const int cx = c % nx, cy = (c / nx) % ny, cz = c / (nx * ny);
-        js.clear();
+        near.clear();
         for (int dz = -1; dz <= 1; ++dz) {
           const int z = cz + dz;
           if (z < 0 || z >= nz) continue;
@@ -318,16 +346,23 @@ void World::RebuildNeighbours() {
             for (int dx = -1; dx <= 1; ++dx) {
               const int xq = cx + dx;
               if (xq < 0 || xq >= nx) continue;
-              for (int j = head[(z * ny + y) * nx + xq]; j >= 0; j = next[j]) {
-                if (j <= i || (body_[i] >= 0 && body_[i] == body_[j])) continue;
-                const double cut = place_[i].r + place_[j].r + skin_;
-                if ((place_[i].x - place_[j].x).squaredNorm() < cut * cut) js.push_back(j);
+              for (int b = head[(z * ny + y) * nx + xq]; b >= 0; b = next[b]) {
+                if (b <= a) continue;
+                const double cut = A.reach + bodies[b].reach + skin_;
+                if ((A.centre - bodies[b].centre).squaredNorm() < cut * cut) near.push_back(b);
               }
             }
           }
         }
-        std::sort(js.begin(), js.end());
-        for (int j : js) mine.push_back({i, j, species_[i] * ns + species_[j]});
+        // Bodies in ascending order hold ascending member ranges: the j of each i come sorted.
+        std::sort(near.begin(), near.end());
+        for (int i = A.first; i < A.first + A.count; ++i)
+          for (int b : near)
+            for (int j = bodies[b].first; j < bodies[b].first + bodies[b].count; ++j) {
+              const double cut = place_[i].r + place_[j].r + skin_;
+              if ((place_[i].x - place_[j].x).squaredNorm() < cut * cut)
+                mine.push_back({i, j, species_[i] * ns + species_[j]});
+            }
       }
     }
     size_t total = 0;
