@@ -128,6 +128,25 @@ inline double HeapAngleOf(const std::vector<sim::Vec3>& x, const std::vector<dou
   return SimulatedHeapOf(x, r, name).angle_deg;
 }
 
+// The test sessions' heap photos: a 14 mm sphere spans 12 px.
+constexpr double kHeapPhotoMmPerPx = 14.0 / 12;
+
+// Photographs heap hr (the particles below the outlet, as a camera beside the table sees them)
+// as DIR/heap-K/heap.png; returns that path relative to dir (the manifest's `media`).
+inline std::string PhotographHeap(const sim::HeapResult& hr, const std::filesystem::path& dir,
+                                  int k) {
+  datasets::SideViewOptions vo;
+  vo.mm_per_px = kHeapPhotoMmPerPx;
+  const auto media = fmt::format("heap-{}/heap.png", k);
+  std::filesystem::create_directories(dir / fmt::format("heap-{}", k));
+  std::vector<sim::Vec3> x;
+  std::vector<double> r;
+  for (size_t i = 0; i < hr.x.size(); ++i)
+    if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
+  datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
+  return media;
+}
+
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
 // (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
 // `hidden_pairs` (pair → values) is merged into the hidden card's pairs, `known` into the
@@ -166,19 +185,11 @@ inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_
       REQUIRE(l.x.size() == hr.x.size());
       hr.x = l.x, hr.radius = l.radius;
     }
-    datasets::SideViewOptions vo;
-    vo.mm_per_px = 14.0 / 12;
-    const auto media = fmt::format("heap-{}/heap.png", k);
-    std::filesystem::create_directories(dir / fmt::format("heap-{}", k));
-    std::vector<sim::Vec3> x;
-    std::vector<double> r;
-    for (size_t i = 0; i < hr.x.size(); ++i)
-      if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
-    datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
+    const std::string media = PhotographHeap(hr, dir, k);
     exps.push_back({{"id", fmt::format("heap/p-{}", k)},
                     {"type", "heap"},
                     {"media", media},
-                    {"mm_per_px", vo.mm_per_px},
+                    {"mm_per_px", kHeapPhotoMmPerPx},
                     {"material", "pellet"},
                     {"surface", "steel"},
                     {"n_particles", count}});

@@ -157,6 +157,55 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
   o.scratch = (dir / "scratch").string();
   return calib::Calibrate(p, db, o);
 }
+// A session of `photos` heaps of `n` cones (14 mm across, height aspect × 14 mm; μs 0.3, μr 0.4
+// with each other and with the steel table), each photographed as MakeHeapSession does, and —
+// when `box` ≥ 0 — its bottom box `box` measured as the lab's beakers would be: that box's
+// porosity in the DEM heap, u 0.005. The cone's aspect is the free parameter, in [0.45, 1].
+std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect, int photos, int n,
+                                          int box) {
+  const auto dir = test::ScratchDir(name);
+  json card = test::PelletSteelCard(0.42, 0.3, 0.4);
+  card["materials"]["pellet"]["shape"] = {
+      {"kind", "cone"}, {"diameter_m", 0.014}, {"height_m", aspect * 0.014}};
+  const sim::MaterialCard hidden = sim::MaterialCard::FromJson(card, "hidden");
+  json exps = json::array();
+  for (int k = 0; k < photos; ++k) {
+    sim::ScenarioOptions o = test::HeapScenario();
+    o.surface = 1;
+    o.sim.rayleigh_fraction = sim::HeapRayleighFraction(hidden, 0);
+    sim::HeapOptions h = test::HeapRun(n);
+    h.seed = 500 + k;
+    const sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
+    REQUIRE(hr.at_rest);
+    const std::string media = test::PhotographHeap(hr, dir, k);
+    json e = {{"id", fmt::format("heap/cone-{}", k)},
+              {"type", "heap"},
+              {"media", media},
+              {"mm_per_px", test::kHeapPhotoMmPerPx},
+              {"material", "pellet"},
+              {"surface", "steel"},
+              {"n_particles", n}};
+    if (box >= 0) {
+      const double porosity = calib::HeapBulkJson(hr, 0.014)["bpd"][box];
+      UNSCOPED_INFO("hidden heap " << k << ": box " << box << " porosity " << porosity);
+      e["porosity"] = {{"value", porosity}, {"u", 0.005}, {"box", box}};
+    }
+    exps.push_back(e);
+  }
+  json materials = card["materials"];
+  materials["pellet"]["shape"]["height_m"] = 0.010;  // the fit sets it
+  const json pair = {{"static_friction", 0.3}, {"rolling_friction", 0.4}, {"restitution", 0.42}};
+  const json manifest = {
+      {"format", "burdencal.session/1"},
+      {"name", name},
+      {"materials", materials},
+      {"known", {{"pellet-pellet", pair}, {"pellet-steel", pair}}},
+      {"fit",
+       {{"free", {"pellet.shape.aspect"}}, {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}},
+      {"experiments", exps}};
+  std::ofstream(dir / "manifest.json") << manifest.dump(1);
+  return dir;
+}
 }  // namespace
 
 TEST_CASE("heap fit identity: hidden mu_r recovered from our own DEM's heap photos", "[physics]") {
@@ -216,6 +265,38 @@ TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with o
   CHECK(s.n_dem_runs <= 40);
 }
 
+TEST_CASE(
+    "shape fit identity: a cone's hidden aspect recovered from its heaps' angle and "
+    "bottom porosity",
+    "[physics]") {
+  // Two photos and beaker porosities (the axis box) of 500-cone heaps at aspect 0.6. The
+  // angle hardly moves with the aspect (docs/heap-trends.md, "Cone aspect"), the porosity does:
+  // the fit must take the aspect from the porosity. The claim: |fit − 0.6| + 1.645 u <= 0.15,
+  // the verification's porosity within its tolerance, at most 30 DEM runs. Fitted on the
+  // angle alone the same photos gave 0.64 ± 0.43 (docs/cli.md, "A shape from the porosity").
+  const int n = 500;
+  const auto dir = MakeConeHeapSession("fit-cone-aspect", 0.6, 2, n, 0);
+  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  REQUIRE(p.heaps.size() == 1);
+  REQUIRE(p.heaps[0].has_porosity);
+  const calib::FitSummary s = FitSession(dir, 30);
+  INFO(s.ToJson().dump(1));
+  CHECK(s.status == "converged");
+  const double a = s.params["pellet.shape.aspect"]["value"];
+  const double u = s.params["pellet.shape.aspect"]["u"];
+  UNSCOPED_INFO("cone aspect identity at 0.6: " << a << " +- " << u << " in " << s.n_dem_runs
+                                                << " DEM runs");
+  CHECK(std::abs(a - 0.6) + 1.645 * u <= 0.15);
+  CHECK(s.n_dem_runs <= 30);
+  const json& v = s.verified["heap/cone-0"];
+  REQUIRE(v.contains("porosity_mean"));
+  CHECK(std::abs(v["porosity_residual"].get<double>()) <= v["porosity_tolerance"].get<double>());
+  CHECK(s.surrogate["heaps"]["heap/cone-0"]["porosity"]["n_runs"].get<int>() >= 8);
+  CHECK(s.card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
+        Approx(a * 0.014).epsilon(1e-12));
+  CHECK(s.card["provenance"]["materials.pellet.shape.height_m"]["source"] == "fitted");
+}
+
 TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the data)",
           "[physics]") {
   // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6
@@ -224,6 +305,32 @@ TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the d
   const calib::FitSummary s = FitSession(dir, 25);
   INFO(s.ToJson().dump(1));
   CHECK(s.params["pellet-pellet.rolling_friction"]["value"].get<double>() > 0.4);
+}
+
+TEST_CASE("heap porosity in the manifest: read per photo, averaged over a condition's repeats",
+          "[calib]") {
+  const auto dir = test::MakeHeapSession("fit-porosity-read", 0.3, 3, 300, nullptr);
+  json m = json::parse(test::Slurp(dir / "manifest.json"));
+  // Two of three repeats give a porosity of box 0; the condition's target is their mean, its
+  // u their root mean square, and the photo without one changes neither.
+  m["experiments"][0]["porosity"] = {{"value", 0.40}, {"u", 0.01}, {"box", 0}};
+  m["experiments"][2]["porosity"] = {{"value", 0.44}, {"u", 0.02}, {"box", 0}};
+  std::ofstream(dir / "manifest.json") << m.dump();
+  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  REQUIRE(p.heaps.size() == 1);
+  const calib::HeapExperiment& h = p.heaps[0];
+  CHECK(h.repeat_ids.size() == 3);
+  CHECK(h.has_porosity);
+  CHECK(h.porosity_repeats == 2);
+  CHECK(h.porosity_box == 0);
+  CHECK(h.porosity == Approx(0.42).margin(1e-12));
+  CHECK(h.porosity_u == Approx(std::sqrt((0.01 * 0.01 + 0.02 * 0.02) / 2)).margin(1e-12));
+  // Targets are not inputs of a run: the problem (and its database) is the one without them.
+  json plain = m;
+  for (auto& e : plain["experiments"]) e.erase("porosity");
+  std::ofstream(dir / "manifest.json") << plain.dump();
+  CHECK(calib::LoadProblem(dir.string(), json::object()).Fingerprint() == p.Fingerprint());
+  CHECK_FALSE(calib::LoadProblem(dir.string(), json::object()).heaps[0].has_porosity);
 }
 
 TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2", "[cli]") {
@@ -274,6 +381,28 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
                                           {"top_diameter_mm", 300}};
        },
        "taller than the given funnel's outlet"},
+      {[](json& m) { m["experiments"][0]["porosity"] = 0.4; }, "porosity must be an object"},
+      {[](json& m) {
+         m["experiments"][0]["porosity"] = {{"value", 1.2}, {"u", 0.01}};
+       },
+       "porosity.value must be in (0, 1)"},
+      {[](json& m) {
+         m["experiments"][0]["porosity"] = {{"value", 0.4}};
+       },
+       "porosity.u missing or not a number"},
+      {[](json& m) {
+         m["experiments"][0]["porosity"] = {{"value", 0.4}, {"u", 0.01}, {"box", 5}};
+       },
+       "porosity.box must be a whole number 0 to 4"},
+      {[](json& m) {
+         // A repeat of the same condition comparing another box.
+         json twin = m["experiments"][0];
+         twin["id"] = "heap/p-twin";
+         m["experiments"][0]["porosity"] = {{"value", 0.4}, {"u", 0.01}, {"box", 0}};
+         twin["porosity"] = {{"value", 0.4}, {"u", 0.01}};
+         m["experiments"].push_back(twin);
+       },
+       "porosity.box differs from that of its repeat 'heap/p-0'"},
   };
   for (const auto& c : cases) {
     json m = good;

@@ -25,6 +25,8 @@ bool FitOptions::IsValid(std::string* error) const {
   if (verify_seeds < 3 || verify_seeds > 50) return *error = "--seeds must be in [3, 50]", false;
   if (seed_repeats < 2) return *error = "seed_repeats must be >= 2", false;
   if (initial_points < 0) return *error = "initial_points must be >= 0", false;
+  if (!(min_seed_sd_porosity > 0)) return *error = "min_seed_sd_porosity must be > 0", false;
+  if (!(porosity_tolerance > 0)) return *error = "porosity_tolerance must be > 0", false;
   if (scratch.empty()) return *error = "a scratch folder is needed", false;
   return true;
 }
@@ -46,6 +48,7 @@ json FitSummary::ToJson() const {
           {"verified", verified},
           {"brackets", brackets},
           {"seed_noise_deg", seed_noise_deg},
+          {"seed_noise_porosity", seed_noise_porosity > 0 ? json(seed_noise_porosity) : json()},
           {"surrogate", surrogate},
           {"identifiability", identifiability},
           {"validation", validation},
@@ -63,10 +66,32 @@ std::string FitSummary::BriefReport() const {
     s += fmt::format("  {:<34} DEM {:.2f} ± {:.2f} deg (n = {}) vs measured {:.2f} deg\n", id,
                      v["angle_deg_mean"].get<double>(), v["angle_deg_sd"].get<double>(),
                      v["n_seeds"].get<int>(), targets[id]["angle_deg"].get<double>());
+  for (const auto& [id, v] : verified.items())
+    if (v.contains("porosity_mean") && targets[id].contains("porosity"))
+      s += fmt::format("  {:<34} DEM porosity {:.4f} ± {:.4f} vs measured {:.4f} ± {:.4f}\n", id,
+                       v["porosity_mean"].get<double>(), v["porosity_sd"].get<double>(),
+                       targets[id]["porosity"]["value"].get<double>(),
+                       targets[id]["porosity"]["u"].get<double>());
   return s;
 }
 
 namespace {
+
+// What a heap target compares: the photo's angle, or the beakers' porosity.
+enum class Quantity { kAngle, kPorosity };
+
+// Run r's value of q for heap h, NaN when the run has none: its angle, or the porosity of the
+// box h's beakers stand for (the mean of the five bottom boxes when h.porosity_box is −1).
+double RunValue(const RunRecord& r, const HeapExperiment& h, Quantity q) {
+  const json& o = r.observables;
+  auto number = [](const json& v) { return v.is_number() ? v.get<double>() : NAN; };
+  if (!r.ok()) return NAN;
+  if (q == Quantity::kAngle) return o.contains("angle_deg") ? number(o["angle_deg"]) : NAN;
+  if (h.porosity_box < 0) return o.contains("porosity_mean") ? number(o["porosity_mean"]) : NAN;
+  const auto box = static_cast<size_t>(h.porosity_box);
+  return o.contains("bpd") && o["bpd"].is_array() && o["bpd"].size() > box ? number(o["bpd"][box])
+                                                                           : NAN;
+}
 
 // Requests DEM runs through the database and keeps the counts and the progress line.
 class Runner {
@@ -115,7 +140,10 @@ class Runner {
     if (!o_.progress) return;
     const double per_run = s_->n_dem_runs ? new_wall_ / s_->n_dem_runs : 0;
     const std::string what =
-        r.ok() ? fmt::format("angle {:.2f} deg", r.observables.value("angle_deg", 0.0))
+        r.ok() ? fmt::format("angle {:.2f} deg", r.observables.value("angle_deg", 0.0)) +
+                     (h.has_porosity && std::isfinite(RunValue(r, h, Quantity::kPorosity))
+                          ? fmt::format(", porosity {:.4f}", RunValue(r, h, Quantity::kPorosity))
+                          : "")
                : "failed: " + r.reason;
     o_.progress(fmt::format(
         "fit: run {}/{} ({}) {} seed {}: {}{}; best so far {}; {:.0f} s elapsed, ETA ≤ {:.0f} s",
@@ -146,14 +174,16 @@ struct HeapData {
   Eigen::VectorXd y;
 };
 
-// Every finished run of heap `id` among `runs`.
+// Every finished run of heap h among `runs` that gives q.
 HeapData DataOf(const CalibrationProblem& p, const std::vector<RunRecord>& runs,
-                const std::string& id) {
+                const HeapExperiment& h, Quantity q = Quantity::kAngle) {
   std::vector<Eigen::VectorXd> xs;
   std::vector<double> ys;
-  for (const auto& r : runs)
-    if (r.ok() && r.inputs["experiment"]["id"] == id && r.observables.contains("angle_deg"))
-      xs.push_back(UnitOf(p, r.inputs["params"])), ys.push_back(r.observables["angle_deg"]);
+  for (const auto& r : runs) {
+    if (!r.ok() || r.inputs["experiment"]["id"] != h.id) continue;
+    const double y = RunValue(r, h, q);
+    if (std::isfinite(y)) xs.push_back(UnitOf(p, r.inputs["params"])), ys.push_back(y);
+  }
   HeapData d;
   d.X.resize(xs.size(), p.free.size());
   d.y.resize(ys.size());
@@ -161,15 +191,16 @@ HeapData DataOf(const CalibrationProblem& p, const std::vector<RunRecord>& runs,
   return d;
 }
 
-// Pooled seed-to-seed variance of the angle over groups of runs at the same point.
-double SeedVariance(const std::vector<RunRecord>& runs, const std::vector<std::string>& ids,
-                    int* dof) {
+// Pooled seed-to-seed variance of q over groups of runs of one heap at the same point.
+double SeedVariance(const std::vector<RunRecord>& runs,
+                    const std::vector<const HeapExperiment*>& heaps, Quantity q, int* dof) {
   std::map<std::string, std::vector<double>> groups;
   for (const auto& r : runs)
-    if (r.ok() && r.observables.contains("angle_deg"))
-      for (const auto& id : ids)
-        if (r.inputs["experiment"]["id"] == id)
-          groups[id + r.inputs["params"].dump()].push_back(r.observables["angle_deg"]);
+    for (const auto* h : heaps)
+      if (r.ok() && r.inputs["experiment"]["id"] == h->id) {
+        const double y = RunValue(r, *h, q);
+        if (std::isfinite(y)) groups[h->id + r.inputs["params"].dump()].push_back(y);
+      }
   double ss = 0;
   *dof = 0;
   for (const auto& [k, v] : groups) {
@@ -256,6 +287,11 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     else if (h.measured && h.n_particles > 0)  // a heap without its count is not simulated
       validating.push_back(&h);
   }
+  // The fitted heaps whose porosity the lab measured: each a second target.
+  std::vector<const HeapExperiment*> porous;
+  for (const auto* h : fitted)
+    if (h->has_porosity) porous.push_back(h);
+  const int n_angle = static_cast<int>(fitted.size()), n_por = static_cast<int>(porous.size());
   for (const auto* h : fitted)
     s.targets[h->id] = {{"angle_deg", h->angle_deg},
                         {"angle_u_deg", h->angle_u_deg},
@@ -266,6 +302,12 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                         {"photos_angle_deg", h->repeat_angle_deg},
                         {"photos_angle_u_deg", h->repeat_angle_u_deg},
                         {"experiment", h->ExperimentJson()}};
+  for (const auto* h : porous)
+    s.targets[h->id]["porosity"] = {
+        {"value", h->porosity},
+        {"u", h->porosity_u},
+        {"box", h->porosity_box < 0 ? json("mean") : json(h->porosity_box)},
+        {"n_heaps", h->porosity_repeats}};
   auto finish = [&](const Eigen::VectorXd& values) {
     s.card = p.CardAt(values);
     s.card["provenance"] = p.provenance;
@@ -274,12 +316,14 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   // Runs `verify_seeds` heaps of `h` at `values`; fills the verified entry.
   auto verify = [&](const HeapExperiment& h, const Eigen::VectorXd& values, uint64_t seed0,
                     const char* stage) {
-    std::vector<double> a, views, views_u;
+    std::vector<double> a, views, views_u, por;
     std::vector<std::vector<double>> prof;
     for (int j = 0; j < o.verify_seeds; ++j) {
       const RunRecord r = runner.Run(h, values, seed0 + j, stage);
       if (!r.ok()) continue;
       a.push_back(r.observables["angle_deg"]);
+      if (h.has_porosity && std::isfinite(RunValue(r, h, Quantity::kPorosity)))
+        por.push_back(RunValue(r, h, Quantity::kPorosity));
       for (const auto& w : r.observables.value("views", json::array()))
         if (w.contains("angle_deg") && w["angle_deg"].is_number()) {
           views.push_back(w["angle_deg"]);
@@ -326,6 +370,17 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
               {"residual_deg", m - h.angle_deg},
               {"profile_rms_mm", std::isfinite(rms) ? json(rms) : json()},
               {"profile", mean_prof.ToJson()}});
+    if (por.size() >= 2) {
+      double pm = 0, pss = 0;
+      for (double x : por) pm += x / por.size();
+      for (double x : por) pss += (x - pm) * (x - pm);
+      const double psd = std::sqrt(pss / (por.size() - 1));
+      v.update({{"porosity_mean", pm},
+                {"porosity_sd", psd},
+                {"porosity_se", psd / std::sqrt(por.size())},
+                {"porosities", por},
+                {"porosity_residual", pm - h.porosity}});
+    }
     return v;
   };
   auto validate = [&](const Eigen::VectorXd& values) {
@@ -336,6 +391,11 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       v["photos"] = h->repeat_ids;
       v["photos_angle_deg"] = h->repeat_angle_deg;
       v["photos_angle_u_deg"] = h->repeat_angle_u_deg;
+      if (h->has_porosity)
+        v["porosity_measured"] = {
+            {"value", h->porosity},
+            {"u", h->porosity_u},
+            {"box", h->porosity_box < 0 ? json("mean") : json(h->porosity_box)}};
       s.validation[h->id] = v;
     }
   };
@@ -372,8 +432,6 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   for (size_t i = 0; i < points.size(); ++i)
     for (const auto* h : fitted) runner.Run(*h, p.Values(points[i]), seeds[i], "design");
 
-  std::vector<std::string> ids;
-  for (const auto* h : fitted) ids.push_back(h->id);
   Eigen::VectorXd x_star = Eigen::VectorXd::Constant(d, 0.5), last_verified;
   std::vector<GaussianProcess> gps(fitted.size());
   // Observables: one angle per fitted heap condition, then one pseudo-observable per measured
@@ -381,24 +439,33 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   std::vector<int> prior_of;
   for (int i = 0; i < d; ++i)
     if (p.free[i].has_prior) prior_of.push_back(i);
-  const int n_obs = static_cast<int>(fitted.size() + prior_of.size());
+  // Observables: the angles [0, n_angle), the porosities [n_angle, n_angle + n_por), the priors.
+  const int n_heap_obs = n_angle + n_por;
+  const int n_obs = n_heap_obs + static_cast<int>(prior_of.size());
   Eigen::VectorXd targets(n_obs), noise(n_obs);
   for (size_t j = 0; j < prior_of.size(); ++j) {
     const auto& f = p.free[prior_of[j]];
-    targets[fitted.size() + j] = f.prior_value;
-    noise[fitted.size() + j] = f.prior_u * f.prior_u;
+    targets[n_heap_obs + j] = f.prior_value;
+    noise[n_heap_obs + j] = f.prior_u * f.prior_u;
   }
+  std::vector<GaussianProcess> gps_por(porous.size());
   double seed_var = 0;
   int seed_dof = 0;
   bool verified_ok = false;
   for (int it = 0;; ++it) {
     // 2. Surrogates.
-    seed_var = std::max(SeedVariance(runner.sequence(), ids, &seed_dof),
+    seed_var = std::max(SeedVariance(runner.sequence(), fitted, Quantity::kAngle, &seed_dof),
                         o.min_seed_sd_deg * o.min_seed_sd_deg);
     s.seed_noise_deg = std::sqrt(seed_var);
+    int por_dof = 0;
+    const double seed_var_por =
+        n_por ? std::max(SeedVariance(runner.sequence(), porous, Quantity::kPorosity, &por_dof),
+                         o.min_seed_sd_porosity * o.min_seed_sd_porosity)
+              : 0.0;
+    if (n_por) s.seed_noise_porosity = std::sqrt(seed_var_por);
     s.surrogate = {{"kind", "gaussian_process/matern52-ard, constant mean, seed-noise nugget"}};
     for (size_t k = 0; k < fitted.size(); ++k) {
-      const HeapData data = DataOf(p, runner.sequence(), fitted[k]->id);
+      const HeapData data = DataOf(p, runner.sequence(), *fitted[k]);
       if (data.y.size() < 3) {
         s.status = "failed";
         s.message = fmt::format("heap '{}': fewer than 3 DEM runs finished (see burdencal runs)",
@@ -437,12 +504,49 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       noise[k] = (fitted[k]->angle_u_deg * fitted[k]->angle_u_deg + seed_var) /
                  fitted[k]->repeat_ids.size();
     }
+    // The porosities: a GP each on the runs' box porosity, the pooled seed variance its nugget;
+    // the beakers of `porosity_repeats` heaps average their own u and the seed noise.
+    bool por_ok = true;
+    std::vector<double> noise_por(n_por, 0.0);
+    for (int k = 0; k < n_por; ++k) {
+      const HeapExperiment& h = *porous[k];
+      const HeapData data = DataOf(p, runner.sequence(), h, Quantity::kPorosity);
+      if (data.y.size() < 3) {
+        por_ok = false;
+        s.status = "failed";
+        s.message =
+            fmt::format("heap '{}': fewer than 3 DEM runs gave the porosity of its box", h.id);
+        break;
+      }
+      GaussianProcessOptions go;
+      go.noise_variance = seed_var_por;
+      gps_por[k].Fit(data.X, data.y, go);
+      const LeaveOneOut loo = gps_por[k].LeaveOneOutReport();
+      s.surrogate["heaps"][h.id]["porosity"] = {
+          {"n_runs", data.y.size()},
+          {"loo_rmse", loo.rmse},
+          {"loo_q2", loo.q2},
+          {"noise_sd", std::sqrt(gps_por[k].noise_variance())},
+          {"length_scales", gps_por[k].kernel().length_scales}};
+      targets[n_angle + k] = h.porosity;
+      // The GP's own noise, at least the repeats' variance: three repeats at one point
+      // estimate a variance only to a factor of about three (a 500-cone heap's axis box: 0.0037
+      // from the repeats, 0.0069 from the GP over 30 runs).
+      const double var_por = std::max(seed_var_por, gps_por[k].noise_variance());
+      noise_por[k] = var_por;
+      noise[n_angle + k] = (h.porosity_u * h.porosity_u + var_por) / h.porosity_repeats;
+    }
+    if (!por_ok) {
+      finish(p.Values(x_star));
+      return s;
+    }
     auto predict = [&](const Eigen::VectorXd& x, Eigen::VectorXd* m, Eigen::VectorXd* v) {
       m->resize(n_obs), v->resize(n_obs);
-      for (size_t k = 0; k < gps.size(); ++k) gps[k].Predict(x, &(*m)[k], &(*v)[k]);
+      for (int k = 0; k < n_angle; ++k) gps[k].Predict(x, &(*m)[k], &(*v)[k]);
+      for (int k = 0; k < n_por; ++k) gps_por[k].Predict(x, &(*m)[n_angle + k], &(*v)[n_angle + k]);
       const Eigen::VectorXd values = p.Values(x);
       for (size_t j = 0; j < prior_of.size(); ++j)
-        (*m)[gps.size() + j] = values[prior_of[j]], (*v)[gps.size() + j] = 0;
+        (*m)[n_heap_obs + j] = values[prior_of[j]], (*v)[n_heap_obs + j] = 0;
     };
     const MisfitModel model(predict, targets, noise);
     // 4. Fit on the surrogate: DIRECT-L, BOBYQA, then Ceres.
@@ -551,10 +655,15 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     // 3. Stop rule, else infill.
     Eigen::VectorXd m, v;
     predict(x_star, &m, &v);
-    const double sd_star = std::sqrt(v.head(fitted.size()).maxCoeff());
+    const double sd_star = std::sqrt(v.head(n_angle).maxCoeff());
+    // The porosity surrogate must be as sure, in units of its own seed noise.
+    bool sure_por = true;
+    for (int k = 0; k < n_por; ++k)
+      sure_por &= std::sqrt(v[n_angle + k]) < 0.5 * std::sqrt(noise_por[k]);
+    const double sd_por_star = n_por ? std::sqrt(v.segment(n_angle, n_por).maxCoeff()) : 0.0;
     double best_data = 1e300;
     for (size_t k = 0; k < fitted.size(); ++k) {
-      const HeapData data = DataOf(p, runner.sequence(), fitted[k]->id);
+      const HeapData data = DataOf(p, runner.sequence(), *fitted[k]);
       for (int i = 0; i < data.X.rows(); ++i)
         best_data = std::min(best_data, model.MeanMisfit(data.X.row(i).transpose()));
     }
@@ -563,11 +672,15 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         [&](const Eigen::VectorXd& x) { return -model.ExpectedImprovement(x, best_data); }, d, 300,
         &neg_ei);
     const bool fresh_optimum = last_verified.size() == 0 || (x_star - last_verified).norm() > 1e-3;
-    const bool sure = sd_star < 0.5 * s.seed_noise_deg || -neg_ei < 1e-2;
-    runner.Say(
-        fmt::format("fit: iteration {}: optimum {} chi2 {:.3f}, surrogate sd {:.3f} deg "
-                    "(seed sd {:.3f}), best expected improvement {:.4f}",
-                    it, p.ParamsJson(values).dump(), chi2, sd_star, s.seed_noise_deg, -neg_ei));
+    const bool sure = (sd_star < 0.5 * s.seed_noise_deg && sure_por) || -neg_ei < 1e-2;
+    runner.Say(fmt::format(
+        "fit: iteration {}: optimum {} chi2 {:.3f}, surrogate sd {:.3f} deg (seed sd {:.3f}){}, "
+        "best expected improvement {:.4f}",
+        it, p.ParamsJson(values).dump(), chi2, sd_star, s.seed_noise_deg,
+        n_por ? fmt::format(", porosity sd {:.4f} (noise sd {:.4f})", sd_por_star,
+                            std::sqrt(*std::max_element(noise_por.begin(), noise_por.end())))
+              : "",
+        -neg_ei));
     if (sure && fresh_optimum) {
       // Bracket the optimum before verifying it: DEM runs on both sides of x* along each axis,
       // within δ = 3u (at least 5 %, at most 25 % of the range), so the local slope of the
@@ -579,7 +692,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       for (int i = 0; i < d; ++i)
         delta[i] = std::clamp(3 * u[i] / (p.free[i].hi - p.free[i].lo), 0.05, 0.25);
       std::vector<Eigen::MatrixXd> run_points;
-      for (const auto& id : ids) run_points.push_back(DataOf(p, runner.sequence(), id).X);
+      for (const auto* h : fitted) run_points.push_back(DataOf(p, runner.sequence(), *h).X);
       const std::vector<Eigen::VectorXd> brackets = MissingBrackets(run_points, x_star, delta);
       const int bracket_runs = static_cast<int>(brackets.size() * fitted.size());
       if (!brackets.empty() &&
@@ -615,6 +728,15 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         const double tol = std::max(0.5, 2 * vr["angle_deg_se"].get<double>());
         s.verified[h->id]["tolerance_deg"] = tol;
         all &= std::abs(vr["residual_deg"].get<double>()) <= tol;
+        if (h->has_porosity) {
+          if (!vr.contains("porosity_mean")) {
+            all = false;
+            continue;
+          }
+          const double ptol = std::max(o.porosity_tolerance, 2 * vr["porosity_se"].get<double>());
+          s.verified[h->id]["porosity_tolerance"] = ptol;
+          all &= std::abs(vr["porosity_residual"].get<double>()) <= ptol;
+        }
       }
       last_verified = x_star;
       if (all) {

@@ -139,6 +139,25 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
                                        at, 2000 * s.outlet_radius_m, 3000 * mat.diameter_m));
     h.funnel = s;
   }
+  if (e.contains("porosity")) {
+    const json& q = e["porosity"];
+    const std::string pa = at + ".porosity";
+    if (!q.is_object())
+      throw InputError(mf, pa + " must be an object {\"value\": P, \"u\": U[, \"box\": K]}");
+    h.porosity = Positive(q, "value", mf, pa);
+    if (!(h.porosity < 1))
+      throw InputError(mf, fmt::format("{}.value must be in (0, 1) (got {})", pa, h.porosity));
+    h.porosity_u = Positive(q, "u", mf, pa);
+    if (q.contains("box")) {
+      const json& b = q["box"];
+      if (!b.is_number_integer() || b.get<int>() < 0 || b.get<int>() > 4)
+        throw InputError(mf, pa + ".box must be a whole number 0 to 4 (the bottom box, 0 at the "
+                                  "axis)");
+      h.porosity_box = b.get<int>();
+    }
+    h.has_porosity = true;
+    h.porosity_repeats = 1;
+  }
   h.photo = imaging::HeapPhotoOptions(e, mf, h.id);
   return h;
 }
@@ -263,6 +282,19 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       const double hb = b < h.profile.h_mm.size() ? h.profile.h_mm[b] : NAN;
       same->profile.h_mm[b] =
           std::isfinite(hb) ? mix(same->profile.h_mm[b], hb) : same->profile.h_mm[b];
+    }
+    if (h.has_porosity) {
+      if (same->has_porosity && same->porosity_box != h.porosity_box)
+        throw InputError(mf, fmt::format("{}.porosity.box differs from that of its repeat '{}' "
+                                         "(one condition compares one box)",
+                                         at, same->id));
+      const double k = same->porosity_repeats;
+      same->porosity = (same->porosity * k + h.porosity) / (k + 1);
+      same->porosity_u = std::sqrt(
+          (same->porosity_u * same->porosity_u * k + h.porosity_u * h.porosity_u) / (k + 1));
+      same->porosity_box = h.porosity_box;
+      same->porosity_repeats += 1;
+      same->has_porosity = true;
     }
     same->repeat_ids.push_back(h.id);
     same->repeat_angle_deg.push_back(h.angle_deg);

@@ -3,7 +3,8 @@
 //
 // 1. Design: a maximin Latin hypercube of `initial_points` (default 2d + 3) plus
 //    `seed_repeats` runs at the centre of the box, whose spread is the seed noise.
-// 2. Surrogate: one Gaussian process per fitted heap (its angle), the seed variance its nugget.
+// 2. Surrogate: one Gaussian process per fitted heap (its angle), the seed variance its nugget;
+//    a second one on its bottom-box porosity when the lab measured it (manifest `porosity`).
 // 3. Infill: the point of largest expected improvement of the misfit, until the surrogate at
 //    its optimum is sure to within half a seed standard deviation or no run promises a gain.
 // 4. Fit: NLopt DIRECT-L on the surrogate's misfit, then a Ceres polish of the residuals (each
@@ -11,7 +12,8 @@
 // 5. Bracket: before verifying, runs on both sides of the optimum along each axis within
 //    δ = 3u (5–25 % of the range) where no run lies yet, then the fit is repeated.
 // 6. Verify: `verify_seeds` real DEM heaps at the optimum; `converged` when every fitted heap's
-//    mean angle is within max(0.5°, 2 standard errors) of its measured angle. Else the
+//    mean angle is within max(0.5°, 2 standard errors) of its measured angle (and its mean
+//    porosity within max(porosity_tolerance, 2 se) of the beakers'). Else the
 //    verification runs join the data and the search goes on, within `budget` DEM runs.
 // Every run goes through the RunDatabase: a run already there is reused, never repeated, so a
 // fit killed at any moment and started again ends as an uninterrupted one.
@@ -33,7 +35,12 @@ struct FitOptions {
   int seed_repeats = 3;          // runs at the design centre that measure the seed noise (>= 2)
   int initial_points = 0;        // Latin-hypercube points; 0: 2d + 3
   double min_seed_sd_deg = 0.1;  // floor on the measured seed noise
-  std::string scratch;           // folder for the runs' side views
+  // The same floor for a heap's porosity (a 1000-cone heap's mean box porosity varied by 0.002
+  // from seed to seed), and the verification's porosity tolerance: |DEM − beakers| within
+  // max(porosity_tolerance, 2 standard errors), about a beaker's own precision.
+  double min_seed_sd_porosity = 0.001;
+  double porosity_tolerance = 0.01;
+  std::string scratch;  // folder for the runs' side views
   // Called after every DEM run and at each stage: one line (runs done of the budget, best so
   // far, ETA).
   std::function<void(const std::string&)> progress;
@@ -52,7 +59,8 @@ struct FitSummary {
   nlohmann::json brackets =
       nlohmann::json::array();  // points run around the optimum: params, iteration
   double seed_noise_deg = 0;
-  nlohmann::json surrogate;  // kind, loo_rmse_deg, loo_q2 (per heap)
+  double seed_noise_porosity = 0;  // when a fitted heap has a porosity target
+  nlohmann::json surrogate;        // kind, loo_rmse_deg, loo_q2 (per heap)
   nlohmann::json identifiability;
   nlohmann::json validation;  // heaps not fitted: simulated vs measured angle at the card
   nlohmann::json card;        // burdencal.card/1 at the fitted point, with provenance

@@ -56,6 +56,15 @@ struct HeapExperiment {
   std::vector<std::string> repeat_ids;
   // Each photo's own reading (aligned with repeat_ids): the diagnosis tests photo by photo.
   std::vector<double> repeat_angle_deg, repeat_angle_u_deg;
+  // The heap's bottom porosity as the lab measured it (manifest `porosity`: {value, u, box};
+  // thesis §4.1.2: beakers buried along a bottom line, Eq. 14 by drainage), a second target
+  // beside the angle. It is compared with the simulated heap's five bottom boxes (Eq. 15): their
+  // mean `porosity_mean` (Fig. 30's average porosity) when `porosity_box` is −1, else box k
+  // (0 at the axis). Over repeats: the mean of those that give it, u their root mean square.
+  bool has_porosity = false;
+  double porosity = 0, porosity_u = 0;
+  int porosity_box = -1;
+  int porosity_repeats = 0;
   nlohmann::json ExperimentJson() const;  // geometry and count: part of a run's inputs
 };
 
