@@ -434,12 +434,11 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
 
   Eigen::VectorXd x_star = Eigen::VectorXd::Constant(d, 0.5), last_verified;
   std::vector<GaussianProcess> gps(fitted.size());
-  // Observables: one angle per fitted heap condition, then one pseudo-observable per measured
-  // prior (its "prediction" is the parameter itself, exactly).
   std::vector<int> prior_of;
   for (int i = 0; i < d; ++i)
     if (p.free[i].has_prior) prior_of.push_back(i);
-  // Observables: the angles [0, n_angle), the porosities [n_angle, n_angle + n_por), the priors.
+  // Observables: the angles [0, n_angle), the porosities [n_angle, n_angle + n_por), then one
+  // pseudo-observable per measured prior (its "prediction" is the parameter itself, exactly).
   const int n_heap_obs = n_angle + n_por;
   const int n_obs = n_heap_obs + static_cast<int>(prior_of.size());
   Eigen::VectorXd targets(n_obs), noise(n_obs);
