@@ -139,11 +139,10 @@ class Runner {
   void Report(const char* stage, const HeapExperiment& h, const RunRecord& r, bool reused) {
     if (!o_.progress) return;
     const double per_run = s_->n_dem_runs ? new_wall_ / s_->n_dem_runs : 0;
+    const double porosity = h.has_porosity ? RunValue(r, h, Quantity::kPorosity) : NAN;
     const std::string what =
         r.ok() ? fmt::format("angle {:.2f} deg", r.observables.value("angle_deg", 0.0)) +
-                     (h.has_porosity && std::isfinite(RunValue(r, h, Quantity::kPorosity))
-                          ? fmt::format(", porosity {:.4f}", RunValue(r, h, Quantity::kPorosity))
-                          : "")
+                     (std::isfinite(porosity) ? fmt::format(", porosity {:.4f}", porosity) : "")
                : "failed: " + r.reason;
     o_.progress(fmt::format(
         "fit: run {}/{} ({}) {} seed {}: {}{}; best so far {}; {:.0f} s elapsed, ETA ≤ {:.0f} s",
@@ -322,8 +321,8 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       const RunRecord r = runner.Run(h, values, seed0 + j, stage);
       if (!r.ok()) continue;
       a.push_back(r.observables["angle_deg"]);
-      if (h.has_porosity && std::isfinite(RunValue(r, h, Quantity::kPorosity)))
-        por.push_back(RunValue(r, h, Quantity::kPorosity));
+      const double porosity = h.has_porosity ? RunValue(r, h, Quantity::kPorosity) : NAN;
+      if (std::isfinite(porosity)) por.push_back(porosity);
       for (const auto& w : r.observables.value("views", json::array()))
         if (w.contains("angle_deg") && w["angle_deg"].is_number()) {
           views.push_back(w["angle_deg"]);
