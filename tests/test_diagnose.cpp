@@ -290,6 +290,56 @@ TEST_CASE("diagnose: heap photos against the DEM at the card, chi2 per group", "
                     Catch::Contains("fit.json") && Catch::Contains("photos_angle_u_deg"));
 }
 
+TEST_CASE("diagnose: a heap's beaker porosity joins its group's chi2", "[unit]") {
+  // A fitted cone heap whose angle the DEM meets (z = 0.5) but whose beakers read 0.40 against
+  // a DEM porosity of 0.43: sigma^2 = (u^2 + sd^2) / n_heaps + se^2 with u 0.005, sd 0.006 over
+  // 3 seeds and 2 heaps, so z = -0.03 / 0.00652 = -4.6.
+  json target = Photos("cone", {"heap/c-1", "heap/c-2"}, {20.5, 20.5}, {1.0, 1.0});
+  target["porosity"] = {{"value", 0.40}, {"u", 0.005}, {"box", 0}, {"n_heaps", 2}};
+  json dem = DemHeap(20.0, 0.3, 1.0, 0.5, 3);
+  dem.update({{"porosity_mean", 0.43},
+              {"porosity_sd", 0.006},
+              {"porosity_se", 0.006 / std::sqrt(3.0)},
+              {"porosities", {0.424, 0.43, 0.436}}});
+  json fit = {{"params", {{"cone.shape.aspect", {{"value", 0.8}}}}},
+              {"targets", {{"heap/c-1", target}}},
+              {"verified", {{"heap/c-1", dem}}},
+              {"validation", json::object()}};
+  auto groups = calib::CheckHeaps(fit, 1e-3, "fit.json");
+  REQUIRE(groups.size() == 1);
+  REQUIRE(groups[0].photos.size() == 2);
+  REQUIRE(groups[0].porosities.size() == 1);
+  const auto& c = groups[0].porosities[0];
+  const double sigma = std::sqrt((0.005 * 0.005 + 0.006 * 0.006) / 2 + 0.006 * 0.006 / 3);
+  CHECK(c.sigma == Approx(sigma).epsilon(1e-12));
+  CHECK(c.z == Approx(-0.03 / sigma).epsilon(1e-12));
+  CHECK(c.box == "0");
+  CHECK(groups[0].dof == 2);  // two photos and one porosity, one free parameter
+  CHECK(groups[0].fails);     // the angles alone (chi2 0.27 on 1 dof) pass
+  // The same beakers within the DEM's noise (z = 1): no discrepancy.
+  fit["targets"]["heap/c-1"]["porosity"]["value"] = 0.43 + sigma;
+  groups = calib::CheckHeaps(fit, 1e-3, "fit.json");
+  REQUIRE(groups[0].porosities.size() == 1);
+  CHECK(groups[0].porosities[0].z == Approx(1.0).epsilon(1e-9));
+  CHECK_FALSE(groups[0].fails);
+  // A validating heap's beakers are read from porosity_measured; a DEM without porosities is
+  // named in `skipped`, its angles still tested.
+  json val = DemHeap(20.0, 0.3, 1.0, 0.5, 3);
+  val.update(Photos("cone", {"heap/v-1"}, {20.0}, {1.0}));
+  val["porosity_measured"] = {{"value", 0.40}, {"u", 0.005}, {"box", "mean"}};
+  fit["validation"]["heap/v-1"] = val;
+  std::vector<std::string> skipped;
+  groups = calib::CheckHeaps(fit, 1e-3, "fit.json", &skipped);
+  REQUIRE(groups.size() == 2);
+  REQUIRE(skipped.size() == 1);
+  CHECK(skipped[0] == "heap/v-1: fewer than 2 DEM porosities");
+  // A porosity without its u names the field.
+  fit["targets"]["heap/c-1"]["porosity"].erase("u");
+  CHECK_THROWS_WITH(calib::CheckHeaps(fit, 1e-3, "fit.json"),
+                    Catch::Contains("fit.json") && Catch::Contains("targets.heap/c-1.porosity") &&
+                        Catch::Contains("'u'"));
+}
+
 TEST_CASE("diagnose: the chi2 tail against tabulated quantiles", "[unit]") {
   // Upper 5 % and 0.1 % points of chi2(k) (Abramowitz and Stegun 1964, Table 26.8).
   const std::vector<std::tuple<int, double, double>> table = {

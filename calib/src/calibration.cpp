@@ -394,7 +394,8 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         v["porosity_measured"] = {
             {"value", h->porosity},
             {"u", h->porosity_u},
-            {"box", h->porosity_box < 0 ? json("mean") : json(h->porosity_box)}};
+            {"box", h->porosity_box < 0 ? json("mean") : json(h->porosity_box)},
+            {"n_heaps", h->porosity_repeats}};
       s.validation[h->id] = v;
     }
   };

@@ -483,6 +483,22 @@ json HeapPhotoCheck::ToJson() const {
           {"z", z}};
 }
 
+json HeapPorosityCheck::ToJson() const {
+  return {{"condition", condition},
+          {"material", material},
+          {"fitted", fitted},
+          {"box", box},
+          {"porosity", value},
+          {"porosity_u", u},
+          {"n_heaps", n_heaps},
+          {"dem_porosity", dem_mean},
+          {"dem_sd", dem_sd},
+          {"dem_se", dem_se},
+          {"dem_seeds", dem_seeds},
+          {"sigma", sigma},
+          {"z", z}};
+}
+
 std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const std::string& file,
                                        std::vector<std::string>* skipped) {
   auto number = [&](const json& j, const char* key, const std::string& where) {
@@ -530,6 +546,33 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
       g.chi2 += c.z * c.z;
       g.photos.push_back(c);
     }
+    // The beakers' porosity: a target of a fitted heap, a measurement beside a validating one.
+    const char* pkey = fitted ? "porosity" : "porosity_measured";
+    if (!photos.contains(pkey)) return;
+    const json& pm = photos[pkey];
+    if (!dem.contains("porosity_mean") || !dem.contains("porosity_sd")) {
+      if (skipped) skipped->push_back(fmt::format("{}: fewer than 2 DEM porosities", id));
+      return;
+    }
+    HeapPorosityCheck c;
+    c.condition = id, c.material = material, c.fitted = fitted;
+    const std::string pwhere = fmt::format("{}.{}.{}", fitted ? "targets" : "validation", id, pkey);
+    c.value = number(pm, "value", pwhere), c.u = number(pm, "u", pwhere);
+    c.box = pm.contains("box")
+                ? (pm["box"].is_string() ? pm["box"].get<std::string>() : pm["box"].dump())
+                : "mean";
+    c.n_heaps = pm.value("n_heaps", 1);
+    c.dem_mean = number(dem, "porosity_mean", where);
+    c.dem_sd = number(dem, "porosity_sd", where);
+    c.dem_se = dem.contains("porosity_se") ? number(dem, "porosity_se", where)
+                                           : c.dem_sd / std::sqrt(dem["n_seeds"].get<double>());
+    c.dem_seeds = dem.contains("porosities") ? static_cast<int>(dem["porosities"].size())
+                                             : dem["n_seeds"].get<int>();
+    c.sigma =
+        std::sqrt((c.u * c.u + c.dem_sd * c.dem_sd) / std::max(1, c.n_heaps) + c.dem_se * c.dem_se);
+    c.z = (c.value - c.dem_mean) / c.sigma;
+    g.chi2 += c.z * c.z;
+    g.porosities.push_back(c);
   };
   auto object = [&](const char* key) {  // fit.json leaves an empty section null
     return fit.contains(key) && fit[key].is_object() ? fit[key] : json::object();
@@ -542,7 +585,8 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
   std::vector<HeapGroupCheck> out;
   const int free = static_cast<int>(object("params").size());
   for (auto& [name, g] : groups) {
-    g.dof = static_cast<int>(g.photos.size()) - (g.group == "fitted" ? free : 0);
+    g.dof =
+        static_cast<int>(g.photos.size() + g.porosities.size()) - (g.group == "fitted" ? free : 0);
     g.p = Chi2UpperTail(g.chi2, g.dof);
     g.fails = g.dof > 0 && g.p < adequacy_p;
     out.push_back(g);
@@ -617,7 +661,7 @@ std::string Diagnosis::BriefReport() const {
   }
   if (evidence.contains("base_chi2"))
     for (const auto& q : evidence["base_chi2"])
-      if (q.value("quantity", "") == "heap_angle")
+      if (q.value("quantity", "").rfind("heap_angle", 0) == 0)
         s += fmt::format("  heaps {:<20} chi2 {:.1f} on {} dof (p = {:.2g}){}\n",
                          q["group"].get<std::string>(), q["chi2"].get<double>(),
                          q["dof"].get<int>(), q["p"].get<double>(),
@@ -744,27 +788,38 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   } else if (!opt.fit.is_null()) {
     std::vector<std::string> skipped;
     heap_checks = CheckHeaps(opt.fit, opt.adequacy_p, "fit.json", &skipped);
-    json photos = json::array(), unexplained = json::array();
+    json photos = json::array(), porosities = json::array(), unexplained = json::array();
     for (const auto& g : heap_checks) {
-      json ids = json::array();
+      json ids = json::array(), pids = json::array();
       for (const auto& c : g.photos) photos.push_back(c.ToJson()), ids.push_back(c.photo);
-      adequacy.push_back({{"pair", g.material},
-                          {"quantity", "heap_angle"},
-                          {"group", g.group},
-                          {"experiments", ids},
-                          {"n", g.photos.size()},
-                          {"chi2", g.chi2},
-                          {"dof", g.dof},
-                          {"p", g.p},
-                          {"fails", g.fails}});
+      for (const auto& c : g.porosities)
+        porosities.push_back(c.ToJson()), pids.push_back(c.condition);
+      // A group with beaker porosities tests angle and porosity together (one χ²).
+      json entry = {{"pair", g.material},
+                    {"quantity", g.porosities.empty() ? "heap_angle" : "heap_angle_porosity"},
+                    {"group", g.group},
+                    {"experiments", ids},
+                    {"n", g.photos.size() + g.porosities.size()},
+                    {"chi2", g.chi2},
+                    {"dof", g.dof},
+                    {"p", g.p},
+                    {"fails", g.fails}};
+      if (!g.porosities.empty()) entry["porosity_conditions"] = pids;
+      adequacy.push_back(entry);
       base_fails |= g.fails;
-      if (g.fails)
+      if (g.fails) {
         for (const auto& c : g.photos)
           if (std::abs(c.z) > 3)
             unexplained.push_back(fmt::format("{}: photo {:.2f}°, DEM {:.2f}° (z {:+.1f})", c.photo,
                                               c.angle_deg, c.dem_angle_deg, c.z));
+        for (const auto& c : g.porosities)
+          if (std::abs(c.z) > 3)
+            unexplained.push_back(fmt::format("{}: beaker porosity {:.4f}, DEM {:.4f} (z {:+.1f})",
+                                              c.condition, c.value, c.dem_mean, c.z));
+      }
     }
     d.evidence["heaps"] = photos;
+    if (!porosities.empty()) d.evidence["heap_porosities"] = porosities;
     if (!skipped.empty()) d.evidence["heaps_skipped"] = skipped;
     if (!unexplained.empty()) d.evidence["heap_discrepancies"] = unexplained;
   }

@@ -109,11 +109,26 @@ struct HeapPhotoCheck {
   nlohmann::json ToJson() const;
 };
 
-// χ² of a group of photos: the fitted heaps together (dof = photos − free parameters), each
-// validating material apart (dof = photos).
+// One condition's beaker porosity (thesis §4.1.2, Eq. 14) against our DEM's heaps of it: the
+// beakers are the mean of `n_heaps` heaps, each with its measurement u and the filling's seed
+// spread, so σ² = (u² + dem_sd²) / n_heaps + dem_se².
+struct HeapPorosityCheck {
+  std::string condition, material, box;  // box: "mean" or the box index
+  bool fitted = false;
+  double value = 0, u = 0;  // the beakers' mean and their u (root mean square over heaps)
+  int n_heaps = 1;
+  double dem_mean = 0, dem_sd = 0, dem_se = 0;
+  int dem_seeds = 0;
+  double sigma = 0, z = 0;  // z = (beakers − DEM) / sigma
+  nlohmann::json ToJson() const;
+};
+
+// χ² of a group of photos and beaker porosities: the fitted heaps together (dof = photos +
+// porosities − free parameters), each validating material apart (dof = photos + porosities).
 struct HeapGroupCheck {
   std::string group, material;  // group: "fitted" or "validation:MATERIAL"
   std::vector<HeapPhotoCheck> photos;
+  std::vector<HeapPorosityCheck> porosities;
   double chi2 = 0, p = 1;
   int dof = 0;
   bool fails = false;  // p < adequacy_p
