@@ -180,6 +180,7 @@ int World::AddClump(const ClumpTemplate& t, const ClumpSpec& s) {
   c.l_body = c.inertia.cwiseProduct(c.q.toRotationMatrix().transpose() * s.w);
   c.first = size();
   c.count = static_cast<int>(t.spheres.size());
+  c.reach = 0;
   const int body = static_cast<int>(clumps_.size());
   clumps_.push_back(c);
   for (const auto& sp : t.spheres) {
@@ -194,6 +195,7 @@ int World::AddClump(const ClumpTemplate& t, const ClumpSpec& s) {
     offset_.push_back(axes.transpose() * (sp.center - t.union_props.center));
     species_.push_back(SpeciesOf(s.material, sp.radius, c.mass));
     NoteRadius(sp.radius, m);
+    clumps_.back().reach = std::max(clumps_.back().reach, offset_.back().norm() + sp.radius);
   }
   PlaceClumpSpheres(body);
   return body;
@@ -282,7 +284,9 @@ void World::RebuildNeighbours() {
       double reach;
     };
     std::vector<BodyRange> bodies;
-    bodies.reserve(clumps_.empty() ? n : clumps_.size() + n / 8);
+    size_t members = 0;
+    for (const Clump& c : clumps_) members += c.count;
+    bodies.reserve(clumps_.size() + (n - members));
     for (int i = 0; i < n;) {
       if (body_[i] < 0) {
         bodies.push_back({i, 1, place_[i].x, place_[i].r});
@@ -290,10 +294,7 @@ void World::RebuildNeighbours() {
         continue;
       }
       const Clump& c = clumps_[body_[i]];
-      double reach = 0;
-      for (int k = c.first; k < c.first + c.count; ++k)
-        reach = std::max(reach, (place_[k].x - c.x).norm() + place_[k].r);
-      bodies.push_back({c.first, c.count, c.x, reach});
+      bodies.push_back({c.first, c.count, c.x, c.reach});
       i = c.first + c.count;
     }
     const int nb = static_cast<int>(bodies.size());

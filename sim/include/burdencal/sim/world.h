@@ -194,6 +194,7 @@ class World {
     Vec3 inertia;          // principal moments
     double mass;
     int first, count;  // member spheres first … first + count − 1
+    double reach;      // max |offset| + r over members: a rigid body's bounding sphere
   };
   // The pairs begin … end−1 that touch now (indices into pairs_); contacts that begin or end
   // get a fresh history.
