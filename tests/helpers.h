@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
@@ -147,6 +148,21 @@ inline std::string PhotographHeap(const sim::HeapResult& hr, const std::filesyst
   return media;
 }
 
+// SimulateHeap, remembered for the test process: several tests photograph the same hidden heaps
+// (a card, surface, step, count and seed), and a heap is deterministic for a fixed seed and
+// thread count ("a heap repeats bit for bit"), so each is simulated once.
+inline const sim::HeapResult& SimulateHeapOnce(const nlohmann::json& card_json,
+                                               const sim::MaterialCard& card,
+                                               const sim::ScenarioOptions& o,
+                                               const sim::HeapOptions& h) {
+  static std::map<std::string, sim::HeapResult> heaps;
+  const std::string key = fmt::format("{}|{}|{}|{}|{}|{}", card_json.dump(), o.surface,
+                                      o.sim.rayleigh_fraction, h.n_particles, h.seed, h.threads);
+  auto it = heaps.find(key);
+  if (it == heaps.end()) it = heaps.emplace(key, sim::SimulateHeap(card, o, h)).first;
+  return it->second;
+}
+
 // A heap session whose photos are side views of our DEM's heaps at a hidden pellet-pellet μr
 // (1000 spheres of 14 mm, μs 0.4, e 0.42, steel table and funnel), one photo per seed.
 // `hidden_pairs` (pair → values) is merged into the hidden card's pairs, `known` into the
@@ -170,7 +186,7 @@ inline std::filesystem::path MakeHeapSession(const std::string& name, double mu_
     const int count = sizes.empty() ? n : sizes.at(k);
     sim::HeapOptions h = HeapRun(count);
     h.seed = 500 + k;
-    sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
+    sim::HeapResult hr = SimulateHeapOnce(card, hidden, o, h);
     REQUIRE(hr.at_rest);
     if (liggghts) {
       // The same filling, time step and step counts run by LIGGGHTS (our --emit-liggghts deck

@@ -160,9 +160,13 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // A session of `photos` heaps of `n` cones (14 mm across, height aspect × 14 mm; μs 0.3, μr 0.4
 // with each other and with the steel table), each photographed as MakeHeapSession does, and —
 // when `box` ≥ 0 — its bottom box `box` measured as the lab's beakers would be: that box's
-// porosity in the DEM heap, u 0.005. The cone's aspect is the free parameter, in [0.45, 1].
+// porosity in the DEM heap, u 0.005. The cone's aspect is the free parameter, in [0.45, 1]
+// (kAspect); or it and the pellet-pellet rolling friction, in [0.1, 0.8] (kAspectAndMuR); or the
+// manifest says spheres of 14 mm, the thesis's proxy, and the rolling friction alone is free,
+// in [0.05, 0.8] (kSphereProxy).
+enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy };
 std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect, int photos, int n,
-                                          int box) {
+                                          int box, ConeFit fit = ConeFit::kAspect) {
   const auto dir = test::ScratchDir(name);
   json card = test::PelletSteelCard(0.42, 0.3, 0.4);
   card["materials"]["pellet"]["shape"] = {
@@ -175,7 +179,7 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
     o.sim.rayleigh_fraction = sim::HeapRayleighFraction(hidden, 0);
     sim::HeapOptions h = test::HeapRun(n);
     h.seed = 500 + k;
-    const sim::HeapResult hr = sim::SimulateHeap(hidden, o, h);
+    const sim::HeapResult& hr = test::SimulateHeapOnce(card, hidden, o, h);
     REQUIRE(hr.at_rest);
     const std::string media = test::PhotographHeap(hr, dir, k);
     json e = {{"id", fmt::format("heap/cone-{}", k)},
@@ -194,14 +198,23 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
   }
   json materials = card["materials"];
   materials["pellet"]["shape"]["height_m"] = 0.010;  // the fit sets it
+  if (fit == ConeFit::kSphereProxy)
+    materials["pellet"]["shape"] = {{"kind", "sphere"}, {"diameter_m", 0.014}};
   const json pair = {{"static_friction", 0.3}, {"rolling_friction", 0.4}, {"restitution", 0.42}};
   const json manifest = {
       {"format", "burdencal.session/1"},
       {"name", name},
       {"materials", materials},
       {"known", {{"pellet-pellet", pair}, {"pellet-steel", pair}}},
-      {"fit",
-       {{"free", {"pellet.shape.aspect"}}, {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}},
+      {"fit", fit == ConeFit::kAspect ? json{{"free", {"pellet.shape.aspect"}},
+                                             {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
+              : fit == ConeFit::kAspectAndMuR
+                  ? json{{"free", {"pellet.shape.aspect", "pellet-pellet.rolling_friction"}},
+                         {"bounds",
+                          {{"pellet.shape.aspect", {0.45, 1.0}},
+                           {"pellet-pellet.rolling_friction", {0.1, 0.8}}}}}
+                  : json{{"free", {"pellet-pellet.rolling_friction"}},
+                         {"bounds", {{"pellet-pellet.rolling_friction", {0.05, 0.8}}}}}},
       {"experiments", exps}};
   std::ofstream(dir / "manifest.json") << manifest.dump(1);
   return dir;
@@ -295,6 +308,57 @@ TEST_CASE(
   CHECK(s.card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
         Approx(a * 0.014).epsilon(1e-12));
   CHECK(s.card["provenance"]["materials.pellet.shape.height_m"]["source"] == "fitted");
+}
+
+TEST_CASE(
+    "the sphere proxy of a cone heap: the fit meets the angle, misses the beakers and says "
+    "mismatch",
+    "[physics]") {
+  // The photos and beakers of the aspect identity above, fitted as the thesis's proxy does:
+  // spheres of the cone's diameter, mu_r free. A rolling friction can raise or lower a sphere
+  // heap's angle but not its packing, so once the DEM has verified the best point the fit must
+  // stop with `mismatch` (exit 5) rather than spend its budget, and its verification must show
+  // the porosity missed beyond its tolerance.
+  const auto dir = MakeConeHeapSession("fit-cone-proxy", 0.6, 2, 500, 0, ConeFit::kSphereProxy);
+  const calib::FitSummary s = FitSession(dir, 30);
+  INFO(s.ToJson().dump(1));
+  UNSCOPED_INFO("sphere proxy: " << s.status << " after " << s.n_dem_runs
+                                 << " runs: " << s.message);
+  CHECK(s.status == "mismatch");
+  CHECK(s.ExitCode() == 5);
+  CHECK(s.n_dem_runs < 30);
+  const json& v = s.verified["heap/cone-0"];
+  REQUIRE(v.contains("porosity_mean"));
+  const double miss = std::abs(v["porosity_residual"].get<double>());
+  UNSCOPED_INFO("DEM porosity " << v["porosity_mean"] << " +- " << v["porosity_se"]
+                                << " vs beakers " << s.targets["heap/cone-0"]["porosity"]);
+  CHECK(miss - 1.645 * v["porosity_se"].get<double>() > v["porosity_tolerance"].get<double>());
+}
+
+TEST_CASE(
+    "shape and mu_r fit identity: a cone's hidden aspect and rolling friction recovered together "
+    "from its heaps' angle and bottom porosity",
+    "[physics][slow]") {
+  // The thesis's procedure with both unknowns free (§4.1.3, §4.2.1): the porosity decides the
+  // shape, the angle the rolling friction. The same photos as the aspect identity above, now
+  // with pellet-pellet mu_r in [0.1, 0.8] free beside the aspect.
+  const auto dir =
+      MakeConeHeapSession("fit-cone-aspect-mur", 0.6, 2, 500, 0, ConeFit::kAspectAndMuR);
+  const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  REQUIRE(p.free.size() == 2);
+  const calib::FitSummary s = FitSession(dir, 40);
+  INFO(s.ToJson().dump(1));
+  const double a = s.params["pellet.shape.aspect"]["value"];
+  const double ua = s.params["pellet.shape.aspect"]["u"];
+  const double mr = s.params["pellet-pellet.rolling_friction"]["value"];
+  const double um = s.params["pellet-pellet.rolling_friction"]["u"];
+  UNSCOPED_INFO("cone aspect and mu_r identity at (0.6, 0.4): "
+                << a << " +- " << ua << ", " << mr << " +- " << um << " in " << s.n_dem_runs
+                << " DEM runs, status " << s.status);
+  CHECK(s.status == "converged");
+  CHECK(std::abs(a - 0.6) + 1.645 * ua <= 0.15);
+  CHECK(std::abs(mr - 0.4) + 1.645 * um <= 0.2);
+  CHECK(s.n_dem_runs <= 40);
 }
 
 TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the data)",

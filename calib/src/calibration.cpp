@@ -27,12 +27,14 @@ bool FitOptions::IsValid(std::string* error) const {
   if (initial_points < 0) return *error = "initial_points must be >= 0", false;
   if (!(min_seed_sd_porosity > 0)) return *error = "min_seed_sd_porosity must be > 0", false;
   if (!(porosity_tolerance > 0)) return *error = "porosity_tolerance must be > 0", false;
+  if (!(mismatch_p > 0 && mismatch_p < 1)) return *error = "mismatch_p must be in (0, 1)", false;
   if (scratch.empty()) return *error = "a scratch folder is needed", false;
   return true;
 }
 
 int FitSummary::ExitCode() const {
   if (status == "converged" || status == "ambiguous") return 0;
+  if (status == "mismatch") return 5;
   return status == "budget_spent" ? 3 : 4;
 }
 
@@ -451,6 +453,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   double seed_var = 0;
   int seed_dof = 0;
   bool verified_ok = false;
+  bool just_missed = false;  // the last iteration's verification missed a target
   for (int it = 0;; ++it) {
     // 2. Surrogates.
     seed_var = std::max(SeedVariance(runner.sequence(), fitted, Quantity::kAngle, &seed_dof),
@@ -645,6 +648,19 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
             {"value", f.prior_value}, {"u", f.prior_u}, {"source", "measured by this session"}};
     }
     s.params = params;
+    // Right after a missed verification: can any point within the bounds meet the targets?
+    const int dof = model.observables() - d;
+    if (just_missed && dof >= 1 && Chi2UpperTail(chi2, dof) < o.mismatch_p) {
+      s.status = "mismatch";
+      s.message = fmt::format(
+          "no point within the bounds reproduces the fitted heaps: at the best one the "
+          "surrogate's chi2 is {:.1f} on {} dof (p = {:.2g}), the DEM's verification there "
+          "included; `verified` shows what the model misses",
+          chi2, dof, Chi2UpperTail(chi2, dof));
+      runner.Say("fit: " + s.message);
+      break;
+    }
+    just_missed = false;
     if (verified_ok) {
       s.status = ambiguous ? "ambiguous" : "converged";
       s.message = ambiguous ? "the heaps cannot separate the free parameters: see identifiability"
@@ -743,6 +759,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         continue;
       }
       runner.Say("fit: the verification missed the target; its runs join the surrogate");
+      just_missed = true;
       continue;
     }
     if (runner.remaining() < static_cast<int>(fitted.size())) {

@@ -121,4 +121,21 @@ Eigen::VectorXd MinimiseOnCube(const std::function<double(const Eigen::VectorXd&
   return Eigen::Map<const Eigen::VectorXd>(x.data(), d);
 }
 
+// Abramowitz and Stegun 1964, 26.4.4 and 26.4.5 (exact for integer k):
+// with h = χ²/2, Q = e^−h Σ_{i<k/2} h^i / i! for even k, and
+// Q = erfc(√h) + e^−h Σ_{j=1}^{(k−1)/2} h^(j−½) / Γ(j+½) for odd k.
+double Chi2UpperTail(double chi2, int k) {
+  if (k <= 0 || chi2 <= 0) return 1.0;
+  const double h = chi2 / 2;
+  if (k % 2 == 0) {
+    double term = std::exp(-h), q = term;
+    for (int i = 1; i < k / 2; ++i) q += (term *= h / i);
+    return q;
+  }
+  double q = std::erfc(std::sqrt(h));
+  double term = std::sqrt(h) * std::exp(-h) * 2 / std::sqrt(M_PI);  // j = 1: Γ(3/2) = √π / 2
+  for (int j = 1; j <= (k - 1) / 2; ++j) q += term, term *= h / (j + 0.5);
+  return q;
+}
+
 }  // namespace burdencal::calib

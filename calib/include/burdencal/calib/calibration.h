@@ -40,6 +40,12 @@ struct FitOptions {
   // max(porosity_tolerance, 2 standard errors), about a beaker's own precision.
   double min_seed_sd_porosity = 0.001;
   double porosity_tolerance = 0.01;
+  // After a verification misses, the fit stops as `mismatch` when even the surrogate's best
+  // point (the verification's runs included) leaves χ² beyond this tail probability on
+  // targets − free parameters degrees of freedom: the model cannot reproduce the heaps
+  // anywhere within the bounds (a sphere proxy's packing against a cone's beakers). It needs
+  // more targets than free parameters (a porosity beside an angle, or several conditions).
+  double mismatch_p = 1e-3;
   std::string scratch;  // folder for the runs' side views
   // Called after every DEM run and at each stage: one line (runs done of the budget, best so
   // far, ETA).
@@ -48,7 +54,7 @@ struct FitOptions {
 };
 
 struct FitSummary {
-  std::string status = "failed";  // converged | budget_spent | ambiguous | failed
+  std::string status = "failed";  // converged | budget_spent | ambiguous | mismatch | failed
   std::string message;
   nlohmann::json params;      // {name: {value, u, lo, hi, bounds}}
   int n_dem_runs = 0;         // new runs this call
@@ -67,7 +73,7 @@ struct FitSummary {
   double wall_s = 0;
   nlohmann::json ToJson() const;
   std::string BriefReport() const;
-  int ExitCode() const;  // 0 converged | ambiguous, 3 budget_spent, 4 failed
+  int ExitCode() const;  // 0 converged | ambiguous, 3 budget_spent, 4 failed, 5 mismatch
 };
 
 FitSummary Calibrate(const CalibrationProblem& problem, RunDatabase& db, const FitOptions& o);

@@ -55,4 +55,7 @@ class MisfitModel {
 Eigen::VectorXd MinimiseOnCube(const std::function<double(const Eigen::VectorXd&)>& f, int d,
                                int max_evals, double* value);
 
+// P(χ²(k) > chi2), exact for integer k; 1 for k <= 0.
+double Chi2UpperTail(double chi2, int k);
+
 }  // namespace burdencal::calib

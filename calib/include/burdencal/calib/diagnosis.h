@@ -33,6 +33,8 @@
 #include <string>
 #include <vector>
 
+#include "burdencal/calib/design.h"  // Chi2UpperTail
+
 namespace burdencal::calib {
 
 struct DiagnoseOptions {
@@ -133,9 +135,6 @@ struct HeapGroupCheck {
   int dof = 0;
   bool fails = false;  // p < adequacy_p
 };
-
-// P(χ²(k) > chi2), exact for integer k; 1 for k <= 0.
-double Chi2UpperTail(double chi2, int k);
 
 // The heap checks of a fit.json; a heap whose DEM has fewer than 2 seeds is left out and named
 // in `skipped`. InputError naming `file` when fit.json lacks a field it needs.
