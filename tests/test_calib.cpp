@@ -333,6 +333,28 @@ TEST_CASE(
   UNSCOPED_INFO("DEM porosity " << v["porosity_mean"] << " +- " << v["porosity_se"]
                                 << " vs beakers " << s.targets["heap/cone-0"]["porosity"]);
   CHECK(miss - 1.645 * v["porosity_se"].get<double>() > v["porosity_tolerance"].get<double>());
+  // The diagnosis of the same session (its fit from the same runs): the fitted heaps fail on
+  // their beakers, no built candidate explains them, and the shape candidate says what it saw.
+  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
+                              " --threads 2 --budget 30 --db " + (dir / "runs.h5").string());
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+  INFO(d.dump(1));
+  CHECK(d["verdict"] == "discrepancy");
+  CHECK(d["cause"] == "unexplained");
+  json group, shape;
+  for (const auto& q : d["evidence"]["base_chi2"])
+    if (q["group"] == "fitted") group = q;
+  for (const auto& c : d["candidates"])
+    if (c["name"] == "shape") shape = c;
+  REQUIRE(group.is_object());
+  CHECK(group["quantity"] == "heap_angle_porosity");
+  CHECK(group["fails"] == true);
+  REQUIRE(d["evidence"]["heap_porosities"].size() == 1);
+  CHECK(d["evidence"]["heap_porosities"][0]["z"].get<double>() > 3);  // beakers looser
+  REQUIRE(shape.is_object());
+  CHECK(shape["reason"].get<std::string>().find("beakers") != std::string::npos);
 }
 
 TEST_CASE(

@@ -880,6 +880,19 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
         "needs {}; the heap-side candidates (DEM heaps with the extension) "
         "are not built yet",
         Cause(heap_cause).needs);
+    // Beakers the DEM misses are the evidence the packing causes need: say so, with the miss.
+    const std::string packing =
+        std::string(heap_cause) == "shape"               ? "a cone or cylinder clump's aspect"
+        : std::string(heap_cause) == "size_distribution" ? "a width of the size distribution"
+                                                         : "";
+    if (!packing.empty())
+      for (const auto& g : heap_checks)
+        for (const auto& pc : g.porosities)
+          if (g.fails && std::abs(pc.z) > 3)
+            c.reason = fmt::format(
+                "{}: beakers {:.4f}, DEM {:.4f} (z {:+.1f}); its extension ({} fitted to angle "
+                "and porosity) is not built yet",
+                pc.condition, pc.value, pc.dem_mean, pc.z, packing);
     bool tried = false;
     if (opt.heap_candidates.is_array())
       for (const auto& e : opt.heap_candidates) {
