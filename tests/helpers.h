@@ -148,16 +148,19 @@ inline std::string PhotographHeap(const sim::HeapResult& hr, const std::filesyst
   return media;
 }
 
-// SimulateHeap, remembered for the test process: several tests photograph the same hidden heaps
-// (a card, surface, step, count and seed), and a heap is deterministic for a fixed seed and
-// thread count ("a heap repeats bit for bit"), so each is simulated once.
+// SimulateHeap, remembered for the test process: several tests photograph the same hidden heaps,
+// and a heap is deterministic for a fixed seed and thread count ("a heap repeats bit for bit"),
+// so each is simulated once. The key holds every input the session helpers vary (they use the
+// default funnel).
 inline const sim::HeapResult& SimulateHeapOnce(const nlohmann::json& card_json,
                                                const sim::MaterialCard& card,
                                                const sim::ScenarioOptions& o,
                                                const sim::HeapOptions& h) {
   static std::map<std::string, sim::HeapResult> heaps;
-  const std::string key = fmt::format("{}|{}|{}|{}|{}|{}", card_json.dump(), o.surface,
-                                      o.sim.rayleigh_fraction, h.n_particles, h.seed, h.threads);
+  REQUIRE_FALSE(h.funnel.has_value());
+  const std::string key = fmt::format("{}|{}|{}|{}|{}|{}|{}|{}|{}", card_json.dump(), o.surface,
+                                      o.sim.rayleigh_fraction, o.sim.youngs_scale, h.n_particles,
+                                      h.seed, h.threads, h.rest_speed_mps, h.max_time_s);
   auto it = heaps.find(key);
   if (it == heaps.end()) it = heaps.emplace(key, sim::SimulateHeap(card, o, h)).first;
   return it->second;

@@ -650,13 +650,14 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     s.params = params;
     // Right after a missed verification: can any point within the bounds meet the targets?
     const int dof = model.observables() - d;
-    if (just_missed && dof >= 1 && Chi2UpperTail(chi2, dof) < o.mismatch_p) {
+    const double p_fit = Chi2UpperTail(chi2, dof);  // 1 for dof < 1
+    if (just_missed && p_fit < o.mismatch_p) {
       s.status = "mismatch";
       s.message = fmt::format(
           "no point within the bounds reproduces the fitted heaps: at the best one the "
           "surrogate's chi2 is {:.1f} on {} dof (p = {:.2g}), the DEM's verification there "
           "included; `verified` shows what the model misses",
-          chi2, dof, Chi2UpperTail(chi2, dof));
+          chi2, dof, p_fit);
       runner.Say("fit: " + s.message);
       break;
     }

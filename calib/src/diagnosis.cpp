@@ -533,7 +533,7 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     const char* pkey = fitted ? "porosity" : "porosity_measured";
     if (!photos.contains(pkey)) return;
     const json& pm = photos[pkey];
-    if (!dem.contains("porosity_mean") || !dem.contains("porosity_sd")) {
+    if (!dem.contains("porosity_mean")) {
       if (skipped) skipped->push_back(fmt::format("{}: fewer than 2 DEM porosities", id));
       return;
     }
@@ -547,10 +547,8 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     c.n_heaps = pm.value("n_heaps", 1);
     c.dem_mean = number(dem, "porosity_mean", where);
     c.dem_sd = number(dem, "porosity_sd", where);
-    c.dem_se = dem.contains("porosity_se") ? number(dem, "porosity_se", where)
-                                           : c.dem_sd / std::sqrt(dem["n_seeds"].get<double>());
-    c.dem_seeds = dem.contains("porosities") ? static_cast<int>(dem["porosities"].size())
-                                             : dem["n_seeds"].get<int>();
+    c.dem_se = number(dem, "porosity_se", where);  // the fit writes all three together
+    c.dem_seeds = static_cast<int>(dem.value("porosities", json::array()).size());
     c.sigma =
         std::sqrt((c.u * c.u + c.dem_sd * c.dem_sd) / std::max(1, c.n_heaps) + c.dem_se * c.dem_se);
     c.z = (c.value - c.dem_mean) / c.sigma;
