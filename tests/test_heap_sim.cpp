@@ -141,7 +141,9 @@ TEST_CASE("a heap of cylinder clumps comes to rest with rigid, union-counted par
 // that bound (four bounded it to 2.2°). The test's power: Y / 10 at 2 μr (three fillings; at
 // 1.3 μr the rise, +0.9 ± 0.9°, is within the tolerance at μs 0.4) differs from Y by more than
 // 1.5° in its mean alone, so its bound cannot pass. (The softer side
-// costs a third of the steps of the stiffer one.)
+// costs a third of the steps of the stiffer one.) The heaps stand on the steel table of the
+// cross-engine test (test_liggghts.cpp), whose fillings 1-5 at Y are these: run once per process.
+// Measured (2026-12-22): Y/10 − Y −0.31 ± 0.34°, bound 0.94°; Y/10 at 2 μr +4.3 ± 0.8°.
 TEST_CASE(
     "heap angle is equivalent within 1.5 deg between the cards' Y and Y / 10, and a "
     "perturbed card is not",
@@ -152,9 +154,11 @@ TEST_CASE(
                       double* dt_s) {
     ScenarioOptions o = test::HeapScenario();
     o.sim.youngs_scale = youngs_scale;
+    o.surface = 1;  // steel funnel and table: the cross-engine test's heaps, shared with it
     HeapOptions h = test::HeapRun(1500);
     h.seed = seed;
-    const HeapResult r = SimulateHeap(PelletCard(0.4, mu_r), o, h);
+    const nlohmann::json card = test::PelletSteelCard(0.42, 0.4, mu_r);
+    const HeapResult& r = test::SimulateHeapOnce(card, MaterialCard::FromJson(card, "card"), o, h);
     CHECK(r.at_rest);
     if (dt_s) *dt_s = r.dt_s;
     return HeapAngle(r, name);

@@ -56,13 +56,14 @@ TEST_CASE(
   const bool mpi = std::system("command -v mpirun > /dev/null 2>&1") == 0;
   const std::vector<uint64_t> seeds = {1, 2, 3, 4, 5};
   auto heap = [&](double mu_r, uint64_t seed) {
-    const MaterialCard card =
-        MaterialCard::FromJson(test::PelletSteelCard(0.42, 0.4, mu_r), "card");
+    const nlohmann::json card_json = test::PelletSteelCard(0.42, 0.4, mu_r);
+    const MaterialCard card = MaterialCard::FromJson(card_json, "card");
     ScenarioOptions o = test::HeapScenario();
     o.surface = 1;  // steel funnel and table
     HeapOptions h = test::HeapRun(1500);
     h.seed = seed;
-    HeapResult r = SimulateHeap(card, o, h);
+    // Our heaps at the card are those of the Y vs Y / 10 test (test_heap_sim.cpp): one run.
+    const HeapResult& r = test::SimulateHeapOnce(card_json, card, o, h);
     REQUIRE(r.at_rest);
     return std::make_pair(card, r);
   };
