@@ -35,17 +35,34 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
       ->capture_default_str();
   cmd->add_option("--seeds", a.seeds, "heap fit: seeds of the DEM verification")
       ->capture_default_str();
+  cmd->add_option("--heap-candidates", a.heap_candidates,
+                  "heap-side candidates fitted with DEM heaps (comma-separated; none: no "
+                  "DEM runs beyond the fit)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"cohesion", "shape", "none"}))
+      ->capture_default_str();
+  cmd->add_option("--shape-kinds", a.shape_kinds,
+                  "clump kinds the shape candidate tries (comma-separated)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"cone", "cylinder"}))
+      ->capture_default_str();
   return cmd;
 }
 
 json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget, int threads,
-                         int seeds, bool progress) {
+                         int seeds, bool progress, const std::vector<std::string>& causes,
+                         const std::vector<std::string>& shape_kinds) {
   calib::HeapCandidateOptions o;
+  o.causes.clear();
+  for (const auto& c : causes)
+    if (c != "none") o.causes.push_back(c);
+  o.shape_kinds = shape_kinds;
   o.fit.budget = budget, o.fit.threads = threads, o.fit.verify_seeds = seeds;
   o.fit.scratch = (fs::path(out) / ".candidate-runs").string();
   if (progress)
     o.fit.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
-  // Beside the fit's database: OUT/fit/runs.h5 → OUT/fit/runs-cohesion-MATERIAL.h5.
+  // Beside the fit's database: OUT/fit/runs.h5 → OUT/fit/runs-cohesion-MATERIAL.h5,
+  // runs-shape-MATERIAL-sphere.h5 and runs-shape-MATERIAL-KIND.h5.
   const fs::path db(fit.db);
   const std::string prefix = (db.parent_path() / db.stem()).string();
   json c = calib::FitHeapCandidates(fit.problem, fit.fit, prefix, o);
@@ -90,7 +107,8 @@ HeapStage HeapFit(const DiagnoseArgs& a) {
     const std::string out = (fs::path(a.out) / "fit").string();
     const FitStageResult r =
         FitStage(a.session, measured, out, a.db, a.budget, a.threads, a.seeds, !a.quiet);
-    return {r.fit, HeapCandidatesStage(r, out, a.budget, a.threads, a.seeds, !a.quiet)};
+    return {r.fit, HeapCandidatesStage(r, out, a.budget, a.threads, a.seeds, !a.quiet,
+                                       a.heap_candidates, a.shape_kinds)};
   } catch (const InputError& e) {
     if (!a.quiet) std::cerr << "burdencal: heap fit skipped: " << e.what() << "\n";
     return {{{"error", e.what()}}, nullptr};

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "fit_commands.h"
 
@@ -19,6 +20,9 @@ struct DiagnoseArgs {
   bool json = false, quiet = false;
   std::string db;  // the fit's run database (default DIR/fit/runs.h5)
   int budget = 40, seeds = 3;
+  // The heap-side candidates fitted (DEM heap runs) and the clump kinds the shape tries.
+  std::vector<std::string> heap_candidates = {"cohesion", "shape"};
+  std::vector<std::string> shape_kinds = {"cone", "cylinder"};
 };
 CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a);
 void RunDiagnose(const DiagnoseArgs& a);
@@ -34,7 +38,10 @@ nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& o
 // FitHeapCandidates; DEM heaps only when a validating material's heaps fail the heap test), their
 // runs in databases beside the fit's. The array for DiagnoseOptions::heap_candidates.
 nlohmann::json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget,
-                                   int threads, int seeds, bool progress);
+                                   int threads, int seeds, bool progress,
+                                   const std::vector<std::string>& causes = {"cohesion", "shape"},
+                                   const std::vector<std::string>& shape_kinds = {"cone",
+                                                                                  "cylinder"});
 
 // `burdencal bench diagnose`: virtual sessions with a hidden effect picked by each seed
 // (`hidden: random`), each diagnosed; writes OUT/benchmark.json (per seed, the confusion

@@ -340,6 +340,72 @@ TEST_CASE("diagnose: a heap's beaker porosity joins its group's chi2", "[unit]")
                         Catch::Contains("'u'"));
 }
 
+TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and beakers", "[unit]") {
+  // A shape entry as FitHeapCandidates writes it: two repeats, each held out in turn. The
+  // spheres fitted on one repeat meet the other's angle (z 0.5) but miss its beakers (z 12,
+  // 13); the cone fitted on one meets both (z 0.7 and 0.8, -0.4 and -0.5). Held-out chi2 per
+  // fold: 144.25 and 169.25 against 1.13 and 0.41, a gain of 99 % and 12 standard errors of
+  // its per-fold spread; BIC on both repeats 1.2 + ln 3 - 289: significant, as the DEM
+  // verified the cone fitted on both (ambiguous: its mu_r undecided) and not the spheres.
+  auto fold = [](const std::string& id, double z_angle, double z_beakers) {
+    return json{{"held_out", {id}},
+                {"photos", {{{"photo", id}, {"condition", id}, {"z", z_angle}}}},
+                {"porosities", {{{"condition", id}, {"z", z_beakers}}}}};
+  };
+  auto all = [](double za, double zb, double zp, const std::string& status) {
+    return json{{"status", status},
+                {"photos", {{{"photo", "p-0"}, {"z", za}}, {{"photo", "p-1"}, {"z", zb}}}},
+                {"porosities", {{{"condition", "p-0"}, {"z", zp}}}}};
+  };
+  json e = {{"name", "shape"},
+            {"material", "pellet"},
+            {"kind", "cone"},
+            {"pair", "pellet-pellet"},
+            {"informed", true},
+            {"lo", 0.45},
+            {"hi", 1.0},
+            {"base_folds", {fold("p-0", 0.5, 12), fold("p-1", 0.5, 13)}},
+            {"folds", {fold("p-0", 0.7, 0.8), fold("p-1", -0.4, -0.5)}},
+            {"base_all", all(0.3, -0.3, 17, "mismatch")},
+            {"all", all(0.6, -0.6, 0.7, "ambiguous")}};
+  e["all"].update({{"value", 0.58}, {"u", 0.04}, {"params", json::object()}});
+  calib::DiagnoseOptions o;
+  calib::Candidate c = calib::JudgeHeapCandidate(e, o);
+  CHECK(c.informed);
+  CHECK(c.n_data == 4);
+  CHECK(c.base_heldout_error == Approx(144.25 + 169.25).epsilon(1e-12));
+  CHECK(c.heldout_error == Approx(0.49 + 0.64 + 0.16 + 0.25).epsilon(1e-12));
+  CHECK(c.base_fails);
+  CHECK(c.excludes_off);
+  CHECK(c.criterion == Approx(0.36 * 2 + 0.49 + std::log(3.0) - (0.18 + 289)).epsilon(1e-12));
+  CHECK(c.significant);
+  CHECK(c.params["aspect"]["off"] == "sphere");
+  // The cone no better than the spheres on the held-out beakers: nothing gained.
+  json worse = e;
+  worse["folds"] = {fold("p-0", 0.7, 12), fold("p-1", -0.4, 13)};
+  c = calib::JudgeHeapCandidate(worse, o);
+  CHECK(c.informed);
+  CHECK_FALSE(c.significant);
+  // The sphere is excluded only when the DEM verified the clump fitted on every fold and not
+  // the spheres: a clump fit that ran out of budget, or spheres the DEM verified, keep it.
+  for (const auto& [clump, spheres] :
+       {std::pair{"budget_spent", "mismatch"}, std::pair{"converged", "converged"}}) {
+    json unsure = e;
+    unsure["all"]["status"] = clump;
+    unsure["base_all"]["status"] = spheres;
+    c = calib::JudgeHeapCandidate(unsure, o);
+    INFO("clump " << clump << ", spheres " << spheres);
+    CHECK_FALSE(c.excludes_off);
+    CHECK_FALSE(c.significant);
+  }
+  // A fold whose clump heaps gave no beakers leaves the candidate uninformed, and says so.
+  json thin = e;
+  thin["folds"][1]["porosities"] = json::array();
+  c = calib::JudgeHeapCandidate(thin, o);
+  CHECK_FALSE(c.informed);
+  CHECK_THAT(c.reason, Catch::Contains("p-1") && Catch::Contains("no held-out DEM heaps"));
+}
+
 TEST_CASE("diagnose: the chi2 tail against tabulated quantiles", "[unit]") {
   // Upper 5 % and 0.1 % points of chi2(k) (Abramowitz and Stegun 1964, Table 26.8).
   const std::vector<std::tuple<int, double, double>> table = {

@@ -108,10 +108,12 @@ std::string HeapCausesNeed() {
 // The held-out judgement of a candidate from each datum's held-out χ² term under the base
 // model and under the extension; `c`'s criterion and excludes_off must be set. A relative gain
 // on data the base already fits within their noise means nothing: the base's held-out χ² must
-// exceed its expectation n by min_sigma of its spread √(2n).
+// exceed its expectation n by min_sigma of its spread √(2n). `n_terms`, when given, is the
+// number of χ² terms when each entry sums a fold's (a held-out heap's angle and beakers).
 void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ext,
-                  const DiagnoseOptions& opt, Candidate* c) {
+                  const DiagnoseOptions& opt, Candidate* c, int n_terms = 0) {
   const double n = static_cast<double>(base.size());
+  const double terms = n_terms > 0 ? n_terms : n;
   double sb = 0, sc = 0, mean = 0, var = 0;
   for (size_t i = 0; i < base.size(); ++i)
     sb += base[i], sc += ext[i], mean += (base[i] - ext[i]) / n;
@@ -122,7 +124,7 @@ void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ex
   c->gain = sb > 0 ? (sb - sc) / sb : 0;
   const double se = std::sqrt(var / n);
   c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
-  c->base_fails = sb > n + opt.min_sigma * std::sqrt(2 * n);
+  c->base_fails = sb > terms + opt.min_sigma * std::sqrt(2 * terms);
   c->significant = c->base_fails && c->gain >= opt.min_gain && c->gain_sigma >= opt.min_sigma &&
                    -c->criterion >= opt.min_bic && c->excludes_off;
   c->suggestive = !c->significant && c->base_fails && c->gain >= opt.min_gain &&
@@ -132,7 +134,71 @@ void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ex
 // A heap-side candidate from its DEM fits (FitHeapCandidates' entry): the base's held-out error
 // is each photo's χ² against the DEM at the card (nothing was fitted to it), the extension's
 // each photo's χ² against the DEM at the value fitted on the other sizes.
+// The shape candidate (FitHeapCandidates' `shape` entry): per fold, the held-out heap's χ²
+// (its photos' angles and its beakers) under the spheres fitted without it and under the clump
+// fitted without it; BIC from the fits on every fold (one parameter more: the aspect). The
+// off value is the sphere, which is no point of the aspect's range, so "the interval excludes
+// the off value" reads: fitted on every fold, the real DEM verified the clump at its optimum
+// (status converged or ambiguous) and did not verify the spheres at theirs.
+double Chi2Of(const json& fold, int* terms) {
+  double x = 0;
+  for (const char* k : {"photos", "porosities"})
+    for (const auto& t : fold.value(k, json::array()))
+      x += std::pow(t.at("z").get<double>(), 2), ++*terms;
+  return x;
+}
+
+Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
+  Candidate c;
+  c.name = "shape";
+  c.quantities = {"heap_angle", "heap_porosity"};
+  c.reason = e.value("reason", "");
+  if (!e.value("informed", false)) return c;
+  const json &bf = e.at("base_folds"), &xf = e.at("folds");
+  std::vector<double> base, held;
+  int n_terms = 0;
+  for (size_t i = 0; i < bf.size() && i < xf.size(); ++i) {
+    int nb = 0, nx = 0;
+    const double sb = Chi2Of(bf[i], &nb), sx = Chi2Of(xf[i], &nx);
+    if (nb == 0 || nb != nx) {
+      c.reason += fmt::format(
+          "; fold {} has no held-out DEM heaps of both models (fewer than 2 "
+          "seeds finished)",
+          bf[i].value("held_out", json::array()).dump());
+      return c;
+    }
+    base.push_back(sb), held.push_back(sx), n_terms += nb;
+  }
+  const json &all = e.at("all"), &base_all = e.at("base_all");
+  if (base.empty() || !all.contains("value") || !all["u"].is_number()) {
+    c.reason += "; the clump fit on every fold gave no aspect";
+    return c;
+  }
+  c.informed = true;
+  c.n_data = n_terms;
+  int n_all = 0, n_base_all = 0;
+  const double chi2_all = Chi2Of(all, &n_all), chi2_base_all = Chi2Of(base_all, &n_base_all);
+  c.criterion = chi2_all + std::log(std::max(1, n_all)) - chi2_base_all;
+  const double value = all["value"], u = all["u"];
+  auto verified = [](const json& fit) {
+    const std::string s = fit.value("status", "");
+    return s == "converged" || s == "ambiguous";
+  };
+  c.excludes_off = verified(all) && !verified(base_all);
+  c.params = {{"aspect", {{"value", value}, {"u", u}, {"off", "sphere"}}},
+              {"status", all.value("status", "")},
+              {"base_status", base_all.value("status", "")},
+              {"kind", e.at("kind")},
+              {"diameter_m", e.value("diameter_m", 0.0)},
+              {"material", e.at("material")},
+              {"pair", e.at("pair")},
+              {"fitted", all.value("params", json::object())}};
+  JudgeHeldOut(base, held, opt, &c, n_terms);
+  return c;
+}
+
 Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
+  if (e.contains("base_folds") || e.value("name", "") == "shape") return ShapeCandidateOf(e, opt);
   Candidate c;
   c.name = e.at("name");
   c.quantities = {"heap_angle"};
@@ -482,6 +548,10 @@ json HeapPorosityCheck::ToJson() const {
           {"z", z}};
 }
 
+Candidate JudgeHeapCandidate(const json& entry, const DiagnoseOptions& options) {
+  return HeapCandidateOf(entry, options);
+}
+
 std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const std::string& file,
                                        std::vector<std::string>* skipped) {
   auto number = [&](const json& j, const char* key, const std::string& where) {
@@ -631,14 +701,20 @@ std::string Diagnosis::BriefReport() const {
     s += fmt::format("  {:32s} gain {} ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, gain, k.gain_sigma,
                      k.criterion, k.significant ? "  significant" : "");
     // What a significant extension measured: its parameters with their u.
-    if (k.significant)
+    if (k.significant) {
+      // A shape names its material and clump kind, the others their pair.
+      const std::string of =
+          k.params.contains("kind") && k.params.contains("material")
+              ? fmt::format(" ({} as {} clumps)", k.params["material"].get<std::string>(),
+                            k.params["kind"].get<std::string>())
+          : k.params.contains("pair") && k.params["pair"].is_string()
+              ? " (" + k.params["pair"].get<std::string>() + ")"
+              : "";
       for (const auto& [name, v] : k.params.items())
         if (v.is_object() && v.contains("value") && v["value"].is_number())
           s += fmt::format("      {} = {:.4g} ± {:.2g}{}\n", name, v["value"].get<double>(),
-                           v.value("u", NAN),
-                           k.params.contains("pair") && k.params["pair"].is_string()
-                               ? " (" + k.params["pair"].get<std::string>() + ")"
-                               : "");
+                           v.value("u", NAN), of);
+    }
   }
   if (evidence.contains("base_chi2"))
     for (const auto& q : evidence["base_chi2"])
@@ -874,10 +950,15 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   for (const char* heap_cause : {"cohesion", "shape", "size_distribution", "wall_friction"}) {
     Candidate c;
     c.name = heap_cause;
-    c.reason = fmt::format(
-        "needs {}; the heap-side candidates (DEM heaps with the extension) "
-        "are not built yet",
-        Cause(heap_cause).needs);
+    const bool built = std::string(heap_cause) == "cohesion" || std::string(heap_cause) == "shape";
+    c.reason = built ? fmt::format(
+                           "needs {}; not tried: no heap the base model fails on informs "
+                           "it, or diagnose --heap-candidates left it out",
+                           Cause(heap_cause).needs)
+                     : fmt::format(
+                           "needs {}; its heap-side candidate (DEM heaps with the "
+                           "extension) is not built yet",
+                           Cause(heap_cause).needs);
     // Beakers the DEM misses are the evidence the packing causes need: say so, with the miss.
     const std::string packing =
         std::string(heap_cause) == "shape"               ? "a cone or cylinder clump's aspect"
@@ -889,8 +970,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
           if (g.fails && std::abs(pc.z) > 3)
             c.reason = fmt::format(
                 "{}: beakers {:.4f}, DEM {:.4f} (z {:+.1f}); its extension ({} fitted to angle "
-                "and porosity) is not built yet",
-                pc.condition, pc.value, pc.dem_mean, pc.z, packing);
+                "and porosity) {}",
+                pc.condition, pc.value, pc.dem_mean, pc.z, packing,
+                built ? "was not tried (diagnose --heap-candidates left it out)"
+                      : "is not built yet");
     bool tried = false;
     if (opt.heap_candidates.is_array())
       for (const auto& e : opt.heap_candidates) {
@@ -964,7 +1047,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   // A heap cause's photos join the session's held-out error (the base predicts them without a
   // fit, so their base χ² is held out as it stands).
   const bool chosen_is_heap =
-      chosen && chosen->quantities == std::vector<std::string>{"heap_angle"};
+      chosen && !chosen->quantities.empty() && chosen->quantities[0] == "heap_angle";
   if (chosen_is_heap) d.base_heldout_error += chosen->base_heldout_error;
   d.extended_heldout_error = d.base_heldout_error;
   if (chosen) d.extended_heldout_error += chosen->heldout_error - chosen->base_heldout_error;
@@ -1015,6 +1098,35 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       put("kinetic_friction",
           std::clamp(mus - p["static_minus_kinetic"]["value"].get<double>(), 0.0, mus),
           p["static_minus_kinetic"]["u"], "sliding friction below sticking: mu_k");
+    } else if (chosen->name == "shape") {
+      // The clump replaces the sphere; the values fitted beside its aspect replace the proxy's.
+      const std::string mat = p["material"];
+      json& shape = d.card["materials"][mat]["shape"];
+      const double dia = p["diameter_m"];
+      const double a = p["aspect"]["value"], au = p["aspect"]["u"];
+      shape = {{"kind", p["kind"]}, {"diameter_m", dia}, {"height_m", a * dia}};
+      d.card["provenance"][fmt::format("materials.{}.shape.height_m", mat)] = {
+          {"source", "diagnosed"},
+          {"u", au * dia},
+          {"cause", chosen->name},
+          {"law", fmt::format("{} clump: height = aspect x diameter, aspect {:.3f}",
+                              p["kind"].get<std::string>(), a)}};
+      for (const auto& [name, v] : p["fitted"].items()) {
+        const auto dot = name.find('.');
+        if (name.find(".shape.") != std::string::npos || dot == std::string::npos) continue;
+        std::string key = name.substr(0, dot);
+        const std::string field = name.substr(dot + 1);
+        const auto dash = key.find('-');
+        const std::string flipped = key.substr(dash + 1) + "-" + key.substr(0, dash);
+        if (!d.card["pairs"].contains(key) && d.card["pairs"].contains(flipped)) key = flipped;
+        if (!v.contains("value")) continue;
+        d.card["pairs"][key][field] = v["value"];
+        d.card["provenance"][fmt::format("pairs.{}.{}", key, field)] = {
+            {"source", "diagnosed"},
+            {"u", v.value("u", json())},
+            {"cause", chosen->name},
+            {"law", "fitted beside the clump's aspect (the sphere's proxy value replaced)"}};
+      }
     } else if (chosen->name == "cohesion") {
       put("cohesion_energy_density_jm3", p["cohesion_energy_density_jm3"]["value"],
           p["cohesion_energy_density_jm3"]["u"],
@@ -1040,7 +1152,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   if (chosen) {
     d.verification = {{"cause", chosen->name}};
     const std::string pair = chosen->params["pair"];
-    const json& pv = d.card["pairs"][pair];
+    const json pv =
+        d.card.contains("pairs") ? d.card["pairs"].value(pair, json::object()) : json::object();
     const std::string mat = pair.substr(0, pair.find('-'));
     json runs = json::array();
     double chi2_base = 0, chi2_ext = 0;
@@ -1054,6 +1167,24 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                       {"dem_base", base},
                       {"dem_extended", ext},
                       {"sigma", o.sigma}});
+    };
+    // A heap cause's DEM heaps, fitted on every fold (`e`'s fit `what`), against the base's.
+    auto heap_verification = [&](const json& e, const std::string& what) {
+      d.verification["status"] = e["all"].value("status", "");
+      d.verification["n_dem_runs"] = e.value("n_dem_runs", 0);
+      d.verification["n_dem_runs_reused"] = e.value("n_dem_runs_reused", 0);
+      if (runs.empty()) {
+        d.verification["skipped"] = fmt::format(
+            "the {} ended ({}) without DEM heaps at its value; a larger --budget "
+            "lets it verify",
+            what, e["all"].value("status", ""));
+        return;
+      }
+      d.verification["runs"] = runs;
+      d.verification["n"] = n;
+      d.verification["chi2_base"] = chi2_base;
+      d.verification["chi2_extended"] = chi2_ext;
+      d.verification["gain"] = chi2_base > 0 ? (chi2_base - chi2_ext) / chi2_base : 0.0;
     };
     if (chosen->name == "air_drag" || chosen->name == "rolling_damping" ||
         chosen->name == "kinetic_friction" || chosen->name == "velocity_dependent_restitution") {
@@ -1222,21 +1353,38 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                           {"sigma_base", b["sigma_deg"]},
                           {"sigma_extended", x["sigma_deg"]}});
         }
-        d.verification["status"] = e["all"].value("status", "");
-        d.verification["n_dem_runs"] = e.value("n_dem_runs", 0);
-        d.verification["n_dem_runs_reused"] = e.value("n_dem_runs_reused", 0);
-        if (runs.empty())
-          d.verification["skipped"] = fmt::format(
-              "the cohesion fit on every size ended ({}) without DEM heaps at its value; a "
-              "larger --budget lets it verify",
-              e["all"].value("status", ""));
+        heap_verification(e, "cohesion fit on every size");
       }
-      if (!runs.empty()) {
-        d.verification["runs"] = runs;
-        d.verification["n"] = n;
-        d.verification["chi2_base"] = chi2_base;
-        d.verification["chi2_extended"] = chi2_ext;
-        d.verification["gain"] = chi2_base > 0 ? (chi2_base - chi2_ext) / chi2_base : 0.0;
+    } else if (chosen->name == "shape") {
+      // The DEM heaps of the spheres and of the clump, each fitted on every fold (their fits'
+      // verification runs), each photo and beaker against both.
+      for (const auto& e : opt.heap_candidates) {
+        if (e.value("name", "") != "shape" ||
+            e.value("material", "") != chosen->params["material"] ||
+            e.value("kind", "") != chosen->params["kind"])
+          continue;
+        for (const char* k : {"photos", "porosities"}) {
+          std::map<std::string, json> ext;
+          const bool photo = std::string(k) == "photos";
+          for (const auto& x : e["all"].value(k, json::array()))
+            ext[x.value(photo ? "photo" : "condition", "")] = x;
+          for (const auto& b : e["base_all"].value(k, json::array())) {
+            const std::string id = b.value(photo ? "photo" : "condition", "");
+            if (!ext.count(id)) continue;
+            const json& x = ext[id];
+            const double zb = b["z"], zx = x["z"];
+            chi2_base += zb * zb, chi2_ext += zx * zx, ++n;
+            runs.push_back({{"experiment", id},
+                            {"condition", b["condition"]},
+                            {"quantity", photo ? "heap_angle" : "heap_porosity"},
+                            {"measured", photo ? b["angle_deg"] : b["porosity"]},
+                            {"dem_base", photo ? b["dem_angle_deg"] : b["dem_porosity"]},
+                            {"dem_extended", photo ? x["dem_angle_deg"] : x["dem_porosity"]},
+                            {"sigma_base", photo ? b["sigma_deg"] : b["sigma"]},
+                            {"sigma_extended", photo ? x["sigma_deg"] : x["sigma"]}});
+          }
+        }
+        heap_verification(e, "clump fit on every fold");
       }
     } else {
       d.verification["skipped"] =

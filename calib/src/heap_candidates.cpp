@@ -2,7 +2,9 @@
 #include "burdencal/calib/heap_candidates.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -22,6 +24,14 @@ bool HeapCandidateOptions::IsValid(std::string* error) const {
   if (!(max_bond > 0) || !std::isfinite(max_bond))
     return *error = "max_bond must be a positive number", false;
   if (!(adequacy_p > 0 && adequacy_p < 1)) return *error = "adequacy_p must be in (0, 1)", false;
+  for (const auto& c : causes)
+    if (c != "cohesion" && c != "shape")
+      return *error = fmt::format("unknown heap candidate '{}' (cohesion, shape)", c), false;
+  for (const auto& k : shape_kinds)
+    if (k != "cone" && k != "cylinder")
+      return *error = fmt::format("unknown shape kind '{}' (cone, cylinder)", k), false;
+  if (!(aspect_lo > 0 && aspect_lo < aspect_hi) || !std::isfinite(aspect_hi))
+    return *error = "the aspect bounds must be 0 < lo < hi", false;
   return true;
 }
 
@@ -43,12 +53,187 @@ std::string SizeOf(const HeapExperiment& h) {
   return e.dump();
 }
 
-json PhotosOf(const std::vector<HeapGroupCheck>& groups, const std::string& group) {
+// The photos (`&HeapGroupCheck::photos`) or beakers (`::porosities`) of a group whose condition
+// is in `only` (every one when empty).
+template <typename Check>
+json ChecksOf(const std::vector<HeapGroupCheck>& groups, const std::string& group,
+              std::vector<Check> HeapGroupCheck::*what, const std::set<std::string>& only = {}) {
   json a = json::array();
   for (const auto& g : groups)
     if (g.group == group)
-      for (const auto& c : g.photos) a.push_back(c.ToJson());
+      for (const auto& c : g.*what)
+        if (only.empty() || only.count(c.condition)) a.push_back(c.ToJson());
   return a;
+}
+json PhotosOf(const std::vector<HeapGroupCheck>& groups, const std::string& group,
+              const std::set<std::string>& only = {}) {
+  return ChecksOf(groups, group, &HeapGroupCheck::photos, only);
+}
+json PorositiesOf(const std::vector<HeapGroupCheck>& groups, const std::string& group,
+                  const std::set<std::string>& only) {
+  return ChecksOf(groups, group, &HeapGroupCheck::porosities, only);
+}
+
+bool Has(const std::vector<std::string>& v, const std::string& x) {
+  return std::find(v.begin(), v.end(), x) != v.end();
+}
+
+// The shape candidates (heap_candidates.h): one entry per sphere material whose failing heaps
+// miss their beakers, and per clump kind.
+void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupCheck>& groups,
+                     const std::string& db_prefix, const HeapCandidateOptions& o, json* out) {
+  // The materials, with the worst beaker miss each (the reason names it).
+  std::map<std::string, const HeapPorosityCheck*> missed;
+  for (const auto& g : groups)
+    for (const auto& pc : g.porosities)
+      if (g.fails && std::abs(pc.z) > 3 &&
+          (!missed.count(pc.material) || std::abs(pc.z) > std::abs(missed[pc.material]->z)))
+        missed[pc.material] = &pc;
+  for (const auto& [m, miss] : missed) {
+    const std::string pair = m + "-" + m;
+    const std::string kind0 = p.card["materials"][m]["shape"].value("kind", "sphere");
+    const std::string saw = fmt::format("{}: beakers {:.4f}, DEM {:.4f} (z {:+.1f})",
+                                        miss->condition, miss->value, miss->dem_mean, miss->z);
+    auto skip = [&](const std::string& why) {
+      out->push_back({{"name", "shape"},
+                      {"material", m},
+                      {"pair", pair},
+                      {"informed", false},
+                      {"reason", fmt::format("{}; {}", saw, why)}});
+    };
+    if (kind0 != "sphere") {
+      skip(fmt::format("{} is already a {} clump (its aspect is the fit's to free)", m, kind0));
+      continue;
+    }
+    // The base problem: this material's heaps, the free values that act on them.
+    CalibrationProblem base = p;
+    base.heaps.clear();
+    for (const auto& h : p.heaps)
+      if (h.material == m && h.measured && h.n_particles > 0) base.heaps.push_back(h);
+    base.free.clear();
+    for (const auto& f : p.free)
+      for (const auto& h : base.heaps) {
+        auto of_heap = [&](const std::string& x) { return x == h.material || x == h.surface; };
+        if (!f.aspect && of_heap(f.pair_a) && of_heap(f.pair_b)) {
+          base.free.push_back(f);
+          break;
+        }
+      }
+    // Folds: whole conditions, else the repeats of the one condition.
+    std::vector<HeapExperiment> fold_heaps;
+    std::string units;
+    if (base.heaps.size() >= 2) {
+      fold_heaps = base.heaps, units = "conditions";
+    } else if (base.heaps.size() == 1 && base.heaps[0].repeat_ids.size() >= 2) {
+      for (size_t k = 0; k < base.heaps[0].repeat_ids.size(); ++k)
+        fold_heaps.push_back(RepeatOf(base.heaps[0], k));
+      units = "repeats";
+    } else {
+      skip(
+          fmt::format("needs heaps of {} at two conditions or two repeats (a fold to hold out); "
+                      "the session has one photo",
+                      m));
+      continue;
+    }
+    std::vector<std::string> free_names;
+    for (const auto& f : base.free) free_names.push_back(f.name);
+    const std::string base_free =
+        free_names.empty() ? "nothing" : fmt::format("{}", fmt::join(free_names, ", "));
+    const std::string param = m + ".shape.aspect";
+    free_names.push_back(param);
+    int new_runs = 0, reused = 0;
+    // Fits `q` leaving `held_out` out (fold_heaps), or on every condition (held_out empty).
+    auto fit_on = [&](const CalibrationProblem& q, RunDatabase& db,
+                      const std::set<std::string>& held_out, const std::string& label) {
+      CalibrationProblem v = q;
+      v.heaps = held_out.empty() ? base.heaps : fold_heaps;
+      int n_fitted = 0;
+      for (auto& h : v.heaps) {
+        h.fitted = !v.free.empty() && !held_out.count(h.id);
+        n_fitted += h.fitted;
+      }
+      FitOptions fo = o.fit;
+      fo.budget = o.fit.budget * std::max(1, n_fitted);  // per condition fitted, as cohesion's
+      if (o.fit.progress)
+        fo.progress = [&](const std::string& line) { o.fit.progress(label + " " + line); };
+      const FitSummary s = Calibrate(v, db, fo);
+      new_runs += s.n_dem_runs, reused += s.n_dem_runs_reused;
+      const auto checks = CheckHeaps(s.ToJson(), o.adequacy_p, "candidate fit");
+      const std::string group = n_fitted && held_out.empty() ? "fitted" : "validation:" + m;
+      json r = {{"status", s.status},
+                {"message", s.message},
+                {"params", s.params},
+                {"photos", PhotosOf(checks, group, held_out)},
+                {"porosities", PorositiesOf(checks, group, held_out)}};
+      if (s.params.contains(param)) {
+        r["value"] = s.params[param]["value"];
+        r["u"] = s.params[param]["u"];
+      }
+      return r;
+    };
+    auto folds_of = [&](const CalibrationProblem& q, RunDatabase& db, const std::string& label,
+                        json* folds, json* all) {
+      *folds = json::array();
+      for (const auto& h : fold_heaps) {
+        json fitted_on = json::array();
+        for (const auto& x : fold_heaps)
+          if (x.id != h.id) fitted_on.push_back(x.id);
+        json r = fit_on(q, db, {h.id}, label);
+        r["held_out"] = {h.id};
+        r["fitted_on"] = fitted_on;
+        folds->push_back(r);
+      }
+      *all = fit_on(q, db, {}, label);
+    };
+    json base_folds, base_all;
+    const std::string base_db = fmt::format("{}-shape-{}-sphere.h5", db_prefix, m);
+    CalibrationProblem base_key = base;
+    base_key.heaps = fold_heaps;
+    try {
+      RunDatabase db(base_db, base_key.Fingerprint());
+      folds_of(base, db, "shape (spheres)", &base_folds, &base_all);
+    } catch (const InputError& x) {
+      skip(fmt::format("the sphere fits that hold out a fold could not run: {}", x.what()));
+      continue;
+    }
+    const double d = p.card["materials"][m]["shape"].value("diameter_m", 0.0);
+    const int base_new = new_runs, base_reused = reused;
+    for (const auto& kind : o.shape_kinds) {
+      new_runs = base_new, reused = base_reused;  // each entry counts the spheres' and its own
+      CalibrationProblem ext = base;
+      ext.card["materials"][m]["shape"] = {
+          {"kind", kind}, {"diameter_m", d}, {"height_m", 0.5 * (o.aspect_lo + o.aspect_hi) * d}};
+      FreeParameter f;
+      f.name = param, f.aspect = true, f.material = m, f.lo = o.aspect_lo, f.hi = o.aspect_hi;
+      ext.free.push_back(f);
+      CalibrationProblem ext_key = ext;
+      ext_key.heaps = fold_heaps;
+      const std::string db_path = fmt::format("{}-shape-{}-{}.h5", db_prefix, m, kind);
+      json e = {{"name", "shape"},      {"material", m},  {"kind", kind},
+                {"diameter_m", d},      {"pair", pair},   {"informed", false},
+                {"param", param},       {"lo", f.lo},     {"hi", f.hi},
+                {"free", free_names},   {"units", units}, {"base_folds", base_folds},
+                {"base_all", base_all}, {"db", db_path},  {"base_db", base_db}};
+      try {
+        RunDatabase db(db_path, ext_key.Fingerprint());
+        json folds, all;
+        folds_of(ext, db, "shape (" + kind + ")", &folds, &all);
+        e["folds"] = folds, e["all"] = all;
+      } catch (const InputError& x) {
+        e["reason"] = fmt::format("{}; the {} fits could not run: {}", saw, kind, x.what());
+        out->push_back(e);
+        continue;
+      }
+      e["informed"] = true;
+      e["n_dem_runs"] = new_runs;
+      e["n_dem_runs_reused"] = reused;
+      e["reason"] = fmt::format(
+          "{}; spheres vs {} clumps of aspect in [{:g}, {:g}] (free beside {}), each of {} {} "
+          "held out in turn",
+          saw, kind, f.lo, f.hi, base_free, fold_heaps.size(), units);
+      out->push_back(e);
+    }
+  }
 }
 
 }  // namespace
@@ -60,6 +245,7 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
   json out = json::array();
   const std::vector<HeapGroupCheck> groups = CheckHeaps(fit, o.adequacy_p, "fit.json");
   for (const auto& g : groups) {
+    if (!Has(o.causes, "cohesion")) break;
     if (g.group.rfind("validation:", 0) != 0) continue;
     const std::string m = g.material, pair = m + "-" + m;
     json e = {{"name", "cohesion"},
@@ -164,6 +350,7 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
         q.heaps.size(), m, by_size.size(), f.hi, o.max_bond);
     out.push_back(e);
   }
+  if (Has(o.causes, "shape")) ShapeCandidates(p, groups, db_prefix, o, &out);
   return out;
 }
 

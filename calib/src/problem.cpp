@@ -162,6 +162,22 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
   return h;
 }
 
+HeapExperiment RepeatOf(const HeapExperiment& h, size_t k) {
+  HeapExperiment r = h;
+  r.id = h.repeat_ids.at(k);
+  r.angle_deg = r.angle_left_deg = r.angle_right_deg = h.repeat_angle_deg.at(k);
+  r.angle_u_deg = h.repeat_angle_u_deg.at(k);
+  r.repeat_ids = {r.id};
+  r.repeat_angle_deg = {r.angle_deg}, r.repeat_angle_u_deg = {r.angle_u_deg};
+  const double v = k < h.repeat_porosity.size() ? h.repeat_porosity[k] : NAN;
+  const double u = k < h.repeat_porosity_u.size() ? h.repeat_porosity_u[k] : NAN;
+  r.has_porosity = std::isfinite(v);
+  r.porosity = r.has_porosity ? v : 0, r.porosity_u = r.has_porosity ? u : 0;
+  r.porosity_repeats = r.has_porosity ? 1 : 0;
+  r.repeat_porosity = {v}, r.repeat_porosity_u = {u};
+  return r;
+}
+
 imaging::HeapSummary MeasureHeapPhoto(HeapExperiment* h) {
   const imaging::HeapSummary s = imaging::MeasureHeap(h->media, h->photo);
   if (!(s.mm_per_px > 0))
@@ -260,6 +276,8 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
     }
     h.repeat_ids = {h.id};
     h.repeat_angle_deg = {h.angle_deg}, h.repeat_angle_u_deg = {h.angle_u_deg};
+    h.repeat_porosity = {h.has_porosity ? h.porosity : NAN};
+    h.repeat_porosity_u = {h.has_porosity ? h.porosity_u : NAN};
     // A repeat of an earlier condition joins it.
     HeapExperiment* same = nullptr;
     for (auto& q : p.heaps) {
@@ -299,6 +317,8 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
     same->repeat_ids.push_back(h.id);
     same->repeat_angle_deg.push_back(h.angle_deg);
     same->repeat_angle_u_deg.push_back(h.angle_u_deg);
+    same->repeat_porosity.push_back(h.repeat_porosity[0]);
+    same->repeat_porosity_u.push_back(h.repeat_porosity_u[0]);
   }
 
   // Free parameters.

@@ -142,6 +142,11 @@ std::vector<HeapGroupCheck> CheckHeaps(const nlohmann::json& fit, double adequac
                                        const std::string& file,
                                        std::vector<std::string>* skipped = nullptr);
 
+// A heap-side candidate (an entry of FitHeapCandidates, heap_candidates.h) judged by the
+// diagnosis's held-out rule: `cohesion` photo by photo against the card, `shape` fold by fold
+// (a held-out heap's angles and beakers) against the spheres fitted without it.
+Candidate JudgeHeapCandidate(const nlohmann::json& entry, const DiagnoseOptions& options);
+
 // Measures and diagnoses the session. InputError (exit 2) for a bad manifest or a session too
 // thin to inform any candidate (the message lists what would be needed).
 Diagnosis Diagnose(const std::string& session_dir, const DiagnoseOptions& options);

@@ -14,10 +14,21 @@
 // particles at their weight's Hertz overlap equals the weight (Bond number 1; 2.8e5 J/m³ for a
 // 14 mm pellet of 3990 kg/m³ at 5e7 Pa): a 300-pellet heap's angle starts to rise at about 2.5
 // k_W (measured, docs/cli.md).
+//
+// `shape` (the thesis's Fig. 30: a sphere proxy meets the angle with its rolling friction but not
+// the heap's packing) is tried for a material of spheres whose heaps fail the heap test with
+// beakers the DEM misses by more than 3 σ. Its extension: the particle becomes a cone or
+// cylinder clump (each kind in `shape_kinds` apart) whose aspect (height/diameter) is free in
+// `aspect_bounds` beside the base model's free values that act on the material's heaps. Folds
+// are the material's heap conditions when it has two or more, else the repeats of its one
+// condition (a photo with its beakers). Base and extension are each fitted leaving one fold out
+// and compared on it (angle and beakers), then fitted on everything; the extension's fit on
+// everything is the verification.
 #pragma once
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "burdencal/calib/calibration.h"
 #include "burdencal/calib/problem.h"
@@ -30,6 +41,10 @@ struct HeapCandidateOptions {
       fit;  // threads, verification seeds, scratch, progress; budget per heap condition fitted
   double max_bond = 4;       // upper bound of the cohesion, in units of k_W
   double adequacy_p = 1e-3;  // the heap test (CheckHeaps) that must fail first
+  // Which heap-side candidates are fitted (each costs DEM heap runs): cohesion, shape.
+  std::vector<std::string> causes = {"cohesion", "shape"};
+  std::vector<std::string> shape_kinds = {"cone", "cylinder"};  // clump kinds the shape tries
+  double aspect_lo = 0.45, aspect_hi = 1.0;  // the aspect's bounds (the thesis's 10/14 inside)
   bool IsValid(std::string* error) const;
 };
 
@@ -45,6 +60,12 @@ double CohesionBondScale(const sim::Material& material, double diameter_m);
 //             photos: [... the held-out photos against the DEM at value]}],
 //    all: {value, u, status, photos: [... every photo against the DEM at value]},
 //    n_dem_runs, n_dem_runs_reused, db}
+// A `shape` entry (one per material and kind):
+//   {name: "shape", material, kind, pair (the material's self pair), informed, reason, param
+//    ("M.shape.aspect"), lo, hi, diameter_m, free: [names], units: "conditions" | "repeats",
+//    base_folds / folds: [{held_out, fitted_on, status, params, value, u, photos, porosities}]
+//    (base: the spheres; folds: the clump), base_all / all: {status, params, value, u, photos,
+//    porosities} (fitted on every fold), n_dem_runs, n_dem_runs_reused, db}
 // `fit` is the session's fit.json (its validation runs are the base); each material's runs go to
 // the run database DB_PREFIX-cohesion-MATERIAL.h5 (created; a second call reuses its runs).
 // InputError for bad options or a budget below a fit's start design.

@@ -65,6 +65,9 @@ struct HeapExperiment {
   double porosity = 0, porosity_u = 0;
   int porosity_box = -1;
   int porosity_repeats = 0;
+  // Each photo's beakers (aligned with repeat_ids; NaN where a photo gave none): a diagnosis
+  // that holds out one repeat needs the others' own values.
+  std::vector<double> repeat_porosity, repeat_porosity_u;
   nlohmann::json ExperimentJson() const;  // geometry and count: part of a run's inputs
 };
 
@@ -84,6 +87,10 @@ struct CalibrationProblem {
   nlohmann::json CardAt(const Eigen::VectorXd& values) const;
   nlohmann::json ParamsJson(const Eigen::VectorXd& values) const;  // {name: value}
 };
+
+// Repeat k of a condition as a condition of its own (id, angle, beakers of that photo; the
+// profile and the left/right angles stay the condition's means, which are not kept per photo).
+HeapExperiment RepeatOf(const HeapExperiment& h, size_t k);
 
 // One heap experiment of a manifest (`e`), its geometry and count checked against the card's
 // materials (not measured): for `burdencal sim heap --session S --experiment ID`.
