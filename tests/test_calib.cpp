@@ -160,11 +160,12 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // A session of `photos` heaps of `n` cones (14 mm across, height aspect × 14 mm; μs 0.3, μr 0.4
 // with each other and with the steel table), each photographed as MakeHeapSession does, and —
 // when `box` ≥ 0 — its bottom box `box` measured as the lab's beakers would be: that box's
-// porosity in the DEM heap, u 0.005. The cone's aspect is the free parameter, in [0.45, 1]
-// (kAspect); or it and the pellet-pellet rolling friction, in [0.1, 0.8] (kAspectAndMuR); or the
-// manifest says spheres of 14 mm, the thesis's proxy, and the rolling friction alone is free,
-// in [0.05, 0.8] (kSphereProxy).
+// porosity in the DEM heap plus a seeded error of sd u = 0.005. The cone's aspect is the free
+// parameter, in [0.45, 1] (kAspect); or it and the pellet-pellet rolling friction, in [0.1, 0.8]
+// (kAspectAndMuR); or the manifest says spheres of 14 mm, the thesis's proxy, and the rolling
+// friction alone is free, in [0.05, 0.8] (kSphereProxy).
 enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy };
+constexpr double kBeakerU = 0.005;
 std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect, int photos, int n,
                                           int box, ConeFit fit = ConeFit::kAspect) {
   const auto dir = test::ScratchDir(name);
@@ -190,9 +191,14 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
               {"surface", "steel"},
               {"n_particles", n}};
     if (box >= 0) {
+      // The beakers read the box with a drainage error of sd u (seeded per photo), as a lab's
+      // do: the fit gets the porosity only as well as its stated u.
       const double porosity = calib::HeapBulkJson(hr, 0.014)["bpd"][box];
-      UNSCOPED_INFO("hidden heap " << k << ": box " << box << " porosity " << porosity);
-      e["porosity"] = {{"value", porosity}, {"u", 0.005}, {"box", box}};
+      std::mt19937_64 rng(7100 + k);
+      const double read = porosity + kBeakerU * std::normal_distribution<double>(0, 1)(rng);
+      UNSCOPED_INFO("hidden heap " << k << ": box " << box << " porosity " << porosity
+                                   << ", beakers read " << read);
+      e["porosity"] = {{"value", read}, {"u", kBeakerU}, {"box", box}};
     }
     exps.push_back(e);
   }
@@ -333,10 +339,12 @@ TEST_CASE(
   UNSCOPED_INFO("DEM porosity " << v["porosity_mean"] << " +- " << v["porosity_se"]
                                 << " vs beakers " << s.targets["heap/cone-0"]["porosity"]);
   CHECK(miss - 1.645 * v["porosity_se"].get<double>() > v["porosity_tolerance"].get<double>());
-  // The diagnosis of the same session (its fit from the same runs): the fitted heaps fail on
-  // their beakers, no built candidate explains them, and the shape candidate says what it saw.
+  // The diagnosis of the same session (its fit from the same runs), the shape candidate left
+  // out (its clump fits are the [slow] test below): the fitted heaps fail on their beakers, no
+  // candidate tried explains them, and the shape candidate says what it saw.
   const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
-                              " --threads 2 --budget 30 --db " + (dir / "runs.h5").string());
+                              " --threads 2 --budget 30 --heap-candidates cohesion --db " +
+                              (dir / "runs.h5").string());
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
@@ -355,6 +363,60 @@ TEST_CASE(
   CHECK(d["evidence"]["heap_porosities"][0]["z"].get<double>() > 3);  // beakers looser
   REQUIRE(shape.is_object());
   CHECK(shape["reason"].get<std::string>().find("beakers") != std::string::npos);
+}
+
+TEST_CASE(
+    "diagnose: the sphere proxy's missed beakers are a cone's shape, each repeat held out in "
+    "turn",
+    "[physics][slow]") {
+  // The session of the proxy test above (two 500-cone heaps at aspect 0.6 photographed with
+  // their axis-box beakers, fitted as 14 mm spheres with mu_r free), diagnosed with the shape
+  // candidate: spheres and cones (aspect in [0.45, 1.0] beside mu_r) are each fitted on one
+  // repeat and compared on the other's angle and beakers, then fitted on both. The cone must
+  // win on the held-out repeats by the diagnosis's rule, its aspect must hold the truth
+  // within 0.2 (|a - 0.6| + 1.645 u <= 0.2; the fit of the aspect alone, above, is held to
+  // 0.15), and its DEM heaps fitted on both must meet the beakers the spheres miss.
+  const auto dir = MakeConeHeapSession("diag-cone-shape", 0.6, 2, 500, 0, ConeFit::kSphereProxy);
+  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
+                              " --threads 2 --budget 30 --shape-kinds cone");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+  json shape;
+  for (const auto& c : d["candidates"])
+    if (c["name"] == "shape") shape = c;
+  INFO(shape.dump(1) << "\n" << d["verification"].dump(1));
+  REQUIRE(shape.is_object());
+  REQUIRE(shape["informed"] == true);
+  const double a = shape["params"]["aspect"]["value"], u = shape["params"]["aspect"]["u"];
+  UNSCOPED_INFO("shape: held-out chi2 "
+                << shape["base_heldout_error"] << " -> " << shape["heldout_error"] << ", gain "
+                << shape["gain"] << " (" << shape["gain_sigma"] << " sigma), aspect " << a << " +- "
+                << u);
+  CHECK(d["verdict"] == "discrepancy");
+  CHECK(d["cause"] == "shape");
+  CHECK(shape["significant"] == true);
+  CHECK(std::abs(a - 0.6) + 1.645 * u <= 0.2);
+  CHECK(d["card"]["materials"]["pellet"]["shape"]["kind"] == "cone");
+  CHECK(d["card"]["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
+        Approx(a * 0.014).epsilon(1e-9));
+  const json& v = d["verification"];
+  REQUIRE(v.contains("runs"));
+  CHECK(v["chi2_extended"].get<double>() < v["chi2_base"].get<double>());
+  bool beakers = false;
+  for (const auto& run : v["runs"])
+    if (run["quantity"] == "heap_porosity") {
+      beakers = true;
+      const double zb = (run["measured"].get<double>() - run["dem_base"].get<double>()) /
+                        run["sigma_base"].get<double>();
+      const double zx = (run["measured"].get<double>() - run["dem_extended"].get<double>()) /
+                        run["sigma_extended"].get<double>();
+      UNSCOPED_INFO("beakers " << run["measured"] << ": spheres " << run["dem_base"] << " (z " << zb
+                               << "), cones " << run["dem_extended"] << " (z " << zx << ")");
+      CHECK(std::abs(zb) > 3);
+      CHECK(std::abs(zx) <= 3);
+    }
+  CHECK(beakers);
 }
 
 TEST_CASE(
