@@ -463,9 +463,10 @@ TEST_CASE(
 
 TEST_CASE("fit: a steeper hidden heap gives a larger mu_r (the fit follows the data)",
           "[physics]") {
-  // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6
-  // (1000-sphere heaps stand 3-5 deg steeper there than at 0.25).
-  const auto dir = test::MakeHeapSession("fit-steep", 0.6, 2, 1000, nullptr);
+  // Guards the identity test against a fit that returns its prior: photos at mu_r 0.6 of
+  // 500-sphere heaps (half the identity's, which is all this claim needs: measured 0.520,
+  // converged in 20 runs; 1000-sphere heaps stand 3-5 deg steeper there than at 0.25).
+  const auto dir = test::MakeHeapSession("fit-steep", 0.6, 2, 500, nullptr);
   const calib::FitSummary s = FitSession(dir, 25);
   INFO(s.ToJson().dump(1));
   CHECK(s.params["pellet-pellet.rolling_friction"]["value"].get<double>() > 0.4);
