@@ -387,9 +387,11 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   CHECK(c.informed);
   CHECK_FALSE(c.significant);
   // The sphere is excluded only when the DEM verified the clump fitted on every fold and not
-  // the spheres: a clump fit that ran out of budget, or spheres the DEM verified, keep it.
+  // the spheres: a clump fit that ran out of budget, or spheres the DEM verified (fitted, or a
+  // card the heap test passed), keep it; a card the heap test failed does not.
   for (const auto& [clump, spheres] :
-       {std::pair{"budget_spent", "mismatch"}, std::pair{"converged", "converged"}}) {
+       {std::pair{"budget_spent", "mismatch"}, std::pair{"converged", "converged"},
+        std::pair{"converged", "validated"}}) {
     json unsure = e;
     unsure["all"]["status"] = clump;
     unsure["base_all"]["status"] = spheres;
@@ -398,6 +400,9 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
     CHECK_FALSE(c.excludes_off);
     CHECK_FALSE(c.significant);
   }
+  json failed_card = e;
+  failed_card["base_all"]["status"] = "validation_failed";
+  CHECK(calib::JudgeHeapCandidate(failed_card, o).significant);
   // A fold whose clump heaps gave no beakers leaves the candidate uninformed, and says so.
   json thin = e;
   thin["folds"][1]["porosities"] = json::array();

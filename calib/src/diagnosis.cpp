@@ -182,7 +182,7 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
   const double value = all["value"], u = all["u"];
   auto verified = [](const json& fit) {
     const std::string s = fit.value("status", "");
-    return s == "converged" || s == "ambiguous";
+    return s == "converged" || s == "ambiguous" || s == "validated";
   };
   c.excludes_off = verified(all) && !verified(base_all);
   c.params = {{"aspect", {{"value", value}, {"u", u}, {"off", "sphere"}}},

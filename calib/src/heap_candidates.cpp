@@ -165,6 +165,13 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
                 {"params", s.params},
                 {"photos", PhotosOf(checks, group, held_out)},
                 {"porosities", PorositiesOf(checks, group, held_out)}};
+      // Nothing free: the card was validated, not fitted; whether the DEM reproduced the heaps
+      // is the heap test's answer, not the fit's "converged".
+      if (v.free.empty()) {
+        bool fails = false;
+        for (const auto& g : checks) fails |= g.group == group && g.fails;
+        r["status"] = fails ? "validation_failed" : "validated";
+      }
       if (s.params.contains(param)) {
         r["value"] = s.params[param]["value"];
         r["u"] = s.params[param]["u"];

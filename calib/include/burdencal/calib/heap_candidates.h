@@ -65,7 +65,8 @@ double CohesionBondScale(const sim::Material& material, double diameter_m);
 //    ("M.shape.aspect"), lo, hi, diameter_m, free: [names], units: "conditions" | "repeats",
 //    base_folds / folds: [{held_out, fitted_on, status, params, value, u, photos, porosities}]
 //    (base: the spheres; folds: the clump), base_all / all: {status, params, value, u, photos,
-//    porosities} (fitted on every fold), n_dem_runs, n_dem_runs_reused, db}
+//    porosities} (fitted on every fold; a base with nothing free is `validated` or
+//    `validation_failed` by the heap test), n_dem_runs, n_dem_runs_reused, db, base_db}
 // `fit` is the session's fit.json (its validation runs are the base); each material's runs go to
 // the run database DB_PREFIX-cohesion-MATERIAL.h5 (created; a second call reuses its runs).
 // InputError for bad options or a budget below a fit's start design.
