@@ -74,6 +74,22 @@ json PorositiesOf(const std::vector<HeapGroupCheck>& groups, const std::string& 
   return ChecksOf(groups, group, &HeapGroupCheck::porosities, only);
 }
 
+// Fits a candidate's variant problem `v` (its `fitted` flags set): the budget is per heap
+// condition fitted, so a fit on every fold has as many per condition as those that leave one
+// out; progress lines carry `label`; the DEM runs are counted into `new_runs` and `reused`.
+FitSummary CalibrateVariant(const CalibrationProblem& v, RunDatabase& db, const FitOptions& fit,
+                            const std::string& label, int* new_runs, int* reused) {
+  int n_fitted = 0;
+  for (const auto& h : v.heaps) n_fitted += h.fitted;
+  FitOptions fo = fit;
+  fo.budget = fit.budget * std::max(1, n_fitted);
+  if (fit.progress)
+    fo.progress = [&](const std::string& line) { fit.progress(label + " " + line); };
+  const FitSummary s = Calibrate(v, db, fo);
+  *new_runs += s.n_dem_runs, *reused += s.n_dem_runs_reused;
+  return s;
+}
+
 bool Has(const std::vector<std::string>& v, const std::string& x) {
   return std::find(v.begin(), v.end(), x) != v.end();
 }
@@ -147,19 +163,10 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
                       const std::set<std::string>& held_out, const std::string& label) {
       CalibrationProblem v = q;
       v.heaps = held_out.empty() ? base.heaps : fold_heaps;
-      int n_fitted = 0;
-      for (auto& h : v.heaps) {
-        h.fitted = !v.free.empty() && !held_out.count(h.id);
-        n_fitted += h.fitted;
-      }
-      FitOptions fo = o.fit;
-      fo.budget = o.fit.budget * std::max(1, n_fitted);  // per condition fitted, as cohesion's
-      if (o.fit.progress)
-        fo.progress = [&](const std::string& line) { o.fit.progress(label + " " + line); };
-      const FitSummary s = Calibrate(v, db, fo);
-      new_runs += s.n_dem_runs, reused += s.n_dem_runs_reused;
+      for (auto& h : v.heaps) h.fitted = !v.free.empty() && !held_out.count(h.id);
+      const FitSummary s = CalibrateVariant(v, db, o.fit, label, &new_runs, &reused);
       const auto checks = CheckHeaps(s.ToJson(), o.adequacy_p, "candidate fit");
-      const std::string group = n_fitted && held_out.empty() ? "fitted" : "validation:" + m;
+      const std::string group = !v.free.empty() && held_out.empty() ? "fitted" : "validation:" + m;
       json r = {{"status", s.status},
                 {"message", s.message},
                 {"params", s.params},
@@ -308,16 +315,7 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
     auto fit_on = [&](const std::set<std::string>& held_out) {
       CalibrationProblem v = q;
       for (auto& h : v.heaps) h.fitted = !held_out.count(h.id);
-      FitOptions fo = o.fit;
-      // The budget is per heap condition fitted: the fit on every size has as many per size as
-      // the fits that leave one out.
-      int n_fitted = 0;
-      for (const auto& h : v.heaps) n_fitted += h.fitted;
-      fo.budget = o.fit.budget * n_fitted;
-      if (o.fit.progress)
-        fo.progress = [&](const std::string& line) { o.fit.progress("cohesion " + line); };
-      const FitSummary s = Calibrate(v, db, fo);
-      new_runs += s.n_dem_runs, reused += s.n_dem_runs_reused;
+      const FitSummary s = CalibrateVariant(v, db, o.fit, "cohesion", &new_runs, &reused);
       const json sj = s.ToJson();
       json r = {{"status", s.status}, {"message", s.message}};
       if (s.params.contains(f.name)) {
