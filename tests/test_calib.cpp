@@ -98,6 +98,26 @@ TEST_CASE("bracketing: the fit asks for runs on each side of its optimum that no
   CHECK(b[2].isApprox(Eigen::Vector2d(0.5, 0.55)));
 }
 
+TEST_CASE("fit options: defaults valid, each bad value named", "[unit]") {
+  calib::FitOptions o;
+  o.scratch = "/tmp/x";
+  std::string err;
+  CHECK(o.IsValid(&err));
+  CHECK(o.seed_repeats_porosity == 6);  // a porosity's seed noise needs more than three repeats
+  auto refused = [&](auto&& set, const std::string& what) {
+    calib::FitOptions b = o;
+    set(b);
+    std::string e;
+    CHECK_FALSE(b.IsValid(&e));
+    CHECK(e.find(what) != std::string::npos);
+  };
+  refused([](calib::FitOptions& b) { b.seed_repeats_porosity = 2; }, "seed_repeats_porosity");
+  refused([](calib::FitOptions& b) { b.seed_repeats = 1; }, "seed_repeats");
+  refused([](calib::FitOptions& b) { b.verify_seeds = 2; }, "--seeds");
+  refused([](calib::FitOptions& b) { b.mismatch_p = 1; }, "mismatch_p");
+  refused([](calib::FitOptions& b) { b.scratch.clear(); }, "scratch");
+}
+
 TEST_CASE("heap runs step as the sim's heaps do: 0.15 t_R for spheres, 0.5 for clumps", "[unit]") {
   json card = test::PelletSteelCard(0.42, 0.4, 0.2);
   CHECK(calib::HeapRunRayleighFraction(card, "pellet") == 0.15);
@@ -160,9 +180,8 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // A session of `photos` heaps of `n` cones (14 mm across, height aspect × 14 mm; μs 0.3, μr 0.4
 // with each other and with the steel table), each photographed as MakeHeapSession does, and —
 // when `box` ≥ 0 — its bottom box `box` measured as the lab's beakers would be: that box's
-// porosity in the DEM heap, u 0.005, plus (`beaker_error`) a seeded error of sd u. (With that
-// error, +0.003 on the two photos' mean, the aspect identity below ends budget_spent at
-// 0.469 ± 0.010: open, issue #11.) The cone's aspect is the free
+// porosity in the DEM heap, u 0.005, plus (`beaker_error`) a seeded error of sd u (+0.003 on
+// the two photos' mean). The cone's aspect is the free
 // parameter, in [0.45, 1] (kAspect); or it and the pellet-pellet rolling friction, in [0.1, 0.8]
 // (kAspectAndMuR); or the manifest says spheres of 14 mm, the thesis's proxy, and the rolling
 // friction alone is free, in [0.05, 0.8] (kSphereProxy).
@@ -292,13 +311,16 @@ TEST_CASE(
     "shape fit identity: a cone's hidden aspect recovered from its heaps' angle and "
     "bottom porosity",
     "[physics]") {
-  // Two photos and beaker porosities (the axis box) of 500-cone heaps at aspect 0.6. The
-  // angle hardly moves with the aspect (docs/heap-trends.md, "Cone aspect"), the porosity does:
-  // the fit must take the aspect from the porosity. The claim: |fit − 0.6| + 1.645 u <= 0.15,
-  // the verification's porosity within its tolerance, at most 30 DEM runs. Fitted on the
-  // angle alone the same photos gave 0.64 ± 0.43 (docs/cli.md, "A shape from the porosity").
+  // Two photos and beaker porosities (the axis box) of 500-cone heaps at aspect 0.6, the
+  // beakers read with a lab's error (sd 0.005). The angle hardly moves with the aspect
+  // (docs/heap-trends.md, "Cone aspect"), the porosity does: the fit must take the aspect from
+  // the porosity. The claim: |fit − 0.6| + 1.645 u <= 0.15, the verification's porosity within
+  // its tolerance, at most 30 DEM runs. Fitted on the angle alone the same photos gave
+  // 0.64 ± 0.43 (docs/cli.md, "A shape from the porosity"). (Before the fit measured the
+  // porosity's seed noise on six repeats and took the GPs' own noise when larger, these
+  // beakers ended budget_spent at 0.469 ± 0.010: issue #11.)
   const int n = 500;
-  const auto dir = MakeConeHeapSession("fit-cone-aspect", 0.6, 2, n, 0);
+  const auto dir = MakeConeHeapSession("fit-cone-aspect", 0.6, 2, n, 0, ConeFit::kAspect, true);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   REQUIRE(p.heaps.size() == 1);
   REQUIRE(p.heaps[0].has_porosity);
@@ -314,7 +336,22 @@ TEST_CASE(
   const json& v = s.verified["heap/cone-0"];
   REQUIRE(v.contains("porosity_mean"));
   CHECK(std::abs(v["porosity_residual"].get<double>()) <= v["porosity_tolerance"].get<double>());
-  CHECK(s.surrogate["heaps"]["heap/cone-0"]["porosity"]["n_runs"].get<int>() >= 8);
+  // The verification's tolerances count the targets' own noise (the two photos' angle u and
+  // the beakers' u, each with at least a heap's seed noise), not the DEM's se alone.
+  const json& t = s.targets["heap/cone-0"];
+  const double se = v["angle_deg_se"], tsd = v["target_sd_deg"];
+  CHECK(tsd >= t["angle_u_deg"].get<double>() / std::sqrt(2.0));
+  CHECK(v["tolerance_deg"].get<double>() ==
+        Approx(std::max(0.5, 2 * std::sqrt(se * se + tsd * tsd))).epsilon(1e-12));
+  const double pse = v["porosity_se"], psd = v["porosity_target_sd"];
+  CHECK(psd >= kBeakerU / std::sqrt(2.0));
+  CHECK(v["porosity_tolerance"].get<double>() ==
+        Approx(std::max(0.01, 2 * std::sqrt(pse * pse + psd * psd))).epsilon(1e-12));
+  // The porosity's seed noise from six repeats at the centre (5 dof), not three (2, and 2 more
+  // per verification).
+  CHECK(s.surrogate["heaps"]["heap/cone-0"]["porosity"]["n_runs"].get<int>() >= 11);
+  CHECK(s.seed_noise_porosity_dof >= 5);
+  CHECK(s.ToJson()["seed_noise_porosity_dof"] == s.seed_noise_porosity_dof);
   CHECK(s.card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
         Approx(a * 0.014).epsilon(1e-12));
   CHECK(s.card["provenance"]["materials.pellet.shape.height_m"]["source"] == "fitted");

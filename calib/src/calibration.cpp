@@ -24,6 +24,8 @@ bool FitOptions::IsValid(std::string* error) const {
   if (threads < 1 || threads > 256) return *error = "--threads must be in [1, 256]", false;
   if (verify_seeds < 3 || verify_seeds > 50) return *error = "--seeds must be in [3, 50]", false;
   if (seed_repeats < 2) return *error = "seed_repeats must be >= 2", false;
+  if (seed_repeats_porosity < seed_repeats)
+    return *error = "seed_repeats_porosity must be >= seed_repeats", false;
   if (initial_points < 0) return *error = "initial_points must be >= 0", false;
   if (!(min_seed_sd_porosity > 0)) return *error = "min_seed_sd_porosity must be > 0", false;
   if (!(porosity_tolerance > 0)) return *error = "porosity_tolerance must be > 0", false;
@@ -39,22 +41,25 @@ int FitSummary::ExitCode() const {
 }
 
 json FitSummary::ToJson() const {
-  return {{"format", "burdencal.fit/1"},
-          {"status", status},
-          {"message", message},
-          {"params", params},
-          {"n_dem_runs", n_dem_runs},
-          {"n_dem_runs_reused", n_dem_runs_reused},
-          {"n_campaign_runs", n_campaign_runs},
-          {"targets", targets},
-          {"verified", verified},
-          {"brackets", brackets},
-          {"seed_noise_deg", seed_noise_deg},
-          {"seed_noise_porosity", seed_noise_porosity > 0 ? json(seed_noise_porosity) : json()},
-          {"surrogate", surrogate},
-          {"identifiability", identifiability},
-          {"validation", validation},
-          {"wall_s", wall_s}};
+  return {
+      {"format", "burdencal.fit/1"},
+      {"status", status},
+      {"message", message},
+      {"params", params},
+      {"n_dem_runs", n_dem_runs},
+      {"n_dem_runs_reused", n_dem_runs_reused},
+      {"n_campaign_runs", n_campaign_runs},
+      {"targets", targets},
+      {"verified", verified},
+      {"brackets", brackets},
+      {"seed_noise_deg", seed_noise_deg},
+      {"seed_noise_porosity", seed_noise_porosity > 0 ? json(seed_noise_porosity) : json()},
+      {"seed_noise_dof", seed_noise_dof},
+      {"seed_noise_porosity_dof", seed_noise_porosity > 0 ? json(seed_noise_porosity_dof) : json()},
+      {"surrogate", surrogate},
+      {"identifiability", identifiability},
+      {"validation", validation},
+      {"wall_s", wall_s}};
 }
 
 std::string FitSummary::BriefReport() const {
@@ -419,18 +424,19 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   std::vector<Eigen::VectorXd> points;
   std::vector<uint64_t> seeds;
   for (int i = 0; i < n0; ++i) points.push_back(design.row(i).transpose()), seeds.push_back(1 + i);
-  for (int j = 0; j < o.seed_repeats; ++j)
+  const int repeats = n_por ? o.seed_repeats_porosity : o.seed_repeats;
+  for (int j = 0; j < repeats; ++j)
     points.push_back(Eigen::VectorXd::Constant(d, 0.5)), seeds.push_back(1000 + j);
   if (static_cast<int>(points.size() * fitted.size()) > o.budget)
     throw InputError(
         p.manifest,
         fmt::format("--budget {} is below the start design ({} runs: {} points + {} "
                     "seed repeats, for {} heap(s))",
-                    o.budget, points.size() * fitted.size(), n0, o.seed_repeats, fitted.size()));
+                    o.budget, points.size() * fitted.size(), n0, repeats, fitted.size()));
   runner.Say(
       fmt::format("fit: {} free parameter(s), {} heap(s) to fit, budget {} DEM runs; start "
                   "design {} points + {} seed repeats",
-                  d, fitted.size(), o.budget, n0, o.seed_repeats));
+                  d, fitted.size(), o.budget, n0, repeats));
   for (size_t i = 0; i < points.size(); ++i)
     for (const auto* h : fitted) runner.Run(*h, p.Values(points[i]), seeds[i], "design");
 
@@ -459,13 +465,15 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     seed_var = std::max(SeedVariance(runner.sequence(), fitted, Quantity::kAngle, &seed_dof),
                         o.min_seed_sd_deg * o.min_seed_sd_deg);
     s.seed_noise_deg = std::sqrt(seed_var);
+    s.seed_noise_dof = seed_dof;
     int por_dof = 0;
     const double seed_var_por =
         n_por ? std::max(SeedVariance(runner.sequence(), porous, Quantity::kPorosity, &por_dof),
                          o.min_seed_sd_porosity * o.min_seed_sd_porosity)
               : 0.0;
-    if (n_por) s.seed_noise_porosity = std::sqrt(seed_var_por);
+    if (n_por) s.seed_noise_porosity = std::sqrt(seed_var_por), s.seed_noise_porosity_dof = por_dof;
     s.surrogate = {{"kind", "gaussian_process/matern52-ard, constant mean, seed-noise nugget"}};
+    std::vector<double> noise_angle(n_angle, 0.0);
     for (size_t k = 0; k < fitted.size(); ++k) {
       const HeapData data = DataOf(p, runner.sequence(), *fitted[k]);
       if (data.y.size() < 3) {
@@ -502,8 +510,11 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       s.surrogate["loo_q2"] = loo.q2;
       targets[k] = fitted[k]->angle_deg;
       // Each photographed heap is one realisation: its seed noise adds to the measurement's,
-      // and n repeats average both.
-      noise[k] = (fitted[k]->angle_u_deg * fitted[k]->angle_u_deg + seed_var) /
+      // and n repeats average both. The seed noise is the GP's own when that is larger: the
+      // repeats measure it at the centre only, and a heap's scatter varies over the box (a
+      // 500-cone heap's angle: sd 0.24° at aspect 0.725, 0.82° near 0.45).
+      noise_angle[k] = std::max(seed_var, gps[k].noise_variance());
+      noise[k] = (fitted[k]->angle_u_deg * fitted[k]->angle_u_deg + noise_angle[k]) /
                  fitted[k]->repeat_ids.size();
     }
     // The porosities: a GP each on the runs' box porosity, the pooled seed variance its nugget;
@@ -672,10 +683,13 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     Eigen::VectorXd m, v;
     predict(x_star, &m, &v);
     const double sd_star = std::sqrt(v.head(n_angle).maxCoeff());
-    // The porosity surrogate must be as sure, in units of its own seed noise.
-    bool sure_por = true;
+    // Sure: each surrogate's sd at the optimum below half its noise sd (the angles' and the
+    // porosities' seed noise, each at least the GP's own).
+    bool sure_noise = true;
+    for (int k = 0; k < n_angle; ++k)
+      sure_noise &= std::sqrt(v[k]) < 0.5 * std::sqrt(noise_angle[k]);
     for (int k = 0; k < n_por; ++k)
-      sure_por &= std::sqrt(v[n_angle + k]) < 0.5 * std::sqrt(noise_por[k]);
+      sure_noise &= std::sqrt(v[n_angle + k]) < 0.5 * std::sqrt(noise_por[k]);
     const double sd_por_star = n_por ? std::sqrt(v.segment(n_angle, n_por).maxCoeff()) : 0.0;
     double best_data = 1e300;
     for (size_t k = 0; k < fitted.size(); ++k) {
@@ -688,11 +702,12 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         [&](const Eigen::VectorXd& x) { return -model.ExpectedImprovement(x, best_data); }, d, 300,
         &neg_ei);
     const bool fresh_optimum = last_verified.size() == 0 || (x_star - last_verified).norm() > 1e-3;
-    const bool sure = (sd_star < 0.5 * s.seed_noise_deg && sure_por) || -neg_ei < 1e-2;
+    const bool sure = sure_noise || -neg_ei < 1e-2;
     runner.Say(fmt::format(
-        "fit: iteration {}: optimum {} chi2 {:.3f}, surrogate sd {:.3f} deg (seed sd {:.3f}){}, "
+        "fit: iteration {}: optimum {} chi2 {:.3f}, surrogate sd {:.3f} deg (noise sd {:.3f}){}, "
         "best expected improvement {:.4f}",
-        it, p.ParamsJson(values).dump(), chi2, sd_star, s.seed_noise_deg,
+        it, p.ParamsJson(values).dump(), chi2, sd_star,
+        std::sqrt(*std::max_element(noise_angle.begin(), noise_angle.end())),
         n_por ? fmt::format(", porosity sd {:.4f} (noise sd {:.4f})", sd_por_star,
                             std::sqrt(*std::max_element(noise_por.begin(), noise_por.end())))
               : "",
@@ -733,24 +748,36 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         s.message = "the budget ended before the optimum could be verified in the DEM";
         break;
       }
+      // The DEM's mean at x* against the target: the difference's σ² is the mean's se² plus
+      // the target's own noise (its photos or beakers, each one heap of seed noise), so a fit
+      // that balances an angle against a porosity is not failed for the target noise it
+      // weighed. (The 500-cone aspect fit with a beaker error balances a 1.2° angle target
+      // against the beakers and meets neither within the DEM's se alone.)
       bool all = true;
-      for (const auto* h : fitted) {
+      for (size_t k = 0; k < fitted.size(); ++k) {
+        const HeapExperiment* h = fitted[k];
         const json vr = verify(*h, values, 2000 + 100 * it, "verify");
         s.verified[h->id] = vr;
         if (!vr.contains("angle_deg_mean")) {
           all = false;
           continue;
         }
-        const double tol = std::max(0.5, 2 * vr["angle_deg_se"].get<double>());
+        const double se = vr["angle_deg_se"].get<double>();
+        const double tol = std::max(0.5, 2 * std::sqrt(se * se + noise[k]));
         s.verified[h->id]["tolerance_deg"] = tol;
+        s.verified[h->id]["target_sd_deg"] = std::sqrt(noise[k]);
         all &= std::abs(vr["residual_deg"].get<double>()) <= tol;
         if (h->has_porosity) {
           if (!vr.contains("porosity_mean")) {
             all = false;
             continue;
           }
-          const double ptol = std::max(o.porosity_tolerance, 2 * vr["porosity_se"].get<double>());
+          const int j = n_angle + static_cast<int>(std::find(porous.begin(), porous.end(), h) -
+                                                   porous.begin());
+          const double pse = vr["porosity_se"].get<double>();
+          const double ptol = std::max(o.porosity_tolerance, 2 * std::sqrt(pse * pse + noise[j]));
           s.verified[h->id]["porosity_tolerance"] = ptol;
+          s.verified[h->id]["porosity_target_sd"] = std::sqrt(noise[j]);
           all &= std::abs(vr["porosity_residual"].get<double>()) <= ptol;
         }
       }

@@ -12,8 +12,9 @@
 // 5. Bracket: before verifying, runs on both sides of the optimum along each axis within
 //    δ = 3u (5–25 % of the range) where no run lies yet, then the fit is repeated.
 // 6. Verify: `verify_seeds` real DEM heaps at the optimum; `converged` when every fitted heap's
-//    mean angle is within max(0.5°, 2 standard errors) of its measured angle (and its mean
-//    porosity within max(porosity_tolerance, 2 se) of the beakers'). Else the
+//    mean angle is within max(0.5°, 2σ) of its measured angle, σ² the DEM mean's se² plus the
+//    target's own noise (photos and their heaps' seed noise), and its mean porosity within
+//    max(porosity_tolerance, 2σ) of the beakers' (the same σ, beakers' u). Else the
 //    verification runs join the data and the search goes on, within `budget` DEM runs.
 // Every run goes through the RunDatabase: a run already there is reused, never repeated, so a
 // fit killed at any moment and started again ends as an uninterrupted one.
@@ -29,10 +30,15 @@
 namespace burdencal::calib {
 
 struct FitOptions {
-  int budget = 40;               // DEM heap runs this fit may request (reused ones included)
-  int threads = 1;               // OpenMP threads of each DEM run
-  int verify_seeds = 3;          // seeds of the verification at the optimum (>= 3)
-  int seed_repeats = 3;          // runs at the design centre that measure the seed noise (>= 2)
+  int budget = 40;       // DEM heap runs this fit may request (reused ones included)
+  int threads = 1;       // OpenMP threads of each DEM run
+  int verify_seeds = 3;  // seeds of the verification at the optimum (>= 3)
+  int seed_repeats = 3;  // runs at the design centre that measure the seed noise (>= 2)
+  // The same when a fitted heap has a porosity target (>= seed_repeats): a box porosity's seed
+  // variance from three runs is known to a factor of about three (a 500-cone heap's axis box:
+  // sd 0.0037 from three repeats where seven seeds give 0.0085), and the fit's uncertainty of
+  // a shape stands on it.
+  int seed_repeats_porosity = 6;
   int initial_points = 0;        // Latin-hypercube points; 0: 2d + 3
   double min_seed_sd_deg = 0.1;  // floor on the measured seed noise
   // The same floor for a heap's porosity (a 1000-cone heap's mean box porosity varied by 0.002
@@ -66,7 +72,10 @@ struct FitSummary {
       nlohmann::json::array();  // points run around the optimum: params, iteration
   double seed_noise_deg = 0;
   double seed_noise_porosity = 0;  // when a fitted heap has a porosity target
-  nlohmann::json surrogate;        // kind, loo_rmse_deg, loo_q2 (per heap)
+  // Degrees of freedom of the two (runs at one point, pooled over points and heaps, less one
+  // per point).
+  int seed_noise_dof = 0, seed_noise_porosity_dof = 0;
+  nlohmann::json surrogate;  // kind, loo_rmse_deg, loo_q2 (per heap)
   nlohmann::json identifiability;
   nlohmann::json validation;  // heaps not fitted: simulated vs measured angle at the card
   nlohmann::json card;        // burdencal.card/1 at the fitted point, with provenance
