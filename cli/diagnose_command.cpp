@@ -49,14 +49,30 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
   return cmd;
 }
 
-json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget, int threads,
-                         int seeds, bool progress, const std::vector<std::string>& causes,
-                         const std::vector<std::string>& shape_kinds) {
+namespace {
+// The heap candidates and shape kinds from the command line (the fit's options at their
+// defaults); a bad combination is an InputError naming the option, raised before any DEM run.
+calib::HeapCandidateOptions CandidateOptions(const std::vector<std::string>& causes,
+                                             const std::vector<std::string>& shape_kinds) {
   calib::HeapCandidateOptions o;
   o.causes.clear();
   for (const auto& c : causes)
     if (c != "none") o.causes.push_back(c);
+  if (o.causes.size() != causes.size() && !o.causes.empty())
+    throw InputError("--heap-candidates", "'none' cannot be combined with a candidate");
   o.shape_kinds = shape_kinds;
+  o.fit.scratch = ".candidate-runs";
+  std::string err;
+  if (!o.IsValid(&err))
+    throw InputError(o.shape_kinds.empty() ? "--shape-kinds" : "--heap-candidates", err);
+  return o;
+}
+}  // namespace
+
+json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget, int threads,
+                         int seeds, bool progress, const std::vector<std::string>& causes,
+                         const std::vector<std::string>& shape_kinds) {
+  calib::HeapCandidateOptions o = CandidateOptions(causes, shape_kinds);
   o.fit.budget = budget, o.fit.threads = threads, o.fit.verify_seeds = seeds;
   o.fit.scratch = (fs::path(out) / ".candidate-runs").string();
   if (progress)
@@ -94,6 +110,8 @@ struct HeapStage {
 };
 HeapStage HeapFit(const DiagnoseArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
+  // Bad options are refused here, not recorded as a heap fit that could not run.
+  CandidateOptions(a.heap_candidates, a.shape_kinds);
   const json manifest = io::ReadJsonFile(fs::path(a.session) / "manifest.json");
   bool heaps = false;
   if (manifest.contains("experiments") && manifest["experiments"].is_array())

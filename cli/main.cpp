@@ -311,7 +311,17 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help prints and exits 0; a bad option or value is one line naming the option and what
+    // is wrong, exit 1 (docs/cli.md: command-line syntax), not CLI11's own codes (105, 106…).
+    if (e.get_exit_code() == 0) return app.exit(e);
+    const std::string first = argc > 1 ? argv[1] : "";
+    const auto named = app.get_subcommands(
+        [&](const CLI::App* c) { return !first.empty() && c->check_name(first); });
+    if (!first.empty() && first[0] != '-' && named.empty())
+      std::cerr << "burdencal: unknown command '" << argv[1] << "' (see --help)\n";
+    else
+      std::cerr << "burdencal: " << e.what() << " (see --help)\n";
+    return 1;
   }
 
   try {

@@ -23,6 +23,25 @@ std::string Seq(const std::string& name, int frames, const cv::Mat& img) {
 }
 }  // namespace
 
+TEST_CASE("command-line syntax errors: one line naming the option, exit 1; --help exits 0",
+          "[cli]") {
+  for (const auto& [args, what] : std::vector<std::pair<std::string, std::string>>{
+           {"fit /nowhere --out /tmp/x --budget abc", "--budget"},
+           {"fit /nowhere", "--out is required"},
+           {"no-such-command", "no-such-command"},
+           {"diagnose /nowhere --out /tmp/x --shape-kinds sphere", "--shape-kinds"}}) {
+    const auto r = test::RunCli(args);
+    INFO(args << ": " << r.err);
+    CHECK(r.exit_code == 1);
+    CHECK(r.err.find(what) != std::string::npos);
+    CHECK(r.err.rfind("burdencal: ", 0) == 0);
+    CHECK(r.err.find('\n') == r.err.size() - 1);
+  }
+  const auto help = test::RunCli("fit --help");
+  CHECK(help.exit_code == 0);
+  CHECK(help.out.find("--budget") != std::string::npos);
+}
+
 TEST_CASE("missing, empty and undecodable files", "[cli]") {
   ExpectOneLineError(test::RunCli("measure drop /no/such/clip.avi --fps 800 --mm-per-px 0.5"),
                      "/no/such/clip.avi");

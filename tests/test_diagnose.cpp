@@ -3,6 +3,7 @@
 // (truth.json and .truth/ are deleted first) — and find nothing in control sessions.
 #include <catch2/catch.hpp>
 #include <filesystem>
+#include <tuple>
 
 #include "burdencal/calib/diagnosis.h"
 #include "burdencal/datasets/lab.h"
@@ -169,6 +170,24 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
   CHECK(r.err.substr(r.err.find("burdencal: ")).find('\n') ==
         r.err.size() - r.err.find("burdencal: ") - 1);
   CHECK_FALSE(fs::exists(dir / "o1" / "diagnosis.json"));
+
+  // Bad heap-candidate options: one line naming the option and the value, before any clip is
+  // measured or DEM heap run; exit 1 for a value the option does not take (command-line
+  // syntax), 2 for a bad combination (bad input).
+  for (const auto& [args, what, code] : std::vector<std::tuple<std::string, std::string, int>>{
+           {"--heap-candidates bogus", "--heap-candidates: bogus not in {cohesion,shape,none}", 1},
+           {"--shape-kinds sphere", "--shape-kinds: sphere not in {cone,cylinder}", 1},
+           {"--heap-candidates none,shape", "'none' cannot be combined with a candidate", 2},
+           {"--heap-candidates cohesion --budget 0", "--budget must be >= 1", 2}}) {
+    r = test::RunCli(
+        fmt::format("diagnose {} --out {} {}", thin.string(), (dir / "o1b").string(), args));
+    INFO(args << ": " << r.err);
+    CHECK(r.exit_code == code);
+    CHECK(r.err.find(what) != std::string::npos);
+    CHECK(r.err.rfind("burdencal: ", 0) == 0);
+    CHECK(r.err.find('\n') == r.err.size() - 1);
+    CHECK_FALSE(fs::exists(dir / "o1b" / "diagnosis.json"));
+  }
 
   // A bad manifest names the field.
   json bad = one;

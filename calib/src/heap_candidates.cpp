@@ -30,6 +30,8 @@ bool HeapCandidateOptions::IsValid(std::string* error) const {
   for (const auto& k : shape_kinds)
     if (k != "cone" && k != "cylinder")
       return *error = fmt::format("unknown shape kind '{}' (cone, cylinder)", k), false;
+  if (shape_kinds.empty() && std::find(causes.begin(), causes.end(), "shape") != causes.end())
+    return *error = "the shape candidate needs at least one shape kind (cone, cylinder)", false;
   if (!(aspect_lo > 0 && aspect_lo < aspect_hi) || !std::isfinite(aspect_hi))
     return *error = "the aspect bounds must be 0 < lo < hi", false;
   return true;
