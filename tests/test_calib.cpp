@@ -187,13 +187,15 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // friction alone is free, in [0.05, 0.8] (kSphereProxy).
 enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy };
 constexpr double kBeakerU = 0.005;
+// With `aspect` 0 the hidden heaps are of 14 mm spheres (the proxy's own physics: a control).
 std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect, int photos, int n,
                                           int box, ConeFit fit = ConeFit::kAspect,
                                           bool beaker_error = false) {
   const auto dir = test::ScratchDir(name);
   json card = test::PelletSteelCard(0.42, 0.3, 0.4);
-  card["materials"]["pellet"]["shape"] = {
-      {"kind", "cone"}, {"diameter_m", 0.014}, {"height_m", aspect * 0.014}};
+  card["materials"]["pellet"]["shape"] =
+      aspect > 0 ? json{{"kind", "cone"}, {"diameter_m", 0.014}, {"height_m", aspect * 0.014}}
+                 : json{{"kind", "sphere"}, {"diameter_m", 0.014}};
   const sim::MaterialCard hidden = sim::MaterialCard::FromJson(card, "hidden");
   json exps = json::array();
   for (int k = 0; k < photos; ++k) {
@@ -404,6 +406,44 @@ TEST_CASE(
   CHECK(d["evidence"]["heap_porosities"][0]["z"].get<double>() > 3);  // beakers looser
   REQUIRE(shape.is_object());
   CHECK(shape["reason"].get<std::string>().find("beakers") != std::string::npos);
+}
+
+TEST_CASE(
+    "diagnose: sphere heaps fitted as spheres meet their beakers; the shape is not tried "
+    "(control)",
+    "[physics]") {
+  // The control of the shape tests: the proxy session's set-up, but the hidden heaps are of
+  // the proxy's own 14 mm spheres (mu_r 0.4), their axis-box beakers read with the lab's error.
+  // Fitted as spheres with mu_r free, the DEM must meet both angle and beakers (converged),
+  // the diagnosis must say adequate, and the shape candidate must not be tried (no clump DEM
+  // runs, no shape database) and say why.
+  const auto dir =
+      MakeConeHeapSession("diag-sphere-ctl", 0.0, 2, 500, 0, ConeFit::kSphereProxy, true);
+  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
+                              " --threads 2 --budget 30 --quiet");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json f = json::parse(test::Slurp(dir / "diag" / "fit" / "fit.json"));
+  INFO(f["verified"].dump(1));
+  CHECK(f["status"] == "converged");
+  const double mu = f["params"]["pellet-pellet.rolling_friction"]["value"];
+  const double u = f["params"]["pellet-pellet.rolling_friction"]["u"];
+  UNSCOPED_INFO("sphere control: mu_r " << mu << " +- " << u << ", beakers "
+                                        << f["targets"]["heap/cone-0"]["porosity"]["value"]
+                                        << " vs DEM "
+                                        << f["verified"]["heap/cone-0"]["porosity_mean"]);
+  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+  INFO(d.dump(1));
+  CHECK(d["verdict"] == "adequate");
+  CHECK(d["cause"].is_null());
+  for (const auto& p : d["evidence"]["heap_porosities"]) CHECK(std::abs(p["z"].get<double>()) < 3);
+  json shape;
+  for (const auto& c : d["candidates"])
+    if (c["name"] == "shape") shape = c;
+  REQUIRE(shape.is_object());
+  CHECK(shape["informed"] == false);
+  CHECK(shape["reason"].get<std::string>().find("not tried") != std::string::npos);
+  CHECK_FALSE(std::filesystem::exists(dir / "diag" / "fit" / "runs-shape-pellet-sphere.h5"));
 }
 
 TEST_CASE(

@@ -422,6 +422,28 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   json failed_card = e;
   failed_card["base_all"]["status"] = "validation_failed";
   CHECK(calib::JudgeHeapCandidate(failed_card, o).significant);
+  // Two kinds tried: a cylinder about as good on the held-out folds (1.54 + 0.5 against 1.54,
+  // within 3 sqrt(1.54)) is named beside the cone; one no better than the spheres is listed,
+  // not named; a kind of another material is ignored.
+  const calib::Candidate cone = calib::JudgeHeapCandidate(e, o);
+  json cyl = e;
+  cyl["kind"] = "cylinder";
+  cyl["folds"] = {fold("p-0", 0.9, 0.8), fold("p-1", -0.4, -0.5)};
+  json cyl_worse = worse;
+  cyl_worse["kind"] = "cylinder";
+  json other = cyl;
+  other["material"] = "sinter";
+  for (const bool close : {true, false}) {
+    calib::Candidate chosen = cone;
+    const calib::Candidate k = calib::JudgeHeapCandidate(close ? cyl : cyl_worse, o);
+    calib::CompareShapeKinds({cone, k, calib::JudgeHeapCandidate(other, o)}, o, &chosen);
+    INFO(chosen.params.dump());
+    REQUIRE(chosen.params["other_kinds"].size() == 1);
+    CHECK(chosen.params["other_kinds"][0]["kind"] == "cylinder");
+    CHECK(chosen.params["other_kinds"][0]["significant"] == close);
+    CHECK(chosen.params["other_kinds"][0]["heldout_error"] == k.heldout_error);
+    CHECK(chosen.params["kind_confounded_with"].size() == (close ? 1u : 0u));
+  }
   // A fold whose clump heaps gave no beakers leaves the candidate uninformed, and says so.
   json thin = e;
   thin["folds"][1]["porosities"] = json::array();

@@ -548,6 +548,31 @@ json HeapPorosityCheck::ToJson() const {
           {"z", z}};
 }
 
+void CompareShapeKinds(const std::vector<Candidate>& tried, const DiagnoseOptions& opt,
+                       Candidate* chosen) {
+  Candidate& c = *chosen;
+  if (!c.informed || c.name != "shape" || !c.params.contains("kind")) return;
+  json kinds = json::array(), confounded = json::array();
+  for (const auto& h : tried) {
+    if (!h.informed || h.name != "shape" ||
+        h.params.value("material", "") != c.params.value("material", "") ||
+        h.params["kind"] == c.params["kind"])
+      continue;
+    kinds.push_back({{"kind", h.params["kind"]},
+                     {"heldout_error", h.heldout_error},
+                     {"gain", h.gain},
+                     {"gain_sigma", h.gain_sigma},
+                     {"significant", h.significant},
+                     {"aspect", h.params["aspect"]}});
+    if (c.significant && h.significant &&
+        std::abs(h.heldout_error - c.heldout_error) <
+            opt.min_sigma * std::sqrt(std::max(1.0, c.heldout_error)))
+      confounded.push_back(h.params["kind"]);
+  }
+  c.params["other_kinds"] = kinds;
+  c.params["kind_confounded_with"] = confounded;
+}
+
 Candidate JudgeHeapCandidate(const json& entry, const DiagnoseOptions& options) {
   return HeapCandidateOf(entry, options);
 }
@@ -714,6 +739,11 @@ std::string Diagnosis::BriefReport() const {
         if (v.is_object() && v.contains("value") && v["value"].is_number())
           s += fmt::format("      {} = {:.4g} ± {:.2g}{}\n", name, v["value"].get<double>(),
                            v.value("u", NAN), of);
+      if (k.params.contains("kind_confounded_with") && !k.params["kind_confounded_with"].empty())
+        s += fmt::format(
+            "      the heaps show a shape but not its kind: {} clumps explain them "
+            "as well\n",
+            fmt::join(k.params["kind_confounded_with"].get<std::vector<std::string>>(), ", "));
     }
   }
   if (evidence.contains("base_chi2"))
@@ -975,14 +1005,17 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                 built ? "was not tried (diagnose --heap-candidates left it out)"
                       : "is not built yet");
     bool tried = false;
+    std::vector<Candidate> tried_all;
     if (opt.heap_candidates.is_array())
       for (const auto& e : opt.heap_candidates) {
         if (e.value("name", "") != heap_cause) continue;
         Candidate h = HeapCandidateOf(e, opt);
+        tried_all.push_back(h);
         // Over materials, as over pairs: the one with the largest held-out gain speaks.
         if (!tried || (h.informed && (!c.informed || h.gain > c.gain))) c = h;
         tried = true;
       }
+    CompareShapeKinds(tried_all, opt, &c);
     d.candidates.push_back(c);
   }
   bool any_informed = false;

@@ -147,6 +147,14 @@ std::vector<HeapGroupCheck> CheckHeaps(const nlohmann::json& fit, double adequac
 // (a held-out heap's angles and beakers) against the spheres fitted without it.
 Candidate JudgeHeapCandidate(const nlohmann::json& entry, const DiagnoseOptions& options);
 
+// A shape tried as several clump kinds of one material: `chosen` (the kind of largest held-out
+// gain) gains params.other_kinds (each other kind's held-out error, gain, significance, aspect)
+// and params.kind_confounded_with, the kinds that are significant too and whose held-out error
+// is within min_sigma √max(1, chosen's) of the chosen one's (the rule between candidates):
+// then the heaps show a shape, not which one. Anything else is left as it is.
+void CompareShapeKinds(const std::vector<Candidate>& tried, const DiagnoseOptions& options,
+                       Candidate* chosen);
+
 // Measures and diagnoses the session. InputError (exit 2) for a bad manifest or a session too
 // thin to inform any candidate (the message lists what would be needed).
 Diagnosis Diagnose(const std::string& session_dir, const DiagnoseOptions& options);
