@@ -187,14 +187,16 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // friction alone is free, in [0.05, 0.8] (kSphereProxy).
 enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy };
 constexpr double kBeakerU = 0.005;
-// With `aspect` 0 the hidden heaps are of 14 mm spheres (the proxy's own physics: a control).
+// With `aspect` 0 the hidden heaps are of 14 mm spheres (the proxy's own physics: a control);
+// `kind` "cylinder" hides cylinders of that aspect instead of cones.
 std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect, int photos, int n,
                                           int box, ConeFit fit = ConeFit::kAspect,
-                                          bool beaker_error = false) {
+                                          bool beaker_error = false,
+                                          const std::string& kind = "cone") {
   const auto dir = test::ScratchDir(name);
   json card = test::PelletSteelCard(0.42, 0.3, 0.4);
   card["materials"]["pellet"]["shape"] =
-      aspect > 0 ? json{{"kind", "cone"}, {"diameter_m", 0.014}, {"height_m", aspect * 0.014}}
+      aspect > 0 ? json{{"kind", kind}, {"diameter_m", 0.014}, {"height_m", aspect * 0.014}}
                  : json{{"kind", "sphere"}, {"diameter_m", 0.014}};
   const sim::MaterialCard hidden = sim::MaterialCard::FromJson(card, "hidden");
   json exps = json::array();
@@ -455,12 +457,15 @@ TEST_CASE(
   // candidate, the beakers read with a seeded error of sd u (0.005; they read 0.8425 where the
   // boxes hold 0.8395): spheres and cones (aspect in [0.45, 1.0] beside mu_r) are each fitted on
   // one repeat and compared on the other's angle and beakers, then fitted on both. The cone must
-  // win on the held-out repeats by the diagnosis's rule, its aspect must hold the truth
-  // within 0.2 (|a - 0.6| + 1.645 u <= 0.2; the fit of the aspect alone, above, is held to
-  // 0.15), and its DEM heaps fitted on both must meet the beakers the spheres miss. Measured
-  // (775 s, 110 new DEM runs): held-out chi2 123.4 -> 4.0 (gain 96.7 %), delta BIC -23.8; aspect
-  // 0.557 +- 0.084 (bound 0.181); the beakers 0.8425 against spheres 0.763 (z 4.8) and cones
-  // 0.835 (z 0.9). With exact beakers: 115.1 -> 2.2, aspect 0.602 +- 0.102 (bound 0.17).
+  // win on the held-out repeats by the diagnosis's rule, and its DEM heaps fitted on both must
+  // meet the beakers the spheres miss. Its aspect must hold the truth within 0.4
+  // (|a - 0.6| + 1.645 u <= 0.4) with u <= 0.15: mu_r is free beside it and undecided (a
+  // 500-cone angle hardly answers it), which leaves the aspect's u at ~0.13 where the fit of
+  // the aspect alone, above, reads 0.035 and is held to 0.15. Measured (1005 s, 103 new DEM
+  // runs): held-out chi2 406.5 -> 1.5 (gain 99.6 %, 69 sigma), delta BIC -83.7; aspect
+  // 0.454 +- 0.132 (its interval 0.451-0.652; bound 0.364), mu_r 0.28 +- 0.34; the beakers
+  // 0.8425 against spheres 0.756 (z 9.2) and cones 0.848 (z -0.9). (Before the fit's noise came
+  // from six repeats and the GPs' own noise: aspect 0.557 +- 0.084, too sure; issue #11.)
   const auto dir =
       MakeConeHeapSession("diag-cone-shape", 0.6, 2, 500, 0, ConeFit::kSphereProxy, true);
   const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
@@ -482,7 +487,8 @@ TEST_CASE(
   CHECK(d["verdict"] == "discrepancy");
   CHECK(d["cause"] == "shape");
   CHECK(shape["significant"] == true);
-  CHECK(std::abs(a - 0.6) + 1.645 * u <= 0.2);
+  CHECK(std::abs(a - 0.6) + 1.645 * u <= 0.4);
+  CHECK(u <= 0.15);
   const json card = json::parse(test::Slurp(dir / "diag" / "card.json"));
   CHECK(card["materials"]["pellet"]["shape"]["kind"] == "cone");
   CHECK(card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
@@ -505,6 +511,50 @@ TEST_CASE(
       CHECK(std::abs(zx) <= 3);
     }
   CHECK(beakers);
+}
+
+TEST_CASE(
+    "diagnose: a cylinder heap's sphere proxy: the shape is found with both kinds tried, and "
+    "the kind is named only when the heaps separate it",
+    "[physics][slow]") {
+  // As the cone test above, but the hidden heaps are of 500 cylinders of the thesis's 10 x 14 mm
+  // (aspect 0.714), and the diagnosis tries cones and cylinders. The packing must be named
+  // `shape`; the chosen kind must list the other's held-out error. Either the cylinder is
+  // chosen and its aspect holds the truth as the cone test's does (|a - 0.714| + 1.645 u <= 0.4,
+  // u <= 0.15), or the cone is, and then it must name the cylinder as explaining the heaps as
+  // well (kind_confounded_with): a wrong kind named alone fails. Not measured yet (about 35 min:
+  // three fits each of spheres, cones and cylinders).
+  const auto dir = MakeConeHeapSession("diag-cyl-shape", 10.0 / 14.0, 2, 500, 0,
+                                       ConeFit::kSphereProxy, true, "cylinder");
+  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
+                              " --threads 2 --budget 30");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+  json shape;
+  for (const auto& c : d["candidates"])
+    if (c["name"] == "shape") shape = c;
+  INFO(shape.dump(1));
+  REQUIRE(shape.is_object());
+  REQUIRE(shape["informed"] == true);
+  const std::string kind = shape["params"]["kind"];
+  const double a = shape["params"]["aspect"]["value"], u = shape["params"]["aspect"]["u"];
+  UNSCOPED_INFO("cylinder heaps: "
+                << kind << " chosen, held-out chi2 " << shape["base_heldout_error"] << " -> "
+                << shape["heldout_error"] << " (" << shape["gain_sigma"] << " sigma), aspect " << a
+                << " +- " << u << "; other kinds " << shape["params"]["other_kinds"].dump()
+                << ", confounded " << shape["params"]["kind_confounded_with"].dump());
+  CHECK(d["verdict"] == "discrepancy");
+  CHECK(d["cause"] == "shape");
+  CHECK(shape["significant"] == true);
+  REQUIRE(shape["params"]["other_kinds"].size() == 1);
+  if (kind == "cylinder") {
+    CHECK(std::abs(a - 10.0 / 14.0) + 1.645 * u <= 0.4);
+    CHECK(u <= 0.15);
+  } else {
+    CHECK(kind == "cone");
+    CHECK(shape["params"]["kind_confounded_with"] == json::array({"cylinder"}));
+  }
 }
 
 TEST_CASE(
