@@ -187,6 +187,12 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // friction alone is free, in [0.05, 0.8] (kSphereProxy).
 enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy };
 constexpr double kBeakerU = 0.005;
+// The diagnosis's candidate of that name (null when it has none).
+json CandidateNamed(const json& diagnosis, const std::string& name) {
+  for (const auto& c : diagnosis["candidates"])
+    if (c["name"] == name) return c;
+  return nullptr;
+}
 // With `aspect` 0 the hidden heaps are of 14 mm spheres (the proxy's own physics: a control);
 // `kind` "cylinder" hides cylinders of that aspect instead of cones.
 std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect, int photos, int n,
@@ -396,11 +402,10 @@ TEST_CASE(
   INFO(d.dump(1));
   CHECK(d["verdict"] == "discrepancy");
   CHECK(d["cause"] == "unexplained");
-  json group, shape;
+  json group;
   for (const auto& q : d["evidence"]["base_chi2"])
     if (q["group"] == "fitted") group = q;
-  for (const auto& c : d["candidates"])
-    if (c["name"] == "shape") shape = c;
+  const json shape = CandidateNamed(d, "shape");
   REQUIRE(group.is_object());
   CHECK(group["quantity"] == "heap_angle_porosity");
   CHECK(group["fails"] == true);
@@ -439,9 +444,7 @@ TEST_CASE(
   CHECK(d["verdict"] == "adequate");
   CHECK(d["cause"].is_null());
   for (const auto& p : d["evidence"]["heap_porosities"]) CHECK(std::abs(p["z"].get<double>()) < 3);
-  json shape;
-  for (const auto& c : d["candidates"])
-    if (c["name"] == "shape") shape = c;
+  const json shape = CandidateNamed(d, "shape");
   REQUIRE(shape.is_object());
   CHECK(shape["informed"] == false);
   CHECK(shape["reason"].get<std::string>().find("not tried") != std::string::npos);
@@ -473,9 +476,7 @@ TEST_CASE(
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
-  json shape;
-  for (const auto& c : d["candidates"])
-    if (c["name"] == "shape") shape = c;
+  const json shape = CandidateNamed(d, "shape");
   INFO(shape.dump(1) << "\n" << d["verification"].dump(1));
   REQUIRE(shape.is_object());
   REQUIRE(shape["informed"] == true);
@@ -531,9 +532,7 @@ TEST_CASE(
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
-  json shape;
-  for (const auto& c : d["candidates"])
-    if (c["name"] == "shape") shape = c;
+  const json shape = CandidateNamed(d, "shape");
   INFO(shape.dump(1));
   REQUIRE(shape.is_object());
   REQUIRE(shape["informed"] == true);
