@@ -565,9 +565,13 @@ TEST_CASE(
   // with pellet-pellet mu_r in [0.1, 0.8] free beside the aspect. A 500-cone heap's angle hardly
   // answers mu_r at mu_s 0.3 (10.3-12.7 deg over the design, against a seed sd of 1.1 deg), so
   // the claim for mu_r is honesty, not a value: its interval must hold the truth and the fit
-  // may say `ambiguous`. The aspect must still come from the porosity: |fit - 0.6| + 1.645 u <=
-  // 0.15. Measured: ambiguous after 18 runs, aspect 0.557 +- 0.063 (bound 0.146), mu_r
-  // 0.367 +- 0.349 with the interval [0.100, 0.797] (docs/cli.md, "A shape from the porosity").
+  // may say `ambiguous`. The aspect must still come from the porosity, to what two 500-cone
+  // photos fix beside an undecided mu_r (as in the shape diagnosis's test):
+  // |fit - 0.6| + 1.645 u <= 0.4 and u <= 0.15. Measured: converged after 25 runs, aspect
+  // 0.553 +- 0.107 (bound 0.223), mu_r 0.478 +- 0.534 with the interval [0.100, 0.737]
+  // (docs/cli.md, "A shape from the porosity"). (Before the fit's noise came from six repeats
+  // and the GPs' own noise: ambiguous after 18 runs, aspect 0.557 +- 0.063, held to 0.15: too
+  // sure; issue #11.)
   const auto dir =
       MakeConeHeapSession("fit-cone-aspect-mur", 0.6, 2, 500, 0, ConeFit::kAspectAndMuR);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
@@ -581,7 +585,8 @@ TEST_CASE(
                 << " [" << pm["lo"] << ", " << pm["hi"] << "] in " << s.n_dem_runs
                 << " DEM runs, status " << s.status);
   CHECK((s.status == "converged" || s.status == "ambiguous"));
-  CHECK(std::abs(pa["value"].get<double>() - 0.6) + 1.645 * pa["u"].get<double>() <= 0.15);
+  CHECK(std::abs(pa["value"].get<double>() - 0.6) + 1.645 * pa["u"].get<double>() <= 0.4);
+  CHECK(pa["u"].get<double>() <= 0.15);
   CHECK(pm["lo"].get<double>() <= 0.4);
   CHECK(pm["hi"].get<double>() >= 0.4);
   CHECK(s.n_dem_runs <= 40);
