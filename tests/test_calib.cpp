@@ -515,45 +515,33 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "diagnose: a cylinder heap's sphere proxy: the shape is found with both kinds tried, and "
-    "the kind is named only when the heaps separate it",
-    "[physics][slow]") {
+    "diagnose: cylinders that pack as the sphere proxy does are adequate; no shape is invented",
+    "[physics]") {
   // As the cone test above, but the hidden heaps are of 500 cylinders of the thesis's 10 x 14 mm
-  // (aspect 0.714), and the diagnosis tries cones and cylinders. The packing must be named
-  // `shape`; the chosen kind must list the other's held-out error. Either the cylinder is
-  // chosen and its aspect holds the truth as the cone test's does (|a - 0.714| + 1.645 u <= 0.4,
-  // u <= 0.15), or the cone is, and then it must name the cylinder as explaining the heaps as
-  // well (kind_confounded_with): a wrong kind named alone fails. Not measured yet (about 35 min:
-  // three fits each of spheres, cones and cylinders).
+  // (aspect 0.714), cones and cylinders both allowed. Written to name the cylinder; measured,
+  // the cylinders pack as the 14 mm spheres do: their axis boxes hold 0.689 and 0.717 (beakers
+  // 0.698, 0.713), and the sphere proxy fitted at mu_r 0.338 (converged) holds 0.718 +- 0.010
+  // there (z -0.8) and meets the angle (12.66 against 13.72 deg, the photos' u 1.6). With
+  // nothing the spheres miss, the diagnosis must say adequate and not try the shape: a shape
+  // these heaps cannot show is not named. (36 s; a cylinder heap the
+  // spheres miss, to measure the kinds' comparison in the DEM, is open: issue #12.)
   const auto dir = MakeConeHeapSession("diag-cyl-shape", 10.0 / 14.0, 2, 500, 0,
                                        ConeFit::kSphereProxy, true, "cylinder");
   const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
                               " --threads 2 --budget 30");
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
+  const json f = json::parse(test::Slurp(dir / "diag" / "fit" / "fit.json"));
+  CHECK(f["status"] == "converged");
   const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+  INFO(d.dump(1));
+  CHECK(d["verdict"] == "adequate");
+  REQUIRE(d["evidence"]["heap_porosities"].size() == 1);
+  CHECK(std::abs(d["evidence"]["heap_porosities"][0]["z"].get<double>()) < 3);
   const json shape = CandidateNamed(d, "shape");
-  INFO(shape.dump(1));
   REQUIRE(shape.is_object());
-  REQUIRE(shape["informed"] == true);
-  const std::string kind = shape["params"]["kind"];
-  const double a = shape["params"]["aspect"]["value"], u = shape["params"]["aspect"]["u"];
-  UNSCOPED_INFO("cylinder heaps: "
-                << kind << " chosen, held-out chi2 " << shape["base_heldout_error"] << " -> "
-                << shape["heldout_error"] << " (" << shape["gain_sigma"] << " sigma), aspect " << a
-                << " +- " << u << "; other kinds " << shape["params"]["other_kinds"].dump()
-                << ", confounded " << shape["params"]["kind_confounded_with"].dump());
-  CHECK(d["verdict"] == "discrepancy");
-  CHECK(d["cause"] == "shape");
-  CHECK(shape["significant"] == true);
-  REQUIRE(shape["params"]["other_kinds"].size() == 1);
-  if (kind == "cylinder") {
-    CHECK(std::abs(a - 10.0 / 14.0) + 1.645 * u <= 0.4);
-    CHECK(u <= 0.15);
-  } else {
-    CHECK(kind == "cone");
-    CHECK(shape["params"]["kind_confounded_with"] == json::array({"cylinder"}));
-  }
+  CHECK(shape["informed"] == false);
+  CHECK(shape["reason"].get<std::string>().find("not tried") != std::string::npos);
 }
 
 TEST_CASE(
