@@ -50,9 +50,11 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
 }
 
 namespace {
-// The heap candidates and shape kinds from the command line (the fit's options at their
-// defaults); a bad combination is an InputError naming the option, raised before any DEM run.
-calib::HeapCandidateOptions CandidateOptions(const std::vector<std::string>& causes,
+// The heap candidates and shape kinds from the command line, their DEM runs' side views in
+// OUT/.candidate-runs (the fit's other options at their defaults); a bad combination is an
+// InputError naming the option, raised before any DEM run.
+calib::HeapCandidateOptions CandidateOptions(const std::string& out,
+                                             const std::vector<std::string>& causes,
                                              const std::vector<std::string>& shape_kinds) {
   calib::HeapCandidateOptions o;
   o.causes.clear();
@@ -61,7 +63,7 @@ calib::HeapCandidateOptions CandidateOptions(const std::vector<std::string>& cau
   if (o.causes.size() != causes.size() && !o.causes.empty())
     throw InputError("--heap-candidates", "'none' cannot be combined with a candidate");
   o.shape_kinds = shape_kinds;
-  o.fit.scratch = ".candidate-runs";
+  o.fit.scratch = (fs::path(out) / ".candidate-runs").string();
   std::string err;
   if (!o.IsValid(&err))
     throw InputError(o.shape_kinds.empty() ? "--shape-kinds" : "--heap-candidates", err);
@@ -72,9 +74,8 @@ calib::HeapCandidateOptions CandidateOptions(const std::vector<std::string>& cau
 json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget, int threads,
                          int seeds, bool progress, const std::vector<std::string>& causes,
                          const std::vector<std::string>& shape_kinds) {
-  calib::HeapCandidateOptions o = CandidateOptions(causes, shape_kinds);
+  calib::HeapCandidateOptions o = CandidateOptions(out, causes, shape_kinds);
   o.fit.budget = budget, o.fit.threads = threads, o.fit.verify_seeds = seeds;
-  o.fit.scratch = (fs::path(out) / ".candidate-runs").string();
   if (progress)
     o.fit.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
   // Beside the fit's database: OUT/fit/runs.h5 → OUT/fit/runs-cohesion-MATERIAL.h5,
@@ -111,7 +112,7 @@ struct HeapStage {
 HeapStage HeapFit(const DiagnoseArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
   // Bad options are refused here, not recorded as a heap fit that could not run.
-  CandidateOptions(a.heap_candidates, a.shape_kinds);
+  CandidateOptions((fs::path(a.out) / "fit").string(), a.heap_candidates, a.shape_kinds);
   const json manifest = io::ReadJsonFile(fs::path(a.session) / "manifest.json");
   bool heaps = false;
   if (manifest.contains("experiments") && manifest["experiments"].is_array())

@@ -187,6 +187,15 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // friction alone is free, in [0.05, 0.8] (kSphereProxy).
 enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy };
 constexpr double kBeakerU = 0.005;
+// `burdencal diagnose` of the session in `dir` into dir/diag with `args` (exit 0 required): its
+// diagnosis.json.
+json DiagnoseSession(const std::filesystem::path& dir, const std::string& args) {
+  const auto r =
+      test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() + " " + args);
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  return json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+}
 // The diagnosis's candidate of that name (null when it has none).
 json CandidateNamed(const json& diagnosis, const std::string& name) {
   for (const auto& c : diagnosis["candidates"])
@@ -393,12 +402,8 @@ TEST_CASE(
   // The diagnosis of the same session (its fit from the same runs), the shape candidate left
   // out (its clump fits are the [slow] test below): the fitted heaps fail on their beakers, no
   // candidate tried explains them, and the shape candidate says what it saw.
-  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
-                              " --threads 2 --budget 30 --heap-candidates cohesion --db " +
-                              (dir / "runs.h5").string());
-  INFO(r.out << r.err);
-  REQUIRE(r.exit_code == 0);
-  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+  const json d = DiagnoseSession(
+      dir, "--threads 2 --budget 30 --heap-candidates cohesion --db " + (dir / "runs.h5").string());
   INFO(d.dump(1));
   CHECK(d["verdict"] == "discrepancy");
   CHECK(d["cause"] == "unexplained");
@@ -426,10 +431,7 @@ TEST_CASE(
   // runs, no shape database) and say why.
   const auto dir =
       MakeConeHeapSession("diag-sphere-ctl", 0.0, 2, 500, 0, ConeFit::kSphereProxy, true);
-  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
-                              " --threads 2 --budget 30 --quiet");
-  INFO(r.out << r.err);
-  REQUIRE(r.exit_code == 0);
+  const json d = DiagnoseSession(dir, "--threads 2 --budget 30 --quiet");
   const json f = json::parse(test::Slurp(dir / "diag" / "fit" / "fit.json"));
   INFO(f["verified"].dump(1));
   CHECK(f["status"] == "converged");
@@ -439,7 +441,6 @@ TEST_CASE(
                                         << f["targets"]["heap/cone-0"]["porosity"]["value"]
                                         << " vs DEM "
                                         << f["verified"]["heap/cone-0"]["porosity_mean"]);
-  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
   INFO(d.dump(1));
   CHECK(d["verdict"] == "adequate");
   CHECK(d["cause"].is_null());
@@ -471,11 +472,7 @@ TEST_CASE(
   // from six repeats and the GPs' own noise: aspect 0.557 +- 0.084, too sure; issue #11.)
   const auto dir =
       MakeConeHeapSession("diag-cone-shape", 0.6, 2, 500, 0, ConeFit::kSphereProxy, true);
-  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
-                              " --threads 2 --budget 30 --shape-kinds cone");
-  INFO(r.out << r.err);
-  REQUIRE(r.exit_code == 0);
-  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
+  const json d = DiagnoseSession(dir, "--threads 2 --budget 30 --shape-kinds cone");
   const json shape = CandidateNamed(d, "shape");
   INFO(shape.dump(1) << "\n" << d["verification"].dump(1));
   REQUIRE(shape.is_object());
@@ -527,13 +524,9 @@ TEST_CASE(
   // spheres miss, to measure the kinds' comparison in the DEM, is open: issue #12.)
   const auto dir = MakeConeHeapSession("diag-cyl-shape", 10.0 / 14.0, 2, 500, 0,
                                        ConeFit::kSphereProxy, true, "cylinder");
-  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "diag").string() +
-                              " --threads 2 --budget 30");
-  INFO(r.out << r.err);
-  REQUIRE(r.exit_code == 0);
+  const json d = DiagnoseSession(dir, "--threads 2 --budget 30");
   const json f = json::parse(test::Slurp(dir / "diag" / "fit" / "fit.json"));
   CHECK(f["status"] == "converged");
-  const json d = json::parse(test::Slurp(dir / "diag" / "diagnosis.json"));
   INFO(d.dump(1));
   CHECK(d["verdict"] == "adequate");
   REQUIRE(d["evidence"]["heap_porosities"].size() == 1);

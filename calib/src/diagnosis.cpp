@@ -548,6 +548,15 @@ json HeapPorosityCheck::ToJson() const {
           {"z", z}};
 }
 
+namespace {
+// `other` explains the held-out data about as well as `chosen`: their held-out errors differ by
+// less than min_sigma of the spread of their difference (√max(1, χ²) of the chosen's).
+bool ExplainsAsWell(const Candidate& other, const Candidate& chosen, const DiagnoseOptions& opt) {
+  return std::abs(other.heldout_error - chosen.heldout_error) <
+         opt.min_sigma * std::sqrt(std::max(1.0, chosen.heldout_error));
+}
+}  // namespace
+
 void CompareShapeKinds(const std::vector<Candidate>& tried, const DiagnoseOptions& opt,
                        Candidate* chosen) {
   Candidate& c = *chosen;
@@ -564,9 +573,7 @@ void CompareShapeKinds(const std::vector<Candidate>& tried, const DiagnoseOption
                      {"gain_sigma", h.gain_sigma},
                      {"significant", h.significant},
                      {"aspect", h.params["aspect"]}});
-    if (c.significant && h.significant &&
-        std::abs(h.heldout_error - c.heldout_error) <
-            opt.min_sigma * std::sqrt(std::max(1.0, c.heldout_error)))
+    if (c.significant && h.significant && ExplainsAsWell(h, c, opt))
       confounded.push_back(h.params["kind"]);
   }
   c.params["other_kinds"] = kinds;
@@ -1004,16 +1011,14 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                 pc.condition, pc.value, pc.dem_mean, pc.z, packing,
                 built ? "was not tried (diagnose --heap-candidates left it out)"
                       : "is not built yet");
-    bool tried = false;
     std::vector<Candidate> tried_all;
     if (opt.heap_candidates.is_array())
       for (const auto& e : opt.heap_candidates) {
         if (e.value("name", "") != heap_cause) continue;
         Candidate h = HeapCandidateOf(e, opt);
-        tried_all.push_back(h);
         // Over materials, as over pairs: the one with the largest held-out gain speaks.
-        if (!tried || (h.informed && (!c.informed || h.gain > c.gain))) c = h;
-        tried = true;
+        if (tried_all.empty() || (h.informed && (!c.informed || h.gain > c.gain))) c = h;
+        tried_all.push_back(std::move(h));
       }
     CompareShapeKinds(tried_all, opt, &c);
     d.candidates.push_back(c);
@@ -1040,15 +1045,12 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
     d.verdict = "discrepancy";
     d.cause = chosen->name;
     for (size_t i = 1; i < sig.size(); ++i) {
-      // Confounded: explains the same observables about as well (they share a quantity and the
-      // held-out errors differ by less than min_sigma of the spread of their difference).
+      // Confounded: explains the same observables about as well (they share a quantity).
       bool share = false;
       for (const auto& q : sig[i]->quantities)
         share |= std::find(chosen->quantities.begin(), chosen->quantities.end(), q) !=
                  chosen->quantities.end();
-      if (share && std::abs(sig[i]->heldout_error - chosen->heldout_error) <
-                       opt.min_sigma * std::sqrt(std::max(1.0, chosen->heldout_error)))
-        d.confounded_with.push_back(sig[i]->name);
+      if (share && ExplainsAsWell(*sig[i], *chosen, opt)) d.confounded_with.push_back(sig[i]->name);
     }
     if (!d.confounded_with.empty()) d.separating_experiment = Cause(chosen->name).separating;
   } else {
