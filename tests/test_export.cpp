@@ -83,17 +83,90 @@ TEST_CASE("validate: the 1 deg target is claimed only with its 95 % bound", "[un
   CHECK(j["residual_liggghts_deg"].get<double>() == Approx(0.5));
   CHECK(j["residual_liggghts_bound_deg"].get<double>() == Approx(2.284).margin(0.002));
   CHECK(j["within_1deg"] == false);  // the mean is within 1 deg, the claim is not shown
-  // Mean 30.5, se 0.0577, photo u 0.05: 2.920 * 0.0764 = 0.223 deg.
+  CHECK(j["bound_dof"] == 2);        // Welch: (1/3 + 0.04)^2 / ((1/3)^2 / 2) = 2.5
+  // Mean 30.5, se 0.0577, photo u 0.05 (a stated u, exact): Welch nu = 6.1 -> 6, t = 1.943:
+  // 1.943 * 0.0764 = 0.148 deg.
   v.angle_liggghts_deg = {30.4, 30.5, 30.6};
   v.angle_measured_u_deg = 0.05;
   j = v.ToJson();
-  CHECK(j["residual_liggghts_bound_deg"].get<double>() == Approx(0.223).margin(0.002));
+  CHECK(j["bound_dof"] == 6);
+  CHECK(j["residual_liggghts_bound_deg"].get<double>() == Approx(0.148).margin(0.002));
   CHECK(j["within_1deg"] == true);
   // One seed has no spread: no bound, no claim.
   v.angle_liggghts_deg = {30.5};
   j = v.ToJson();
   CHECK(j["residual_liggghts_bound_deg"].is_null());
   CHECK(j["within_1deg"] == false);
+}
+
+TEST_CASE("validate: a condition's photos pooled carry the 1 deg claim one photo cannot",
+          "[unit]") {
+  calib::ValidateSummary s;
+  auto photo = [&](const std::string& id, const std::string& condition, double angle, double u,
+                   std::vector<double> liggghts) {
+    calib::HeapValidation v;
+    v.id = id, v.condition = condition;
+    v.angle_measured_deg = angle, v.angle_measured_u_deg = u;
+    v.angle_liggghts_deg = std::move(liggghts);
+    s.heaps.push_back(v);
+  };
+  // Condition a: three photos 30, 31, 32 (se 0.577 > their own u pooled, sqrt(3 * 0.25) / 3 =
+  // 0.289, so the scatter is the u); LIGGGHTS 31 ± 0.115. Welch: nu = 2.16 -> 2, t = 2.920:
+  // 0 + 2.920 * sqrt(0.01333 + 0.3333) = 1.719 deg.
+  photo("heap/a-1", "heap/a-1", 30.0, 0.5, {30.8, 31.0, 31.2});
+  photo("heap/b-1", "heap/b-1", 25.0, 0.4, {25.5, 25.7});
+  photo("heap/a-2", "heap/a-1", 31.0, 0.5, {30.8, 31.0, 31.2});
+  photo("heap/a-3", "heap/a-1", 32.0, 0.5, {30.8, 31.0, 31.2});
+  const auto groups = s.Conditions();
+  REQUIRE(groups.size() == 2);
+  CHECK(groups[0].size() == 3);
+  CHECK(groups[1].size() == 1);
+  json j = s.ToJson();
+  REQUIRE(j["conditions"].size() == 2);
+  const json a = j["conditions"][0];
+  CHECK(a["condition"] == "heap/a-1");
+  CHECK(a["n_photos"] == 3);
+  CHECK(a["angle_measured_deg"].get<double>() == Approx(31.0));
+  CHECK(a["angle_measured_u_deg"].get<double>() == Approx(1 / std::sqrt(3.0)));
+  CHECK(a["angle_measured_u_from"] == "photo scatter");
+  CHECK(a["angle_measured_stated_u_deg"].get<double>() == Approx(0.2887).margin(1e-4));
+  CHECK(a["bound_dof"] == 2);
+  CHECK(a["residual_liggghts_bound_deg"].get<double>() == Approx(1.719).margin(0.002));
+  CHECK(a["within_1deg"] == false);
+  // Condition b, one photo: its stated u 0.4 (exact) beside LIGGGHTS's 2 seeds (se 0.1):
+  // nu = 0.17^2 / 0.01^2 = 289, t = 1.645 + 1.6 / 289: 0.6 + 1.6505 * sqrt(0.17) = 1.281 deg,
+  // the same as that photo's own entry.
+  const json b = j["conditions"][1];
+  CHECK(b["angle_measured_u_from"] == "photos' u");
+  CHECK(b["bound_dof"] == 289);
+  CHECK(b["residual_liggghts_bound_deg"].get<double>() == Approx(1.281).margin(0.002));
+  CHECK(j["heaps"][1]["residual_liggghts_bound_deg"].get<double>() ==
+        Approx(b["residual_liggghts_bound_deg"].get<double>()));
+
+  // Ten photos of 30.9 / 31.1 with u 0.3 each: their own u pooled (0.0949) exceeds the
+  // scatter's se (0.0333), so it is the u, exact; LIGGGHTS 31.4 ± 0.0707 on 5 seeds. Welch:
+  // nu = 0.014^2 / (0.005^2 / 4) = 31.4 -> 31, t = 1.645 + 1.6 / 31 = 1.697:
+  // 0.4 + 1.697 * sqrt(0.014) = 0.601 deg: within 1 deg, where each photo alone
+  // (Welch nu = 0.095^2 / (0.005^2 / 4) = 1444: 0.5 + 1.646 * sqrt(0.095) = 1.007) is not.
+  s.heaps.clear();
+  for (int k = 0; k < 10; ++k)
+    photo(fmt::format("heap/c-{}", k), "heap/c-0", k % 2 ? 31.1 : 30.9, 0.3,
+          {31.2, 31.4, 31.6, 31.3, 31.5});
+  j = s.ToJson();
+  const json c = j["conditions"][0];
+  CHECK(c["angle_measured_u_from"] == "photos' u");
+  CHECK(c["angle_measured_u_deg"].get<double>() == Approx(0.3 / std::sqrt(10.0)));
+  CHECK(c["bound_dof"] == 31);
+  CHECK(c["residual_liggghts_bound_deg"].get<double>() == Approx(0.601).margin(0.002));
+  CHECK(c["within_1deg"] == true);
+  CHECK(j["heaps"][0]["residual_liggghts_bound_deg"].get<double>() == Approx(1.007).margin(0.002));
+  CHECK(j["heaps"][0]["within_1deg"] == false);
+  CHECK(s.BriefReport().find("condition heap/c-0 (10 photos)") != std::string::npos);
+  // One seed: no spread, no bound, no claim.
+  for (auto& v : s.heaps) v.angle_liggghts_deg = {31.4};
+  j = s.ToJson();
+  CHECK(j["conditions"][0]["residual_liggghts_bound_deg"].is_null());
+  CHECK(j["conditions"][0]["within_1deg"] == false);
 }
 
 TEST_CASE("export: --pair arguments", "[unit]") {

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -58,6 +59,23 @@ std::string EngineErrorLine(const fs::path& log) {
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }
 
+// The one-sided 95 % bound of |LIGGGHTS − measured|: |diff| + t₀.₉₅(ν) √(se² + u²), se the
+// standard error of LIGGGHTS's mean of n seeds (n − 1 dof), u the measured angle's with dof_u
+// degrees of freedom (0: a stated u, taken as exact); ν by Welch–Satterthwaite, rounded down.
+struct Bound {
+  double value = NAN;
+  int dof = 0;
+};
+Bound OneSidedBound(double diff, double se, int n, double u, int dof_u) {
+  Bound b;
+  if (n < 2 || !std::isfinite(se) || !std::isfinite(diff)) return b;
+  const double a = se * se, c = u * u;
+  const double den = a * a / (n - 1) + (dof_u > 0 ? c * c / dof_u : 0.0);
+  b.dof = den > 0 ? std::max(1, static_cast<int>(std::floor((a + c) * (a + c) / den))) : 1000;
+  b.value = std::abs(diff) + imaging::StudentT95(b.dof) * std::sqrt(a + c);
+  return b;
+}
+
 }  // namespace
 
 bool ValidateOptions::IsValid(std::string* error) const {
@@ -84,10 +102,7 @@ json HeapValidation::ToJson() const {
   // The 1° target as a demonstrated claim: |LIGGGHTS − measured| plus the one-sided 95 % bound
   // of that difference (the seeds' standard error and the photo's own uncertainty).
   const int n = static_cast<int>(angle_liggghts_deg.size());
-  const double bound = n >= 2 && std::isfinite(l.mean)
-                           ? std::abs(l.mean - angle_measured_deg) +
-                                 imaging::StudentT95(n - 1) * std::hypot(l.se, angle_measured_u_deg)
-                           : NAN;
+  const Bound bound = OneSidedBound(l.mean - angle_measured_deg, l.se, n, angle_measured_u_deg, 0);
   return {{"id", id},
           {"condition", condition},
           {"n_particles", n_particles},
@@ -106,8 +121,9 @@ json HeapValidation::ToJson() const {
           {"residual_ours_deg", Number(o.mean - angle_measured_deg)},
           {"liggghts_minus_ours_deg", Number(d.mean)},
           {"liggghts_minus_ours_se_deg", Number(d.se)},
-          {"residual_liggghts_bound_deg", Number(bound)},
-          {"within_1deg", std::isfinite(bound) && bound <= 1},
+          {"residual_liggghts_bound_deg", Number(bound.value)},
+          {"bound_dof", bound.dof},
+          {"within_1deg", std::isfinite(bound.value) && bound.value <= 1},
           {"profile_rms_mm", Number(p.mean)},
           {"profile_rms_seeds_mm", profile_rms_mm},
           {"n_lost_liggghts", n_lost_liggghts},
@@ -115,11 +131,67 @@ json HeapValidation::ToJson() const {
           {"wall_ours_s", wall_ours_s}};
 }
 
+json ConditionValidationJson(const std::vector<const HeapValidation*>& photos) {
+  if (photos.empty()) return json();
+  const HeapValidation& first = *photos.front();  // the condition's seeds are shared
+  std::vector<double> measured;
+  json ids = json::array();
+  double u2 = 0;
+  for (const auto* v : photos) {
+    measured.push_back(v->angle_measured_deg);
+    ids.push_back(v->id);
+    u2 += v->angle_measured_u_deg * v->angle_measured_u_deg;
+  }
+  const auto n = static_cast<double>(photos.size());
+  const Stats m = StatsOf(measured), l = StatsOf(first.angle_liggghts_deg);
+  const double u_stated = std::sqrt(u2) / n;
+  const bool scatter = std::isfinite(m.se) && m.se > u_stated;
+  const double u_m = scatter ? m.se : u_stated;
+  const int n_l = static_cast<int>(first.angle_liggghts_deg.size());
+  const Bound bound =
+      OneSidedBound(l.mean - m.mean, l.se, n_l, u_m, scatter ? static_cast<int>(n) - 1 : 0);
+  return {{"condition", first.condition},
+          {"photos", ids},
+          {"n_photos", photos.size()},
+          {"seeds", n_l},
+          {"np", first.np},
+          {"n_particles", first.n_particles},
+          {"angle_measured_deg", m.mean},
+          {"angle_measured_u_deg", u_m},
+          {"angle_measured_scatter_se_deg", Number(m.se)},
+          {"angle_measured_stated_u_deg", u_stated},
+          {"angle_measured_u_from", scatter ? "photo scatter" : "photos' u"},
+          {"angle_liggghts_deg", Number(l.mean)},
+          {"angle_liggghts_se_deg", Number(l.se)},
+          {"residual_liggghts_deg", Number(l.mean - m.mean)},
+          {"bound_dof", bound.dof},
+          {"residual_liggghts_bound_deg", Number(bound.value)},
+          {"within_1deg", std::isfinite(bound.value) && bound.value <= 1}};
+}
+
 json ValidateSummary::ToJson() const {
   json h = json::array();
   for (const auto& v : heaps) h.push_back(v.ToJson());
-  return {
-      {"format", "burdencal.validate/1"}, {"heaps", h}, {"skipped", skipped}, {"wall_s", wall_s}};
+  json c = json::array();
+  for (const auto& group : Conditions()) c.push_back(ConditionValidationJson(group));
+  return {{"format", "burdencal.validate/1"},
+          {"heaps", h},
+          {"conditions", c},
+          {"skipped", skipped},
+          {"wall_s", wall_s}};
+}
+
+std::vector<std::vector<const HeapValidation*>> ValidateSummary::Conditions() const {
+  std::vector<std::vector<const HeapValidation*>> out;
+  for (const auto& v : heaps) {
+    auto it = std::find_if(out.begin(), out.end(),
+                           [&](const auto& g) { return g.front()->condition == v.condition; });
+    if (it == out.end())
+      out.push_back({&v});
+    else
+      it->push_back(&v);
+  }
+  return out;
 }
 
 std::string ValidateSummary::BriefReport() const {
@@ -137,6 +209,20 @@ std::string ValidateSummary::BriefReport() const {
         v.angle_liggghts_deg.size(), num("angle_ours_deg"), num("angle_ours_sd_deg"),
         num("profile_rms_mm"), num("residual_liggghts_bound_deg"),
         j["within_1deg"].get<bool>() ? "within 1 deg" : "1 deg not shown");
+  }
+  for (const auto& group : Conditions()) {
+    if (group.size() < 2) continue;  // its one photo's line says it
+    const json c = ConditionValidationJson(group);
+    const auto num = [&](const char* k) {
+      return c[k].is_number() ? fmt::format("{:.2f}", c[k].get<double>()) : std::string("-");
+    };
+    s += fmt::format(
+        "  condition {} ({} photos): measured {} ± {} ({}), LIGGGHTS {} ± {}  |LIGGGHTS − "
+        "measured| + 95 % bound {} deg ({})\n",
+        c["condition"].get<std::string>(), group.size(), num("angle_measured_deg"),
+        num("angle_measured_u_deg"), c["angle_measured_u_from"].get<std::string>(),
+        num("angle_liggghts_deg"), num("angle_liggghts_se_deg"), num("residual_liggghts_bound_deg"),
+        c["within_1deg"].get<bool>() ? "within 1 deg" : "1 deg not shown");
   }
   return s;
 }

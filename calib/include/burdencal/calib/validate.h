@@ -51,12 +51,23 @@ struct HeapValidation {
   nlohmann::json ToJson() const;
 };
 
+// The photos of one condition pooled: the lab's expected angle, which one photo (one heap, one
+// view) fixes only to its own u, against LIGGGHTS's mean over the condition's seeds.
+//   measured: the photos' mean M; its u the larger of their scatter's standard error (n - 1
+//     dof) and √(Σ uᵢ²) / n from the photos' own u (then taken as exact, infinite dof).
+//   bound: |L − M| + t₀.₉₅(ν) · √(se_L² + u_M²), ν by Welch–Satterthwaite (rounded down), the
+//     issue's 1° target shown when bound ≤ 1.
+// Null numbers (and no claim) with fewer than 2 seeds.
+nlohmann::json ConditionValidationJson(const std::vector<const HeapValidation*>& photos);
+
 struct ValidateSummary {
   std::vector<HeapValidation> heaps;
   std::vector<std::string> skipped;  // heap experiments without a count (skip_uncounted)
   double wall_s = 0;
-  nlohmann::json ToJson() const;
+  nlohmann::json ToJson() const;  // heaps, conditions (ConditionValidationJson), ...
   std::string BriefReport() const;
+  // The heaps grouped by condition, in the order of their first photo.
+  std::vector<std::vector<const HeapValidation*>> Conditions() const;
 };
 
 // Validates `card` (completed by PrepareExport) on every heap experiment of `session` whose
