@@ -602,6 +602,14 @@ TEST_CASE("heap porosity in the manifest: read per photo, averaged over a condit
   CHECK(h.porosity_box == 0);
   CHECK(h.porosity == Approx(0.42).margin(1e-12));
   CHECK(h.porosity_u == Approx(std::sqrt((0.01 * 0.01 + 0.02 * 0.02) / 2)).margin(1e-12));
+  // One repeat held out (the diagnosis's folds): its own beakers, or none.
+  const calib::HeapExperiment third = calib::RepeatOf(h, 2), second = calib::RepeatOf(h, 1);
+  CHECK(third.has_porosity);
+  CHECK(third.porosity_repeats == 1);
+  CHECK(third.porosity == Approx(0.44).margin(1e-12));
+  CHECK(third.porosity_u == Approx(0.02).margin(1e-12));
+  CHECK_FALSE(second.has_porosity);
+  CHECK(second.porosity_repeats == 0);
   // Targets are not inputs of a run: the problem (and its database) is the one without them.
   json plain = m;
   for (auto& e : plain["experiments"]) e.erase("porosity");

@@ -171,11 +171,21 @@ HeapExperiment RepeatOf(const HeapExperiment& h, size_t k) {
   r.repeat_angle_deg = {r.angle_deg}, r.repeat_angle_u_deg = {r.angle_u_deg};
   const double v = k < h.repeat_porosity.size() ? h.repeat_porosity[k] : NAN;
   const double u = k < h.repeat_porosity_u.size() ? h.repeat_porosity_u[k] : NAN;
-  r.has_porosity = std::isfinite(v);
-  r.porosity = r.has_porosity ? v : 0, r.porosity_u = r.has_porosity ? u : 0;
-  r.porosity_repeats = r.has_porosity ? 1 : 0;
   r.repeat_porosity = {v}, r.repeat_porosity_u = {u};
+  r.PoolPorosity();
   return r;
+}
+
+void HeapExperiment::PoolPorosity() {
+  double sum = 0, u2 = 0;
+  int n = 0;
+  for (size_t k = 0; k < repeat_porosity.size(); ++k)
+    if (std::isfinite(repeat_porosity[k]))
+      sum += repeat_porosity[k], u2 += repeat_porosity_u[k] * repeat_porosity_u[k], ++n;
+  has_porosity = n > 0;
+  porosity_repeats = n;
+  porosity = n ? sum / n : 0;
+  porosity_u = n ? std::sqrt(u2 / n) : 0;
 }
 
 imaging::HeapSummary MeasureHeapPhoto(HeapExperiment* h) {
@@ -306,19 +316,14 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
         throw InputError(mf, fmt::format("{}.porosity.box differs from that of its repeat '{}' "
                                          "(one condition compares one box)",
                                          at, same->id));
-      const double k = same->porosity_repeats;
-      same->porosity = (same->porosity * k + h.porosity) / (k + 1);
-      same->porosity_u = std::sqrt(
-          (same->porosity_u * same->porosity_u * k + h.porosity_u * h.porosity_u) / (k + 1));
       same->porosity_box = h.porosity_box;
-      same->porosity_repeats += 1;
-      same->has_porosity = true;
     }
     same->repeat_ids.push_back(h.id);
     same->repeat_angle_deg.push_back(h.angle_deg);
     same->repeat_angle_u_deg.push_back(h.angle_u_deg);
     same->repeat_porosity.push_back(h.repeat_porosity[0]);
     same->repeat_porosity_u.push_back(h.repeat_porosity_u[0]);
+    same->PoolPorosity();
   }
 
   // Free parameters.

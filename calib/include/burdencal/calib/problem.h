@@ -60,7 +60,8 @@ struct HeapExperiment {
   // thesis §4.1.2: beakers buried along a bottom line, Eq. 14 by drainage), a second target
   // beside the angle. It is compared with the simulated heap's five bottom boxes (Eq. 15): their
   // mean `porosity_mean` (Fig. 30's average porosity) when `porosity_box` is −1, else box k
-  // (0 at the axis). Over repeats: the mean of those that give it, u their root mean square.
+  // (0 at the axis). Over repeats: the mean of those that give it, u their root mean square
+  // (PoolPorosity derives the four pooled fields from the repeats', so they cannot disagree).
   bool has_porosity = false;
   double porosity = 0, porosity_u = 0;
   int porosity_box = -1;
@@ -68,6 +69,7 @@ struct HeapExperiment {
   // Each photo's beakers (aligned with repeat_ids; NaN where a photo gave none): a diagnosis
   // that holds out one repeat needs the others' own values.
   std::vector<double> repeat_porosity, repeat_porosity_u;
+  void PoolPorosity();
   nlohmann::json ExperimentJson() const;  // geometry and count: part of a run's inputs
 };
 
