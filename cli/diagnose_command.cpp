@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <memory>
 
 #include "burdencal/calib/diagnosis.h"
 #include "burdencal/calib/heap_candidates.h"
@@ -88,8 +89,34 @@ json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int 
 }
 
 namespace {
+// Step 4 of a clip cause on the heaps: its extension rerun in the heaps it acts in (runs in
+// OUT/fit/runs-extension-CAUSE.h5 beside the fit's database). A cause found in the heaps
+// (cohesion, shape) was verified in DEM heaps already.
+void ExtensionOnHeapsStage(const HeapStageContext& heaps, int threads, bool progress,
+                           const std::string& scratch, calib::Diagnosis* d) {
+  if (!heaps.stage || d->cause.empty() || d->cause == "unexplained" || d->cause == "cohesion" ||
+      d->cause == "shape")
+    return;
+  calib::HeapCandidateOptions o;
+  o.fit.budget = heaps.budget, o.fit.threads = threads, o.fit.verify_seeds = heaps.seeds;
+  o.fit.scratch = scratch;
+  if (progress)
+    o.fit.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
+  const fs::path db(heaps.stage->db);
+  try {
+    const json r = calib::ExtensionOnHeaps(heaps.stage->problem, heaps.stage->fit, d->card,
+                                           d->cause, (db.parent_path() / db.stem()).string(), o);
+    if (!r.is_null()) d->verification["heaps"] = r;
+  } catch (const InputError& e) {
+    // A heap rerun that cannot run leaves the clips' verification standing, said so.
+    d->verification["heaps"] = {{"skipped", e.what()}};
+  }
+  fs::remove_all(scratch);
+}
+
 calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string& out, int threads,
-                                  bool progress, const json& fit, const json& heap_candidates) {
+                                  bool progress, const json& fit, const json& heap_candidates,
+                                  const HeapStageContext& heaps) {
   calib::DiagnoseOptions o;
   o.threads = threads;
   o.fit = fit;
@@ -97,7 +124,8 @@ calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string&
   if (progress) o.progress = [](const std::string& line) { std::cerr << line << "\n"; };
   std::string err;
   if (!o.IsValid(&err)) throw InputError("diagnose", err);
-  const calib::Diagnosis d = calib::Diagnose(session, o);
+  calib::Diagnosis d = calib::Diagnose(session, o);
+  ExtensionOnHeapsStage(heaps, threads, progress, (fs::path(out) / ".extension-runs").string(), &d);
   fs::create_directories(out);
   io::WriteJsonAtomic(fs::path(out) / "diagnosis.json", d.ToJson());
   io::WriteJsonAtomic(fs::path(out) / "card.json", d.card);
@@ -108,6 +136,7 @@ calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string&
 // holds heap photos is calibrated first (the fit of `burdencal fit`, reusing the database).
 struct HeapStage {
   json fit = nullptr, candidates = nullptr;
+  std::shared_ptr<FitStageResult> stage;  // null when no heap fit ran
 };
 HeapStage HeapFit(const DiagnoseArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
@@ -124,13 +153,15 @@ HeapStage HeapFit(const DiagnoseArgs& a) {
   try {
     const json measured = imaging::RunSession(a.session);
     const std::string out = (fs::path(a.out) / "fit").string();
-    const FitStageResult r =
-        FitStage(a.session, measured, out, a.db, a.budget, a.threads, a.seeds, !a.quiet);
-    return {r.fit, HeapCandidatesStage(r, out, a.budget, a.threads, a.seeds, !a.quiet,
-                                       a.heap_candidates, a.shape_kinds)};
+    auto r = std::make_shared<FitStageResult>(
+        FitStage(a.session, measured, out, a.db, a.budget, a.threads, a.seeds, !a.quiet));
+    return {r->fit,
+            HeapCandidatesStage(*r, out, a.budget, a.threads, a.seeds, !a.quiet, a.heap_candidates,
+                                a.shape_kinds),
+            r};
   } catch (const InputError& e) {
     if (!a.quiet) std::cerr << "burdencal: heap fit skipped: " << e.what() << "\n";
-    return {{{"error", e.what()}}, nullptr};
+    return {{{"error", e.what()}}, nullptr, nullptr};
   }
 }
 }  // namespace
@@ -138,7 +169,8 @@ HeapStage HeapFit(const DiagnoseArgs& a) {
 void RunDiagnose(const DiagnoseArgs& a) {
   const HeapStage heaps = HeapFit(a);
   const calib::Diagnosis d =
-      DiagnoseAndWrite(a.session, a.out, a.threads, !a.quiet, heaps.fit, heaps.candidates);
+      DiagnoseAndWrite(a.session, a.out, a.threads, !a.quiet, heaps.fit, heaps.candidates,
+                       {heaps.stage.get(), a.budget, a.seeds});
   if (a.json)
     std::cout << d.ToJson().dump(2) << "\n";
   else
@@ -147,10 +179,10 @@ void RunDiagnose(const DiagnoseArgs& a) {
 }
 
 json RunDiagnoseStage(const std::string& session, const std::string& out, int threads,
-                      const json& fit, const json& heap_candidates) {
+                      const json& fit, const json& heap_candidates, const HeapStageContext& heaps) {
   const fs::path dir = fs::path(out) / "diagnosis";
   const calib::Diagnosis d =
-      DiagnoseAndWrite(session, dir.string(), threads, false, fit, heap_candidates);
+      DiagnoseAndWrite(session, dir.string(), threads, false, fit, heap_candidates, heaps);
   std::cout << d.BriefReport();
   return {{"verdict", d.verdict},
           {"cause", d.cause.empty() ? json(nullptr) : json(d.cause)},

@@ -27,12 +27,21 @@ struct DiagnoseArgs {
 CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a);
 void RunDiagnose(const DiagnoseArgs& a);
 
+// What the diagnosis's heap steps need of the fit stage (null stage: no heap calibration ran).
+struct HeapStageContext {
+  const FitStageResult* stage = nullptr;
+  int budget = 40, seeds = 3;
+};
+
 // The diagnosis stage of `burdencal run`: writes OUT/diagnosis/ and returns what results.json
 // records (verdict, cause, confounded_with); prints the verdict. `fit` is the fit stage's
-// fit.json (null: the session has no heap calibration and its heaps are not tested).
+// fit.json (null: the session has no heap calibration and its heaps are not tested). With the
+// fit stage in `heaps`, a clip cause's extension is also rerun on the heaps it acts in (calib's
+// ExtensionOnHeaps, into diagnosis.json's verification.heaps).
 nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& out, int threads,
                                 const nlohmann::json& fit,
-                                const nlohmann::json& heap_candidates = nullptr);
+                                const nlohmann::json& heap_candidates = nullptr,
+                                const HeapStageContext& heaps = {});
 
 // After the heap fit (`fit`, written to `out`): the heap-side candidates (calib's
 // FitHeapCandidates; DEM heaps only when a validating material's heaps fail the heap test), their

@@ -501,7 +501,8 @@ int main(int argc, char** argv) {
                                           *fit, run_out, run_budget, run_threads, run_seeds, true)
                                     : json();
         results["diagnosis"] = burdencal::cli::RunDiagnoseStage(
-            run_session, run_out, run_threads, fit ? fit->fit : json(), candidates);
+            run_session, run_out, run_threads, fit ? fit->fit : json(), candidates,
+            {fit ? &*fit : nullptr, run_budget, run_seeds});
       } catch (const InputError& e) {
         results["diagnosis"] = {{"skipped", e.what()}};
         std::cout << "diagnosis: skipped (" << e.what() << ")\n";

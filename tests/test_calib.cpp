@@ -852,6 +852,22 @@ TEST_CASE(
     }
   }
   CHECK(std::filesystem::exists(out / "diagnosis" / "diagnosis.json"));
+  // The extension on the heaps: mu_k acts in the pellet heap (our DEM, 3 new heaps beside the
+  // fit's database), and sliding friction below sticking lowers it (by about 2.7 deg; the one
+  // photo, made with mu_k = mu_s, cannot reject either card at its sigma of ~1.6 deg).
+  {
+    const json dg = json::parse(test::Slurp(out / "diagnosis" / "diagnosis.json"));
+    const json& eh = dg["verification"]["heaps"];
+    INFO(eh.dump());
+    REQUIRE(eh.contains("changed"));
+    CHECK(eh["changed"].contains("pellet-pellet.kinetic_friction"));
+    CHECK(eh["conditions"] == json::array({"heap/pellet-01"}));
+    CHECK(eh["n_dem_runs"].get<int>() + eh["n_dem_runs_reused"].get<int>() == 3);
+    REQUIRE(eh["photos"].size() == 1);
+    CHECK(eh["photos"][0]["dem_extended_deg"].get<double>() <
+          eh["photos"][0]["dem_base_deg"].get<double>());
+    CHECK(r.out.find("heaps with the extension") != std::string::npos);
+  }
   // Its heap side: every heap photo against our DEM at the fitted card (the sinter fit's
   // verification, the pellet heap's validation), none beyond its noise.
   const json dg = json::parse(test::Slurp(out / "diagnosis" / "diagnosis.json"));

@@ -5,7 +5,11 @@
 #include <filesystem>
 #include <tuple>
 
+#include "burdencal/calib/calibration.h"
 #include "burdencal/calib/diagnosis.h"
+#include "burdencal/calib/heap_candidates.h"
+#include "burdencal/calib/problem.h"
+#include "burdencal/calib/run_database.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/io/atomic_file.h"
 #include "helpers.h"
@@ -594,4 +598,56 @@ TEST_CASE("diagnose: a wrong known mu_r on heaps of two sizes is not named cohes
     if (c["name"] == "cohesion") coh = c;
   REQUIRE(coh["informed"] == true);
   CHECK(coh["significant"] == false);
+}
+
+TEST_CASE(
+    "diagnose: a clip cause's extension is rerun on the heaps it acts in: the tilts' mu_k "
+    "contradicts heaps photographed without it and meets heaps photographed with it",
+    "[physics]") {
+  // Two sessions of six 500-pellet photos (mu_s 0.4, mu_r 0.5 known, so the heaps validate the
+  // card): one made with mu_k = mu_s (the base physics), one with a hidden mu_k of 0.25. The
+  // diagnosis's extended card says the pellets slide at mu_k 0.25 (a tilt would find it); the
+  // heaps rerun with it must contradict the first session's photos (heap test p < 1e-3) and
+  // meet the second's, where the base card is the one they contradict.
+  const json known = {{"pellet-pellet", {{"rolling_friction", 0.5}}}};
+  const json extended = {
+      {"pairs", {{"pellet-pellet", {{"static_friction", 0.4}, {"kinetic_friction", 0.25}}}}},
+      {"provenance",
+       {{"pairs.pellet-pellet.kinetic_friction",
+         {{"source", "diagnosed"}, {"cause", "kinetic_friction"}}},
+        {"pairs.pellet-pellet.static_friction", {{"source", "measured"}}}}}};
+  for (const bool hidden : {false, true}) {
+    INFO((hidden ? "photos with mu_k 0.25" : "photos with mu_k = mu_s"));
+    const json hidden_pairs =
+        hidden ? json{{"pellet-pellet", {{"kinetic_friction", 0.25}}}} : json(nullptr);
+    const auto dir = test::MakeHeapSession(hidden ? "extension-heaps-muk" : "extension-heaps-plain",
+                                           0.5, 6, 500, nullptr, false, hidden_pairs, known);
+    const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+    REQUIRE(p.free.empty());
+    calib::RunDatabase db((dir / "runs.h5").string(), p.Fingerprint());
+    calib::HeapCandidateOptions o;
+    o.fit.threads = 2;
+    o.fit.scratch = (dir / "scratch").string();
+    const json fit = calib::Calibrate(p, db, o.fit).ToJson();
+    const json r =
+        calib::ExtensionOnHeaps(p, fit, extended, "kinetic_friction", (dir / "runs").string(), o);
+    INFO(r.dump(1));
+    REQUIRE(r.is_object());
+    CHECK(r["changed"] == json{{"pellet-pellet.kinetic_friction", 0.25}});
+    CHECK(r["conditions"] == json::array({"heap/p-0"}));  // the six photos are one condition
+    CHECK(r["free"].empty());
+    CHECK(r["n"] == 6);
+    CHECK(r["dof"] == 6);
+    CHECK(r["n_dem_runs"] == 3);
+    CHECK(std::filesystem::exists(dir / "runs-extension-kinetic_friction.h5"));
+    REQUIRE(r["photos"].size() == 6);
+    for (const auto& ph : r["photos"])
+      CHECK(ph["dem_extended_deg"].get<double>() < ph["dem_base_deg"].get<double>());
+    CHECK(r["consistent"] == hidden);
+    CHECK((r["p_base"].get<double>() >= 1e-3) == !hidden);
+    // A card with nothing diagnosed changes no heap: nothing is rerun.
+    CHECK(calib::ExtensionOnHeaps(p, fit, {{"provenance", json::object()}}, "kinetic_friction",
+                                  (dir / "runs").string(), o)
+              .is_null());
+  }
 }

@@ -770,6 +770,27 @@ std::string Diagnosis::BriefReport() const {
                      verification["chi2_extended"].get<double>());
   else if (verification.contains("skipped"))
     s += "  DEM rerun: " + verification["skipped"].get<std::string>() + "\n";
+  if (verification.contains("heaps")) {
+    const json& h = verification["heaps"];
+    if (h.contains("skipped")) {
+      s += "  heaps with the extension: not rerun (" + h["skipped"].get<std::string>() + ")\n";
+    } else if (h.value("n", 0) > 0) {
+      s += fmt::format(
+          "  heaps with the extension ({}): chi2 {:.1f} (base) -> {:.1f} (extended) on {} dof, "
+          "p = {:.2g}: {}\n",
+          h["changed"].dump(), h["chi2_base"].get<double>(), h["chi2_extended"].get<double>(),
+          h["dof"].get<int>(), h["p_extended"].get<double>(),
+          h["consistent"].get<bool>() ? "the heaps do not contradict it"
+                                      : "the heaps contradict it (see verification.heaps)");
+      for (const auto& ph : h["photos"])
+        s += fmt::format(
+            "    {}: photo {:.2f} deg, DEM base {:.2f} (z {:+.1f}), extended {:.2f} "
+            "(z {:+.1f})\n",
+            ph["photo"].get<std::string>(), ph["angle_deg"].get<double>(),
+            ph["dem_base_deg"].get<double>(), ph["z_base"].get<double>(),
+            ph["dem_extended_deg"].get<double>(), ph["z_extended"].get<double>());
+    }
+  }
   return s;
 }
 

@@ -9,6 +9,7 @@
 #include <map>
 #include <set>
 
+#include "burdencal/calib/design.h"
 #include "burdencal/calib/diagnosis.h"
 #include "burdencal/calib/run_database.h"
 #include "burdencal/constants.h"
@@ -359,6 +360,133 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
   }
   if (Has(o.causes, "shape")) ShapeCandidates(p, groups, db_prefix, o, &out);
   return out;
+}
+
+json ExtensionOnHeaps(const CalibrationProblem& p, const json& fit, const json& extended_card,
+                      const std::string& cause, const std::string& db_prefix,
+                      const HeapCandidateOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) throw InputError("heap candidates", err);
+  // The extension's values (those the diagnosis marked `diagnosed`), applied to the problem's
+  // card; the rest of the diagnosis's card is its own re-estimate of the clips, not the fit's.
+  CalibrationProblem v = p;
+  json changed = json::object();
+  std::set<std::string> touched_materials;
+  std::vector<std::pair<std::string, std::string>> touched_pairs;
+  const json provenance = extended_card.value("provenance", json::object());
+  for (const auto& [key, prov] : provenance.items()) {
+    if (!prov.is_object() || prov.value("source", "") != "diagnosed") continue;
+    const auto d1 = key.find('.'), d2 = key.find('.', d1 + 1);
+    if (d1 == std::string::npos || d2 == std::string::npos) continue;
+    const std::string section = key.substr(0, d1), name = key.substr(d1 + 1, d2 - d1 - 1),
+                      field = key.substr(d2 + 1);
+    if ((section != "pairs" && section != "materials") || field.find('.') != std::string::npos)
+      continue;  // a clump's shape is a heap cause's own extension
+    const json value = extended_card[section][name][field];
+    changed[name + "." + field] = value;
+    v.card[section][name][field] = value;
+    if (section == "materials") {
+      touched_materials.insert(name);
+    } else {
+      const auto dash = name.find('-');
+      touched_pairs.emplace_back(name.substr(0, dash), name.substr(dash + 1));
+    }
+  }
+  auto touches = [&](const HeapExperiment& h) {
+    auto of_heap = [&](const std::string& x) { return x == h.material || x == h.surface; };
+    for (const auto& m : touched_materials)
+      if (of_heap(m)) return true;
+    for (const auto& [a, b] : touched_pairs)
+      if (of_heap(a) && of_heap(b)) return true;
+    return false;
+  };
+  v.heaps.clear();
+  for (const auto& h : p.heaps)
+    if (h.measured && h.n_particles > 0 && touches(h)) v.heaps.push_back(h);
+  if (v.heaps.empty()) return nullptr;
+  // The free values that act on those heaps are refitted with the extension; a heap none acts
+  // on validates the extended card.
+  v.free.clear();
+  auto acts_on = [](const FreeParameter& f, const HeapExperiment& h) {
+    auto of_heap = [&](const std::string& x) { return x == h.material || x == h.surface; };
+    return f.aspect ? f.material == h.material : of_heap(f.pair_a) && of_heap(f.pair_b);
+  };
+  for (const auto& f : p.free)
+    for (const auto& h : v.heaps)
+      if (acts_on(f, h)) {
+        v.free.push_back(f);
+        break;
+      }
+  json conditions = json::array(), free = json::array();
+  for (auto& h : v.heaps) {
+    h.fitted = false;
+    for (const auto& f : v.free) h.fitted |= acts_on(f, h);
+    conditions.push_back(h.id);
+  }
+  for (const auto& f : v.free) free.push_back(f.name);
+  const std::string db_path = db_prefix + "-extension-" + cause + ".h5";
+  RunDatabase db(db_path, v.Fingerprint());
+  int new_runs = 0, reused = 0;
+  const FitSummary s =
+      CalibrateVariant(v, db, o.fit, "extension " + cause + ":", &new_runs, &reused);
+  const auto ext_checks = CheckHeaps(s.ToJson(), o.adequacy_p, "extension fit");
+  const auto base_checks = CheckHeaps(fit, o.adequacy_p, "fit.json");
+  json photos = json::array(), porosities = json::array();
+  double chi2_base = 0, chi2_ext = 0;
+  int n = 0;
+  for (const auto& g : ext_checks) {
+    for (const auto& e : g.photos)
+      for (const auto& bg : base_checks)
+        for (const auto& b : bg.photos)
+          if (b.photo == e.photo) {
+            photos.push_back({{"photo", e.photo},
+                              {"condition", e.condition},
+                              {"material", e.material},
+                              {"fitted", e.fitted},
+                              {"angle_deg", e.angle_deg},
+                              {"angle_u_deg", e.angle_u_deg},
+                              {"dem_base_deg", b.dem_angle_deg},
+                              {"z_base", b.z},
+                              {"dem_extended_deg", e.dem_angle_deg},
+                              {"dem_extended_se_deg", e.dem_se_deg},
+                              {"sigma_extended_deg", e.sigma_deg},
+                              {"z_extended", e.z}});
+            chi2_base += b.z * b.z, chi2_ext += e.z * e.z, ++n;
+          }
+    for (const auto& e : g.porosities)
+      for (const auto& bg : base_checks)
+        for (const auto& b : bg.porosities)
+          if (b.condition == e.condition) {
+            porosities.push_back({{"condition", e.condition},
+                                  {"value", e.value},
+                                  {"dem_base", b.dem_mean},
+                                  {"z_base", b.z},
+                                  {"dem_extended", e.dem_mean},
+                                  {"z_extended", e.z}});
+            chi2_base += b.z * b.z, chi2_ext += e.z * e.z, ++n;
+          }
+  }
+  const int dof = std::max(0, n - static_cast<int>(v.free.size()));
+  const double p_base = Chi2UpperTail(chi2_base, dof), p_ext = Chi2UpperTail(chi2_ext, dof);
+  return {{"cause", cause},
+          {"changed", changed},
+          {"conditions", conditions},
+          {"free", free},
+          {"status", s.status},
+          {"message", s.message},
+          {"params", s.params},
+          {"photos", photos},
+          {"porosities", porosities},
+          {"chi2_base", chi2_base},
+          {"chi2_extended", chi2_ext},
+          {"n", n},
+          {"dof", dof},
+          {"p_base", p_base},
+          {"p_extended", p_ext},
+          {"consistent", n > 0 && p_ext >= o.adequacy_p},
+          {"n_dem_runs", new_runs},
+          {"n_dem_runs_reused", reused},
+          {"db", db_path}};
 }
 
 }  // namespace burdencal::calib

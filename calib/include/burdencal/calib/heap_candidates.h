@@ -73,4 +73,23 @@ double CohesionBondScale(const sim::Material& material, double diameter_m);
 nlohmann::json FitHeapCandidates(const CalibrationProblem& problem, const nlohmann::json& fit,
                                  const std::string& db_prefix, const HeapCandidateOptions& options);
 
+// Step 4 of a clip cause on the heaps: an extension found in the clips (μk from tilts, e(v) from
+// drops, drag, rolling damping) acts in every heap of its pair's materials too, and a card that
+// meets the clips but misses the heaps is no better card. The extension's values (those
+// `extended_card`, the diagnosis's card, marks `diagnosed` in its provenance) are applied to the
+// problem; the heaps they touch are rerun by the heap calibration (their free values refitted
+// where they act, else the card validated, `verify_seeds` DEM heaps each) into the run database
+// DB_PREFIX-extension-CAUSE.h5, and the heap test (CheckHeaps) compares them photo by photo and
+// beaker by beaker with the base's (`fit`, the session's fit.json):
+//   {cause, changed: {"PAIR.field" | "MATERIAL.field": value}, conditions, free, status, params,
+//    photos: [{photo, condition, material, fitted, angle_deg, angle_u_deg, dem_base_deg, z_base,
+//              dem_extended_deg, dem_extended_se_deg, sigma_extended_deg, z_extended}],
+//    porosities: [{condition, value, dem_base, z_base, dem_extended, z_extended}],
+//    chi2_base, chi2_extended, n, dof (n less the refitted values), p_base, p_extended,
+//    consistent (p_extended >= adequacy_p), n_dem_runs, n_dem_runs_reused, db}
+// Null when the extension changes no simulated heap's card.
+nlohmann::json ExtensionOnHeaps(const CalibrationProblem& problem, const nlohmann::json& fit,
+                                const nlohmann::json& extended_card, const std::string& cause,
+                                const std::string& db_prefix, const HeapCandidateOptions& options);
+
 }  // namespace burdencal::calib
