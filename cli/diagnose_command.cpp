@@ -90,13 +90,11 @@ json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int 
 
 namespace {
 // Step 4 of a clip cause on the heaps: its extension rerun in the heaps it acts in (runs in
-// OUT/fit/runs-extension-CAUSE.h5 beside the fit's database). A cause found in the heaps
-// (cohesion, shape) was verified in DEM heaps already.
+// OUT/fit/runs-extension-CAUSE.h5 beside the fit's database; calib's ExtensionOnHeaps leaves
+// heap causes, verified in DEM heaps already, alone).
 void ExtensionOnHeapsStage(const HeapStageContext& heaps, int threads, bool progress,
                            const std::string& scratch, calib::Diagnosis* d) {
-  if (!heaps.stage || d->cause.empty() || d->cause == "unexplained" || d->cause == "cohesion" ||
-      d->cause == "shape")
-    return;
+  if (!heaps.stage) return;
   calib::HeapCandidateOptions o;
   o.fit.budget = heaps.budget, o.fit.threads = threads, o.fit.verify_seeds = heaps.seeds;
   o.fit.scratch = scratch;

@@ -645,6 +645,9 @@ TEST_CASE(
       CHECK(ph["dem_extended_deg"].get<double>() < ph["dem_base_deg"].get<double>());
     CHECK(r["consistent"] == hidden);
     CHECK((r["p_base"].get<double>() >= 1e-3) == !hidden);
+    // A heap cause's values were fitted in DEM heaps already: nothing is rerun.
+    CHECK(calib::ExtensionOnHeaps(p, fit, extended, "cohesion", (dir / "runs").string(), o)
+              .is_null());
     // A card with nothing diagnosed changes no heap: nothing is rerun.
     CHECK(calib::ExtensionOnHeaps(p, fit, {{"provenance", json::object()}}, "kinetic_friction",
                                   (dir / "runs").string(), o)

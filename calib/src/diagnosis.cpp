@@ -97,11 +97,22 @@ const CauseInfo& Cause(const std::string& name) {
   throw std::logic_error("unknown cause " + name);
 }
 
+}  // namespace
+
+const std::vector<std::string>& HeapCauses() {
+  static const std::vector<std::string> c = {"cohesion", "shape", "size_distribution",
+                                             "wall_friction"};
+  return c;
+}
+bool IsHeapCause(const std::string& name) {
+  return std::find(HeapCauses().begin(), HeapCauses().end(), name) != HeapCauses().end();
+}
+
+namespace {
 // What would inform the heap-side causes, for a heap the base model cannot reproduce.
 std::string HeapCausesNeed() {
   std::vector<std::string> v;
-  for (const char* c : {"cohesion", "shape", "size_distribution", "wall_friction"})
-    v.push_back(fmt::format("{} ({})", Cause(c).separating, c));
+  for (const auto& c : HeapCauses()) v.push_back(fmt::format("{} ({})", Cause(c).separating, c));
   return fmt::format("{}", fmt::join(v, "; "));
 }
 
@@ -1005,10 +1016,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
     }
     d.candidates.push_back(best);
   }
-  for (const char* heap_cause : {"cohesion", "shape", "size_distribution", "wall_friction"}) {
+  for (const std::string& heap_cause : HeapCauses()) {
     Candidate c;
     c.name = heap_cause;
-    const bool built = std::string(heap_cause) == "cohesion" || std::string(heap_cause) == "shape";
+    const bool built = heap_cause == "cohesion" || heap_cause == "shape";
     c.reason = built ? fmt::format(
                            "needs {}; not tried: no heap the base model fails on informs "
                            "it, or diagnose --heap-candidates left it out",
@@ -1018,10 +1029,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                            "extension) is not built yet",
                            Cause(heap_cause).needs);
     // Beakers the DEM misses are the evidence the packing causes need: say so, with the miss.
-    const std::string packing =
-        std::string(heap_cause) == "shape"               ? "a cone or cylinder clump's aspect"
-        : std::string(heap_cause) == "size_distribution" ? "a width of the size distribution"
-                                                         : "";
+    const std::string packing = heap_cause == "shape" ? "a cone or cylinder clump's aspect"
+                                : heap_cause == "size_distribution"
+                                    ? "a width of the size distribution"
+                                    : "";
     if (!packing.empty())
       for (const auto& g : heap_checks)
         for (const auto& pc : g.porosities)

@@ -77,6 +77,15 @@ json PorositiesOf(const std::vector<HeapGroupCheck>& groups, const std::string& 
   return ChecksOf(groups, group, &HeapGroupCheck::porosities, only);
 }
 
+// Whether material `m` is one of heap h's two (its particles' or its table's).
+bool OfHeap(const HeapExperiment& h, const std::string& m) {
+  return m == h.material || m == h.surface;
+}
+// Whether the pair value f acts in heap h: both of its materials are the heap's.
+bool ActsOnPair(const FreeParameter& f, const HeapExperiment& h) {
+  return OfHeap(h, f.pair_a) && OfHeap(h, f.pair_b);
+}
+
 // Fits a candidate's variant problem `v` (its `fitted` flags set): the budget is per heap
 // condition fitted, so a fit on every fold has as many per condition as those that leave one
 // out; progress lines carry `label`; the DEM runs are counted into `new_runs` and `reused`.
@@ -132,8 +141,7 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
     base.free.clear();
     for (const auto& f : p.free)
       for (const auto& h : base.heaps) {
-        auto of_heap = [&](const std::string& x) { return x == h.material || x == h.surface; };
-        if (!f.aspect && of_heap(f.pair_a) && of_heap(f.pair_b)) {
+        if (!f.aspect && ActsOnPair(f, h)) {
           base.free.push_back(f);
           break;
         }
@@ -367,6 +375,9 @@ json ExtensionOnHeaps(const CalibrationProblem& p, const json& fit, const json& 
                       const HeapCandidateOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) throw InputError("heap candidates", err);
+  // A heap cause was fitted and verified in DEM heaps already (its `diagnosed` values are the
+  // clump's or the cohesion's fit, not an extension of the spheres' card).
+  if (cause.empty() || cause == "unexplained" || IsHeapCause(cause)) return nullptr;
   // The extension's values (those the diagnosis marked `diagnosed`), applied to the problem's
   // card; the rest of the diagnosis's card is its own re-estimate of the clips, not the fit's.
   CalibrationProblem v = p;
@@ -393,11 +404,10 @@ json ExtensionOnHeaps(const CalibrationProblem& p, const json& fit, const json& 
     }
   }
   auto touches = [&](const HeapExperiment& h) {
-    auto of_heap = [&](const std::string& x) { return x == h.material || x == h.surface; };
     for (const auto& m : touched_materials)
-      if (of_heap(m)) return true;
+      if (OfHeap(h, m)) return true;
     for (const auto& [a, b] : touched_pairs)
-      if (of_heap(a) && of_heap(b)) return true;
+      if (OfHeap(h, a) && OfHeap(h, b)) return true;
     return false;
   };
   v.heaps.clear();
@@ -408,8 +418,7 @@ json ExtensionOnHeaps(const CalibrationProblem& p, const json& fit, const json& 
   // on validates the extended card.
   v.free.clear();
   auto acts_on = [](const FreeParameter& f, const HeapExperiment& h) {
-    auto of_heap = [&](const std::string& x) { return x == h.material || x == h.surface; };
-    return f.aspect ? f.material == h.material : of_heap(f.pair_a) && of_heap(f.pair_b);
+    return f.aspect ? f.material == h.material : ActsOnPair(f, h);
   };
   for (const auto& f : p.free)
     for (const auto& h : v.heaps)
@@ -431,40 +440,47 @@ json ExtensionOnHeaps(const CalibrationProblem& p, const json& fit, const json& 
       CalibrateVariant(v, db, o.fit, "extension " + cause + ":", &new_runs, &reused);
   const auto ext_checks = CheckHeaps(s.ToJson(), o.adequacy_p, "extension fit");
   const auto base_checks = CheckHeaps(fit, o.adequacy_p, "fit.json");
+  // The base's checks by photo and by condition, each extended check against its own.
+  std::map<std::string, const HeapPhotoCheck*> base_photo;
+  std::map<std::string, const HeapPorosityCheck*> base_porosity;
+  for (const auto& g : base_checks) {
+    for (const auto& b : g.photos) base_photo[b.photo] = &b;
+    for (const auto& b : g.porosities) base_porosity[b.condition] = &b;
+  }
   json photos = json::array(), porosities = json::array();
   double chi2_base = 0, chi2_ext = 0;
   int n = 0;
   for (const auto& g : ext_checks) {
-    for (const auto& e : g.photos)
-      for (const auto& bg : base_checks)
-        for (const auto& b : bg.photos)
-          if (b.photo == e.photo) {
-            photos.push_back({{"photo", e.photo},
-                              {"condition", e.condition},
-                              {"material", e.material},
-                              {"fitted", e.fitted},
-                              {"angle_deg", e.angle_deg},
-                              {"angle_u_deg", e.angle_u_deg},
-                              {"dem_base_deg", b.dem_angle_deg},
-                              {"z_base", b.z},
-                              {"dem_extended_deg", e.dem_angle_deg},
-                              {"dem_extended_se_deg", e.dem_se_deg},
-                              {"sigma_extended_deg", e.sigma_deg},
-                              {"z_extended", e.z}});
-            chi2_base += b.z * b.z, chi2_ext += e.z * e.z, ++n;
-          }
-    for (const auto& e : g.porosities)
-      for (const auto& bg : base_checks)
-        for (const auto& b : bg.porosities)
-          if (b.condition == e.condition) {
-            porosities.push_back({{"condition", e.condition},
-                                  {"value", e.value},
-                                  {"dem_base", b.dem_mean},
-                                  {"z_base", b.z},
-                                  {"dem_extended", e.dem_mean},
-                                  {"z_extended", e.z}});
-            chi2_base += b.z * b.z, chi2_ext += e.z * e.z, ++n;
-          }
+    for (const auto& e : g.photos) {
+      const auto it = base_photo.find(e.photo);
+      if (it == base_photo.end()) continue;
+      const HeapPhotoCheck& b = *it->second;
+      photos.push_back({{"photo", e.photo},
+                        {"condition", e.condition},
+                        {"material", e.material},
+                        {"fitted", e.fitted},
+                        {"angle_deg", e.angle_deg},
+                        {"angle_u_deg", e.angle_u_deg},
+                        {"dem_base_deg", b.dem_angle_deg},
+                        {"z_base", b.z},
+                        {"dem_extended_deg", e.dem_angle_deg},
+                        {"dem_extended_se_deg", e.dem_se_deg},
+                        {"sigma_extended_deg", e.sigma_deg},
+                        {"z_extended", e.z}});
+      chi2_base += b.z * b.z, chi2_ext += e.z * e.z, ++n;
+    }
+    for (const auto& e : g.porosities) {
+      const auto it = base_porosity.find(e.condition);
+      if (it == base_porosity.end()) continue;
+      const HeapPorosityCheck& b = *it->second;
+      porosities.push_back({{"condition", e.condition},
+                            {"value", e.value},
+                            {"dem_base", b.dem_mean},
+                            {"z_base", b.z},
+                            {"dem_extended", e.dem_mean},
+                            {"z_extended", e.z}});
+      chi2_base += b.z * b.z, chi2_ext += e.z * e.z, ++n;
+    }
   }
   const int dof = std::max(0, n - static_cast<int>(v.free.size()));
   const double p_base = Chi2UpperTail(chi2_base, dof), p_ext = Chi2UpperTail(chi2_ext, dof);

@@ -145,6 +145,11 @@ std::vector<HeapGroupCheck> CheckHeaps(const nlohmann::json& fit, double adequac
 // A heap-side candidate (an entry of FitHeapCandidates, heap_candidates.h) judged by the
 // diagnosis's held-out rule: `cohesion` photo by photo against the card, `shape` fold by fold
 // (a held-out heap's angles and beakers) against the spheres fitted without it.
+// The causes only DEM heaps can test (cohesion, shape, size_distribution, wall_friction), in the
+// order the diagnosis lists them; the others are the clips' causes.
+const std::vector<std::string>& HeapCauses();
+bool IsHeapCause(const std::string& name);
+
 Candidate JudgeHeapCandidate(const nlohmann::json& entry, const DiagnoseOptions& options);
 
 // A shape tried as several clump kinds of one material: `chosen` (the kind of largest held-out

@@ -87,7 +87,8 @@ nlohmann::json FitHeapCandidates(const CalibrationProblem& problem, const nlohma
 //    porosities: [{condition, value, dem_base, z_base, dem_extended, z_extended}],
 //    chi2_base, chi2_extended, n, dof (n less the refitted values), p_base, p_extended,
 //    consistent (p_extended >= adequacy_p), n_dem_runs, n_dem_runs_reused, db}
-// Null when the extension changes no simulated heap's card.
+// Null for a heap cause (IsHeapCause: verified in DEM heaps already), for no cause or
+// `unexplained`, and when the extension changes no simulated heap's card.
 nlohmann::json ExtensionOnHeaps(const CalibrationProblem& problem, const nlohmann::json& fit,
                                 const nlohmann::json& extended_card, const std::string& cause,
                                 const std::string& db_prefix, const HeapCandidateOptions& options);
