@@ -13,6 +13,7 @@ add_library(burdencal_calib
   src/furnace_deck.cpp
   src/diagnosis.cpp
   src/heap_candidates.cpp
+  src/shape_kind.cpp
 )
 target_include_directories(burdencal_calib PUBLIC include)
 target_link_libraries(burdencal_calib PUBLIC burdencal_sim burdencal_imaging burdencal_datasets

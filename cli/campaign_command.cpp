@@ -98,6 +98,11 @@ int RunCampaign(const CampaignArgs& a) {
     const json measured = imaging::RunSession(a.session);
     const calib::CalibrationProblem p = calib::LoadProblem(a.session, measured["card"]);
     if (p.free.empty()) throw InputError(p.manifest, "nothing is free: no campaign to run");
+    if (p.kind_choice)
+      throw InputError(p.manifest,
+                       fmt::format("fit.free '{}': a campaign runs one kind's design; fix the "
+                                   "kind in materials (or fit the kinds with burdencal fit)",
+                                   p.kind_choice->name));
     calib::RunDatabase db(a.db, p.Fingerprint());
     std::vector<calib::CampaignTask> todo;
     const auto tasks = calib::CampaignDesign(p, a.design);

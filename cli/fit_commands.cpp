@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "burdencal/calib/calibration.h"
+#include "burdencal/calib/shape_kind.h"
 #include "burdencal/imaging/session.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
@@ -82,8 +83,17 @@ FitStageResult FitStage(const std::string& session, const json& measured, const 
   if (progress)
     o.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
   fs::create_directories(out);
-  FitStageResult r{calib::Calibrate(problem, db, o), json(), problem, db_path};
-  r.fit = r.summary.ToJson();
+  FitStageResult r;
+  r.db = db_path;
+  if (problem.kind_choice) {
+    calib::ShapeKindFit k = calib::CalibrateShapeKinds(problem, db, o);
+    r.summary = std::move(k.summary), r.problem = std::move(k.problem);
+    r.fit = r.summary.ToJson();
+    r.fit["shape_kind"] = k.choice;
+  } else {
+    r.summary = calib::Calibrate(problem, db, o), r.problem = problem;
+    r.fit = r.summary.ToJson();
+  }
   r.fit["session"] = session;
   r.fit["db"] = db_path;
   r.fit["problem"] = problem.Fingerprint();
@@ -98,6 +108,24 @@ FitStageResult FitStage(const std::string& session, const json& measured, const 
   return r;
 }
 
+std::string KindReport(const json& fit) {
+  if (!fit.contains("shape_kind")) return "";
+  const json& c = fit["shape_kind"];
+  std::string s =
+      fmt::format("  {:<34} {}{}\n", c["name"].get<std::string>(), c["value"].get<std::string>(),
+                  c["ambiguous"].get<bool>() ? " (ambiguous)" : "");
+  for (const auto& [kind, k] : c["kinds"].items())
+    s += fmt::format(
+        "    {:<10} {:<14} heap test chi2 {:7.2f} on {} photos and beakers, {} free, "
+        "{}{}\n",
+        kind, k["status"].get<std::string>(), k["chi2"].get<double>(), k["n"].get<int>(),
+        k["k"].get<int>(),
+        k["delta_bic"].is_number() ? fmt::format("delta BIC {:+.2f}", k["delta_bic"].get<double>())
+                                   : std::string("undecided"),
+        k["rejected"].get<bool>() ? ", rejected" : "");
+  return s;
+}
+
 int RunFit(const FitArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
   const json measured = imaging::RunSession(a.session);
@@ -105,8 +133,8 @@ int RunFit(const FitArgs& a) {
   if (a.json)
     std::cout << r.fit.dump(2) << "\n";
   else
-    std::cout << r.summary.BriefReport() << "wrote " << (fs::path(a.out) / "card.json").string()
-              << " and fit.json\n";
+    std::cout << r.summary.BriefReport() << KindReport(r.fit) << "wrote "
+              << (fs::path(a.out) / "card.json").string() << " and fit.json\n";
   return r.summary.ExitCode();
 }
 

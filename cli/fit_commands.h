@@ -30,7 +30,9 @@ struct FitStageResult {
 FitStageResult FitStage(const std::string& session, const nlohmann::json& measured,
                         const std::string& out, const std::string& db, int budget, int threads,
                         int seeds, bool progress = true);
-// Returns the exit code: 0 converged | ambiguous, 3 budget_spent, 4 failed.
+// The lines of a free shape kind (fit.json's shape_kind), empty without one.
+std::string KindReport(const nlohmann::json& fit);
+// Returns the exit code: 0 converged | ambiguous, 3 budget_spent, 4 failed, 5 mismatch.
 int RunFit(const FitArgs& a);
 
 struct RunsArgs {

@@ -485,7 +485,7 @@ int main(int argc, char** argv) {
                                  "angle_of_repose", c["value"].get<double>(), c["u"].get<double>(),
                                  c["n"].get<int>());
       if (fit) {
-        std::cout << fit->summary.BriefReport();
+        std::cout << fit->summary.BriefReport() << burdencal::cli::KindReport(fit->fit);
         for (const auto& [id, v] : fit->summary.validation.items())
           if (v.contains("angle_deg_mean"))
             std::cout << fmt::format(

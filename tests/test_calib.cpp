@@ -18,6 +18,7 @@
 #include "burdencal/calib/design.h"
 #include "burdencal/calib/gaussian_process.h"
 #include "burdencal/calib/run_database.h"
+#include "burdencal/calib/shape_kind.h"
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/sim/liggghts.h"
 #include "helpers.h"
@@ -96,6 +97,65 @@ TEST_CASE("bracketing: the fit asks for runs on each side of its optimum that no
   CHECK(b[0].isApprox(Eigen::Vector2d(0.45, 0.5)));
   CHECK(b[1].isApprox(Eigen::Vector2d(0.55, 0.5)));
   CHECK(b[2].isApprox(Eigen::Vector2d(0.5, 0.55)));
+}
+
+TEST_CASE("shape kind: the least BIC of the heap tests, ties ambiguous, a rejected best a mismatch",
+          "[unit]") {
+  // BIC = chi2 + k ln n; by hand: cone 0.66 + ln 3 = 1.7586, spheres 105.0 (k 0).
+  auto score = [](const std::string& kind, double chi2, int n, int k) {
+    calib::KindScore s;
+    s.kind = kind, s.chi2 = chi2, s.n = n, s.k = k;
+    return s;
+  };
+  {
+    std::vector<calib::KindScore> v = {score("sphere", 105.0, 3, 0), score("cone", 0.66, 3, 1)};
+    const auto d = calib::DecideShapeKind(&v, 1e-3);
+    CHECK(d.decided);
+    CHECK(d.best == 1);
+    CHECK(d.tied.empty());
+    CHECK_FALSE(d.mismatch);
+    CHECK(v[1].bic == Approx(0.66 + std::log(3.0)).epsilon(1e-12));
+    CHECK(v[0].delta_bic == Approx(105.0 - 0.66 - std::log(3.0)).epsilon(1e-12));
+    CHECK(v[0].rejected);  // chi2 105 on 3 dof
+    CHECK_FALSE(v[1].rejected);
+    CHECK(v[0].p == Approx(calib::Chi2UpperTail(105.0, 3)).epsilon(1e-12));
+  }
+  {
+    // Two angles, no beakers: the sphere's mu_r and the cone's aspect both meet them; the
+    // cone's extra value costs ln 2 = 0.693, so the spheres win by 0.19: a tie.
+    std::vector<calib::KindScore> v = {score("sphere", 1.0, 2, 1), score("cone", 0.5, 2, 2),
+                                       score("cylinder", 6.0, 2, 2)};
+    const auto d = calib::DecideShapeKind(&v, 1e-3);
+    CHECK(d.best == 0);  // 1 + ln 2 = 1.693 against 0.5 + 2 ln 2 = 1.886 and 6 + 2 ln 2
+    CHECK(d.tied == std::vector<std::string>{"cone"});
+    CHECK(v[1].delta_bic == Approx(std::log(2.0) - 0.5).epsilon(1e-12));
+    CHECK(v[2].delta_bic == Approx(5.0 + std::log(2.0)).epsilon(1e-12));
+    CHECK_FALSE(d.mismatch);
+    CHECK(v[1].p == 1);  // no dof left
+  }
+  {
+    // Every kind misses: the best (the cone, 30 + ln 3) fails its test, p = e^-15 on 2 dof.
+    std::vector<calib::KindScore> v = {score("sphere", 40.0, 3, 0), score("cone", 30.0, 3, 1)};
+    const auto d = calib::DecideShapeKind(&v, 1e-3);
+    CHECK(d.best == 1);
+    CHECK(d.mismatch);
+    CHECK(v[1].p == Approx(std::exp(-15.0)).epsilon(1e-6));
+  }
+  {
+    // A kind whose test saw fewer photos (a fit that never verified one heap) is undecided,
+    // however small its chi2; with no kind tested at all nothing is decided.
+    std::vector<calib::KindScore> v = {score("sphere", 5.0, 3, 0), score("cone", 0.1, 2, 1)};
+    const auto d = calib::DecideShapeKind(&v, 1e-3);
+    CHECK(d.best == 0);
+    CHECK(v[0].decided);
+    CHECK_FALSE(v[1].decided);
+    CHECK(d.tied.empty());
+    std::vector<calib::KindScore> none = {score("sphere", 0, 0, 0), score("cone", 0, 0, 1)};
+    const auto e = calib::DecideShapeKind(&none, 1e-3);
+    CHECK_FALSE(e.decided);
+    CHECK(e.best == 0);
+    CHECK_FALSE(e.mismatch);
+  }
 }
 
 TEST_CASE("fit options: defaults valid, each bad value named", "[unit]") {
@@ -185,7 +245,9 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // parameter, in [0.45, 1] (kAspect); or it and the pellet-pellet rolling friction, in [0.1, 0.8]
 // (kAspectAndMuR); or the manifest says spheres of 14 mm, the thesis's proxy, and the rolling
 // friction alone is free, in [0.05, 0.8] (kSphereProxy).
-enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy };
+// kKind frees the kind too (pellet.shape.kind among sphere and cone, beside the aspect); its
+// cone is then the kAspect problem exactly, run for run.
+enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy, kKind };
 constexpr double kBeakerU = 0.005;
 // `burdencal diagnose` of the session in `dir` into dir/diag with `args` (exit 0 required): its
 // diagnosis.json.
@@ -256,6 +318,10 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
       {"known", {{"pellet-pellet", pair}, {"pellet-steel", pair}}},
       {"fit", fit == ConeFit::kAspect ? json{{"free", {"pellet.shape.aspect"}},
                                              {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
+              : fit == ConeFit::kKind
+                  ? json{{"free", {"pellet.shape.kind", "pellet.shape.aspect"}},
+                         {"choices", {{"pellet.shape.kind", {"sphere", "cone"}}}},
+                         {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
               : fit == ConeFit::kAspectAndMuR
                   ? json{{"free", {"pellet.shape.aspect", "pellet-pellet.rolling_friction"}},
                          {"bounds",
@@ -327,37 +393,70 @@ TEST_CASE("cross-engine: heaps built by LIGGGHTS at a hidden mu_r, fitted with o
 }
 
 TEST_CASE(
-    "shape fit identity: a cone's hidden aspect recovered from its heaps' angle and "
-    "bottom porosity",
+    "shape fit identity: a free kind chooses the cone over spheres and recovers its hidden "
+    "aspect from the heaps' angle and bottom porosity",
     "[physics]") {
   // Two photos and beaker porosities (the axis box) of 500-cone heaps at aspect 0.6, the
-  // beakers read with a lab's error (sd 0.005). The angle hardly moves with the aspect
-  // (docs/heap-trends.md, "Cone aspect"), the porosity does: the fit must take the aspect from
-  // the porosity. The claim: |fit − 0.6| + 1.645 u <= 0.15, the verification's porosity within
-  // its tolerance, at most 30 DEM runs. Fitted on the angle alone the same photos gave
-  // 0.64 ± 0.43 (docs/cli.md, "A shape from the porosity"). (Before the fit measured the
-  // porosity's seed noise on six repeats and took the GPs' own noise when larger, these
-  // beakers ended budget_spent at 0.469 ± 0.010: issue #11.)
+  // beakers read with a lab's error (sd 0.005), fitted by `burdencal fit` with the kind free
+  // among sphere and cone and the aspect free in [0.45, 1] (mu_r known). Each kind is fitted
+  // apart: the spheres have nothing free and are validated, the cone's fit is the aspect
+  // identity. The angle hardly moves with the aspect (docs/heap-trends.md, "Cone aspect"), the
+  // porosity does: the fit must take the aspect from the porosity. The claims: the cone chosen
+  // by a BIC lead of 2 or more, the spheres rejected by their heap test; the aspect
+  // |fit − 0.6| + 1.645 u <= 0.15, the verification's porosity within its tolerance, at most
+  // 30 DEM runs for the cone. Fitted on the angle alone the same photos gave 0.64 ± 0.43
+  // (docs/cli.md, "A shape from the porosity"). (Before the fit measured the porosity's seed
+  // noise on six repeats and took the GPs' own noise when larger, these beakers ended
+  // budget_spent at 0.469 ± 0.010: issue #11.)
   const int n = 500;
-  const auto dir = MakeConeHeapSession("fit-cone-aspect", 0.6, 2, n, 0, ConeFit::kAspect, true);
+  const auto dir = MakeConeHeapSession("fit-cone-kind", 0.6, 2, n, 0, ConeFit::kKind, true);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   REQUIRE(p.heaps.size() == 1);
   REQUIRE(p.heaps[0].has_porosity);
-  const calib::FitSummary s = FitSession(dir, 30);
-  INFO(s.ToJson().dump(1));
-  CHECK(s.status == "converged");
-  const double a = s.params["pellet.shape.aspect"]["value"];
-  const double u = s.params["pellet.shape.aspect"]["u"];
-  UNSCOPED_INFO("cone aspect identity at 0.6: " << a << " +- " << u << " in " << s.n_dem_runs
+  REQUIRE(p.kind_choice.has_value());
+  CHECK(p.kind_choice->kinds == std::vector<std::string>{"sphere", "cone"});
+  // The cone is the aspect-only problem exactly; the spheres have nothing free.
+  REQUIRE(p.WithShapeKind("cone").free.size() == 1);
+  CHECK(p.WithShapeKind("cone").free[0].name == "pellet.shape.aspect");
+  CHECK(p.WithShapeKind("cone").card["materials"]["pellet"]["shape"]["kind"] == "cone");
+  CHECK(p.WithShapeKind("sphere").free.empty());
+  CHECK(p.WithShapeKind("sphere").heaps[0].fitted == false);
+  const auto r = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
+                              " --budget 30 --threads 2");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json f = json::parse(test::Slurp(dir / "out" / "fit.json"));
+  const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
+  INFO(f.dump(1));
+  const json& k = f["shape_kind"];
+  CHECK(k["value"] == "cone");
+  CHECK(k["ambiguous"] == false);
+  CHECK(k["kinds"]["sphere"]["rejected"] == true);
+  CHECK(k["kinds"]["sphere"]["k"] == 0);
+  CHECK(k["kinds"]["cone"]["k"] == 1);
+  CHECK(k["kinds"]["cone"]["n"] == 3);  // two photos and one condition's beakers
+  CHECK(k["kinds"]["sphere"]["delta_bic"].get<double>() >= 2);
+  CHECK(k["kinds"]["cone"]["delta_bic"] == 0);
+  UNSCOPED_INFO("kind free: spheres chi2 " << k["kinds"]["sphere"]["chi2"] << " (p "
+                                           << k["kinds"]["sphere"]["p"] << "), cone chi2 "
+                                           << k["kinds"]["cone"]["chi2"] << ", delta BIC "
+                                           << k["kinds"]["sphere"]["delta_bic"]);
+  CHECK(r.out.find("pellet.shape.kind") != std::string::npos);
+  CHECK(f["status"] == "converged");
+  const double a = f["params"]["pellet.shape.aspect"]["value"];
+  const double u = f["params"]["pellet.shape.aspect"]["u"];
+  const int cone_runs = k["kinds"]["cone"]["n_dem_runs"];
+  UNSCOPED_INFO("cone aspect identity at 0.6: " << a << " +- " << u << " in " << cone_runs
                                                 << " DEM runs");
   CHECK(std::abs(a - 0.6) + 1.645 * u <= 0.15);
-  CHECK(s.n_dem_runs <= 30);
-  const json& v = s.verified["heap/cone-0"];
+  CHECK(cone_runs <= 30);
+  CHECK(f["n_dem_runs"].get<int>() == cone_runs + k["kinds"]["sphere"]["n_dem_runs"].get<int>());
+  const json& v = f["verified"]["heap/cone-0"];
   REQUIRE(v.contains("porosity_mean"));
   CHECK(std::abs(v["porosity_residual"].get<double>()) <= v["porosity_tolerance"].get<double>());
   // The verification's tolerances count the targets' own noise (the two photos' angle u and
   // the beakers' u, each with at least a heap's seed noise), not the DEM's se alone.
-  const json& t = s.targets["heap/cone-0"];
+  const json& t = f["targets"]["heap/cone-0"];
   const double se = v["angle_deg_se"], tsd = v["target_sd_deg"];
   CHECK(tsd >= t["angle_u_deg"].get<double>() / std::sqrt(2.0));
   CHECK(v["tolerance_deg"].get<double>() ==
@@ -368,12 +467,21 @@ TEST_CASE(
         Approx(std::max(0.01, 2 * std::sqrt(pse * pse + psd * psd))).epsilon(1e-12));
   // The porosity's seed noise from six repeats at the centre (5 dof), not three (2, and 2 more
   // per verification).
-  CHECK(s.surrogate["heaps"]["heap/cone-0"]["porosity"]["n_runs"].get<int>() >= 11);
-  CHECK(s.seed_noise_porosity_dof >= 5);
-  CHECK(s.ToJson()["seed_noise_porosity_dof"] == s.seed_noise_porosity_dof);
-  CHECK(s.card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
+  CHECK(f["surrogate"]["heaps"]["heap/cone-0"]["porosity"]["n_runs"].get<int>() >= 11);
+  CHECK(f["seed_noise_porosity_dof"].get<int>() >= 5);
+  CHECK(card["materials"]["pellet"]["shape"]["kind"] == "cone");
+  CHECK(card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
         Approx(a * 0.014).epsilon(1e-12));
-  CHECK(s.card["provenance"]["materials.pellet.shape.height_m"]["source"] == "fitted");
+  CHECK(card["provenance"]["materials.pellet.shape.height_m"]["source"] == "fitted");
+  CHECK(card["provenance"]["materials.pellet.shape.kind"]["source"] == "fitted");
+  // Both kinds' runs in the one database, the second call reusing every one of them.
+  const auto again = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
+                                  " --budget 30 --threads 2 --json");
+  REQUIRE(again.exit_code == 0);
+  const json g = json::parse(again.out);
+  CHECK(g["n_dem_runs"] == 0);
+  CHECK(g["n_dem_runs_reused"] == f["n_dem_runs"]);
+  CHECK(g["shape_kind"]["value"] == "cone");
 }
 
 TEST_CASE(
@@ -688,6 +796,41 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
          m["experiments"].push_back(twin);
        },
        "porosity.box differs from that of its repeat 'heap/p-0'"},
+      // A free shape kind: choices, not bounds; known kinds; two or more; one per session;
+      // decided by a heap of its material.
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet.shape.kind"}}, {"bounds", {{"pellet.shape.kind", {0, 1}}}}};
+       },
+       "fit.bounds.pellet.shape.kind: a shape kind has choices"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet.shape.kind"}},
+                     {"choices", {{"pellet.shape.kind", {"sphere", "pyramid"}}}}};
+       },
+       "fit.choices.pellet.shape.kind: 'pyramid' is not sphere, cylinder or cone"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet.shape.kind"}},
+                     {"choices", {{"pellet.shape.kind", {"cone"}}}}};
+       },
+       "fit.choices.pellet.shape.kind must list two or more"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet.shape.kind"}},
+                     {"choices", {{"pellet.shape.kind", {"cone", "cone"}}}}};
+       },
+       "'cone' is listed twice"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet-pellet.rolling_friction"}},
+                     {"bounds", {{"pellet-pellet.rolling_friction", {0, 0.8}}}},
+                     {"choices", {{"pellet.shape.kind", {"sphere", "cone"}}}}};
+       },
+       "fit.choices.pellet.shape.kind: only a free MATERIAL.shape.kind"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet.shape.kind", "steel.shape.kind"}}};
+       },
+       "one free shape kind per session ('pellet.shape.kind' is free already)"},
+      {[](json& m) {
+         m["fit"] = {{"free", {"steel.shape.kind"}}};
+       },
+       "no measured heap of steel to decide its kind"},
   };
   for (const auto& c : cases) {
     json m = good;
@@ -699,6 +842,37 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
     CHECK(r.err.find(c.message) != std::string::npos);
     CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
     CHECK_FALSE(std::filesystem::exists(dir / "out" / "fit.json"));
+  }
+  // A free kind: its own problem (every kind's runs in one database, whatever kind the
+  // manifest names); no campaign, which runs one kind's design.
+  {
+    json m = good;
+    m["fit"] = {{"free", {"pellet.shape.kind", "pellet-pellet.rolling_friction"}},
+                {"bounds", {{"pellet-pellet.rolling_friction", {0, 0.8}}}}};
+    std::ofstream(dir / "manifest.json") << m.dump();
+    const calib::CalibrationProblem kp = calib::LoadProblem(dir.string(), json::object());
+    REQUIRE(kp.kind_choice.has_value());
+    CHECK(kp.kind_choice->kinds == std::vector<std::string>{"sphere", "cylinder", "cone"});
+    CHECK(kp.heaps[0].fitted);
+    m["materials"]["pellet"]["shape"]["kind"] = "cone";
+    std::ofstream(dir / "manifest.json") << m.dump();
+    const calib::CalibrationProblem kc = calib::LoadProblem(dir.string(), json::object());
+    CHECK(kc.Fingerprint() == kp.Fingerprint());
+    CHECK(kp.WithShapeKind("cone").card == kc.WithShapeKind("cone").card);
+    CHECK(kp.WithShapeKind("sphere").Fingerprint() ==
+          calib::LoadProblem(dir.string(), json::object()).WithShapeKind("sphere").Fingerprint());
+    m["fit"]["free"] = {"pellet-pellet.rolling_friction"};
+    std::ofstream(dir / "manifest.json") << m.dump();
+    CHECK(calib::LoadProblem(dir.string(), json::object()).Fingerprint() != kp.Fingerprint());
+    CHECK_THROWS_WITH(kp.WithShapeKind("clump"),
+                      Catch::Contains("'clump' is not one of its kinds (sphere, cylinder, cone)"));
+    m["fit"]["free"] = {"pellet.shape.kind", "pellet-pellet.rolling_friction"};
+    std::ofstream(dir / "manifest.json") << m.dump();
+    const auto r = test::RunCli("campaign " + dir.string() + " --design 3 --db " +
+                                (dir / "campaign.h5").string());
+    CHECK(r.exit_code == 2);
+    CHECK(r.err.find("a campaign runs one kind's design") != std::string::npos);
+    CHECK_FALSE(std::filesystem::exists(dir / "campaign.h5"));
   }
   // A database of another problem: refused, nothing overwritten.
   std::ofstream(dir / "manifest.json") << good.dump();

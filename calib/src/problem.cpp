@@ -2,7 +2,9 @@
 #include "burdencal/calib/problem.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <set>
@@ -84,10 +86,49 @@ std::string CalibrationProblem::Fingerprint() const {
     else
       c[json::json_pointer(f.card_path)] = nullptr;
   }
+  if (kind_choice) c["materials"][kind_choice->material]["shape"].erase("kind");
   json j = {{"card", c}, {"free", json::array()}, {"heaps", json::array()}};
   for (const auto& f : free) j["free"].push_back({f.name, f.lo, f.hi});
   for (const auto& h : heaps) j["heaps"].push_back(h.ExperimentJson());
+  if (kind_choice) j["kind_choice"] = {kind_choice->name, kind_choice->kinds};
   return RunKey(j, kHeapDemVersion);
+}
+
+namespace {
+// A heap is fitted when a free value acts on it: an aspect on its material's heaps, a pair
+// value when both materials are the heap's (particle or surface).
+void MarkFitted(CalibrationProblem* p) {
+  for (auto& h : p->heaps) {
+    h.fitted = false;
+    auto of_heap = [&](const std::string& m) { return m == h.material || m == h.surface; };
+    for (const auto& f : p->free)
+      h.fitted |= f.aspect ? f.material == h.material : of_heap(f.pair_a) && of_heap(f.pair_b);
+  }
+}
+}  // namespace
+
+CalibrationProblem CalibrationProblem::WithShapeKind(const std::string& kind) const {
+  if (!kind_choice)
+    throw InputError(manifest, fmt::format("no free shape kind to set to '{}'", kind));
+  const ShapeKindChoice& c = *kind_choice;
+  if (std::find(c.kinds.begin(), c.kinds.end(), kind) == c.kinds.end())
+    throw InputError(manifest, fmt::format("fit.choices.{}: '{}' is not one of its kinds ({})",
+                                           c.name, kind, fmt::join(c.kinds, ", ")));
+  CalibrationProblem q = *this;
+  q.kind_choice.reset();
+  json& shape = q.card["materials"][c.material]["shape"];
+  shape["kind"] = kind;
+  if (kind == "sphere") {
+    shape.erase("height_m"), shape.erase("n_spheres");
+    q.free.erase(std::remove_if(
+                     q.free.begin(), q.free.end(),
+                     [&](const FreeParameter& f) { return f.aspect && f.material == c.material; }),
+                 q.free.end());
+  } else {
+    shape.erase("size_distribution");  // a clump has one template
+  }
+  MarkFitted(&q);
+  return q;
 }
 
 HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& materials,
@@ -345,26 +386,70 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
     }
   }
+  // A material whose kind is free may have its aspect free whatever the manifest's kind.
+  std::set<std::string> kind_free;
+  for (const auto& name : names)
+    if (name.size() > 11 && name.substr(name.size() - 11) == ".shape.kind")
+      kind_free.insert(name.substr(0, name.size() - 11));
+  const json choices = fit.value("choices", json::object());
+  if (!choices.is_object()) throw InputError(mf, "fit.choices must be an object {NAME: [kinds]}");
+  for (const auto& [name, v] : choices.items())
+    if (std::find(names.begin(), names.end(), name) == names.end() ||
+        name.find(".shape.kind") == std::string::npos)
+      throw InputError(mf, fmt::format("fit.choices.{}: only a free MATERIAL.shape.kind (in "
+                                       "fit.free) takes choices",
+                                       name));
   for (const auto& name : names) {
     FreeParameter f;
     f.name = name;
     const auto dot = name.find('.');
     if (dot == std::string::npos)
       throw InputError(
-          mf, fmt::format("fit.free: '{}' is not PAIR.field or MATERIAL.shape.aspect", name));
+          mf, fmt::format(
+                  "fit.free: '{}' is not PAIR.field, MATERIAL.shape.aspect or MATERIAL.shape.kind",
+                  name));
     const std::string head = name.substr(0, dot), field = name.substr(dot + 1);
     if (field == "shape.aspect") {
       materials.MaterialIndex(head, "fit.free '" + name + "'");
       const std::string kind = m["materials"][head]["shape"].value("kind", "sphere");
-      if (kind != "cylinder" && kind != "cone")
+      if (kind != "cylinder" && kind != "cone" && !kind_free.count(head))
         throw InputError(mf, fmt::format("fit.free '{}': materials.{}.shape.kind is {}; an aspect "
                                          "needs a cylinder or cone",
                                          name, head, kind));
       f.aspect = true, f.material = head;
     } else if (field == "shape.kind") {
-      throw InputError(mf, fmt::format("fit.free '{}': a free shape kind is not supported yet "
-                                       "(fit each kind with its own manifest)",
-                                       name));
+      materials.MaterialIndex(head, "fit.free '" + name + "'");
+      if (p.kind_choice)
+        throw InputError(mf, fmt::format("fit.free '{}': one free shape kind per session ('{}' "
+                                         "is free already)",
+                                         name, p.kind_choice->name));
+      if (bounds.contains(name))
+        throw InputError(mf, fmt::format("fit.bounds.{}: a shape kind has choices "
+                                         "(fit.choices.{}), not bounds",
+                                         name, name));
+      ShapeKindChoice c{name, head, {"sphere", "cylinder", "cone"}};
+      if (choices.contains(name)) {
+        const json& k = choices[name];
+        const std::string at = "fit.choices." + name;
+        if (!k.is_array() || k.size() < 2)
+          throw InputError(mf, at + " must list two or more of sphere, cylinder, cone");
+        c.kinds.clear();
+        for (const auto& x : k) {
+          const std::string kind = x.is_string() ? x.get<std::string>() : x.dump();
+          if (kind != "sphere" && kind != "cylinder" && kind != "cone")
+            throw InputError(mf, fmt::format("{}: '{}' is not sphere, cylinder or cone", at, kind));
+          if (std::find(c.kinds.begin(), c.kinds.end(), kind) != c.kinds.end())
+            throw InputError(mf, fmt::format("{}: '{}' is listed twice", at, kind));
+          c.kinds.push_back(kind);
+        }
+      }
+      if (std::none_of(p.heaps.begin(), p.heaps.end(),
+                       [&](const HeapExperiment& h) { return h.material == head && h.measured; }))
+        throw InputError(mf, fmt::format("fit.free '{}': no measured heap of {} to decide its "
+                                         "kind",
+                                         name, head));
+      p.kind_choice = c;
+      continue;
     } else if (kPairFields.count(field)) {
       const auto dash = head.find('-');
       if (dash == std::string::npos)
@@ -388,7 +473,8 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
       }
     } else {
       throw InputError(mf, fmt::format("fit.free '{}': unknown parameter '{}' (static_friction, "
-                                       "rolling_friction, restitution, shape.aspect)",
+                                       "rolling_friction, restitution, shape.aspect, "
+                                       "shape.kind)",
                                        name, field));
     }
     if (bounds.contains(name)) {
@@ -413,14 +499,10 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
                                         : "0 <= lo < hi"));
     p.free.push_back(f);
   }
-  for (auto& h : p.heaps)
-    for (const auto& f : p.free) {
-      // A pair acts on a heap when both its materials are the heap's (particle or surface).
-      auto of_heap = [&](const std::string& m) { return m == h.material || m == h.surface; };
-      const bool touches =
-          f.aspect ? f.material == h.material : of_heap(f.pair_a) && of_heap(f.pair_b);
-      h.fitted |= touches;
-    }
+  MarkFitted(&p);
+  // A free kind decides its material's heaps even where nothing else is free on them.
+  if (p.kind_choice)
+    for (auto& h : p.heaps) h.fitted |= h.material == p.kind_choice->material;
   for (const auto& h : p.heaps)
     if (h.fitted && h.n_particles == 0)
       throw InputError(mf, fmt::format("experiment '{}': field 'n_particles' (or 'mass_kg') is "

@@ -38,6 +38,16 @@ struct FreeParameter {
   double prior_value = 0, prior_u = 0;
 };
 
+// A free shape kind (manifest `MATERIAL.shape.kind` in fit.free, its kinds in
+// `fit.choices.NAME`, default sphere, cylinder and cone): a discrete choice, which no surrogate
+// interpolates. Each kind is a problem of its own (CalibrationProblem::WithShapeKind), fitted
+// apart and compared by the heap test (shape_kind.h).
+struct ShapeKindChoice {
+  std::string name;      // "sinter.shape.kind"
+  std::string material;  // "sinter"
+  std::vector<std::string> kinds;
+};
+
 struct HeapExperiment {
   std::string id, media, material, surface;
   int n_particles = 0;
@@ -80,9 +90,17 @@ struct CalibrationProblem {
   nlohmann::json provenance;  // per card value
   std::vector<FreeParameter> free;
   std::vector<HeapExperiment> heaps;
+  std::optional<ShapeKindChoice> kind_choice;
+
+  // The problem with the free kind set to `kind` (one of kind_choice's): the material's shape
+  // becomes that kind (a sphere of its diameter; a cylinder or cone of its diameter and the
+  // manifest's height_m, else the card's default 10/14), a sphere drops a free aspect, and
+  // kind_choice is cleared. InputError for a kind outside the choices.
+  CalibrationProblem WithShapeKind(const std::string& kind) const;
 
   // Hash of everything the runs depend on except the free values: the card with the free
-  // values blanked, the free parameters and their bounds, each heap's geometry.
+  // values blanked, the free parameters and their bounds, each heap's geometry (and a free
+  // kind's choices, the kind blanked: every kind's runs share one database).
   std::string Fingerprint() const;
   // Parameter values for a point of the unit cube, and the card there.
   Eigen::VectorXd Values(const Eigen::VectorXd& unit) const;
