@@ -246,8 +246,9 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // (kAspectAndMuR); or the manifest says spheres of 14 mm, the thesis's proxy, and the rolling
 // friction alone is free, in [0.05, 0.8] (kSphereProxy).
 // kKind frees the kind too (pellet.shape.kind among sphere and cone, beside the aspect); its
-// cone is then the kAspect problem exactly, run for run.
-enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy, kKind };
+// cone is then the kAspect problem exactly, run for run. kKindOnly frees the kind alone (the
+// cone's height the manifest's 10 mm).
+enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy, kKind, kKindOnly };
 constexpr double kBeakerU = 0.005;
 // `burdencal diagnose` of the session in `dir` into dir/diag with `args` (exit 0 required): its
 // diagnosis.json.
@@ -316,19 +317,21 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
       {"name", name},
       {"materials", materials},
       {"known", {{"pellet-pellet", pair}, {"pellet-steel", pair}}},
-      {"fit", fit == ConeFit::kAspect ? json{{"free", {"pellet.shape.aspect"}},
-                                             {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
-              : fit == ConeFit::kKind
-                  ? json{{"free", {"pellet.shape.kind", "pellet.shape.aspect"}},
-                         {"choices", {{"pellet.shape.kind", {"sphere", "cone"}}}},
-                         {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
-              : fit == ConeFit::kAspectAndMuR
-                  ? json{{"free", {"pellet.shape.aspect", "pellet-pellet.rolling_friction"}},
-                         {"bounds",
-                          {{"pellet.shape.aspect", {0.45, 1.0}},
-                           {"pellet-pellet.rolling_friction", {0.1, 0.8}}}}}
-                  : json{{"free", {"pellet-pellet.rolling_friction"}},
-                         {"bounds", {{"pellet-pellet.rolling_friction", {0.05, 0.8}}}}}},
+      {"fit",
+       fit == ConeFit::kAspect     ? json{{"free", {"pellet.shape.aspect"}},
+                                      {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
+       : fit == ConeFit::kKindOnly ? json{{"free", {"pellet.shape.kind"}},
+                                          {"choices", {{"pellet.shape.kind", {"sphere", "cone"}}}}}
+       : fit == ConeFit::kKind     ? json{{"free", {"pellet.shape.kind", "pellet.shape.aspect"}},
+                                      {"choices", {{"pellet.shape.kind", {"sphere", "cone"}}}},
+                                      {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
+       : fit == ConeFit::kAspectAndMuR
+           ? json{{"free", {"pellet.shape.aspect", "pellet-pellet.rolling_friction"}},
+                  {"bounds",
+                   {{"pellet.shape.aspect", {0.45, 1.0}},
+                    {"pellet-pellet.rolling_friction", {0.1, 0.8}}}}}
+           : json{{"free", {"pellet-pellet.rolling_friction"}},
+                  {"bounds", {{"pellet-pellet.rolling_friction", {0.05, 0.8}}}}}},
       {"experiments", exps}};
   std::ofstream(dir / "manifest.json") << manifest.dump(1);
   return dir;
@@ -482,6 +485,35 @@ TEST_CASE(
   CHECK(g["n_dem_runs"] == 0);
   CHECK(g["n_dem_runs_reused"] == f["n_dem_runs"]);
   CHECK(g["shape_kind"]["value"] == "cone");
+}
+
+TEST_CASE("shape kind free on sphere heaps: the spheres chosen, the cone rejected (control)",
+          "[physics]") {
+  // The control of the kind fit above: the hidden heaps are of 14 mm spheres (two 500-sphere
+  // photos, their axis-box beakers read with the lab's error), the kind free among sphere and
+  // cone with nothing else free (mu_r known; the cone 14 mm by 10 mm). Each kind is then
+  // validated by three DEM heaps. Truth: spheres; the fit must say sphere, not ambiguous, and
+  // the cone's heap test must fail.
+  const auto dir = MakeConeHeapSession("fit-kind-ctl", 0.0, 2, 500, 0, ConeFit::kKindOnly, true);
+  const auto r = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
+                              " --threads 2 --json");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json f = json::parse(r.out);
+  const json& k = f["shape_kind"];
+  UNSCOPED_INFO("kind control: spheres chi2 " << k["kinds"]["sphere"]["chi2"] << ", cone chi2 "
+                                              << k["kinds"]["cone"]["chi2"] << " (p "
+                                              << k["kinds"]["cone"]["p"] << ")");
+  CHECK(k["value"] == "sphere");
+  CHECK(k["ambiguous"] == false);
+  CHECK(k["kinds"]["sphere"]["rejected"] == false);
+  CHECK(k["kinds"]["cone"]["rejected"] == true);
+  CHECK(k["kinds"]["cone"]["delta_bic"].get<double>() >= 2);
+  CHECK(f["status"] == "converged");
+  CHECK(f["validation"]["heap/cone-0"]["n_seeds"] == 3);
+  const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
+  CHECK(card["materials"]["pellet"]["shape"]["kind"] == "sphere");
+  CHECK_FALSE(card["materials"]["pellet"]["shape"].contains("height_m"));
 }
 
 TEST_CASE(
