@@ -23,6 +23,24 @@ for spec in specs/dem/*.json; do
   mkdir -p "$name"
   cp "$tmp/sim/side_view.png" "$name/heap.png"
   cp "$spec" "$name/truth.json"
+  # A spec with `beakers_u` also gives the heap's bottom porosity as a lab's beakers read it
+  # (thesis §4.1.2): the mean of the DEM heap's five bottom boxes plus a seeded drainage error of
+  # sd beakers_u, written into the manifest's experiment (`porosity`).
+  python3 - "$spec" "$tmp/sim/summary.json" manifest.json <<'PY'
+import json, random, sys
+spec, summary = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+manifest = json.load(open(sys.argv[3]))
+for e in manifest["experiments"]:
+    if e["id"] != spec["experiment"]:
+        continue
+    if "beakers_u" in spec:
+        rng = random.Random(spec["seed"])
+        u = spec["beakers_u"]
+        e["porosity"] = {"value": round(summary["porosity_mean"] + rng.gauss(0, u), 4), "u": u}
+    else:
+        e.pop("porosity", None)
+open(sys.argv[3], "w").write(json.dumps(manifest, indent=1) + "\n")
+PY
   rm -rf "$tmp"
 done
 # The run database the main job reuses (documented in README.md): the fit of `burdencal run`.

@@ -1001,6 +1001,15 @@ TEST_CASE(
   CHECK(std::abs(mu - 0.38) + 1.645 * u <= 0.2);
   // The reported value is the verified point.
   CHECK(fit["verified"]["heap/sinter-01"]["params"]["sinter-sinter.rolling_friction"] == mu);
+  // The sinter beakers (the mean of each heap's five bottom boxes, read with sd 0.005): a
+  // second target beside the angle, pooled over the three photos and met by the DEM there.
+  REQUIRE(fit["targets"]["heap/sinter-01"].contains("porosity"));
+  CHECK(fit["targets"]["heap/sinter-01"]["porosity"]["n_heaps"] == 3);
+  CHECK(fit["targets"]["heap/sinter-01"]["porosity"]["box"] == "mean");
+  const json& vs = fit["verified"]["heap/sinter-01"];
+  REQUIRE(vs.contains("porosity_residual"));
+  CHECK(std::abs(vs["porosity_residual"].get<double>()) <= vs["porosity_tolerance"].get<double>());
+  CHECK(fit["seed_noise_porosity_dof"].get<int>() >= 5);
   CHECK(fit["validation"].contains("heap/pellet-01"));
   const json card = json::parse(test::Slurp(out / "card.json"));
   CHECK(card["pairs"]["sinter-sinter"]["rolling_friction"] == mu);
