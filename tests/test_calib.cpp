@@ -248,7 +248,8 @@ calib::FitSummary FitSession(const std::filesystem::path& dir, int budget = 40) 
 // kKind frees the kind too (pellet.shape.kind among sphere and cone, beside the aspect); its
 // cone is then the kAspect problem exactly, run for run. kKindOnly frees the kind alone (the
 // cone's height the manifest's 10 mm).
-enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy, kKind, kKindOnly };
+// kKindAll frees the kind among all three (the default choices) beside the aspect.
+enum class ConeFit { kAspect, kAspectAndMuR, kSphereProxy, kKind, kKindOnly, kKindAll };
 constexpr double kBeakerU = 0.005;
 // `burdencal diagnose` of the session in `dir` into dir/diag with `args` (exit 0 required): its
 // diagnosis.json.
@@ -325,6 +326,8 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
        : fit == ConeFit::kKind     ? json{{"free", {"pellet.shape.kind", "pellet.shape.aspect"}},
                                       {"choices", {{"pellet.shape.kind", {"sphere", "cone"}}}},
                                       {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
+       : fit == ConeFit::kKindAll  ? json{{"free", {"pellet.shape.kind", "pellet.shape.aspect"}},
+                                         {"bounds", {{"pellet.shape.aspect", {0.45, 1.0}}}}}
        : fit == ConeFit::kAspectAndMuR
            ? json{{"free", {"pellet.shape.aspect", "pellet-pellet.rolling_friction"}},
                   {"bounds",
@@ -514,6 +517,40 @@ TEST_CASE("shape kind free on sphere heaps: the spheres chosen, the cone rejecte
   const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
   CHECK(card["materials"]["pellet"]["shape"]["kind"] == "sphere");
   CHECK_FALSE(card["materials"]["pellet"]["shape"].contains("height_m"));
+}
+
+TEST_CASE(
+    "shape kind free among sphere, cylinder and cone on cylinder heaps: the cylinder chosen, "
+    "the cone rejected by its beakers",
+    "[physics][slow]") {
+  // Two photos and axis-box beakers (read with sd 0.005) of 500-cylinder heaps at aspect 0.6,
+  // the kind free among all three beside the aspect in [0.45, 1] (mu_r known). Can the heaps
+  // tell a cylinder from a cone? Measured (435 s, 44 DEM runs: 26 cylinder, 15 cone, 3
+  // spheres): the cylinder converged at aspect 0.59 ± 0.30, heap test chi2 0.18 on 3; the cone
+  // ran to its bound (aspect 1.0) and still left the beakers at z −7.2, chi2 53.9 (p 2e-12,
+  // mismatch); the spheres, validated, chi2 16.3 (beakers z +3.3, angles −1.5 and −1.8 σ),
+  // delta BIC 15.0. The claims, with room: the cylinder chosen, not tied; the cone rejected;
+  // the spheres 2 or more above in BIC. The aspect is not claimed: one axis box fixes a
+  // cylinder's aspect far less than a cone's (u 0.30 against the cone identity's 0.035).
+  const auto dir =
+      MakeConeHeapSession("fit-cyl-kind", 0.6, 2, 500, 0, ConeFit::kKindAll, true, "cylinder");
+  const auto r = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
+                              " --budget 30 --threads 2 --json");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json f = json::parse(r.out);
+  const json& k = f["shape_kind"];
+  for (const auto& [kind, v] : k["kinds"].items())
+    UNSCOPED_INFO(kind << ": " << v["status"] << ", chi2 " << v["chi2"] << " on " << v["n"]
+                       << " (k " << v["k"] << "), delta BIC " << v["delta_bic"] << ", "
+                       << v["n_dem_runs"] << " runs");
+  CHECK(k["value"] == "cylinder");
+  CHECK(k["ambiguous"] == false);
+  CHECK(k["kinds"]["cylinder"]["status"] == "converged");
+  CHECK(k["kinds"]["cylinder"]["rejected"] == false);
+  CHECK(k["kinds"]["cone"]["rejected"] == true);
+  CHECK(k["kinds"]["sphere"]["delta_bic"].get<double>() >= 2);
+  CHECK(f["status"] == "converged");
 }
 
 TEST_CASE(
