@@ -913,7 +913,8 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
     CHECK_FALSE(std::filesystem::exists(dir / "out" / "fit.json"));
   }
   // A free kind: its own problem (every kind's runs in one database, whatever kind the
-  // manifest names); no campaign, which runs one kind's design.
+  // manifest names). (The campaign's refusal of it is in the campaign test: the campaign
+  // command starts MPI, whose own allocations the sanitizer run's leak check would report.)
   {
     json m = good;
     m["fit"] = {{"free", {"pellet.shape.kind", "pellet-pellet.rolling_friction"}},
@@ -935,13 +936,6 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
     CHECK(calib::LoadProblem(dir.string(), json::object()).Fingerprint() != kp.Fingerprint());
     CHECK_THROWS_WITH(kp.WithShapeKind("clump"),
                       Catch::Contains("'clump' is not one of its kinds (sphere, cylinder, cone)"));
-    m["fit"]["free"] = {"pellet.shape.kind", "pellet-pellet.rolling_friction"};
-    std::ofstream(dir / "manifest.json") << m.dump();
-    const auto r = test::RunCli("campaign " + dir.string() + " --design 3 --db " +
-                                (dir / "campaign.h5").string());
-    CHECK(r.exit_code == 2);
-    CHECK(r.err.find("a campaign runs one kind's design") != std::string::npos);
-    CHECK_FALSE(std::filesystem::exists(dir / "campaign.h5"));
   }
   // A database of another problem: refused, nothing overwritten.
   std::ofstream(dir / "manifest.json") << good.dump();
@@ -1202,6 +1196,17 @@ TEST_CASE(
   INFO(fit.err);
   REQUIRE(fit.exit_code == 0);
   CHECK(json::parse(fit.out)["n_campaign_runs"] == 5);
+  // A free shape kind: no campaign (its design is one kind's), exit 2, no database made.
+  json m = json::parse(test::Slurp(dir / "manifest.json"));
+  m["fit"] = {{"free", {"pellet.shape.kind", "pellet-pellet.rolling_friction"}},
+              {"bounds", {{"pellet-pellet.rolling_friction", {0, 0.8}}}}};
+  std::ofstream(dir / "manifest.json") << m.dump();
+  const auto kind =
+      test::RunCli("campaign " + dir.string() + " --design 3 --db " + (dir / "kind.h5").string());
+  INFO(kind.err);
+  CHECK(kind.exit_code == 2);
+  CHECK(kind.err.find("a campaign runs one kind's design") != std::string::npos);
+  CHECK_FALSE(std::filesystem::exists(dir / "kind.h5"));
 }
 
 TEST_CASE(
