@@ -85,15 +85,16 @@ FitStageResult FitStage(const std::string& session, const json& measured, const 
   fs::create_directories(out);
   FitStageResult r;
   r.db = db_path;
+  json kind_choice;
   if (problem.kind_choice) {
     calib::ShapeKindFit k = calib::CalibrateShapeKinds(problem, db, o);
     r.summary = std::move(k.summary), r.problem = std::move(k.problem);
-    r.fit = r.summary.ToJson();
-    r.fit["shape_kind"] = k.choice;
+    kind_choice = std::move(k.choice);
   } else {
     r.summary = calib::Calibrate(problem, db, o), r.problem = problem;
-    r.fit = r.summary.ToJson();
   }
+  r.fit = r.summary.ToJson();
+  if (!kind_choice.is_null()) r.fit["shape_kind"] = kind_choice;
   r.fit["session"] = session;
   r.fit["db"] = db_path;
   r.fit["problem"] = problem.Fingerprint();

@@ -81,10 +81,6 @@ json PorositiesOf(const std::vector<HeapGroupCheck>& groups, const std::string& 
 bool OfHeap(const HeapExperiment& h, const std::string& m) {
   return m == h.material || m == h.surface;
 }
-// Whether the pair value f acts in heap h: both of its materials are the heap's.
-bool ActsOnPair(const FreeParameter& f, const HeapExperiment& h) {
-  return OfHeap(h, f.pair_a) && OfHeap(h, f.pair_b);
-}
 
 // Fits a candidate's variant problem `v` (its `fitted` flags set): the budget is per heap
 // condition fitted, so a fit on every fold has as many per condition as those that leave one
@@ -141,7 +137,7 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
     base.free.clear();
     for (const auto& f : p.free)
       for (const auto& h : base.heaps) {
-        if (!f.aspect && ActsOnPair(f, h)) {
+        if (!f.aspect && f.ActsOn(h)) {
           base.free.push_back(f);
           break;
         }
@@ -417,21 +413,15 @@ json ExtensionOnHeaps(const CalibrationProblem& p, const json& fit, const json& 
   // The free values that act on those heaps are refitted with the extension; a heap none acts
   // on validates the extended card.
   v.free.clear();
-  auto acts_on = [](const FreeParameter& f, const HeapExperiment& h) {
-    return f.aspect ? f.material == h.material : ActsOnPair(f, h);
-  };
   for (const auto& f : p.free)
     for (const auto& h : v.heaps)
-      if (acts_on(f, h)) {
+      if (f.ActsOn(h)) {
         v.free.push_back(f);
         break;
       }
+  v.MarkFitted();
   json conditions = json::array(), free = json::array();
-  for (auto& h : v.heaps) {
-    h.fitted = false;
-    for (const auto& f : v.free) h.fitted |= acts_on(f, h);
-    conditions.push_back(h.id);
-  }
+  for (const auto& h : v.heaps) conditions.push_back(h.id);
   for (const auto& f : v.free) free.push_back(f.name);
   const std::string db_path = db_prefix + "-extension-" + cause + ".h5";
   RunDatabase db(db_path, v.Fingerprint());

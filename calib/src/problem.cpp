@@ -94,18 +94,17 @@ std::string CalibrationProblem::Fingerprint() const {
   return RunKey(j, kHeapDemVersion);
 }
 
-namespace {
-// A heap is fitted when a free value acts on it: an aspect on its material's heaps, a pair
-// value when both materials are the heap's (particle or surface).
-void MarkFitted(CalibrationProblem* p) {
-  for (auto& h : p->heaps) {
+bool FreeParameter::ActsOn(const HeapExperiment& h) const {
+  auto of_heap = [&](const std::string& m) { return m == h.material || m == h.surface; };
+  return aspect ? material == h.material : of_heap(pair_a) && of_heap(pair_b);
+}
+
+void CalibrationProblem::MarkFitted() {
+  for (auto& h : heaps) {
     h.fitted = false;
-    auto of_heap = [&](const std::string& m) { return m == h.material || m == h.surface; };
-    for (const auto& f : p->free)
-      h.fitted |= f.aspect ? f.material == h.material : of_heap(f.pair_a) && of_heap(f.pair_b);
+    for (const auto& f : free) h.fitted |= f.ActsOn(h);
   }
 }
-}  // namespace
 
 CalibrationProblem CalibrationProblem::WithShapeKind(const std::string& kind) const {
   if (!kind_choice)
@@ -127,7 +126,7 @@ CalibrationProblem CalibrationProblem::WithShapeKind(const std::string& kind) co
   } else {
     shape.erase("size_distribution");  // a clump has one template
   }
-  MarkFitted(&q);
+  q.MarkFitted();
   return q;
 }
 
@@ -499,7 +498,7 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
                                         : "0 <= lo < hi"));
     p.free.push_back(f);
   }
-  MarkFitted(&p);
+  p.MarkFitted();
   // A free kind decides its material's heaps even where nothing else is free on them.
   if (p.kind_choice)
     for (auto& h : p.heaps) h.fitted |= h.material == p.kind_choice->material;

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -38,7 +39,9 @@ void Judge(KindResult* r, const std::string& material, double mismatch_p) {
         sc.chi2 += pc.z * pc.z, ++sc.n, r->porosities.push_back(pc.ToJson());
   }
   for (const auto& f : r->problem.free)
-    sc.k += f.aspect ? f.material == material : f.pair_a == material || f.pair_b == material;
+    sc.k +=
+        std::any_of(r->problem.heaps.begin(), r->problem.heaps.end(),
+                    [&](const HeapExperiment& h) { return h.material == material && f.ActsOn(h); });
 }
 }  // namespace
 

@@ -24,6 +24,8 @@
 
 namespace burdencal::calib {
 
+struct HeapExperiment;
+
 struct FreeParameter {
   std::string name;       // as in the manifest: "sinter-sinter.rolling_friction"
   std::string card_path;  // JSON pointer into the card: "/pairs/sinter-sinter/rolling_friction"
@@ -36,6 +38,9 @@ struct FreeParameter {
   // have to separate μs from μr alone.
   bool has_prior = false;
   double prior_value = 0, prior_u = 0;
+  // Whether the value acts in heap h: an aspect in its material's heaps, a pair value when both
+  // its materials are the heap's (particle or table).
+  bool ActsOn(const HeapExperiment& h) const;
 };
 
 // A free shape kind (manifest `MATERIAL.shape.kind` in fit.free, its kinds in
@@ -97,6 +102,8 @@ struct CalibrationProblem {
   // manifest's height_m, else the card's default 10/14), a sphere drops a free aspect, and
   // kind_choice is cleared. InputError for a kind outside the choices.
   CalibrationProblem WithShapeKind(const std::string& kind) const;
+  // Sets each heap's `fitted`: whether a free value acts on it (FreeParameter::ActsOn).
+  void MarkFitted();
 
   // Hash of everything the runs depend on except the free values: the card with the free
   // values blanked, the free parameters and their bounds, each heap's geometry (and a free
