@@ -99,6 +99,30 @@ TEST_CASE("bracketing: the fit asks for runs on each side of its optimum that no
   CHECK(b[2].isApprox(Eigen::Vector2d(0.5, 0.55)));
 }
 
+TEST_CASE("infill: a region where runs failed is weighed by the chance a run there finishes",
+          "[unit]") {
+  using V = Eigen::VectorXd;
+  auto x = [](double a) { return V::Constant(1, a); };
+  const std::vector<V> ok = {x(0.1), x(0.5), x(0.8)};
+  // No failed run: every point is feasible, exactly (the fit's infill is then unchanged).
+  CHECK(calib::FeasibleProbability(x(0.99), ok, {}) == 1.0);
+  // A jammed funnel at the upper bound: there, only the prior of 0.05 runs speaks for a heap,
+  // P = (0.05 + w(0.8)) / (0.05 + w(0.8) + 1) with w(0.8) = exp(-0.2^2 / (2 * 0.05^2)) = e^-8.
+  const std::vector<V> failed = {x(1.0)};
+  CHECK(calib::FeasibleProbability(x(1.0), ok, failed) ==
+        Approx((0.05 + std::exp(-8.0)) / (1.05 + std::exp(-8.0))).epsilon(1e-9));
+  // Halfway between the last finished run and the failed one: their weights are equal.
+  const double w = std::exp(-0.01 / 0.005);
+  CHECK(calib::FeasibleProbability(x(0.9), ok, failed) ==
+        Approx((0.05 + w + std::exp(-0.16 / 0.005)) / (0.05 + 2 * w + std::exp(-0.16 / 0.005)))
+            .epsilon(1e-9));
+  // Far from the failure, a finished run's neighbourhood is feasible.
+  CHECK(calib::FeasibleProbability(x(0.5), ok, failed) > 0.999);
+  // Two dimensions: the distance is Euclidean.
+  CHECK(calib::FeasibleProbability(V::Constant(2, 0.5), {}, {V::Constant(2, 0.55)}) ==
+        Approx(0.05 / (0.05 + std::exp(-0.005 / 0.005))).epsilon(1e-9));
+}
+
 TEST_CASE("shape kind: the least BIC of the heap tests, ties ambiguous, a rejected best a mismatch",
           "[unit]") {
   // BIC = chi2 + k ln n; by hand: cone 0.66 + ln 3 = 1.7586, spheres 105.0 (k 0).

@@ -697,10 +697,20 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       for (int i = 0; i < data.X.rows(); ++i)
         best_data = std::min(best_data, model.MeanMisfit(data.X.row(i).transpose()));
     }
+    // Where runs of the fitted heaps failed (a jammed funnel), the EI is weighed by the chance
+    // that a run there finishes.
+    std::vector<Eigen::VectorXd> ran_ok, ran_failed;
+    for (const auto& r : runner.sequence())
+      for (const auto* h : fitted)
+        if (r.inputs["experiment"]["id"] == h->id)
+          (r.ok() ? ran_ok : ran_failed).push_back(UnitOf(p, r.inputs["params"]));
     double neg_ei = 0;
     const Eigen::VectorXd x_ei = MinimiseOnCube(
-        [&](const Eigen::VectorXd& x) { return -model.ExpectedImprovement(x, best_data); }, d, 300,
-        &neg_ei);
+        [&](const Eigen::VectorXd& x) {
+          return -model.ExpectedImprovement(x, best_data) *
+                 FeasibleProbability(x, ran_ok, ran_failed);
+        },
+        d, 300, &neg_ei);
     const bool fresh_optimum = last_verified.size() == 0 || (x_star - last_verified).norm() > 1e-3;
     const bool sure = sure_noise || -neg_ei < 1e-2;
     runner.Say(fmt::format(

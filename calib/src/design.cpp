@@ -91,6 +91,19 @@ double MisfitModel::ExpectedImprovement(const Eigen::VectorXd& x, double best) c
   return sum / z_.rows();
 }
 
+double FeasibleProbability(const Eigen::VectorXd& x, const std::vector<Eigen::VectorXd>& ok,
+                           const std::vector<Eigen::VectorXd>& failed, double length,
+                           double prior) {
+  if (failed.empty()) return 1.0;
+  auto weight = [&](const std::vector<Eigen::VectorXd>& pts) {
+    double w = 0;
+    for (const auto& q : pts) w += std::exp(-(x - q).squaredNorm() / (2 * length * length));
+    return w;
+  };
+  const double w_ok = prior + weight(ok);
+  return w_ok / (w_ok + weight(failed));
+}
+
 Eigen::VectorXd MinimiseOnCube(const std::function<double(const Eigen::VectorXd&)>& f, int d,
                                int max_evals, double* value) {
   struct Ctx {

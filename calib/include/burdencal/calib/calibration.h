@@ -5,8 +5,10 @@
 //    `seed_repeats` runs at the centre of the box, whose spread is the seed noise.
 // 2. Surrogate: one Gaussian process per fitted heap (its angle), the seed variance its nugget;
 //    a second one on its bottom-box porosity when the lab measured it (manifest `porosity`).
-// 3. Infill: the point of largest expected improvement of the misfit, until the surrogate at
-//    its optimum is sure to within half a seed standard deviation or no run promises a gain.
+// 3. Infill: the point of largest expected improvement of the misfit, weighed by the chance
+//    that a run there finishes where runs have failed (FeasibleProbability, design.h), until
+//    the surrogate at its optimum is sure to within half a seed standard deviation or no run
+//    promises a gain.
 // 4. Fit: NLopt DIRECT-L on the surrogate's misfit, then a Ceres polish of the residuals (each
 //    weighted by measurement + seed + surrogate variance) with ceres::Covariance for u.
 // 5. Bracket: before verifying, runs on both sides of the optimum along each axis within

@@ -50,6 +50,17 @@ class MisfitModel {
   Eigen::MatrixXd z_;  // common standard-normal draws, one row per draw
 };
 
+// The chance that a DEM run at x finishes (a heap forms: a cohesive funnel can jam), from the
+// runs so far at `ok` and `failed` (unit cube): a kernel estimate with Gaussian weights of
+// width `length` and a prior of `prior` successful runs, so a point far from every run counts
+// as feasible and the estimate is exactly 1 when no run failed. The infill's expected
+// improvement is weighed by it (EI × P(feasible): Gelbart, Snoek & Adams 2014), so a region
+// where runs fail is not requested again and again: a failed run adds no datum, so the
+// surrogate stays uncertain there and the EI alone keeps pointing at it.
+double FeasibleProbability(const Eigen::VectorXd& x, const std::vector<Eigen::VectorXd>& ok,
+                           const std::vector<Eigen::VectorXd>& failed, double length = 0.05,
+                           double prior = 0.05);
+
 // Minimises f over the unit cube: NLopt DIRECT-L (global), then BOBYQA from its best point.
 // Returns the minimiser; `value` receives f there.
 Eigen::VectorXd MinimiseOnCube(const std::function<double(const Eigen::VectorXd&)>& f, int d,
