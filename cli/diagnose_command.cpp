@@ -40,7 +40,7 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
                   "heap-side candidates fitted with DEM heaps (comma-separated; none: no "
                   "DEM runs beyond the fit)")
       ->delimiter(',')
-      ->check(CLI::IsMember({"cohesion", "shape", "none"}))
+      ->check(CLI::IsMember({"cohesion", "shape", "wall_friction", "none"}))
       ->capture_default_str();
   cmd->add_option("--shape-kinds", a.shape_kinds,
                   "clump kinds the shape candidate tries (comma-separated)")

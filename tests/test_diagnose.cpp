@@ -179,7 +179,8 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
   // measured or DEM heap run; exit 1 for a value the option does not take (command-line
   // syntax), 2 for a bad combination (bad input).
   for (const auto& [args, what, code] : std::vector<std::tuple<std::string, std::string, int>>{
-           {"--heap-candidates bogus", "--heap-candidates: bogus not in {cohesion,shape,none}", 1},
+           {"--heap-candidates bogus",
+            "--heap-candidates: bogus not in {cohesion,shape,wall_friction,none}", 1},
            {"--shape-kinds sphere", "--shape-kinds: sphere not in {cone,cylinder}", 1},
            {"--heap-candidates none,shape", "'none' cannot be combined with a candidate", 2},
            {"--heap-candidates cohesion --budget 0", "--budget must be >= 1", 2}}) {
@@ -532,7 +533,7 @@ TEST_CASE(
     const auto dir = test::MakeHeapSession(cohesive ? "diag-coh2" : "diag-coh2-ctl", 0.2, 4, 0,
                                            nullptr, false, hidden, known, sizes);
     const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
-                                " --threads 2 --budget 24");
+                                " --threads 2 --budget 24 --heap-candidates cohesion");
     INFO(r.out << r.err);
     REQUIRE(r.exit_code == 0);
     const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
@@ -574,8 +575,56 @@ TEST_CASE(
   }
 }
 
-TEST_CASE("diagnose: a wrong known mu_r on heaps of two sizes is not named cohesion",
+TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction and measure it",
           "[physics][calib]") {
+  // Four photos of our DEM's heaps (two of 300 pellets, two of 600), the card complete (mu_r
+  // 0.2 and the pellets' mu_s 0.4 on steel known). Hidden: the table is more slippery than the
+  // card says, mu_s 0.25 between pellet and steel, which flattens a 300-pellet heap from 10.2 to
+  // 6.7 deg and a 600-pellet one from 14.7 to 8.4 (seed 500). The table friction fitted on one
+  // size must predict the other, its interval exclude the card's 0.4 and the truth lie within
+  // 0.08 of it, the 95 % bound included. (Cohesion, which can only lift a heap, is left out to
+  // keep CI short: tried beside it once, it was not significant.)
+  const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
+  const json hidden = {{"steel-pellet", {{"static_friction", 0.25}}}};
+  const std::vector<int> sizes = {300, 300, 600, 600};
+  const auto dir =
+      test::MakeHeapSession("diag-wall", 0.2, 4, 0, nullptr, false, hidden, known, sizes);
+  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
+                              " --threads 2 --budget 24 --heap-candidates wall_friction");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
+  INFO(d.dump(1));
+  json wall;
+  for (const auto& c : d["candidates"])
+    if (c["name"] == "wall_friction") wall = c;
+  REQUIRE(wall.is_object());
+  CHECK(d["verdict"] == "discrepancy");
+  CHECK(d["cause"] == "wall_friction");
+  REQUIRE(wall["informed"] == true);
+  CHECK(wall["n_data"] == 4);
+  CHECK(wall["gain"].get<double>() >= 0.3);
+  CHECK(wall["excludes_off"] == true);
+  CHECK(wall["params"]["static_friction"]["off"] == 0.4);
+  const double mu = wall["params"]["static_friction"]["value"];
+  const double u = wall["params"]["static_friction"]["u"];
+  CHECK(std::abs(mu - 0.25) + 1.96 * u <= 0.08);
+  // Step 4: the DEM at the fitted value against every photo.
+  const json& v = d["verification"];
+  REQUIRE(v["cause"] == "wall_friction");
+  CHECK(v["n"] == 4);
+  CHECK(v["chi2_extended"].get<double>() < 4 + 3 * std::sqrt(8.0));
+  CHECK(v["chi2_base"].get<double>() > 3 * v["chi2_extended"].get<double>());
+  const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
+  const std::string pair = wall["params"]["pair"];
+  CHECK(card["pairs"][pair]["static_friction"] == mu);
+  CHECK(card["provenance"]["pairs." + pair + ".static_friction"]["source"] == "diagnosed");
+  CHECK(fs::exists(dir / "out" / "fit" / ("runs-wall_friction-" + pair + ".h5")));
+}
+
+TEST_CASE(
+    "diagnose: a wrong known mu_r on heaps of two sizes is not named cohesion or wall friction",
+    "[physics][calib]") {
   // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
   // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
   // size does not predict the other within 3 sigma of its held-out gain, so the diagnosis may
@@ -593,11 +642,18 @@ TEST_CASE("diagnose: a wrong known mu_r on heaps of two sizes is not named cohes
   INFO(d.dump(1));
   CHECK(d["verdict"] != "adequate");
   CHECK(d["cause"] != "cohesion");
-  json coh;
-  for (const auto& c : d["candidates"])
+  CHECK(d["cause"] != "wall_friction");
+  json coh, wall;
+  for (const auto& c : d["candidates"]) {
     if (c["name"] == "cohesion") coh = c;
+    if (c["name"] == "wall_friction") wall = c;
+  }
   REQUIRE(coh["informed"] == true);
   CHECK(coh["significant"] == false);
+  // A rougher table lifts the heaps too (measured: gain 93 % at 1.7 sigma, mu_s 0.71 +- 0.35),
+  // but one size does not predict the other within the rule either.
+  REQUIRE(wall["informed"] == true);
+  CHECK(wall["significant"] == false);
 }
 
 TEST_CASE(

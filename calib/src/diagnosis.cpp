@@ -88,7 +88,9 @@ const std::vector<CauseInfo>& Causes() {
        "heaps of another size (a third when two were photographed), or more repeats of each"},
       {"shape", "heaps with porosity boxes", "the heap's porosity boxes (Fig. 30)"},
       {"size_distribution", "heaps with porosity boxes", "a sieve analysis of the sample"},
-      {"wall_friction", "heaps with their base radius", "a heap on a second table surface"}};
+      {"wall_friction", "heaps of two sizes on one table surface",
+       "a heap on a second table surface, or the table's friction measured by a tilt of the "
+       "particle on it"}};
   return c;
 }
 const CauseInfo& Cause(const std::string& name) {
@@ -241,11 +243,14 @@ Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
   for (const auto& ph : all.at("photos")) chi2_all += std::pow(ph.at("z").get<double>(), 2);
   c.criterion = (chi2_all + std::log(n)) - chi2_base;  // one parameter more than the card's none
   const double value = all["value"], u = all["u"];
-  // The off value (no cohesion) is the bound: one-sided, as the value cannot go below it.
-  c.excludes_off = value > 1.645 * u;
+  // The off value is the card's (no cohesion: 0; a table friction: the card's). Where it is a
+  // bound the test is one-sided, as the value cannot pass it.
+  const double off = e.value("off", 0.0);
+  c.excludes_off =
+      e.value("one_sided", true) ? value - off > 1.645 * u : std::abs(value - off) > 1.96 * u;
   const std::string param = e.at("param").get<std::string>();
   const std::string field = param.substr(param.find('.') + 1);
-  c.params = {{field, {{"value", value}, {"u", u}, {"off", 0.0}}}, {"pair", e.at("pair")}};
+  c.params = {{field, {{"value", value}, {"u", u}, {"off", off}}}, {"pair", e.at("pair")}};
   JudgeHeldOut(base, held, opt, &c);
   return c;
 }
@@ -1019,7 +1024,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   for (const std::string& heap_cause : HeapCauses()) {
     Candidate c;
     c.name = heap_cause;
-    const bool built = heap_cause == "cohesion" || heap_cause == "shape";
+    const bool built =
+        heap_cause == "cohesion" || heap_cause == "shape" || heap_cause == "wall_friction";
     c.reason = built ? fmt::format(
                            "needs {}; not tried: no heap the base model fails on informs "
                            "it, or diagnose --heap-candidates left it out",
@@ -1194,6 +1200,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
             {"cause", chosen->name},
             {"law", "fitted beside the clump's aspect (the sphere's proxy value replaced)"}};
       }
+    } else if (chosen->name == "wall_friction") {
+      put("static_friction", p["static_friction"]["value"], p["static_friction"]["u"],
+          "Coulomb: |F_t| <= mu_s F_n between the particle and the table, apart from the "
+          "particles' own mu_s");
     } else if (chosen->name == "cohesion") {
       put("cohesion_energy_density_jm3", p["cohesion_energy_density_jm3"]["value"],
           p["cohesion_energy_density_jm3"]["u"],
@@ -1399,11 +1409,11 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       d.verification["chi2_base"] = chi2_base;
       d.verification["chi2_extended"] = chi2_ext;
       d.verification["gain"] = chi2_base > 0 ? (chi2_base - chi2_ext) / chi2_base : 0.0;
-    } else if (chosen->name == "cohesion") {
-      // The DEM heaps at the card (the fit's validation runs) and at the cohesion fitted on
-      // every size (that fit's verification runs), each photo against both.
+    } else if (chosen->name == "cohesion" || chosen->name == "wall_friction") {
+      // The DEM heaps at the card (the fit's validation runs) and at the value fitted on every
+      // size (that fit's verification runs), each photo against both.
       for (const auto& e : opt.heap_candidates) {
-        if (e.value("name", "") != "cohesion" || e.value("pair", "") != pair) continue;
+        if (e.value("name", "") != chosen->name || e.value("pair", "") != pair) continue;
         std::map<std::string, json> ext;
         for (const auto& ph : e["all"]["photos"]) ext[ph["photo"]] = ph;
         for (const auto& b : e["base"]) {
@@ -1420,7 +1430,7 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                           {"sigma_base", b["sigma_deg"]},
                           {"sigma_extended", x["sigma_deg"]}});
         }
-        heap_verification(e, "cohesion fit on every size");
+        heap_verification(e, chosen->name + " fit on every size");
       }
     } else if (chosen->name == "shape") {
       // The DEM heaps of the spheres and of the clump, each fitted on every fold (their fits'

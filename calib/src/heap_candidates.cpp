@@ -26,8 +26,10 @@ bool HeapCandidateOptions::IsValid(std::string* error) const {
     return *error = "max_bond must be a positive number", false;
   if (!(adequacy_p > 0 && adequacy_p < 1)) return *error = "adequacy_p must be in (0, 1)", false;
   for (const auto& c : causes)
-    if (c != "cohesion" && c != "shape")
-      return *error = fmt::format("unknown heap candidate '{}' (cohesion, shape)", c), false;
+    if (c != "cohesion" && c != "shape" && c != "wall_friction")
+      return *error =
+                 fmt::format("unknown heap candidate '{}' (cohesion, shape, wall_friction)", c),
+             false;
   for (const auto& k : shape_kinds)
     if (k != "cone" && k != "cylinder")
       return *error = fmt::format("unknown shape kind '{}' (cone, cylinder)", k), false;
@@ -35,6 +37,9 @@ bool HeapCandidateOptions::IsValid(std::string* error) const {
     return *error = "the shape candidate needs at least one shape kind (cone, cylinder)", false;
   if (!(aspect_lo > 0 && aspect_lo < aspect_hi) || !std::isfinite(aspect_hi))
     return *error = "the aspect bounds must be 0 < lo < hi", false;
+  if (!(wall_friction_lo >= 0 && wall_friction_lo < wall_friction_hi) ||
+      !std::isfinite(wall_friction_hi))
+    return *error = "the wall friction bounds must be 0 <= lo < hi", false;
   return true;
 }
 
@@ -259,108 +264,197 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
 
 }  // namespace
 
+namespace {
+
+// One value of a pair of a validating material, freed and held out one heap size at a time: the
+// cohesion of its self pair, or its static friction on a table surface (wall_friction).
+struct SizeFoldValue {
+  std::string cause, material, pair;
+  FreeParameter param;
+  double off = 0;          // the card's value: the base model
+  bool one_sided = false;  // the off value is a bound (no cohesion)
+  std::string range;       // the reason's account of the bounds
+  json extra = json::object();
+};
+
+// Fits `v` on the heaps `heaps` of one validating group (the card as validated, nothing else
+// free): each size held out in turn, then every size (heap_candidates.h's entry).
+void SizeFoldCandidate(const CalibrationProblem& p, const std::vector<HeapGroupCheck>& groups,
+                       const HeapGroupCheck& g, const std::vector<HeapExperiment>& heaps,
+                       const SizeFoldValue& v, const std::string& db_prefix,
+                       const HeapCandidateOptions& o, json* out) {
+  json e = {{"name", v.cause},
+            {"material", v.material},
+            {"pair", v.pair},
+            {"informed", false},
+            {"base", PhotosOf(groups, g.group)}};
+  CalibrationProblem q = p;
+  q.heaps = heaps;
+  std::map<std::string, std::vector<const HeapExperiment*>> by_size;
+  for (const auto& h : q.heaps) by_size[SizeOf(h)].push_back(&h);
+  if (by_size.size() < 2) {
+    e["reason"] = fmt::format(
+        "needs heaps of {} at two sizes (particle count or funnel){}; the session has {}",
+        v.material, v.cause == "wall_friction" ? " on one table surface" : "", by_size.size());
+    out->push_back(e);
+    return;
+  }
+  q.free = {v.param};
+  const FreeParameter& f = v.param;
+  const std::string db_path =
+      fmt::format("{}-{}-{}.h5", db_prefix, v.cause, v.cause == "cohesion" ? v.material : v.pair);
+  e.update({{"param", f.name},
+            {"lo", f.lo},
+            {"hi", f.hi},
+            {"off", v.off},
+            {"one_sided", v.one_sided},
+            {"db", db_path},
+            {"folds", json::array()}});
+  e.update(v.extra);
+  RunDatabase db(db_path, q.Fingerprint());
+  int new_runs = 0, reused = 0;
+  auto fit_on = [&](const std::set<std::string>& held_out) {
+    CalibrationProblem w = q;
+    for (auto& h : w.heaps) h.fitted = !held_out.count(h.id);
+    const FitSummary s = CalibrateVariant(w, db, o.fit, v.cause, &new_runs, &reused);
+    json r = {{"status", s.status}, {"message", s.message}};
+    if (s.params.contains(f.name)) {
+      r["value"] = s.params[f.name]["value"];
+      r["u"] = s.params[f.name]["u"];
+    }
+    const auto checks = CheckHeaps(s.ToJson(), o.adequacy_p, "candidate fit");
+    r["photos"] = PhotosOf(checks, held_out.empty() ? "fitted" : "validation:" + v.material);
+    return r;
+  };
+  try {
+    for (const auto& [size, hs] : by_size) {
+      std::set<std::string> held_out;
+      json fitted_on = json::array(), left = json::array();
+      for (const auto* h : hs) held_out.insert(h->id), left.push_back(h->id);
+      for (const auto& h : q.heaps)
+        if (!held_out.count(h.id)) fitted_on.push_back(h.id);
+      json r = fit_on(held_out);
+      r["held_out"] = left;
+      r["fitted_on"] = fitted_on;
+      e["folds"].push_back(r);
+    }
+    e["all"] = fit_on({});
+  } catch (const InputError& x) {
+    // A fit that cannot run (a budget below its start design, say) leaves the candidate
+    // untested; the diagnosis of everything else stands.
+    e["reason"] = fmt::format("the {} fits could not run: {}", v.cause, x.what());
+    out->push_back(e);
+    return;
+  }
+  e["informed"] = true;
+  e["n_dem_runs"] = new_runs;
+  e["n_dem_runs_reused"] = reused;
+  e["reason"] = fmt::format("{} heap conditions of {} at {} sizes, each size held out in turn; {}",
+                            q.heaps.size(), v.material, by_size.size(), v.range);
+  out->push_back(e);
+}
+
+// The card's key of the pair of a and b ("a-b" or "b-a"), empty when it has neither.
+std::string PairKey(const json& card, const std::string& a, const std::string& b) {
+  if (!card.contains("pairs")) return "";
+  for (const std::string& k : {a + "-" + b, b + "-" + a})
+    if (card["pairs"].contains(k)) return k;
+  return "";
+}
+
+}  // namespace
+
 json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::string& db_prefix,
                        const HeapCandidateOptions& o) {
   std::string err;
   if (!o.IsValid(&err)) throw InputError("diagnose", err);
   json out = json::array();
   const std::vector<HeapGroupCheck> groups = CheckHeaps(fit, o.adequacy_p, "fit.json");
+  // The card with any free values set (LoadProblem checked it is complete there).
+  const json card = p.CardAt(p.Values(Eigen::VectorXd::Constant(p.free.size(), 0.5)));
   for (const auto& g : groups) {
-    if (!Has(o.causes, "cohesion")) break;
     if (g.group.rfind("validation:", 0) != 0) continue;
-    const std::string m = g.material, pair = m + "-" + m;
-    json e = {{"name", "cohesion"},
-              {"material", m},
-              {"pair", pair},
-              {"informed", false},
-              {"base", PhotosOf(groups, g.group)}};
-    if (!g.fails) {
-      e["reason"] = fmt::format(
-          "the heaps of {} agree with the DEM at the card (chi2 {:.1f} on {} dof, p {:.2g}): "
-          "no extension tried",
-          m, g.chi2, g.dof, g.p);
-      out.push_back(e);
-      continue;
-    }
-    // The variant problems: the card as validated, the pair's cohesion free, only this
-    // material's heaps (the others do not depend on it).
-    CalibrationProblem q = p;
-    q.heaps.clear();
+    const std::string m = g.material;
+    // The variant problems: the card as validated, only this material's heaps (the others do
+    // not depend on it).
+    std::vector<HeapExperiment> heaps;
     for (const auto& h : p.heaps)
-      if (h.material == m && !h.fitted && h.measured && h.n_particles > 0) q.heaps.push_back(h);
-    std::map<std::string, std::vector<const HeapExperiment*>> by_size;
-    for (const auto& h : q.heaps) by_size[SizeOf(h)].push_back(&h);
-    if (by_size.size() < 2 || !p.card["pairs"].contains(pair)) {
-      e["reason"] = fmt::format(
-          "needs heaps of {} at two sizes (particle count or funnel); the session has {}", m,
-          by_size.size());
-      out.push_back(e);
-      continue;
-    }
-    q.free.clear();
-    FreeParameter f;
-    f.name = pair + ".cohesion_energy_density_jm3";
-    f.card_path = fmt::format("/pairs/{}/cohesion_energy_density_jm3", pair);
-    f.pair_a = f.pair_b = m;
-    f.lo = 0;
-    // The card with any free values set (LoadProblem checked it is complete there).
-    const sim::MaterialCard materials = sim::MaterialCard::FromJson(
-        p.CardAt(p.Values(Eigen::VectorXd::Constant(p.free.size(), 0.5))), p.manifest);
-    const double k_w = CohesionBondScale(materials.material(materials.MaterialIndex(m, "heap")),
-                                         q.heaps.front().diameter_m);
-    f.hi = o.max_bond * k_w;
-    q.free.push_back(f);
-    const std::string db_path = fmt::format("{}-cohesion-{}.h5", db_prefix, m);
-    e.update({{"param", f.name},
-              {"lo", f.lo},
-              {"hi", f.hi},
-              {"bond_scale_jm3", k_w},
-              {"db", db_path},
-              {"folds", json::array()}});
-    RunDatabase db(db_path, q.Fingerprint());
-    int new_runs = 0, reused = 0;
-    auto fit_on = [&](const std::set<std::string>& held_out) {
-      CalibrationProblem v = q;
-      for (auto& h : v.heaps) h.fitted = !held_out.count(h.id);
-      const FitSummary s = CalibrateVariant(v, db, o.fit, "cohesion", &new_runs, &reused);
-      const json sj = s.ToJson();
-      json r = {{"status", s.status}, {"message", s.message}};
-      if (s.params.contains(f.name)) {
-        r["value"] = s.params[f.name]["value"];
-        r["u"] = s.params[f.name]["u"];
+      if (h.material == m && !h.fitted && h.measured && h.n_particles > 0) heaps.push_back(h);
+    for (const std::string cause : {"cohesion", "wall_friction"}) {
+      if (!Has(o.causes, cause)) continue;
+      if (!g.fails) {
+        out.push_back(
+            {{"name", cause},
+             {"material", m},
+             {"pair", cause == std::string("cohesion") ? m + "-" + m : ""},
+             {"informed", false},
+             {"base", PhotosOf(groups, g.group)},
+             {"reason", fmt::format("the heaps of {} agree with the DEM at the card (chi2 {:.1f} "
+                                    "on {} dof, p {:.2g}): no extension tried",
+                                    m, g.chi2, g.dof, g.p)}});
+        continue;
       }
-      const auto checks = CheckHeaps(sj, o.adequacy_p, "candidate fit");
-      r["photos"] = PhotosOf(checks, held_out.empty() ? "fitted" : "validation:" + m);
-      return r;
-    };
-    try {
-      for (const auto& [size, heaps] : by_size) {
-        std::set<std::string> held_out;
-        json fitted_on = json::array(), left = json::array();
-        for (const auto* h : heaps) held_out.insert(h->id), left.push_back(h->id);
-        for (const auto& h : q.heaps)
-          if (!held_out.count(h.id)) fitted_on.push_back(h.id);
-        json r = fit_on(held_out);
-        r["held_out"] = left;
-        r["fitted_on"] = fitted_on;
-        e["folds"].push_back(r);
+      if (cause == std::string("cohesion")) {
+        SizeFoldValue v;
+        v.cause = cause, v.material = m, v.pair = m + "-" + m;
+        if (!card["pairs"].contains(v.pair)) {
+          out.push_back({{"name", cause},
+                         {"material", m},
+                         {"pair", v.pair},
+                         {"informed", false},
+                         {"reason", fmt::format("the card has no pair {}", v.pair)}});
+          continue;
+        }
+        FreeParameter& f = v.param;
+        f.name = v.pair + ".cohesion_energy_density_jm3";
+        f.card_path = fmt::format("/pairs/{}/cohesion_energy_density_jm3", v.pair);
+        f.pair_a = f.pair_b = m;
+        f.lo = 0;
+        const sim::MaterialCard materials = sim::MaterialCard::FromJson(card, p.manifest);
+        const double k_w =
+            heaps.empty()
+                ? 0.0
+                : CohesionBondScale(materials.material(materials.MaterialIndex(m, "heap")),
+                                    heaps.front().diameter_m);
+        f.hi = o.max_bond * k_w;
+        v.one_sided = true;
+        v.extra = {{"bond_scale_jm3", k_w}};
+        v.range = fmt::format("cohesion in [0, {:.3g}] J/m^3 ({:g} k_W)", f.hi, o.max_bond);
+        SizeFoldCandidate(p, groups, g, heaps, v, db_prefix, o, &out);
+        continue;
       }
-      e["all"] = fit_on({});
-    } catch (const InputError& x) {
-      // A fit that cannot run (a budget below its start design, say) leaves the candidate
-      // untested; the diagnosis of everything else stands.
-      e["reason"] = fmt::format("the cohesion fits could not run: {}", x.what());
-      out.push_back(e);
-      continue;
+      // wall_friction: the material's sliding friction on each table surface its heaps stand on.
+      std::set<std::string> surfaces;
+      for (const auto& h : heaps) surfaces.insert(h.surface);
+      for (const auto& surface : surfaces) {
+        SizeFoldValue v;
+        v.cause = cause, v.material = m, v.pair = PairKey(card, m, surface);
+        std::vector<HeapExperiment> on;
+        for (const auto& h : heaps)
+          if (h.surface == surface) on.push_back(h);
+        if (v.pair.empty() || surface == m || !card["pairs"][v.pair].contains("static_friction")) {
+          out.push_back(
+              {{"name", cause},
+               {"material", m},
+               {"pair", v.pair},
+               {"informed", false},
+               {"reason", fmt::format("the card has no static friction of {} on {}", m, surface)}});
+          continue;
+        }
+        FreeParameter& f = v.param;
+        f.name = v.pair + ".static_friction";
+        f.card_path = fmt::format("/pairs/{}/static_friction", v.pair);
+        f.pair_a = m, f.pair_b = surface;
+        f.lo = o.wall_friction_lo, f.hi = o.wall_friction_hi;
+        v.off = card["pairs"][v.pair]["static_friction"];
+        v.range = fmt::format(
+            "the {} static friction (particle on table, apart from particle on particle: {:g}) in "
+            "[{:g}, {:g}], the card's {:g}",
+            v.pair, card["pairs"].value(m + "-" + m, json::object()).value("static_friction", NAN),
+            f.lo, f.hi, v.off);
+        SizeFoldCandidate(p, groups, g, on, v, db_prefix, o, &out);
+      }
     }
-    e["informed"] = true;
-    e["n_dem_runs"] = new_runs;
-    e["n_dem_runs_reused"] = reused;
-    e["reason"] = fmt::format(
-        "{} heap conditions of {} at {} sizes, each size held out in turn; cohesion in [0, {:.3g}] "
-        "J/m^3 ({:g} k_W)",
-        q.heaps.size(), m, by_size.size(), f.hi, o.max_bond);
-    out.push_back(e);
   }
   if (Has(o.causes, "shape")) ShapeCandidates(p, groups, db_prefix, o, &out);
   return out;

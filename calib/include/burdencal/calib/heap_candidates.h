@@ -15,6 +15,14 @@
 // 14 mm pellet of 3990 kg/m³ at 5e7 Pa): a 300-pellet heap's angle starts to rise at about 2.5
 // k_W (measured, docs/cli.md).
 //
+// `wall_friction` (the particle's sliding friction on the table apart from its friction on other
+// particles) is tried on the same heaps, under the same rule, once per table surface: the
+// static friction of the material's pair with the surface is freed in [wall_friction_lo,
+// wall_friction_hi] around the card's value (its off value). The table holds the heap's bottom
+// layer, so its friction acts through the foot: a 300-pellet heap (μs 0.4, μr 0.2 on steel) reads
+// 10.2° at a table μs of 0.4, 11.1° at 0.8 and 0.9° at 0.15, a 600-pellet heap 14.7°, 16.5° and
+// 0.5° (seed 500, measured). Cohesion only lifts a heap; a slippery table flattens it.
+//
 // `shape` (the thesis's Fig. 30: a sphere proxy meets the angle with its rolling friction but not
 // the heap's packing) is tried for a material of spheres whose heaps fail the heap test with
 // beakers the DEM misses by more than 3 σ. Its extension: the particle becomes a cone or
@@ -41,10 +49,14 @@ struct HeapCandidateOptions {
       fit;  // threads, verification seeds, scratch, progress; budget per heap condition fitted
   double max_bond = 4;       // upper bound of the cohesion, in units of k_W
   double adequacy_p = 1e-3;  // the heap test (CheckHeaps) that must fail first
-  // Which heap-side candidates are fitted (each costs DEM heap runs): cohesion, shape.
-  std::vector<std::string> causes = {"cohesion", "shape"};
+  // Which heap-side candidates are fitted (each costs DEM heap runs): cohesion, shape,
+  // wall_friction.
+  std::vector<std::string> causes = {"cohesion", "shape", "wall_friction"};
   std::vector<std::string> shape_kinds = {"cone", "cylinder"};  // clump kinds the shape tries
   double aspect_lo = 0.45, aspect_hi = 1.0;  // the aspect's bounds (the thesis's 10/14 inside)
+  // The table friction's bounds: from a polished plate to a rough one (Coulomb μ of burden on
+  // steel or rubber lies within; thesis Table 4's sinter–steel 0.52).
+  double wall_friction_lo = 0.05, wall_friction_hi = 1.0;
   bool IsValid(std::string* error) const;
 };
 
@@ -59,7 +71,10 @@ double CohesionBondScale(const sim::Material& material, double diameter_m);
 //    folds: [{held_out: [conditions], fitted_on: [conditions], value, u, status,
 //             photos: [... the held-out photos against the DEM at value]}],
 //    all: {value, u, status, photos: [... every photo against the DEM at value]},
-//    n_dem_runs, n_dem_runs_reused, db}
+//    n_dem_runs, n_dem_runs_reused, db, off (0), one_sided (true)}
+// A `wall_friction` entry has the same fields (pair: the material's pair with the table,
+// param "PAIR.static_friction", off: the card's value, one_sided false; no bond_scale_jm3), one
+// per material and table surface, its runs in DB_PREFIX-wall_friction-PAIR.h5.
 // A `shape` entry (one per material and kind):
 //   {name: "shape", material, kind, pair (the material's self pair), informed, reason, param
 //    ("M.shape.aspect"), lo, hi, diameter_m, free: [names], units: "conditions" | "repeats",
