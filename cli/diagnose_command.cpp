@@ -124,6 +124,17 @@ calib::Diagnosis DiagnoseAndWrite(const std::string& session, const std::string&
   if (!o.IsValid(&err)) throw InputError("diagnose", err);
   calib::Diagnosis d = calib::Diagnose(session, o);
   ExtensionOnHeapsStage(heaps, threads, progress, (fs::path(out) / ".extension-runs").string(), &d);
+  // With a heap fit, card.json is its complete card extended by the diagnosis (sim and export
+  // take it as it is); without one, the diagnosis's own estimates of the clips' pairs.
+  if (heaps.stage && heaps.stage->summary.card.contains("materials")) {
+    try {
+      d.card = calib::ExtendedCard(heaps.stage->summary.card, d.card,
+                                   (fs::path(out) / "card.json").string());
+    } catch (const InputError& e) {
+      std::cerr << "burdencal: warning: " << e.what()
+                << "; card.json holds the diagnosis's values alone\n";
+    }
+  }
   fs::create_directories(out);
   io::WriteJsonAtomic(fs::path(out) / "diagnosis.json", d.ToJson());
   io::WriteJsonAtomic(fs::path(out) / "card.json", d.card);

@@ -12,6 +12,8 @@
 #include "burdencal/calib/run_database.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+#include "burdencal/sim/card.h"
 #include "helpers.h"
 
 using namespace burdencal;
@@ -457,6 +459,56 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   CHECK_THAT(c.reason, Catch::Contains("p-1") && Catch::Contains("no held-out DEM heaps"));
 }
 
+TEST_CASE("diagnose: the extended card is the fitted card with the diagnosed values in place",
+          "[unit]") {
+  json fitted = test::PelletSteelCard(0.42, 0.4, 0.2);  // its table pair is "steel-pellet"
+  fitted["provenance"] = {{"pairs.steel-pellet.static_friction", {{"source", "known"}}},
+                          {"pairs.pellet-pellet.restitution", {{"source", "measured"}}}};
+  const json diagnosed = {{"source", "diagnosed"}, {"cause", "wall_friction"}, {"u", 0.02}};
+  json d = {
+      {"format", "burdencal.card/1"},
+      {"pairs",
+       {{"pellet-steel", {{"static_friction", 0.25}}},
+        {"pellet-pellet", {{"restitution", 0.5}, {"cohesion_energy_density_jm3", 3e5}}}}},
+      {"materials",
+       {{"pellet", {{"shape", {{"kind", "cone"}, {"diameter_m", 0.014}, {"height_m", 0.01}}}}}}},
+      {"provenance",
+       {{"pairs.pellet-steel.static_friction", diagnosed},
+        {"pairs.pellet-pellet.restitution", {{"source", "measured"}}},
+        {"pairs.pellet-pellet.cohesion_energy_density_jm3",
+         {{"source", "diagnosed"}, {"cause", "cohesion"}}},
+        {"materials.pellet.shape.height_m", {{"source", "diagnosed"}, {"cause", "shape"}}}}}};
+  const json c = calib::ExtendedCard(fitted, d, "out/card.json");
+  // The diagnosed table friction under the fitted card's key, with its provenance.
+  CHECK(c["pairs"]["steel-pellet"]["static_friction"] == 0.25);
+  CHECK(!c["pairs"].contains("pellet-steel"));
+  CHECK(c["provenance"]["pairs.steel-pellet.static_friction"] == diagnosed);
+  CHECK(c["pairs"]["pellet-pellet"]["cohesion_energy_density_jm3"] == 3e5);
+  // The diagnosis's own re-estimate of a clip value is not the fit's card: left out.
+  CHECK(c["pairs"]["pellet-pellet"]["restitution"] == 0.42);
+  CHECK(c["provenance"]["pairs.pellet-pellet.restitution"]["source"] == "measured");
+  // A clump's shape whole; the rest of the material as fitted.
+  CHECK(c["materials"]["pellet"]["shape"]["kind"] == "cone");
+  CHECK(c["materials"]["pellet"]["shape"]["height_m"] == 0.01);
+  CHECK(c["materials"]["pellet"]["density_kgm3"] == 3990);
+  CHECK(c["materials"]["steel"] == fitted["materials"]["steel"]);
+  CHECK_NOTHROW(sim::MaterialCard::FromJson(c, "extended"));
+  // A diagnosed value the card cannot hold is refused, naming the file.
+  json bad = d;
+  bad["pairs"]["pellet-steel"]["static_friction"] = -0.1;
+  try {
+    calib::ExtendedCard(fitted, bad, "out/card.json");
+    FAIL("a negative friction was accepted");
+  } catch (const InputError& e) {
+    CHECK(std::string(e.what()).find("out/card.json") != std::string::npos);
+  }
+  bad = d;
+  bad["pairs"]["pellet-steel"].erase("static_friction");
+  CHECK_THROWS_WITH(calib::ExtendedCard(fitted, bad, "out/card.json"),
+                    Catch::Contains("'pairs.pellet-steel.static_friction' has a provenance but no "
+                                    "value"));
+}
+
 TEST_CASE("diagnose: the chi2 tail against tabulated quantiles", "[unit]") {
   // Upper 5 % and 0.1 % points of chi2(k) (Abramowitz and Stegun 1964, Table 26.8).
   const std::vector<std::tuple<int, double, double>> table = {
@@ -618,6 +670,9 @@ TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction a
   const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
   const std::string pair = wall["params"]["pair"];
   CHECK(card["pairs"][pair]["static_friction"] == mu);
+  // The fitted card extended: complete, so sim and export take it as it is.
+  CHECK(card["pairs"]["pellet-pellet"]["rolling_friction"] == 0.2);
+  CHECK_NOTHROW(sim::MaterialCard::FromJson(card, "diagnosis card"));
   CHECK(card["provenance"]["pairs." + pair + ".static_friction"]["source"] == "diagnosed");
   CHECK(fs::exists(dir / "out" / "fit" / ("runs-wall_friction-" + pair + ".h5")));
 }

@@ -1476,4 +1476,43 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   return d;
 }
 
+json ExtendedCard(const json& fitted, const json& diagnosis_card, const std::string& file) {
+  json card = fitted;
+  if (!card.contains("provenance")) card["provenance"] = json::object();
+  const json provenance = diagnosis_card.value("provenance", json::object());
+  for (const auto& [key, prov] : provenance.items()) {
+    if (!prov.is_object() || prov.value("source", "") != "diagnosed") continue;
+    const auto d1 = key.find('.'), d2 = key.find('.', d1 + 1);
+    if (d1 == std::string::npos || d2 == std::string::npos) continue;
+    const std::string section = key.substr(0, d1), name = key.substr(d1 + 1, d2 - d1 - 1),
+                      field = key.substr(d2 + 1);
+    if (section == "materials") {
+      const json& m = diagnosis_card["materials"][name];
+      // A clump's shape is one object (kind, diameter, height): put whole.
+      const std::string top = field.substr(0, field.find('.'));
+      if (!m.contains(top))
+        throw InputError(file, fmt::format("'{}' has a provenance but no value", key));
+      card["materials"][name][top] = m[top];
+      card["provenance"][key] = prov;
+      continue;
+    }
+    if (section != "pairs") continue;
+    if (!diagnosis_card["pairs"].contains(name) || !diagnosis_card["pairs"][name].contains(field))
+      throw InputError(file, fmt::format("'{}' has a provenance but no value", key));
+    const auto dash = name.find('-');
+    std::string k = name;
+    const std::string flipped = name.substr(dash + 1) + "-" + name.substr(0, dash);
+    if (!card["pairs"].contains(k) && card["pairs"].contains(flipped)) k = flipped;
+    card["pairs"][k][field] = diagnosis_card["pairs"][name][field];
+    card["provenance"][fmt::format("pairs.{}.{}", k, field)] = prov;
+  }
+  try {
+    sim::MaterialCard::FromJson(card, file);
+  } catch (const InputError& e) {
+    throw InputError(
+        file, fmt::format("the fitted card extended by the diagnosis does not hold: {}", e.what()));
+  }
+  return card;
+}
+
 }  // namespace burdencal::calib

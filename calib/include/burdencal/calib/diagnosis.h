@@ -160,6 +160,16 @@ Candidate JudgeHeapCandidate(const nlohmann::json& entry, const DiagnoseOptions&
 void CompareShapeKinds(const std::vector<Candidate>& tried, const DiagnoseOptions& options,
                        Candidate* chosen);
 
+// The diagnosis's card made complete: the fit's card (`fitted`, a complete burdencal.card/1)
+// with every value `diagnosis_card` marks `diagnosed` in its provenance put in its place (a
+// pair's value under the fitted card's key for the pair, whichever order; a clump's whole
+// shape; a material's field) with that provenance. The fit's other values stay as fitted: they
+// are the card the extension's DEM heaps ran with. The result is checked by
+// sim::MaterialCard::FromJson; InputError naming `file` when it does not hold (a μk above the
+// fitted μs, say).
+nlohmann::json ExtendedCard(const nlohmann::json& fitted, const nlohmann::json& diagnosis_card,
+                            const std::string& file);
+
 // Measures and diagnoses the session. InputError (exit 2) for a bad manifest or a session too
 // thin to inform any candidate (the message lists what would be needed).
 Diagnosis Diagnose(const std::string& session_dir, const DiagnoseOptions& options);
