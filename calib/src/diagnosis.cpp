@@ -1476,16 +1476,23 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   return d;
 }
 
-json ExtendedCard(const json& fitted, const json& diagnosis_card, const std::string& file) {
-  json card = fitted;
-  if (!card.contains("provenance")) card["provenance"] = json::object();
-  const json provenance = diagnosis_card.value("provenance", json::object());
-  for (const auto& [key, prov] : provenance.items()) {
+std::vector<DiagnosedValue> DiagnosedValues(const json& card) {
+  std::vector<DiagnosedValue> out;
+  if (!card.is_object() || !card.contains("provenance")) return out;
+  for (const auto& [key, prov] : card["provenance"].items()) {
     if (!prov.is_object() || prov.value("source", "") != "diagnosed") continue;
     const auto d1 = key.find('.'), d2 = key.find('.', d1 + 1);
     if (d1 == std::string::npos || d2 == std::string::npos) continue;
-    const std::string section = key.substr(0, d1), name = key.substr(d1 + 1, d2 - d1 - 1),
-                      field = key.substr(d2 + 1);
+    out.push_back(
+        {key, key.substr(0, d1), key.substr(d1 + 1, d2 - d1 - 1), key.substr(d2 + 1), prov});
+  }
+  return out;
+}
+
+json ExtendedCard(const json& fitted, const json& diagnosis_card, const std::string& file) {
+  json card = fitted;
+  if (!card.contains("provenance")) card["provenance"] = json::object();
+  for (const auto& [key, section, name, field, prov] : DiagnosedValues(diagnosis_card)) {
     if (section == "materials") {
       const json& m = diagnosis_card["materials"][name];
       // A clump's shape is one object (kind, diameter, height): put whole.

@@ -474,13 +474,7 @@ json ExtensionOnHeaps(const CalibrationProblem& p, const json& fit, const json& 
   json changed = json::object();
   std::set<std::string> touched_materials;
   std::vector<std::pair<std::string, std::string>> touched_pairs;
-  const json provenance = extended_card.value("provenance", json::object());
-  for (const auto& [key, prov] : provenance.items()) {
-    if (!prov.is_object() || prov.value("source", "") != "diagnosed") continue;
-    const auto d1 = key.find('.'), d2 = key.find('.', d1 + 1);
-    if (d1 == std::string::npos || d2 == std::string::npos) continue;
-    const std::string section = key.substr(0, d1), name = key.substr(d1 + 1, d2 - d1 - 1),
-                      field = key.substr(d2 + 1);
+  for (const auto& [key, section, name, field, prov] : DiagnosedValues(extended_card)) {
     if ((section != "pairs" && section != "materials") || field.find('.') != std::string::npos)
       continue;  // a clump's shape is a heap cause's own extension
     const json value = extended_card[section][name][field];

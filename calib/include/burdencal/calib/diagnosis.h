@@ -160,6 +160,15 @@ Candidate JudgeHeapCandidate(const nlohmann::json& entry, const DiagnoseOptions&
 void CompareShapeKinds(const std::vector<Candidate>& tried, const DiagnoseOptions& options,
                        Candidate* chosen);
 
+// A value the diagnosis put in its card: a provenance entry marked `diagnosed`, its key
+// "pairs.A-B.field" or "materials.M.field" (a clump's "materials.M.shape.height_m") split at
+// its first two dots.
+struct DiagnosedValue {
+  std::string key, section, name, field;
+  nlohmann::json provenance;
+};
+std::vector<DiagnosedValue> DiagnosedValues(const nlohmann::json& card);
+
 // The diagnosis's card made complete: the fit's card (`fitted`, a complete burdencal.card/1)
 // with every value `diagnosis_card` marks `diagnosed` in its provenance put in its place (a
 // pair's value under the fitted card's key for the pair, whichever order; a clump's whole
