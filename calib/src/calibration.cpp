@@ -562,16 +562,31 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
         (*m)[n_heap_obs + j] = values[prior_of[j]], (*v)[n_heap_obs + j] = 0;
     };
     const MisfitModel model(predict, targets, noise);
+    // Where runs of the fitted heaps failed (a jammed funnel, a heap too flat to read), with
+    // the chance that a run there finishes (FeasibleProbability; 1 without failures).
+    std::vector<Eigen::VectorXd> ran_ok, ran_failed;
+    for (const auto& r : runner.sequence())
+      for (const auto* h : fitted)
+        if (r.inputs["experiment"]["id"] == h->id)
+          (r.ok() ? ran_ok : ran_failed).push_back(UnitOf(p, r.inputs["params"]));
     // 4. Fit on the surrogate: DIRECT-L, BOBYQA, then Ceres.
+    // The misfit adds -2 ln P(a run finishes) (0 without failures): the surrogate misfit
+    // weighs its residuals by its own variance, so a region where runs failed, which no datum
+    // constrains, looks as good as a fit, and the optimum went there (a table friction fitted
+    // to photos steeper than any DEM heap ended at mu_s 0.06, where the heaps were too flat to
+    // read, instead of at its upper bound).
+    auto penalised = [&](const Eigen::VectorXd& x) {
+      return model.MeanMisfit(x) - 2 * std::log(FeasibleProbability(x, ran_ok, ran_failed));
+    };
     // Once verified, the result is the verified point: the last pass only adds the
     // verification runs to the surrogate's report and the uncertainty.
     double chi2 = 0;
-    if (!verified_ok)
-      x_star = MinimiseOnCube([&](const Eigen::VectorXd& x) { return model.MeanMisfit(x); }, d, 400,
-                              &chi2);
+    if (!verified_ok) x_star = MinimiseOnCube(penalised, d, 400, &chi2);
     Eigen::MatrixXd cov;
     bool cov_ok = false;
-    x_star = Polish(model, verified_ok ? last_verified : x_star, !verified_ok, &cov, &cov_ok);
+    const Eigen::VectorXd x_start = verified_ok ? last_verified : x_star;
+    x_star = Polish(model, x_start, !verified_ok, &cov, &cov_ok);
+    if (penalised(x_star) > penalised(x_start)) x_star = x_start;  // the polish left the data
     chi2 = model.MeanMisfit(x_star);
     const Eigen::VectorXd values = p.Values(x_star);
     runner.best = fmt::format("{} (chi2 {:.2f})", p.ParamsJson(values).dump(), chi2);
@@ -697,13 +712,8 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       for (int i = 0; i < data.X.rows(); ++i)
         best_data = std::min(best_data, model.MeanMisfit(data.X.row(i).transpose()));
     }
-    // Where runs of the fitted heaps failed (a jammed funnel), the EI is weighed by the chance
-    // that a run there finishes.
-    std::vector<Eigen::VectorXd> ran_ok, ran_failed;
-    for (const auto& r : runner.sequence())
-      for (const auto* h : fitted)
-        if (r.inputs["experiment"]["id"] == h->id)
-          (r.ok() ? ran_ok : ran_failed).push_back(UnitOf(p, r.inputs["params"]));
+    // Where runs of the fitted heaps failed, the EI is weighed by the chance that a run there
+    // finishes.
     double neg_ei = 0;
     const Eigen::VectorXd x_ei = MinimiseOnCube(
         [&](const Eigen::VectorXd& x) {

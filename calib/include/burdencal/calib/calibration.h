@@ -10,7 +10,9 @@
 //    the surrogate at its optimum is sure to within half a seed standard deviation or no run
 //    promises a gain.
 // 4. Fit: NLopt DIRECT-L on the surrogate's misfit, then a Ceres polish of the residuals (each
-//    weighted by measurement + seed + surrogate variance) with ceres::Covariance for u.
+//    weighted by measurement + seed + surrogate variance) with ceres::Covariance for u. Where
+//    runs failed, the misfit adds −2 ln P(a run finishes) (0 without failures), so the optimum
+//    does not sit where no run could be measured.
 // 5. Bracket: before verifying, runs on both sides of the optimum along each axis within
 //    δ = 3u (5–25 % of the range) where no run lies yet, then the fit is repeated.
 // 6. Verify: `verify_seeds` real DEM heaps at the optimum; `converged` when every fitted heap's
