@@ -14,6 +14,7 @@ add_library(burdencal_calib
   src/diagnosis.cpp
   src/heap_candidates.cpp
   src/shape_kind.cpp
+  src/heap_session.cpp
 )
 target_include_directories(burdencal_calib PUBLIC include)
 target_link_libraries(burdencal_calib PUBLIC burdencal_sim burdencal_imaging burdencal_datasets

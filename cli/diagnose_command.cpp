@@ -11,6 +11,7 @@
 
 #include "burdencal/calib/diagnosis.h"
 #include "burdencal/calib/heap_candidates.h"
+#include "burdencal/calib/heap_session.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/session.h"
 #include "burdencal/io/atomic_file.h"
@@ -210,8 +211,15 @@ CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--strength", a.strength, "effect strength (1: the documented default)")
       ->capture_default_str();
-  cmd->add_option("--threads", a.threads, "clips measured in parallel")->capture_default_str();
-  cmd->add_option("--cache", a.cache, "render cache (default OUT/cache)");
+  cmd->add_option("--threads", a.threads, "clips measured in parallel (--heaps: DEM threads)")
+      ->capture_default_str();
+  cmd->add_option("--cache", a.cache, "clips' render cache (default OUT/cache)");
+  cmd->add_flag("--heaps", a.heaps,
+                "heap sessions (our DEM's heaps of 300 and 600 pellets) hiding cohesion, wall "
+                "friction or nothing, diagnosed with the heap fit and every heap candidate");
+  cmd->add_option("--budget", a.budget, "with --heaps: DEM heap runs per fit")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   return cmd;
 }
 
@@ -219,7 +227,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   const fs::path out(a.out);
   const std::string cache = a.cache.empty() ? (out / "cache").string() : a.cache;
   fs::create_directories(out / "truth");
-  fs::create_directories(cache);
+  if (!a.heaps) fs::create_directories(cache);
   json rows = json::array();
   std::map<std::string, std::map<std::string, int>> confusion;
   int correct = 0, controls = 0, false_discoveries = 0, wrong_names = 0, missed = 0;
@@ -228,15 +236,37 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     const int seed = a.first_seed + k;
     const fs::path dir = out / "sessions" / fmt::format("seed-{}", seed);
     fs::remove_all(dir);
-    const json spec = {{"seed", seed}, {"hidden", "random"}, {"strength", a.strength}};
-    const json truth = datasets::SynthSession(spec, dir.string(), "bench", cache);
+    json spec = {{"seed", seed}, {"hidden", "random"}, {"strength", a.strength}};
+    json truth;
+    if (a.heaps) {
+      spec["threads"] = a.threads;
+      truth = calib::SynthHeapSession(spec, dir.string(), "--strength");
+      std::cerr << fmt::format("[{}/{}] seed {}: four heaps built, diagnosing\n", k + 1, a.seeds,
+                               seed);
+    } else {
+      truth = datasets::SynthSession(spec, dir.string(), "bench", cache);
+    }
     // What was hidden leaves the session before it is diagnosed.
     io::WriteJsonAtomic(out / "truth" / fmt::format("seed-{}.json", seed), truth);
     fs::remove(dir / "truth.json");
     fs::remove_all(dir / ".truth");
-    calib::DiagnoseOptions o;
-    o.threads = a.threads;
-    const calib::Diagnosis d = calib::Diagnose(dir.string(), o);
+    calib::Diagnosis d;
+    if (a.heaps) {
+      // As `burdencal diagnose SESSION --out SESSION/out --budget B` does, every heap candidate.
+      DiagnoseArgs da;
+      da.session = dir.string();
+      da.out = (dir / "out").string();
+      da.threads = a.threads;
+      da.quiet = true;
+      da.budget = a.budget;
+      const HeapStage heaps = HeapFit(da);
+      d = DiagnoseAndWrite(da.session, da.out, da.threads, false, heaps.fit, heaps.candidates,
+                           {heaps.stage.get(), da.budget, da.seeds});
+    } else {
+      calib::DiagnoseOptions o;
+      o.threads = a.threads;
+      d = calib::Diagnose(dir.string(), o);
+    }
     const std::string hidden = truth["hidden"];
     const std::string named = d.cause.empty() ? d.verdict : d.cause;
     ++confusion[hidden][named];
@@ -265,6 +295,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
         k + 1, a.seeds, seed, hidden, named, d.verdict, correct, k + 1, eta);
   }
   const json result = {{"format", "burdencal.diagnose-benchmark/1"},
+                       {"sessions_kind", a.heaps ? "heaps" : "clips"},
                        {"first_seed", a.first_seed},
                        {"seeds", a.seeds},
                        {"strength", a.strength},
@@ -278,19 +309,26 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                        {"missed", missed}};
   io::WriteJsonAtomic(out / "benchmark.json", result);
   std::cout << fmt::format("{:<32}", "hidden \\ named");
-  std::vector<std::string> cols = datasets::SessionEffects();
+  const std::vector<std::string> effects =
+      a.heaps ? calib::HeapSessionEffects() : datasets::SessionEffects();
+  // A heap session can be named any heap candidate, the shape among them.
+  std::vector<std::string> cols =
+      a.heaps ? std::vector<std::string>{"cohesion", "wall_friction", "shape"} : effects;
   cols.insert(cols.end(), {"adequate", "not_identifiable", "unexplained"});
   // Column labels short enough for a terminal; the legend names them.
   const std::map<std::string, std::string> label = {{"velocity_dependent_restitution", "VDR"},
                                                     {"air_drag", "drag"},
                                                     {"kinetic_friction", "mu_k"},
                                                     {"rolling_damping", "roll"},
+                                                    {"cohesion", "coh"},
+                                                    {"wall_friction", "wall"},
+                                                    {"shape", "shape"},
                                                     {"adequate", "adeq"},
                                                     {"not_identifiable", "n_id"},
                                                     {"unexplained", "unexp"}};
   for (const auto& c : cols) std::cout << fmt::format(" {:>6}", label.at(c));
   std::cout << "\n";
-  std::vector<std::string> rows_order = datasets::SessionEffects();
+  std::vector<std::string> rows_order = effects;
   rows_order.push_back("none");
   for (const auto& h : rows_order) {
     std::cout << fmt::format("{:<32}", h);
@@ -301,8 +339,10 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     }
     std::cout << "\n";
   }
-  std::cout << "(VDR velocity_dependent_restitution, drag air_drag, mu_k kinetic_friction, roll "
-               "rolling_damping, adeq adequate, n_id not_identifiable, unexp unexplained)\n";
+  std::cout << (a.heaps ? "(coh cohesion, wall wall_friction, "
+                        : "(VDR velocity_dependent_restitution, drag air_drag, mu_k "
+                          "kinetic_friction, roll rolling_damping, ")
+            << "adeq adequate, n_id not_identifiable, unexp unexplained)\n";
   std::cout << fmt::format(
       "correct {}/{} ({:.0f} %); controls {}, false discoveries {}; wrong names {}, missed {}\n",
       correct, a.seeds, 100.0 * correct / a.seeds, controls, false_discoveries, wrong_names,

@@ -55,10 +55,15 @@ nlohmann::json HeapCandidatesStage(const FitStageResult& fit, const std::string&
 // `burdencal bench diagnose`: virtual sessions with a hidden effect picked by each seed
 // (`hidden: random`), each diagnosed; writes OUT/benchmark.json (per seed, the confusion
 // matrix hidden × named, accuracy, false discoveries among the controls) and prints the matrix.
+// With `heaps`, the sessions are calib's SynthHeapSession (our DEM's pellet heaps of two sizes,
+// cohesion, wall friction or nothing hidden), each diagnosed as `burdencal diagnose` does (the
+// heap fit with `budget` runs, every heap candidate) into OUT/sessions/seed-N/out.
 struct BenchDiagnoseArgs {
   int first_seed = 1, seeds = 20, threads = 2;
   double strength = 1.0;
   std::string out, cache;
+  bool heaps = false;
+  int budget = 24;
 };
 CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a);
 void RunBenchDiagnose(const BenchDiagnoseArgs& a);

@@ -8,6 +8,7 @@
 #include "burdencal/calib/calibration.h"
 #include "burdencal/calib/diagnosis.h"
 #include "burdencal/calib/heap_candidates.h"
+#include "burdencal/calib/heap_session.h"
 #include "burdencal/calib/problem.h"
 #include "burdencal/calib/run_database.h"
 #include "burdencal/datasets/lab.h"
@@ -568,63 +569,113 @@ TEST_CASE(
   }
 }
 
-TEST_CASE(
-    "diagnose: heaps of two sizes name a hidden cohesion and measure it; without it, adequate",
-    "[physics][calib]") {
+TEST_CASE("diagnose: heaps of two sizes name a hidden cohesion and measure it",
+          "[physics][calib]") {
   // Four photos of our DEM's heaps (two of 300 pellets, two of 600), the card complete (mu_r
-  // 0.2 known). Hidden: an SJKR cohesion of 1 MJ/m^3 between pellets (3.5 k_W, the Bond scale of
-  // a 14 mm pellet), which lifts both sizes far above the cohesionless heaps. Leave one size
+  // 0.2 known). Hidden: an SJKR cohesion of 7e5 J/m^3 between pellets (2.5 k_W, the Bond scale
+  // of a 14 mm pellet), which lifts both sizes far above the cohesionless heaps. Leave one size
   // out: the cohesion fitted on the other size must predict it (held-out gain), the value's
   // interval must exclude 0, and the DEM on both sizes at the value fitted on both must come
-  // within the photos' noise. The control (no cohesion) never tries the extension.
+  // within the photos' noise. The control of the same design (nothing hidden, the extension
+  // never tried) is the heap benchmark's session below.
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   const std::vector<int> sizes = {300, 300, 600, 600};
-  for (const bool cohesive : {true, false}) {
-    const json hidden =
-        cohesive ? json{{"pellet-pellet", {{"cohesion_energy_density_jm3", 7e5}}}} : json();
-    const auto dir = test::MakeHeapSession(cohesive ? "diag-coh2" : "diag-coh2-ctl", 0.2, 4, 0,
-                                           nullptr, false, hidden, known, sizes);
-    const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
-                                " --threads 2 --budget 24 --heap-candidates cohesion");
-    INFO(r.out << r.err);
-    REQUIRE(r.exit_code == 0);
-    const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
-    INFO(d.dump(1));
-    json coh;
-    for (const auto& c : d["candidates"])
-      if (c["name"] == "cohesion") coh = c;
-    REQUIRE(coh.is_object());
-    if (cohesive) {
-      CHECK(d["verdict"] == "discrepancy");
-      CHECK(d["cause"] == "cohesion");
-      REQUIRE(coh["informed"] == true);
-      CHECK(coh["n_data"] == 4);
-      CHECK(coh["gain"].get<double>() >= 0.3);
-      CHECK(coh["excludes_off"] == true);
-      const double k = coh["params"]["cohesion_energy_density_jm3"]["value"];
-      const double u = coh["params"]["cohesion_energy_density_jm3"]["u"];
-      // The response has a threshold (a 300-pellet heap stays near 10 deg up to ~5e5 J/m^3 and
-      // reads ~42 deg at 1e6): the value must lie above the threshold and within 30 % of the
-      // truth, its 95 % bound included.
-      CHECK(std::abs(k - 7e5) + 1.96 * u <= 2.1e5);
-      // Step 4: the DEM at the fitted value against every photo.
-      const json& v = d["verification"];
-      REQUIRE(v["cause"] == "cohesion");
-      CHECK(v["n"] == 4);
-      CHECK(v["chi2_base"].get<double>() > 100);
-      CHECK(v["chi2_extended"].get<double>() < 4 + 3 * std::sqrt(8.0));
-      const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
-      CHECK(card["pairs"]["pellet-pellet"]["cohesion_energy_density_jm3"] == k);
-      CHECK(card["provenance"]["pairs.pellet-pellet.cohesion_energy_density_jm3"]["source"] ==
-            "diagnosed");
-      CHECK(fs::exists(dir / "out" / "fit" / "runs-cohesion-pellet.h5"));
-    } else {
-      CHECK(d["verdict"] == "adequate");
-      CHECK(coh["informed"] == false);
-      CHECK(coh["reason"].get<std::string>().find("agree with the DEM") != std::string::npos);
-      CHECK(!fs::exists(dir / "out" / "fit" / "runs-cohesion-pellet.h5"));
-    }
+  const json hidden = {{"pellet-pellet", {{"cohesion_energy_density_jm3", 7e5}}}};
+  const auto dir =
+      test::MakeHeapSession("diag-coh2", 0.2, 4, 0, nullptr, false, hidden, known, sizes);
+  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
+                              " --threads 2 --budget 24 --heap-candidates cohesion");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
+  INFO(d.dump(1));
+  json coh;
+  for (const auto& c : d["candidates"])
+    if (c["name"] == "cohesion") coh = c;
+  REQUIRE(coh.is_object());
+  CHECK(d["verdict"] == "discrepancy");
+  CHECK(d["cause"] == "cohesion");
+  REQUIRE(coh["informed"] == true);
+  CHECK(coh["n_data"] == 4);
+  CHECK(coh["gain"].get<double>() >= 0.3);
+  CHECK(coh["excludes_off"] == true);
+  const double k = coh["params"]["cohesion_energy_density_jm3"]["value"];
+  const double u = coh["params"]["cohesion_energy_density_jm3"]["u"];
+  // The response has a threshold (a 300-pellet heap stays near 10 deg up to ~5e5 J/m^3 and
+  // reads ~42 deg at 1e6): the value must lie above the threshold and within 30 % of the
+  // truth, its 95 % bound included.
+  CHECK(std::abs(k - 7e5) + 1.96 * u <= 2.1e5);
+  // Step 4: the DEM at the fitted value against every photo.
+  const json& v = d["verification"];
+  REQUIRE(v["cause"] == "cohesion");
+  CHECK(v["n"] == 4);
+  CHECK(v["chi2_base"].get<double>() > 100);
+  CHECK(v["chi2_extended"].get<double>() < 4 + 3 * std::sqrt(8.0));
+  const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
+  CHECK(card["pairs"]["pellet-pellet"]["cohesion_energy_density_jm3"] == k);
+  CHECK(card["provenance"]["pairs.pellet-pellet.cohesion_energy_density_jm3"]["source"] ==
+        "diagnosed");
+  CHECK(fs::exists(dir / "out" / "fit" / "runs-cohesion-pellet.h5"));
+}
+
+TEST_CASE(
+    "bench diagnose --heaps: a virtual heap session with nothing hidden is adequate and fits "
+    "no heap candidate",
+    "[physics][calib]") {
+  // The heap benchmark's session of seed 4, which its seed leaves without an effect: four photos
+  // of our DEM's heaps of 300 and 600 pellets made with the card the manifest states in full.
+  // Diagnosed blind, with every heap candidate, it must be adequate: no photo beyond its noise,
+  // so no candidate is fitted (no DEM run beyond the validation) and the matrix counts it right.
+  const fs::path dir = test::ScratchDir("bench-heaps");
+  const auto r = test::RunCli("bench diagnose --heaps --out " + dir.string() +
+                              " --first-seed 4 --seeds 1 --threads 2");
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const json b = io::ReadJsonFile(dir / "benchmark.json");
+  CHECK(b["sessions_kind"] == "heaps");
+  REQUIRE(b["sessions"].size() == 1);
+  CHECK(b["sessions"][0]["hidden"] == "none");
+  CHECK(b["sessions"][0]["verdict"] == "adequate");
+  CHECK(b["sessions"][0]["correct"] == true);
+  CHECK(b["controls"] == 1);
+  CHECK(b["false_discoveries"] == 0);
+  CHECK(b["confusion"]["none"]["adequate"] == 1);
+  // The truth is kept apart; the session holds what a lab would hand over.
+  const json truth = io::ReadJsonFile(dir / "truth" / "seed-4.json");
+  CHECK(truth["hidden_pairs"].empty());
+  REQUIRE(truth["heaps"].size() == 4);
+  CHECK(truth["heaps"][3]["seed"] == 403);
+  CHECK(truth["heaps"][3]["n_particles"] == 600);
+  const fs::path session = dir / "sessions" / "seed-4";
+  CHECK_FALSE(fs::exists(session / "truth.json"));
+  const json manifest = io::ReadJsonFile(session / "manifest.json");
+  CHECK(manifest["known"]["pellet-steel"]["static_friction"] == 0.4);
+  const json d = io::ReadJsonFile(session / "out" / "diagnosis.json");
+  INFO(d.dump(1));
+  for (const auto& h : d["evidence"]["heaps"]) CHECK(std::abs(h["z"].get<double>()) < 3);
+  int tried = 0;
+  for (const auto& c : d["candidates"]) {
+    if (c["name"] != "cohesion" && c["name"] != "wall_friction" && c["name"] != "shape") continue;
+    ++tried;
+    CHECK(c["informed"] == false);
   }
+  CHECK(tried == 3);
+  CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs-cohesion-pellet.h5"));
+  CHECK(r.out.find("correct 1/1") != std::string::npos);
+}
+
+TEST_CASE("bench diagnose --heaps: a bad strength is refused before any DEM run", "[cli]") {
+  const fs::path dir = test::ScratchDir("bench-heaps-bad");
+  const auto r =
+      test::RunCli("bench diagnose --heaps --out " + dir.string() + " --seeds 1 --strength 5");
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("'strength' = 5 is outside [0, 2]") != std::string::npos);
+  CHECK(r.err.find('\n') == r.err.size() - 1);
+  CHECK_FALSE(fs::exists(dir / "benchmark.json"));
+  CHECK(calib::HeapSessionEffects() == std::vector<std::string>{"cohesion", "wall_friction"});
+  CHECK_THROWS_WITH(calib::SynthHeapSession({{"hidden", "drag"}}, (dir / "s").string(), "spec"),
+                    Catch::Contains("'hidden' = 'drag' is not none, random, cohesion, "
+                                    "wall_friction"));
 }
 
 TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction and measure it",

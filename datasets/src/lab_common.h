@@ -13,6 +13,7 @@
 #include "burdencal/datasets/camera.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
+#include "burdencal/io/json_fields.h"
 
 namespace burdencal::datasets::detail {
 
@@ -21,13 +22,7 @@ constexpr double kG = kStandardGravity;
 // Reads a number field with a default and checks it lies in [lo, hi].
 inline double Field(const nlohmann::json& spec, const char* key, double def, double lo, double hi,
                     const std::string& file) {
-  if (!spec.contains(key)) return def;
-  const auto& v = spec.at(key);
-  if (!v.is_number()) throw InputError(file, fmt::format("field '{}' must be a number", key));
-  const double x = v.get<double>();
-  if (!std::isfinite(x) || x < lo || x > hi)
-    throw InputError(file, fmt::format("field '{}' = {} is outside [{}, {}]", key, x, lo, hi));
-  return x;
+  return io::JsonNumber(spec, key, def, lo, hi, file);
 }
 
 inline CameraOptions Camera(const nlohmann::json& spec, const CameraOptions& defaults,

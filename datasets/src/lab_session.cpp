@@ -65,23 +65,26 @@ json FastCamera(const json& base) {
 
 }  // namespace
 
+std::string HiddenEffect(const std::string& hidden, uint64_t seed, uint64_t stream,
+                         const std::vector<std::string>& effects, const std::string& file) {
+  if (hidden == "random") {
+    std::mt19937_64 pick(seed * 0x9E3779B97F4A7C15ull + stream);
+    const size_t k = pick() % (effects.size() + 1);
+    return k < effects.size() ? effects[k] : "none";
+  }
+  if (hidden != "none" && std::find(effects.begin(), effects.end(), hidden) == effects.end())
+    throw InputError(file, fmt::format("field 'hidden' = '{}' is not none, random, {}", hidden,
+                                       fmt::join(effects, ", ")));
+  return hidden;
+}
+
 json SynthSession(const json& spec, const std::string& out_dir, const std::string& file,
                   const std::string& cache_dir) {
   if (!spec.is_object()) throw InputError(file, "truth specification must be a JSON object");
   const auto seed = static_cast<uint64_t>(Field(spec, "seed", 1, 0, 1e15, file));
   const double strength = Field(spec, "strength", 1.0, 0.0, 100.0, file);
-  std::string hidden = spec.value("hidden", std::string("none"));
-  const auto& effects = SessionEffects();
-  if (hidden == "random") {
-    // The seed picks one of the effects or none, uniformly.
-    std::mt19937_64 pick(seed * 0x9E3779B97F4A7C15ull + 17);
-    const size_t k = pick() % (effects.size() + 1);
-    hidden = k < effects.size() ? effects[k] : "none";
-  } else if (hidden != "none" &&
-             std::find(effects.begin(), effects.end(), hidden) == effects.end()) {
-    throw InputError(file, fmt::format("field 'hidden' = '{}' is not none, random, {}", hidden,
-                                       fmt::join(effects, ", ")));
-  }
+  const std::string hidden =
+      HiddenEffect(spec.value("hidden", std::string("none")), seed, 17, SessionEffects(), file);
   const std::string material = spec.value("material", std::string("pellet"));
   const double diameter = Field(spec, "diameter_m", 0.014, 0.004, 0.05, file);
   const double cor = Field(spec, "cor", 0.6, 0.1, 0.95, file);

@@ -17,6 +17,7 @@
 //         foot, optional left/right asymmetry, on a table, seen by a slightly rotated camera.
 #pragma once
 
+#include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -46,6 +47,11 @@ nlohmann::json SynthSession(const nlohmann::json& spec, const std::string& out_d
                             const std::string& cache_dir = "");
 // The effects a virtual session can hide (the diagnosis's cause names).
 const std::vector<std::string>& SessionEffects();
+// The effect a session hides: `hidden` as given ("none" or one of `effects`), or for "random"
+// one of `effects` or none, picked uniformly by the seed (`stream` keeps the picks of different
+// kinds of session apart). Any other name is an InputError naming `file` and the field.
+std::string HiddenEffect(const std::string& hidden, uint64_t seed, uint64_t stream,
+                         const std::vector<std::string>& effects, const std::string& file);
 
 // Dispatches on the experiment name ("drop", "roll", "tilt", "heap", "session").
 nlohmann::json Synth(const std::string& experiment, const nlohmann::json& spec,

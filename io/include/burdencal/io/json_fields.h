@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -26,6 +27,19 @@ inline std::string JsonChoice(const nlohmann::json& obj, const char* key,
   }
   throw InputError(
       file, fmt::format("{}field '{}' must be one of {}", context, key, fmt::join(allowed, ", ")));
+}
+
+// The number field `key` of `obj`, which must be finite and lie in [lo, hi]; `fallback` when the
+// field is absent. Anything else is an InputError naming `file` and the field.
+inline double JsonNumber(const nlohmann::json& obj, const char* key, double fallback, double lo,
+                         double hi, const std::string& file) {
+  if (!obj.contains(key)) return fallback;
+  const auto& v = obj.at(key);
+  if (!v.is_number()) throw InputError(file, fmt::format("field '{}' must be a number", key));
+  const double x = v.get<double>();
+  if (!std::isfinite(x) || x < lo || x > hi)
+    throw InputError(file, fmt::format("field '{}' = {} is outside [{}, {}]", key, x, lo, hi));
+  return x;
 }
 
 }  // namespace burdencal::io

@@ -1,0 +1,37 @@
+// A virtual heap session for the diagnosis's heap causes (issue #12): photos of our DEM's heaps
+// with at most one heap effect hidden in the card that made them, the heap side of the virtual
+// lab's SynthSession (datasets/lab.h builds the clips, which need no DEM).
+//
+// The session: 14 mm pellets (3990 kg/m³, Y 5e7 Pa, ν 0.24) poured from the default funnel onto
+// a steel table, four side views of heaps of 300, 300, 600 and 600 pellets (a 14 mm sphere spans
+// 12 px), every pair's restitution 0.42, static friction 0.4 and rolling friction 0.2, all of
+// them `known` in the manifest: a complete card, so the heaps validate it and the diagnosis's
+// heap candidates are what is left to explain a miss. Hidden, picked by `hidden`:
+//   cohesion       an SJKR cohesion energy density of 7e5 × strength J/m³ between pellets
+//                  (LIGGGHTS's cohesion sjkr; 2.5 k_W, which lifts a 300-pellet heap from ~10°);
+//   wall_friction  the pellets' static friction on the table 0.4 − 0.15 × strength (0.25 at
+//                  strength 1 flattens a 300-pellet heap from 10.2° to 6.7°, a 600 from 14.7° to
+//                  8.4°; docs/cli.md, "Wall friction from heaps of two sizes");
+//   none           the card's own physics (a control).
+// `random` lets the seed pick one of the two effects or none, uniformly. The fillings' seeds are
+// 100 × seed + k (k the photo), so a seed repeats bit for bit at a fixed thread count.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace burdencal::calib {
+
+// The effects a virtual heap session can hide (the diagnosis's cause names).
+const std::vector<std::string>& HeapSessionEffects();
+
+// Spec fields (each optional): seed (1), hidden ("none" | an effect | "random"), strength (1),
+// threads (2, the DEM heaps' threads). Writes OUT/manifest.json, OUT/heap-K/heap.png and
+// OUT/truth.json (the spec completed, the hidden effect and the hidden pair values, each heap's
+// count and filling seed); returns that truth. A bad field is an InputError naming
+// `spec_file` and the field.
+nlohmann::json SynthHeapSession(const nlohmann::json& spec, const std::string& out_dir,
+                                const std::string& spec_file = "truth");
+
+}  // namespace burdencal::calib

@@ -1,0 +1,121 @@
+// A virtual heap session with one heap effect hidden: see heap_session.h.
+#include "burdencal/calib/heap_session.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "burdencal/datasets/lab.h"
+#include "burdencal/datasets/side_view.h"
+#include "burdencal/io/atomic_file.h"
+#include "burdencal/io/error.h"
+#include "burdencal/io/json_fields.h"
+#include "burdencal/sim/card.h"
+#include "burdencal/sim/scenarios.h"
+
+namespace burdencal::calib {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+const std::vector<std::string>& HeapSessionEffects() {
+  static const std::vector<std::string> effects = {"cohesion", "wall_friction"};
+  return effects;
+}
+
+namespace {
+
+// The photographs' scale: a 14 mm pellet spans 12 px, as in the heap fit's own side views.
+constexpr double kMmPerPx = 14.0 / 12;
+constexpr double kMuS = 0.4, kMuR = 0.2, kCor = 0.42;
+
+}  // namespace
+
+json SynthHeapSession(const json& spec, const std::string& out_dir, const std::string& file) {
+  if (!spec.is_object()) throw InputError(file, "truth specification must be a JSON object");
+  const auto seed = static_cast<uint64_t>(io::JsonNumber(spec, "seed", 1, 0, 1e13, file));
+  const double strength = io::JsonNumber(spec, "strength", 1.0, 0.0, 2.0, file);
+  const int threads = static_cast<int>(io::JsonNumber(spec, "threads", 2, 1, 256, file));
+  // The seed's pick is a stream apart from the clip sessions'.
+  const std::string hidden = datasets::HiddenEffect(spec.value("hidden", std::string("none")), seed,
+                                                    29, HeapSessionEffects(), file);
+
+  const json pair = {{"restitution", kCor}, {"static_friction", kMuS}, {"rolling_friction", kMuR}};
+  json card = {
+      {"format", "burdencal.card/1"},
+      {"materials",
+       {{"pellet",
+         {{"density_kgm3", 3990},
+          {"youngs_modulus_pa", 5e7},
+          {"poisson_ratio", 0.24},
+          {"shape", {{"kind", "sphere"}, {"diameter_m", 0.014}}}}},
+        {"steel", {{"density_kgm3", 7850}, {"youngs_modulus_pa", 2e11}, {"poisson_ratio", 0.3}}}}},
+      {"pairs", {{"pellet-pellet", pair}, {"steel-pellet", pair}}}};
+  // What the photos carry and the manifest does not.
+  json hidden_pairs = json::object();
+  if (hidden == "cohesion")
+    hidden_pairs["pellet-pellet"]["cohesion_energy_density_jm3"] = 7e5 * strength;
+  if (hidden == "wall_friction")
+    hidden_pairs["steel-pellet"]["static_friction"] = kMuS - 0.15 * strength;
+  for (const auto& [p, v] : hidden_pairs.items()) card["pairs"][p].update(v);
+  const sim::MaterialCard hidden_card = sim::MaterialCard::FromJson(card, "hidden card");
+
+  const fs::path dir(out_dir);
+  fs::create_directories(dir);
+  json experiments = json::array(), heaps = json::array();
+  const std::vector<int> sizes = {300, 300, 600, 600};
+  for (size_t k = 0; k < sizes.size(); ++k) {
+    sim::ScenarioOptions o;
+    o.material = hidden_card.MaterialIndex("pellet", "hidden card");
+    o.surface = hidden_card.MaterialIndex("steel", "hidden card");
+    o.sim.rayleigh_fraction = sim::HeapRayleighFraction(hidden_card, o.material);
+    sim::HeapOptions h;
+    h.n_particles = sizes[k];
+    h.seed = 100 * seed + k;
+    h.threads = threads;
+    const sim::HeapResult hr = sim::SimulateHeap(hidden_card, o, h);
+    if (!hr.at_rest)
+      throw InputError(file, fmt::format("the hidden heap {} ({} pellets, seed {}) did not come "
+                                         "to rest in {} s",
+                                         k, sizes[k], h.seed, h.max_time_s));
+    // The camera beside the table sees the particles below the outlet.
+    std::vector<Eigen::Vector3d> x;
+    std::vector<double> r;
+    for (size_t i = 0; i < hr.x.size(); ++i)
+      if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
+    datasets::SideViewOptions vo;
+    vo.mm_per_px = kMmPerPx;
+    const std::string media = fmt::format("heap-{}/heap.png", k);
+    fs::create_directories(dir / fmt::format("heap-{}", k));
+    datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
+    experiments.push_back({{"id", fmt::format("heap/p-{}", k)},
+                           {"type", "heap"},
+                           {"media", media},
+                           {"mm_per_px", kMmPerPx},
+                           {"material", "pellet"},
+                           {"surface", "steel"},
+                           {"n_particles", sizes[k]}});
+    heaps.push_back({{"media", media}, {"n_particles", sizes[k]}, {"seed", h.seed}});
+  }
+  const json known_pair = {
+      {"static_friction", kMuS}, {"rolling_friction", kMuR}, {"restitution", kCor}};
+  const json manifest = {{"format", "burdencal.session/1"},
+                         {"name", fmt::format("virtual heap session, seed {}", seed)},
+                         {"materials", card["materials"]},
+                         {"known", {{"pellet-pellet", known_pair}, {"pellet-steel", known_pair}}},
+                         {"experiments", experiments}};
+  io::WriteJsonAtomic(dir / "manifest.json", manifest);
+  json truth = spec;
+  truth.update({{"seed", seed},
+                {"strength", strength},
+                {"threads", threads},
+                {"hidden", hidden},
+                {"hidden_pairs", hidden_pairs},
+                {"heaps", heaps}});
+  io::WriteJsonAtomic(dir / "truth.json", truth);
+  return truth;
+}
+
+}  // namespace burdencal::calib
