@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "bench_dem.h"
+#include "burdencal/calib/heap_session.h"
 #include "burdencal/calib/validate.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/imaging/drop.h"
@@ -260,9 +261,11 @@ int main(int argc, char** argv) {
   // --- synth ---
   auto* synth = app.add_subcommand("synth", "render an experiment with known truth (virtual lab)");
   std::string synth_exp, synth_truth, synth_out, synth_cache;
-  synth->add_option("EXPERIMENT", synth_exp, "drop | roll | tilt | heap | drum | session")
+  synth
+      ->add_option("EXPERIMENT", synth_exp,
+                   "drop | roll | tilt | heap | drum | session | heap-session (DEM heaps)")
       ->required()
-      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap", "drum", "session"}));
+      ->check(CLI::IsMember({"drop", "roll", "tilt", "heap", "drum", "session", "heap-session"}));
   synth->add_option("--truth", synth_truth, "truth specification (JSON)")->required();
   synth->add_option("--out", synth_out, "output directory")->required();
   synth->add_option("--cache", synth_cache,
@@ -532,10 +535,11 @@ int main(int argc, char** argv) {
       if (fit && fit->summary.ExitCode() != 0) return fit->summary.ExitCode();
     } else if (*synth) {
       const json spec = io::ReadJsonFile(synth_truth);
-      const json truth =
-          synth_exp == "session"
-              ? burdencal::datasets::SynthSession(spec, synth_out, synth_truth, synth_cache)
-              : burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);
+      const json truth = synth_exp == "session" ? burdencal::datasets::SynthSession(
+                                                      spec, synth_out, synth_truth, synth_cache)
+                         : synth_exp == "heap-session"
+                             ? burdencal::calib::SynthHeapSession(spec, synth_out, synth_truth)
+                             : burdencal::datasets::Synth(synth_exp, spec, synth_out, synth_truth);
       std::cout << (std::filesystem::path(synth_out) / truth.value("media", std::string())).string()
                 << "\n";
     }

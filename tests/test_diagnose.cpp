@@ -664,7 +664,9 @@ TEST_CASE(
   CHECK(r.out.find("correct 1/1") != std::string::npos);
 }
 
-TEST_CASE("bench diagnose --heaps: a bad strength is refused before any DEM run", "[cli]") {
+TEST_CASE(
+    "bench diagnose --heaps and synth heap-session: bad fields are refused before any DEM run",
+    "[cli]") {
   const fs::path dir = test::ScratchDir("bench-heaps-bad");
   const auto r =
       test::RunCli("bench diagnose --heaps --out " + dir.string() + " --seeds 1 --strength 5");
@@ -673,6 +675,14 @@ TEST_CASE("bench diagnose --heaps: a bad strength is refused before any DEM run"
   CHECK(r.err.find('\n') == r.err.size() - 1);
   CHECK_FALSE(fs::exists(dir / "benchmark.json"));
   CHECK(calib::HeapSessionEffects() == std::vector<std::string>{"cohesion", "wall_friction"});
+  const fs::path spec = dir / "spec.json";
+  io::WriteJsonAtomic(spec, {{"seed", 3}, {"hidden", "drag"}});
+  const auto s = test::RunCli("synth heap-session --truth " + spec.string() + " --out " +
+                              (dir / "s").string());
+  CHECK(s.exit_code == 2);
+  CHECK(s.err.find(spec.string() + ": field 'hidden' = 'drag' is not none, random, cohesion, "
+                                   "wall_friction") != std::string::npos);
+  CHECK_FALSE(fs::exists(dir / "s" / "manifest.json"));
   CHECK_THROWS_WITH(calib::SynthHeapSession({{"hidden", "drag"}}, (dir / "s").string(), "spec"),
                     Catch::Contains("'hidden' = 'drag' is not none, random, cohesion, "
                                     "wall_friction"));
