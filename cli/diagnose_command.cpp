@@ -217,6 +217,8 @@ CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a) {
   cmd->add_flag("--heaps", a.heaps,
                 "heap sessions (our DEM's heaps of 300 and 600 pellets) hiding cohesion, wall "
                 "friction or nothing, diagnosed with the heap fit and every heap candidate");
+  cmd->add_option("--repeats", a.repeats, "with --heaps: photos per heap size (1-5)")
+      ->capture_default_str();
   cmd->add_option("--budget", a.budget, "with --heaps: DEM heap runs per fit")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -240,9 +242,10 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     json truth;
     if (a.heaps) {
       spec["threads"] = a.threads;
-      truth = calib::SynthHeapSession(spec, dir.string(), "--strength");
-      std::cerr << fmt::format("[{}/{}] seed {}: four heaps built, diagnosing\n", k + 1, a.seeds,
-                               seed);
+      spec["repeats"] = a.repeats;
+      truth = calib::SynthHeapSession(spec, dir.string(), "bench diagnose --heaps");
+      std::cerr << fmt::format("[{}/{}] seed {}: {} heaps built, diagnosing\n", k + 1, a.seeds,
+                               seed, truth["heaps"].size());
     } else {
       truth = datasets::SynthSession(spec, dir.string(), "bench", cache);
     }

@@ -38,6 +38,7 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   const auto seed = static_cast<uint64_t>(io::JsonNumber(spec, "seed", 1, 0, 1e13, file));
   const double strength = io::JsonNumber(spec, "strength", 1.0, 0.0, 2.0, file);
   const int threads = static_cast<int>(io::JsonNumber(spec, "threads", 2, 1, 256, file));
+  const int repeats = static_cast<int>(io::JsonNumber(spec, "repeats", 2, 1, 5, file));
   // The seed's pick is a stream apart from the clip sessions'.
   const std::string hidden = datasets::HiddenEffect(spec.value("hidden", std::string("none")), seed,
                                                     29, HeapSessionEffects(), file);
@@ -65,7 +66,8 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   const fs::path dir(out_dir);
   fs::create_directories(dir);
   json experiments = json::array(), heaps = json::array();
-  const std::vector<int> sizes = {300, 300, 600, 600};
+  std::vector<int> sizes(repeats, 300);
+  sizes.resize(2 * repeats, 600);
   for (size_t k = 0; k < sizes.size(); ++k) {
     sim::ScenarioOptions o;
     o.material = hidden_card.MaterialIndex("pellet", "hidden card");
@@ -111,6 +113,7 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   truth.update({{"seed", seed},
                 {"strength", strength},
                 {"threads", threads},
+                {"repeats", repeats},
                 {"hidden", hidden},
                 {"hidden_pairs", hidden_pairs},
                 {"heaps", heaps}});

@@ -3,10 +3,10 @@
 // lab's SynthSession (datasets/lab.h builds the clips, which need no DEM).
 //
 // The session: 14 mm pellets (3990 kg/m³, Y 5e7 Pa, ν 0.24) poured from the default funnel onto
-// a steel table, four side views of heaps of 300, 300, 600 and 600 pellets (a 14 mm sphere spans
-// 12 px), every pair's restitution 0.42, static friction 0.4 and rolling friction 0.2, all of
-// them `known` in the manifest: a complete card, so the heaps validate it and the diagnosis's
-// heap candidates are what is left to explain a miss. Hidden, picked by `hidden`:
+// a steel table, side views of `repeats` (2) heaps of 300 pellets and as many of 600 (a 14 mm
+// sphere spans 12 px), every pair's restitution 0.42, static friction 0.4 and rolling friction 0.2,
+// all of them `known` in the manifest: a complete card, so the heaps validate it and the
+// diagnosis's heap candidates are what is left to explain a miss. Hidden, picked by `hidden`:
 //   cohesion       an SJKR cohesion energy density of 7e5 × strength J/m³ between pellets
 //                  (LIGGGHTS's cohesion sjkr; 2.5 k_W, which lifts a 300-pellet heap from ~10°);
 //   wall_friction  the pellets' static friction on the table 0.4 − 0.15 × strength (0.25 at
@@ -27,10 +27,10 @@ namespace burdencal::calib {
 const std::vector<std::string>& HeapSessionEffects();
 
 // Spec fields (each optional): seed (1), hidden ("none" | an effect | "random"), strength (1),
-// threads (2, the DEM heaps' threads). Writes OUT/manifest.json, OUT/heap-K/heap.png and
-// OUT/truth.json (the spec completed, the hidden effect and the hidden pair values, each heap's
-// count and filling seed); returns that truth. A bad field is an InputError naming
-// `spec_file` and the field.
+// threads (2, the DEM heaps' threads), repeats (2, photos per size, 1–5). Writes OUT/manifest.json,
+// OUT/heap-K/heap.png and OUT/truth.json (the spec completed, the hidden effect and the hidden pair
+// values, each heap's count and filling seed); returns that truth. A bad field is an InputError
+// naming `spec_file` and the field.
 nlohmann::json SynthHeapSession(const nlohmann::json& spec, const std::string& out_dir,
                                 const std::string& spec_file = "truth");
 
