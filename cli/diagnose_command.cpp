@@ -232,7 +232,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   if (!a.heaps) fs::create_directories(cache);
   json rows = json::array();
   std::map<std::string, std::map<std::string, int>> confusion;
-  int correct = 0, controls = 0, false_discoveries = 0, wrong_names = 0, missed = 0;
+  int correct = 0, controls = 0, false_discoveries = 0, wrong_names = 0, missed = 0, errors = 0;
   const auto start = std::chrono::steady_clock::now();
   for (int k = 0; k < a.seeds; ++k) {
     const int seed = a.first_seed + k;
@@ -254,6 +254,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     fs::remove(dir / "truth.json");
     fs::remove_all(dir / ".truth");
     calib::Diagnosis d;
+    std::string error;  // a heap session whose heaps could not be tested is no result
     if (a.heaps) {
       // As `burdencal diagnose SESSION --out SESSION/out --budget B` does, every heap candidate.
       DiagnoseArgs da;
@@ -263,6 +264,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
       da.quiet = true;
       da.budget = a.budget;
       const HeapStage heaps = HeapFit(da);
+      if (!heaps.stage) error = heaps.fit.value("error", std::string("the session has no heaps"));
       d = DiagnoseAndWrite(da.session, da.out, da.threads, false, heaps.fit, heaps.candidates,
                            {heaps.stage.get(), da.budget, da.seeds});
     } else {
@@ -271,11 +273,14 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
       d = calib::Diagnose(dir.string(), o);
     }
     const std::string hidden = truth["hidden"];
-    const std::string named = d.cause.empty() ? d.verdict : d.cause;
+    const std::string named = !error.empty() ? "error" : d.cause.empty() ? d.verdict : d.cause;
     ++confusion[hidden][named];
-    const bool ok = hidden == "none" ? d.verdict == "adequate" : d.cause == hidden;
+    const bool ok =
+        error.empty() && (hidden == "none" ? d.verdict == "adequate" : d.cause == hidden);
     correct += ok;
-    if (hidden == "none") {
+    if (!error.empty()) {
+      ++errors;
+    } else if (hidden == "none") {
       ++controls;
       false_discoveries += d.verdict == "discrepancy";
     } else if (!d.cause.empty() && d.cause != hidden) {
@@ -289,6 +294,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                     {"cause", d.cause.empty() ? json(nullptr) : json(d.cause)},
                     {"confounded_with", d.confounded_with},
                     {"correct", ok}});
+    if (!error.empty()) rows.back()["error"] = error;
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const double eta = elapsed / (k + 1) * (a.seeds - k - 1);
@@ -309,7 +315,8 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                        {"controls", controls},
                        {"false_discoveries", false_discoveries},
                        {"wrong_names", wrong_names},
-                       {"missed", missed}};
+                       {"missed", missed},
+                       {"errors", errors}};
   io::WriteJsonAtomic(out / "benchmark.json", result);
   std::cout << fmt::format("{:<32}", "hidden \\ named");
   const std::vector<std::string> effects =
@@ -347,9 +354,9 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                           "kinetic_friction, roll rolling_damping, ")
             << "adeq adequate, n_id not_identifiable, unexp unexplained)\n";
   std::cout << fmt::format(
-      "correct {}/{} ({:.0f} %); controls {}, false discoveries {}; wrong names {}, missed {}\n",
-      correct, a.seeds, 100.0 * correct / a.seeds, controls, false_discoveries, wrong_names,
-      missed);
+      "correct {}/{} ({:.0f} %); controls {}, false discoveries {}; wrong names {}, missed {}{}\n",
+      correct, a.seeds, 100.0 * correct / a.seeds, controls, false_discoveries, wrong_names, missed,
+      errors ? fmt::format("; {} sessions not tested (see benchmark.json)", errors) : "");
 }
 
 }  // namespace burdencal::cli

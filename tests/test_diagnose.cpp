@@ -652,7 +652,9 @@ TEST_CASE(
   CHECK(manifest["known"]["pellet-steel"]["static_friction"] == 0.4);
   const json d = io::ReadJsonFile(session / "out" / "diagnosis.json");
   INFO(d.dump(1));
+  REQUIRE(d["evidence"]["heaps"].size() == 4);  // every photo tested
   for (const auto& h : d["evidence"]["heaps"]) CHECK(std::abs(h["z"].get<double>()) < 3);
+  CHECK(b["errors"] == 0);
   int tried = 0;
   for (const auto& c : d["candidates"]) {
     if (c["name"] != "cohesion" && c["name"] != "wall_friction" && c["name"] != "shape") continue;
