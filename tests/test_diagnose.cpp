@@ -402,6 +402,14 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   CHECK(c.n_data == 4);
   CHECK(c.base_heldout_error == Approx(144.25 + 169.25).epsilon(1e-12));
   CHECK(c.heldout_error == Approx(0.49 + 0.64 + 0.16 + 0.25).epsilon(1e-12));
+  // The terms behind them, one per fold, written to diagnosis.json so the gain's spread can be
+  // judged again from the file.
+  REQUIRE(c.heldout_terms.size() == 2);
+  CHECK(c.base_heldout_terms[1] == Approx(169.25).epsilon(1e-12));
+  CHECK(c.heldout_terms[0] == Approx(0.49 + 0.64).epsilon(1e-12));
+  const json cj = c.ToJson();
+  CHECK(cj["base_heldout_terms"].size() == 2);
+  CHECK(cj["heldout_terms"][1].get<double>() == Approx(0.16 + 0.25).epsilon(1e-12));
   CHECK(c.base_fails);
   CHECK(c.excludes_off);
   CHECK(c.criterion == Approx(0.36 * 2 + 0.49 + std::log(3.0) - (0.18 + 289)).epsilon(1e-12));

@@ -134,6 +134,8 @@ void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ex
   var /= std::max(1.0, n - 1);
   c->base_heldout_error = sb;
   c->heldout_error = sc;
+  c->base_heldout_terms = base;
+  c->heldout_terms = ext;
   c->gain = sb > 0 ? (sb - sc) / sb : 0;
   const double se = std::sqrt(var / n);
   c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
@@ -702,6 +704,8 @@ json Candidate::ToJson() const {
   if (informed) {
     j["base_heldout_error"] = base_heldout_error;
     j["heldout_error"] = heldout_error;
+    j["base_heldout_terms"] = base_heldout_terms;
+    j["heldout_terms"] = heldout_terms;
     j["gain"] = gain;
     j["gain_sigma"] = gain_sigma;
     j["criterion"] = {{"name", "delta_bic"}, {"value", criterion}};

@@ -70,6 +70,9 @@ struct Candidate {
   std::string reason;                                // why it is not informed, or what it rests on
   nlohmann::json params = nlohmann::json::object();  // value, u, off value per parameter
   double base_heldout_error = 0, heldout_error = 0, gain = 0, gain_sigma = 0;
+  // The held-out χ² terms the two errors sum (per datum, or per fold where a fold is judged
+  // whole), in the same order: gain_sigma is their paired differences' mean over its se.
+  std::vector<double> base_heldout_terms, heldout_terms;
   double criterion = 0;  // ΔBIC (extension − base) on all data of its quantities
   int n_data = 0;
   bool significant = false, suggestive = false, excludes_off = false;
