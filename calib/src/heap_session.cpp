@@ -68,11 +68,13 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   json experiments = json::array(), heaps = json::array();
   std::vector<int> sizes(repeats, 300);
   sizes.resize(2 * repeats, 600);
+  sim::ScenarioOptions o;
+  o.material = hidden_card.MaterialIndex("pellet", "hidden card");
+  o.surface = hidden_card.MaterialIndex("steel", "hidden card");
+  o.sim.rayleigh_fraction = sim::HeapRayleighFraction(hidden_card, o.material);
+  datasets::SideViewOptions vo;
+  vo.mm_per_px = kMmPerPx;
   for (size_t k = 0; k < sizes.size(); ++k) {
-    sim::ScenarioOptions o;
-    o.material = hidden_card.MaterialIndex("pellet", "hidden card");
-    o.surface = hidden_card.MaterialIndex("steel", "hidden card");
-    o.sim.rayleigh_fraction = sim::HeapRayleighFraction(hidden_card, o.material);
     sim::HeapOptions h;
     h.n_particles = sizes[k];
     h.seed = 100 * seed + k;
@@ -87,8 +89,6 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
     std::vector<double> r;
     for (size_t i = 0; i < hr.x.size(); ++i)
       if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
-    datasets::SideViewOptions vo;
-    vo.mm_per_px = kMmPerPx;
     const std::string media = fmt::format("heap-{}/heap.png", k);
     fs::create_directories(dir / fmt::format("heap-{}", k));
     datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
