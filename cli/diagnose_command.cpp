@@ -86,6 +86,9 @@ json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int 
   const std::string prefix = (db.parent_path() / db.stem()).string();
   json c = calib::FitHeapCandidates(fit.problem, fit.fit, prefix, o);
   fs::remove_all(o.fit.scratch);
+  // Every fold's photos and beakers against its DEM heaps, kept: the diagnosis judges from them,
+  // and anyone can judge again from the file.
+  io::WriteJsonAtomic(fs::path(out) / "heap_candidates.json", c);
   return c;
 }
 

@@ -624,6 +624,17 @@ TEST_CASE("diagnose: heaps of two sizes name a hidden cohesion and measure it",
   CHECK(card["provenance"]["pairs.pellet-pellet.cohesion_energy_density_jm3"]["source"] ==
         "diagnosed");
   CHECK(fs::exists(dir / "out" / "fit" / "runs-cohesion-pellet.h5"));
+  // The folds behind the held-out error are kept: each size's photos against the DEM at the
+  // cohesion fitted on the other, the terms the candidate's held-out error sums.
+  const json kept = io::ReadJsonFile(dir / "out" / "fit" / "heap_candidates.json");
+  json entry;
+  for (const auto& e : kept)
+    if (e["name"] == "cohesion") entry = e;
+  REQUIRE(entry["folds"].size() == 2);
+  double held = 0;
+  for (const auto& f : entry["folds"])
+    for (const auto& ph : f["photos"]) held += std::pow(ph["z"].get<double>(), 2);
+  CHECK(held == Approx(coh["heldout_error"].get<double>()).epsilon(1e-9));
 }
 
 TEST_CASE(
