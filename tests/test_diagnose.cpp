@@ -375,9 +375,12 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   // its per-fold spread; BIC on both repeats 1.2 + ln 3 - 289: significant, as the DEM
   // verified the cone fitted on both (ambiguous: its mu_r undecided) and not the spheres.
   auto fold = [](const std::string& id, double z_angle, double z_beakers) {
-    return json{{"held_out", {id}},
-                {"photos", {{{"photo", id}, {"condition", id}, {"z", z_angle}}}},
-                {"porosities", {{{"condition", id}, {"z", z_beakers}}}}};
+    return json{
+        {"held_out", {id}},
+        {"photos",
+         {{{"photo", id}, {"condition", id}, {"z", z_angle}, {"sigma_deg", 1}, {"dem_se_deg", 0}}}},
+        {"porosities",
+         {{{"condition", id}, {"box", "mean"}, {"z", z_beakers}, {"sigma", 0.01}, {"dem_se", 0}}}}};
   };
   auto all = [](double za, double zb, double zp, const std::string& status) {
     return json{{"status", status},
@@ -466,6 +469,58 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   c = calib::JudgeHeapCandidate(thin, o);
   CHECK_FALSE(c.informed);
   CHECK_THAT(c.reason, Catch::Contains("p-1") && Catch::Contains("no held-out DEM heaps"));
+}
+
+TEST_CASE("diagnose: a heap candidate's held-out reductions are weighted by their noise",
+          "[unit]") {
+  // A cohesion entry as FitHeapCandidates writes it: four photos, two per size (p-0, p-1 and
+  // p-2, p-3), each size held out in turn. At the card z_b = 4, 5, 3, 6 (sigma 1); at the
+  // cohesion fitted on the other size z_x = +-0.5 (sigma 2; no DEM se). Each reduction
+  // d = z_b^2 - z_x^2 = 15.75, 24.75, 8.75, 35.75 has the noise-model variance
+  // (2 z_b/1 - 2 z_x/2)^2 * max(1, 4) = 225, 441, 121, 625; weighted by 1/var their mean is
+  // 15.4216 with standard error sqrt(sum w (d - mean)^2 / (3 sum w)) = 4.9669: 3.105 sigma
+  // (unweighted, the paired mean over its se would read 3.64).
+  auto photo = [](const std::string& id, const std::string& size, double z, double sigma) {
+    return json{
+        {"photo", id}, {"condition", size}, {"z", z}, {"sigma_deg", sigma}, {"dem_se_deg", 0}};
+  };
+  auto entry = [&](std::vector<double> zx) {
+    json base = json::array(), near = json::array(), far = json::array(), all = json::array();
+    const std::vector<double> zb = {4, 5, 3, 6};
+    for (int k = 0; k < 4; ++k) {
+      const std::string id = "heap/p-" + std::to_string(k), size = k < 2 ? "heap/p-0" : "heap/p-2";
+      base.push_back(photo(id, size, zb[k], 1));
+      (k < 2 ? near : far).push_back(photo(id, size, zx[k], 2));
+      all.push_back(photo(id, size, 0.5, 2));
+    }
+    return json{{"name", "cohesion"},
+                {"material", "pellet"},
+                {"pair", "pellet-pellet"},
+                {"informed", true},
+                {"param", "pellet-pellet.cohesion_energy_density_jm3"},
+                {"off", 0.0},
+                {"one_sided", true},
+                {"base", base},
+                {"folds", {{{"photos", near}}, {{"photos", far}}}},
+                {"all", {{"value", 7e5}, {"u", 3e4}, {"photos", all}}}};
+  };
+  calib::DiagnoseOptions o;
+  calib::Candidate c = calib::JudgeHeapCandidate(entry({0.5, -0.5, 0.5, -0.5}), o);
+  REQUIRE(c.informed);
+  CHECK(c.base_heldout_error == Approx(86).epsilon(1e-12));
+  CHECK(c.heldout_error == Approx(1).epsilon(1e-12));
+  CHECK(c.gain_sigma == Approx(15.42163860530067 / 4.966929840123599).epsilon(1e-9));
+  CHECK(c.criterion == Approx(1 + std::log(4.0) - 86).epsilon(1e-12));
+  CHECK(c.excludes_off);
+  CHECK(c.significant);
+  // The value fitted on the 300-pellet heaps meets them but misses the 600-pellet heaps (z_x
+  // 3.5 and -6.5, reductions -3.25 and -6.25): the held-out chi2 still falls 36 %, but the
+  // weighted mean of the reductions is -0.18, -0.04 of its se: not significant, not suggestive.
+  c = calib::JudgeHeapCandidate(entry({0.5, -0.5, 3.5, -6.5}), o);
+  CHECK(c.gain == Approx((86 - 55.0) / 86).epsilon(1e-12));
+  CHECK(c.gain_sigma == Approx(-0.17796134402145053 / 4.5457731214897).epsilon(1e-9));
+  CHECK_FALSE(c.significant);
+  CHECK_FALSE(c.suggestive);
 }
 
 TEST_CASE("diagnose: the extended card is the fitted card with the diagnosed values in place",

@@ -123,27 +123,72 @@ std::string HeapCausesNeed() {
 // on data the base already fits within their noise means nothing: the base's held-out χ² must
 // exceed its expectation n by min_sigma of its spread √(2n). `n_terms`, when given, is the
 // number of χ² terms when each entry sums a fold's (a held-out heap's angle and beakers).
+//
+// `term_var`, when given, is each term's reduction's variance under the noise model
+// (ReductionVariance): the reductions are then averaged with weights 1/var, so a datum whose
+// reduction its own noise makes wide counts less, and gain_sigma is that weighted mean over its
+// standard error Σ w (d − d̄)² / ((n − 1) Σ w) (the scale of the spread still from the data).
 void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ext,
-                  const DiagnoseOptions& opt, Candidate* c, int n_terms = 0) {
+                  const DiagnoseOptions& opt, Candidate* c, int n_terms = 0,
+                  const std::vector<double>* term_var = nullptr) {
   const double n = static_cast<double>(base.size());
   const double terms = n_terms > 0 ? n_terms : n;
-  double sb = 0, sc = 0, mean = 0, var = 0;
+  std::vector<double> w(base.size(), 1.0);
+  if (term_var)
+    for (size_t i = 0; i < w.size(); ++i) w[i] = 1 / std::max((*term_var)[i], 1e-12);
+  double sb = 0, sc = 0, sw = 0, mean = 0, var = 0;
   for (size_t i = 0; i < base.size(); ++i)
-    sb += base[i], sc += ext[i], mean += (base[i] - ext[i]) / n;
-  for (size_t i = 0; i < base.size(); ++i) var += std::pow(base[i] - ext[i] - mean, 2);
-  var /= std::max(1.0, n - 1);
+    sb += base[i], sc += ext[i], sw += w[i], mean += w[i] * (base[i] - ext[i]);
+  mean /= sw;
+  for (size_t i = 0; i < base.size(); ++i) var += w[i] * std::pow(base[i] - ext[i] - mean, 2);
   c->base_heldout_error = sb;
   c->heldout_error = sc;
   c->base_heldout_terms = base;
   c->heldout_terms = ext;
   c->gain = sb > 0 ? (sb - sc) / sb : 0;
-  const double se = std::sqrt(var / n);
+  const double se = std::sqrt(var / (std::max(1.0, n - 1) * sw));
   c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
   c->base_fails = sb > terms + opt.min_sigma * std::sqrt(2 * terms);
   c->significant = c->base_fails && c->gain >= opt.min_gain && c->gain_sigma >= opt.min_sigma &&
                    -c->criterion >= opt.min_bic && c->excludes_off;
   c->suggestive = !c->significant && c->base_fails && c->gain >= opt.min_gain &&
                   c->gain_sigma >= 0.5 * opt.min_sigma;
+}
+
+// The variance, under the noise model, of one datum's held-out reduction z_b² − z_x². Each z is
+// (y − DEM) / σ with σ² = the datum's own noise v ⊕ the DEM mean's se² (HeapPhotoCheck,
+// HeapPorosityCheck); to first order in y and in the two DEM means,
+// var = (2 z_b/σ_b − 2 z_x/σ_x)² v + (2 z_b/σ_b)² se_b² + (2 z_x/σ_x)² se_x², with v the larger
+// of the two models' own noise σ² − se²: the datum is taken as noisy as the noisier model says.
+double ReductionVariance(const json& b, const json& x) {
+  const bool photo = b.contains("sigma_deg");
+  const char* sk = photo ? "sigma_deg" : "sigma";
+  const char* ek = photo ? "dem_se_deg" : "dem_se";
+  const double zb = b.at("z"), zx = x.at("z");
+  const double sb = std::max(1e-12, b.at(sk).get<double>()), eb = b.at(ek);
+  const double sx = std::max(1e-12, x.at(sk).get<double>()), ex = x.at(ek);
+  const double v = std::max(sb * sb - eb * eb, sx * sx - ex * ex);
+  return std::pow(2 * zb / sb - 2 * zx / sx, 2) * v + std::pow(2 * zb / sb * eb, 2) +
+         std::pow(2 * zx / sx * ex, 2);
+}
+
+// The noise-model variance of a fold's reduction: its photos' and beakers' (ReductionVariance),
+// each matched to the same datum of the other model's fold; -1 when one has no match.
+double FoldVariance(const json& base_fold, const json& fold) {
+  double v = 0;
+  for (const char* k : {"photos", "porosities"}) {
+    auto key = [&](const json& t) {
+      return std::string(k) == "photos" ? t.value("photo", "")
+                                        : t.value("condition", "") + "/" + t.value("box", "");
+    };
+    std::map<std::string, json> x;
+    for (const auto& t : fold.value(k, json::array())) x[key(t)] = t;
+    for (const auto& t : base_fold.value(k, json::array())) {
+      if (!x.count(key(t))) return -1;
+      v += ReductionVariance(t, x[key(t)]);
+    }
+  }
+  return v;
 }
 
 // A heap-side candidate from its DEM fits (FitHeapCandidates' entry): the base's held-out error
@@ -170,19 +215,20 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
   c.reason = e.value("reason", "");
   if (!e.value("informed", false)) return c;
   const json &bf = e.at("base_folds"), &xf = e.at("folds");
-  std::vector<double> base, held;
+  std::vector<double> base, held, var;
   int n_terms = 0;
   for (size_t i = 0; i < bf.size() && i < xf.size(); ++i) {
     int nb = 0, nx = 0;
     const double sb = Chi2Of(bf[i], &nb), sx = Chi2Of(xf[i], &nx);
-    if (nb == 0 || nb != nx) {
+    const double v = FoldVariance(bf[i], xf[i]);
+    if (nb == 0 || nb != nx || v < 0) {
       c.reason += fmt::format(
           "; fold {} has no held-out DEM heaps of both models (fewer than 2 "
           "seeds finished)",
           bf[i].value("held_out", json::array()).dump());
       return c;
     }
-    base.push_back(sb), held.push_back(sx), n_terms += nb;
+    base.push_back(sb), held.push_back(sx), var.push_back(v), n_terms += nb;
   }
   const json &all = e.at("all"), &base_all = e.at("base_all");
   if (base.empty() || !all.contains("value") || !all["u"].is_number()) {
@@ -208,7 +254,7 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
               {"material", e.at("material")},
               {"pair", e.at("pair")},
               {"fitted", all.value("params", json::object())}};
-  JudgeHeldOut(base, held, opt, &c, n_terms);
+  JudgeHeldOut(base, held, opt, &c, n_terms, &var);
   return c;
 }
 
@@ -219,18 +265,21 @@ Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
   c.quantities = {"heap_angle"};
   c.reason = e.value("reason", "");
   if (!e.value("informed", false)) return c;
-  std::map<std::string, double> z_base, z_held;
-  for (const auto& ph : e.at("base")) z_base[ph.at("photo")] = ph.at("z");
+  std::map<std::string, json> at_card, held_out;
+  for (const auto& ph : e.at("base")) at_card[ph.at("photo")] = ph;
   for (const auto& f : e.at("folds"))
-    for (const auto& ph : f.at("photos")) z_held[ph.at("photo")] = ph.at("z");
-  std::vector<double> base, held;
-  for (const auto& [photo, zb] : z_base) {
-    if (!z_held.count(photo)) {
+    for (const auto& ph : f.at("photos")) held_out[ph.at("photo")] = ph;
+  std::vector<double> base, held, var;
+  for (const auto& [photo, b] : at_card) {
+    if (!held_out.count(photo)) {
       c.reason +=
           fmt::format("; photo {} has no held-out DEM heaps (fewer than 2 seeds finished)", photo);
       return c;
     }
-    base.push_back(zb * zb), held.push_back(z_held[photo] * z_held[photo]);
+    const json& x = held_out[photo];
+    base.push_back(std::pow(b.at("z").get<double>(), 2));
+    held.push_back(std::pow(x.at("z").get<double>(), 2));
+    var.push_back(ReductionVariance(b, x));
   }
   const json& all = e.at("all");
   if (base.empty() || !all.contains("value") || !all["u"].is_number()) {
@@ -253,7 +302,7 @@ Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
   const std::string param = e.at("param").get<std::string>();
   const std::string field = param.substr(param.find('.') + 1);
   c.params = {{field, {{"value", value}, {"u", u}, {"off", off}}}, {"pair", e.at("pair")}};
-  JudgeHeldOut(base, held, opt, &c);
+  JudgeHeldOut(base, held, opt, &c, 0, &var);
   return c;
 }
 
@@ -1474,7 +1523,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   }
   d.evidence["rule"] = fmt::format(
       "significant: held-out chi2 down by >= {:.0f} %, that reduction >= {:g} standard errors of "
-      "its per-datum spread, BIC down by >= {:g}, and the extension's 95 % interval excludes its "
+      "its per-datum spread (heap candidates: each datum weighted by its reduction's inverse "
+      "noise-model variance), BIC down by >= {:g}, and the extension's 95 % interval excludes its "
       "off value; folds are whole conditions (a drop height, a roll slope, a tilt repeat)",
       100 * opt.min_gain, opt.min_sigma, opt.min_bic);
   return d;

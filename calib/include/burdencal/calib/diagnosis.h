@@ -15,9 +15,10 @@
 // height or slope) predicted from the others.
 // A candidate is significant when the base's held-out χ² on its observables exceeds n by
 // `min_sigma` √(2n) (the base fails there), its held-out χ² falls by ≥ `min_gain` (30 %), that fall
-// per datum is ≥ `min_sigma` (3) standard errors of its own spread, and the Bayesian information
-// criterion falls by ≥ `min_bic` (10). Two significant candidates whose held-out errors on the
-// union of their observables differ by less than `min_sigma` standard errors are confounded.
+// per datum is ≥ `min_sigma` (3) standard errors of its own spread (for the heap candidates, each
+// datum weighted by the inverse of its reduction's noise-model variance), and the Bayesian
+// information criterion falls by ≥ `min_bic` (10). Two significant candidates whose held-out errors
+// on the union of their observables differ by less than `min_sigma` standard errors are confounded.
 // Heaps: given the heap calibration's result (`fit`, fit.json), every heap photo is tested
 // against our DEM's heaps of its experiment at the calibrated card (CheckHeaps); a heap the
 // model cannot reproduce is a discrepancy even when every clip fits. The heap-side causes
@@ -71,7 +72,8 @@ struct Candidate {
   nlohmann::json params = nlohmann::json::object();  // value, u, off value per parameter
   double base_heldout_error = 0, heldout_error = 0, gain = 0, gain_sigma = 0;
   // The held-out χ² terms the two errors sum (per datum, or per fold where a fold is judged
-  // whole), in the same order: gain_sigma is their paired differences' mean over its se.
+  // whole), in the same order: gain_sigma is their paired differences' mean over its se
+  // (for heap candidates, the mean weighted by each difference's inverse noise-model variance).
   std::vector<double> base_heldout_terms, heldout_terms;
   double criterion = 0;  // ΔBIC (extension − base) on all data of its quantities
   int n_data = 0;
