@@ -819,9 +819,10 @@ TEST_CASE(
     "[physics][calib]") {
   // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
   // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
-  // size does not predict the other within 3 sigma of its held-out gain, so the diagnosis may
-  // point at cohesion as suggestive but must not name it (measured with --budget 16: gain 91 %
-  // at 1.5 sigma, `not_identifiable`; with 24: 94 % at 1.6 sigma).
+  // size does not predict the other within 3 sigma of its held-out gain, so the diagnosis must
+  // not name it (measured with --budget 16: gain 92 %, but the reductions weighted by their
+  // noise average -0.3 sigma: the 300-pellet photos gain, the 600-pellet ones lose; verdict
+  // `discrepancy`, cause `unexplained`. Unweighted, as before: 1.6 sigma, `not_identifiable`).
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   const std::vector<int> sizes = {300, 300, 600, 600};
   const auto dir =
@@ -842,8 +843,8 @@ TEST_CASE(
   }
   REQUIRE(coh["informed"] == true);
   CHECK(coh["significant"] == false);
-  // A rougher table lifts the heaps too (measured: gain 93 % at 1.7 sigma, mu_s 0.71 +- 0.35),
-  // but one size does not predict the other within the rule either.
+  // A rougher table lifts the heaps too (measured: gain 93 % at 0.2 sigma weighted, 1.7
+  // unweighted; mu_s 0.71 +- 0.35), but one size does not predict the other either.
   REQUIRE(wall["informed"] == true);
   CHECK(wall["significant"] == false);
 }
