@@ -220,6 +220,9 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
     CHECK(dj.contains(key));
   CHECK(dj["verdict"] == "adequate");
   CHECK(dj["candidates"].size() == 8);
+  // No extension chosen: the report has no held-out errors to compare (they would read 0 → 0).
+  CHECK(r.out.rfind("diagnosis: adequate\n", 0) == 0);
+  CHECK(r.out.find("held-out χ²") == std::string::npos);
   const json card = io::ReadJsonFile(dir / "o3" / "card.json");
   CHECK(card["format"] == "burdencal.card/1");
   CHECK(card["pairs"]["pellet-pellet"]["restitution"].get<double>() ==

@@ -791,8 +791,11 @@ std::string Diagnosis::BriefReport() const {
   if (!cause.empty()) s += fmt::format(" — cause {}", cause);
   if (!confounded_with.empty())
     s += fmt::format(" (confounded with {})", fmt::join(confounded_with, ", "));
-  s += fmt::format("; held-out χ² {:.1f} (base) → {:.1f} (extended)\n", base_heldout_error,
-                   extended_heldout_error);
+  // The held-out errors are the chosen extension's; without one there is nothing to compare.
+  const bool extended = !cause.empty() && cause != "unexplained";
+  s += extended ? fmt::format("; held-out χ² {:.1f} (base) → {:.1f} (extended)\n",
+                              base_heldout_error, extended_heldout_error)
+                : std::string("\n");
   for (const auto& k : candidates) {
     if (!k.informed) continue;
     // An extension that extrapolates wildly on a held-out fold (e(v) from repeats of one height)
