@@ -63,7 +63,7 @@ struct BenchDiagnoseArgs {
   double strength = 1.0;
   std::string out, cache;
   bool heaps = false;
-  int budget = 24, repeats = 2;
+  int budget = 24, repeats = 3;
 };
 CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a);
 void RunBenchDiagnose(const BenchDiagnoseArgs& a);

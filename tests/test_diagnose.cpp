@@ -700,12 +700,13 @@ TEST_CASE(
     "no heap candidate",
     "[physics][calib]") {
   // The heap benchmark's session of seed 4, which its seed leaves without an effect: four photos
-  // of our DEM's heaps of 300 and 600 pellets made with the card the manifest states in full.
+  // (two per size, a third fewer than the benchmark's default, for time) of our DEM's heaps of
+  // 300 and 600 pellets made with the card the manifest states in full.
   // Diagnosed blind, with every heap candidate, it must be adequate: no photo beyond its noise,
   // so no candidate is fitted (no DEM run beyond the validation) and the matrix counts it right.
   const fs::path dir = test::ScratchDir("bench-heaps");
   const auto r = test::RunCli("bench diagnose --heaps --out " + dir.string() +
-                              " --first-seed 4 --seeds 1 --threads 2");
+                              " --first-seed 4 --seeds 1 --threads 2 --repeats 2");
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json b = io::ReadJsonFile(dir / "benchmark.json");

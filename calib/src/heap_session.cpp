@@ -38,7 +38,7 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   const auto seed = static_cast<uint64_t>(io::JsonNumber(spec, "seed", 1, 0, 1e13, file));
   const double strength = io::JsonNumber(spec, "strength", 1.0, 0.0, 2.0, file);
   const int threads = static_cast<int>(io::JsonNumber(spec, "threads", 2, 1, 256, file));
-  const int repeats = static_cast<int>(io::JsonNumber(spec, "repeats", 2, 1, 5, file));
+  const int repeats = static_cast<int>(io::JsonNumber(spec, "repeats", 3, 1, 5, file));
   // The seed's pick is a stream apart from the clip sessions'.
   const std::string hidden = datasets::HiddenEffect(spec.value("hidden", std::string("none")), seed,
                                                     29, HeapSessionEffects(), file);

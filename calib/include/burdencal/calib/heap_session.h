@@ -3,7 +3,7 @@
 // lab's SynthSession (datasets/lab.h builds the clips, which need no DEM).
 //
 // The session: 14 mm pellets (3990 kg/m³, Y 5e7 Pa, ν 0.24) poured from the default funnel onto
-// a steel table, side views of `repeats` (2) heaps of 300 pellets and as many of 600 (a 14 mm
+// a steel table, side views of `repeats` (3) heaps of 300 pellets and as many of 600 (a 14 mm
 // sphere spans 12 px), every pair's restitution 0.42, static friction 0.4 and rolling friction 0.2,
 // all of them `known` in the manifest: a complete card, so the heaps validate it and the
 // diagnosis's heap candidates are what is left to explain a miss. Hidden, picked by `hidden`:
@@ -27,7 +27,8 @@ namespace burdencal::calib {
 const std::vector<std::string>& HeapSessionEffects();
 
 // Spec fields (each optional): seed (1), hidden ("none" | an effect | "random"), strength (1),
-// threads (2, the DEM heaps' threads), repeats (2, photos per size, 1–5). Writes OUT/manifest.json,
+// threads (2, the DEM heaps' threads), repeats (3, photos per size, 1–5; with 2 the heap
+// benchmark names fewer cohesions, docs/cli.md). Writes OUT/manifest.json,
 // OUT/heap-K/heap.png and OUT/truth.json (the spec completed, the hidden effect and the hidden pair
 // values, each heap's count and filling seed); returns that truth. A bad field is an InputError
 // naming `spec_file` and the field.
