@@ -516,6 +516,15 @@ TEST_CASE("diagnose: a heap candidate's held-out reductions are weighted by thei
   CHECK(c.criterion == Approx(1 + std::log(4.0) - 86).epsilon(1e-12));
   CHECK(c.excludes_off);
   CHECK(c.significant);
+  // The variance's other terms: photo p-0 noisier at the card (sigma 3, so its own noise 9 is
+  // the larger of the two models') and the 600-pellet DEM mean uncertain under the extension
+  // (se 0.5, own noise 4 - 0.25 = 3.75 against the card's 1): var = 42.25, 441, 113.5, 586
+  // (113.5 = (2*3 - 0.5)^2 * 3.75 + (2*0.5/2 * 0.5)^2), weighted mean 15.5542, se 3.4433.
+  json noisy = entry({0.5, -0.5, 0.5, -0.5});
+  noisy["base"][0]["sigma_deg"] = 3;
+  for (auto& ph : noisy["folds"][1]["photos"]) ph["dem_se_deg"] = 0.5;
+  CHECK(calib::JudgeHeapCandidate(noisy, o).gain_sigma ==
+        Approx(15.55423833864064 / 3.4432788294630723).epsilon(1e-9));
   // The value fitted on the 300-pellet heaps meets them but misses the 600-pellet heaps (z_x
   // 3.5 and -6.5, reductions -3.25 and -6.25): the held-out chi2 still falls 36 %, but the
   // weighted mean of the reductions is -0.18, -0.04 of its se: not significant, not suggestive.
