@@ -222,6 +222,11 @@ CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a) {
                 "friction or nothing, diagnosed with the heap fit and every heap candidate");
   cmd->add_option("--repeats", a.repeats, "with --heaps: photos per heap size (1-5)")
       ->capture_default_str();
+  cmd->add_option("--engine", a.engine,
+                  "with --heaps: the engine whose heaps are photographed (liggghts: each filling "
+                  "run again by LIGGGHTS on 2 MPI ranks; the diagnosis runs ours)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"ours", "liggghts"}));
   cmd->add_option("--budget", a.budget, "with --heaps: DEM heap runs per fit")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
@@ -246,6 +251,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     if (a.heaps) {
       spec["threads"] = a.threads;
       spec["repeats"] = a.repeats;
+      spec["engine"] = a.engine;
       truth = calib::SynthHeapSession(spec, dir.string(), "bench diagnose --heaps");
       std::cerr << fmt::format("[{}/{}] seed {}: {} heaps built, diagnosing\n", k + 1, a.seeds,
                                seed, truth["heaps"].size());
@@ -308,6 +314,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   }
   const json result = {{"format", "burdencal.diagnose-benchmark/1"},
                        {"sessions_kind", a.heaps ? "heaps" : "clips"},
+                       {"engine", a.heaps ? a.engine : "none"},
                        {"first_seed", a.first_seed},
                        {"seeds", a.seeds},
                        {"strength", a.strength},

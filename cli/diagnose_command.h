@@ -64,6 +64,7 @@ struct BenchDiagnoseArgs {
   std::string out, cache;
   bool heaps = false;
   int budget = 24, repeats = 3;
+  std::string engine = "ours";  // --heaps: the engine that builds the photographed heaps
 };
 CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a);
 void RunBenchDiagnose(const BenchDiagnoseArgs& a);

@@ -7,12 +7,14 @@
 #include <cmath>
 #include <filesystem>
 
+#include "burdencal/calib/validate.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/datasets/side_view.h"
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/io/json_fields.h"
 #include "burdencal/sim/card.h"
+#include "burdencal/sim/liggghts.h"
 #include "burdencal/sim/scenarios.h"
 
 namespace burdencal::calib {
@@ -39,6 +41,8 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   const double strength = io::JsonNumber(spec, "strength", 1.0, 0.0, 2.0, file);
   const int threads = static_cast<int>(io::JsonNumber(spec, "threads", 2, 1, 256, file));
   const int repeats = static_cast<int>(io::JsonNumber(spec, "repeats", 3, 1, 5, file));
+  const std::string engine = io::JsonChoice(spec, "engine", {"ours", "liggghts"}, "ours", file);
+  const int np = static_cast<int>(io::JsonNumber(spec, "np", 2, 1, 64, file));
   // The seed's pick is a stream apart from the clip sessions'.
   const std::string hidden = datasets::HiddenEffect(spec.value("hidden", std::string("none")), seed,
                                                     29, HeapSessionEffects(), file);
@@ -84,13 +88,23 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
       throw InputError(file, fmt::format("the hidden heap {} ({} pellets, seed {}) did not come "
                                          "to rest in {} s",
                                          k, sizes[k], h.seed, h.max_time_s));
+    const std::string media = fmt::format("heap-{}/heap.png", k);
+    fs::create_directories(dir / fmt::format("heap-{}", k));
+    // With LIGGGHTS, the same filling, time step and step counts run by LIGGGHTS (our deck,
+    // cohesion as its `cohesion sjkr`); its heap is the one photographed.
+    const sim::HeapResult photographed = engine == "ours" ? hr : [&] {
+      const fs::path lig = dir / ".truth" / fmt::format("liggghts-heap-{}", k);
+      sim::WriteLiggghtsHeapDeck(hidden_card, o, hr, lig.string());
+      RunLiggghtsDeck(lig.string(), "in.heap", np, "liggghts", "mpirun",
+                      fmt::format("the hidden heap {} ({} pellets, seed {})", k, sizes[k], h.seed));
+      return sim::ReadLiggghtsHeap(lig.string());
+    }();
     // The camera beside the table sees the particles below the outlet.
     std::vector<Eigen::Vector3d> x;
     std::vector<double> r;
-    for (size_t i = 0; i < hr.x.size(); ++i)
-      if (hr.x[i].z() < hr.orifice_height_m) x.push_back(hr.x[i]), r.push_back(hr.radius[i]);
-    const std::string media = fmt::format("heap-{}/heap.png", k);
-    fs::create_directories(dir / fmt::format("heap-{}", k));
+    for (size_t i = 0; i < photographed.x.size(); ++i)
+      if (photographed.x[i].z() < hr.orifice_height_m)
+        x.push_back(photographed.x[i]), r.push_back(photographed.radius[i]);
     datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
     experiments.push_back({{"id", fmt::format("heap/p-{}", k)},
                            {"type", "heap"},
@@ -99,12 +113,16 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
                            {"material", "pellet"},
                            {"surface", "steel"},
                            {"n_particles", sizes[k]}});
-    heaps.push_back({{"media", media}, {"n_particles", sizes[k]}, {"seed", h.seed}});
+    heaps.push_back({{"media", media},
+                     {"n_particles", sizes[k]},
+                     {"seed", h.seed},
+                     {"n_photographed", x.size()}});
   }
   const json known_pair = {
       {"static_friction", kMuS}, {"rolling_friction", kMuR}, {"restitution", kCor}};
   const json manifest = {{"format", "burdencal.session/1"},
-                         {"name", fmt::format("virtual heap session, seed {}", seed)},
+                         {"name", fmt::format("virtual heap session, seed {}{}", seed,
+                                              engine == "ours" ? "" : ", LIGGGHTS heaps")},
                          {"materials", card["materials"]},
                          {"known", {{"pellet-pellet", known_pair}, {"pellet-steel", known_pair}}},
                          {"experiments", experiments}};
@@ -114,9 +132,11 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
                 {"strength", strength},
                 {"threads", threads},
                 {"repeats", repeats},
+                {"engine", engine},
                 {"hidden", hidden},
                 {"hidden_pairs", hidden_pairs},
                 {"heaps", heaps}});
+  if (engine == "liggghts") truth["np"] = np;
   io::WriteJsonAtomic(dir / "truth.json", truth);
   return truth;
 }

@@ -78,6 +78,24 @@ Bound OneSidedBound(double diff, double se, int n, double u, int dof_u) {
 
 }  // namespace
 
+double RunLiggghtsDeck(const std::string& dir, const std::string& deck, int np,
+                       const std::string& liggghts, const std::string& mpirun,
+                       const std::string& what) {
+  std::string cmd = "cd " + Quote(dir) + " && ";
+  if (np > 1)
+    cmd += mpirun + (::geteuid() == 0 ? " --allow-run-as-root" : "") +
+           fmt::format(" --oversubscribe -np {} ", np);
+  cmd += liggghts + " -in " + deck + " > log.liggghts 2>&1";
+  const auto t0 = Clock::now();
+  const int status = std::system(cmd.c_str());
+  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  const fs::path log = fs::path(dir) / "log.liggghts";
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || !fs::exists(fs::path(dir) / "final.dump"))
+    throw EngineError(fmt::format("LIGGGHTS failed on {}: {} (log: {})", what, EngineErrorLine(log),
+                                  log.string()));
+  return wall;
+}
+
 bool ValidateOptions::IsValid(std::string* error) const {
   auto fail = [&](const std::string& m) {
     if (error) *error = m;
@@ -312,18 +330,8 @@ ValidateSummary ValidateCard(const ExportCard& card, const std::string& session,
       lm.particle_type = card.TypeOf(h.material);
       lm.surface_type = card.TypeOf(h.surface);
       sim::WriteLiggghtsHeapDeck(run.card, run.options, run.heap, lig.string(), lm);
-      std::string cmd = "cd " + Quote(lig.string()) + " && ";
-      if (o.np > 1)
-        cmd += o.mpirun + (::geteuid() == 0 ? " --allow-run-as-root" : "") +
-               fmt::format(" --oversubscribe -np {} ", o.np);
-      cmd += o.liggghts + " -in in.heap > log.liggghts 2>&1";
-      const auto t_lig = Clock::now();
-      const int status = std::system(cmd.c_str());
-      const double wall_lig = std::chrono::duration<double>(Clock::now() - t_lig).count();
-      const fs::path log = lig / "log.liggghts";
-      if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || !fs::exists(lig / "final.dump"))
-        throw EngineError(fmt::format("LIGGGHTS failed on heap '{}' seed {}: {} (log: {})", h.id, k,
-                                      EngineErrorLine(log), log.string()));
+      const double wall_lig = RunLiggghtsDeck(lig.string(), "in.heap", o.np, o.liggghts, o.mpirun,
+                                              fmt::format("heap '{}' seed {}", h.id, k));
       const sim::HeapResult lr = sim::ReadLiggghtsHeap(lig.string());
       const int expected = static_cast<int>(run.heap.x.size());
       HeapViewOptions vo;

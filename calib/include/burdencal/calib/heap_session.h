@@ -28,7 +28,10 @@ const std::vector<std::string>& HeapSessionEffects();
 
 // Spec fields (each optional): seed (1), hidden ("none" | an effect | "random"), strength (1),
 // threads (2, the DEM heaps' threads), repeats (3, photos per size, 1–5; with 2 the heap
-// benchmark names fewer cohesions, docs/cli.md). Writes OUT/manifest.json,
+// benchmark names fewer cohesions, docs/cli.md), engine ("ours" | "liggghts": each filling, time
+// step and step count of our heap run again by LIGGGHTS from our deck, whose heap is the one
+// photographed; LIGGGHTS failing is an EngineError), np (2, LIGGGHTS's MPI ranks; 1 runs it
+// serially). Writes OUT/manifest.json,
 // OUT/heap-K/heap.png and OUT/truth.json (the spec completed, the hidden effect and the hidden pair
 // values, each heap's count and filling seed); returns that truth. A bad field is an InputError
 // naming `spec_file` and the field.

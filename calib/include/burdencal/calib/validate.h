@@ -23,6 +23,14 @@ class EngineError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Runs LIGGGHTS on the deck DIR/DECK (serially for np 1, else `MPIRUN -np np`, as root with
+// --allow-run-as-root), its output in DIR/log.liggghts. Returns the wall time in seconds; throws
+// EngineError naming `what`, the log's error line and the log when LIGGGHTS fails or leaves no
+// DIR/final.dump.
+double RunLiggghtsDeck(const std::string& dir, const std::string& deck, int np,
+                       const std::string& liggghts, const std::string& mpirun,
+                       const std::string& what);
+
 struct ValidateOptions {
   int np = 1;       // LIGGGHTS ranks; > 1 runs `mpirun -np np liggghts`
   int seeds = 3;    // fillings per heap condition (the target is a mean of >= 3)
