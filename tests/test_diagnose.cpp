@@ -289,13 +289,33 @@ TEST_CASE("diagnose: heap photos against the DEM at the card, chi2 per group", "
   const auto& p = groups[0].group == "fitted" ? groups[1] : groups[0];
   REQUIRE(s.photos.size() == 3);
   CHECK(s.dof == 2);  // three photos, one free parameter
-  // sigma^2 = view_sd^2 + max(0, u^2 - view_u^2) + se^2: 1.44 + {0, 1.75, 0} + 0.09.
-  const double z1 = 0.5 / std::sqrt(1.53), z2 = 1.5 / std::sqrt(3.28), z3 = -1.5 / std::sqrt(1.53);
+  // sigma^2 = heap_sd^2 + max(0, u^2 - view_u^2) + se^2. The single heap's spread pools the
+  // DEM's views (1.44 on 3 - 1 dof: no n_views, so the seeds') with the photos about their mean
+  // 30.667 (ss 4.667 on 2 dof = 2.333, less their mean extra u^2 (0 + 1.75 + 0) / 3 = 0.583):
+  // heap_sd^2 = (2 * 1.44 + 2 * 1.75) / 4 = 1.595; sigma^2 = 1.595 + {0, 1.75, 0} + 0.09.
+  const double z1 = 0.5 / std::sqrt(1.685), z2 = 1.5 / std::sqrt(3.435),
+               z3 = -1.5 / std::sqrt(1.685);
+  CHECK(s.photos[0].heap_sd_deg == Approx(std::sqrt(1.595)).epsilon(1e-12));
+  CHECK(s.photos[0].photos_sd_deg == Approx(std::sqrt(7.0 / 3)).epsilon(1e-12));
+  CHECK(s.photos[0].view_sd_deg == 1.2);
   CHECK(s.photos[0].z == Approx(z1).epsilon(1e-12));
   CHECK(s.photos[1].z == Approx(z2).epsilon(1e-12));
   CHECK(s.photos[2].z == Approx(z3).epsilon(1e-12));
   CHECK(s.chi2 == Approx(z1 * z1 + z2 * z2 + z3 * z3).epsilon(1e-12));
   CHECK_FALSE(s.fails);
+  {
+    // Twelve DEM views (11 dof) weigh more than the photos' 2: (11 * 1.44 + 2 * 1.75) / 13.
+    json more = fit;
+    more["verified"]["heap/s-1"]["n_views"] = 12;
+    const auto g = calib::CheckHeaps(more, 1e-3, "fit.json");
+    const auto& f = g[0].group == "fitted" ? g[0] : g[1];
+    CHECK(f.photos[0].heap_sd_deg == Approx(std::sqrt((11 * 1.44 + 2 * 1.75) / 13)).epsilon(1e-12));
+    // Photos that spread less than their own u: their part is floored at 0, not negative.
+    more["targets"]["heap/s-1"]["photos_angle_deg"] = {30.5, 30.6, 30.4};
+    const auto g3 = calib::CheckHeaps(more, 1e-3, "fit.json");
+    const auto& f3 = g3[0].group == "fitted" ? g3[0] : g3[1];
+    CHECK(f3.photos[0].heap_sd_deg == Approx(std::sqrt(11 * 1.44 / 13)).epsilon(1e-12));
+  }
   // The pellet heap: 9 deg above its DEM with sigma^2 = 1 + (1.44 - 0.25) + 0.16.
   REQUIRE(p.photos.size() == 1);
   CHECK(p.group == "validation:pellet");
@@ -775,6 +795,18 @@ TEST_CASE(
   CHECK_THROWS_WITH(calib::SynthHeapSession({{"hidden", "drag"}}, (dir / "s").string(), "spec"),
                     Catch::Contains("'hidden' = 'drag' is not none, random, cohesion, "
                                     "wall_friction"));
+  // The engine that builds the heaps: ours or LIGGGHTS, on 1 to 64 ranks.
+  CHECK_THROWS_WITH(
+      calib::SynthHeapSession({{"engine", "lammps"}}, (dir / "s").string(), "spec"),
+      Catch::Contains("spec") && Catch::Contains("field 'engine' must be one of ours, liggghts"));
+  CHECK_THROWS_WITH(
+      calib::SynthHeapSession({{"engine", "liggghts"}, {"np", 0}}, (dir / "s").string(), "spec"),
+      Catch::Contains("spec") && Catch::Contains("'np'"));
+  CHECK_FALSE(fs::exists(dir / "s" / "manifest.json"));
+  const auto e = test::RunCli("bench diagnose --heaps --engine lammps --out " + dir.string());
+  CHECK(e.exit_code != 0);
+  CHECK(e.err.find("--engine") != std::string::npos);
+  CHECK_FALSE(fs::exists(dir / "benchmark.json"));
 }
 
 TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction and measure it",

@@ -595,6 +595,8 @@ json HeapPhotoCheck::ToJson() const {
           {"dem_seeds", dem_seeds},
           {"view_sd_deg", view_sd_deg},
           {"view_u_deg", view_u_deg},
+          {"photos_sd_deg", photos_sd_deg},
+          {"heap_sd_deg", heap_sd_deg},
           {"sigma_deg", sigma_deg},
           {"z", z}};
 }
@@ -677,6 +679,26 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
       throw InputError(file, fmt::format("{}: 'photos_angle_deg' and 'photos_angle_u_deg' must "
                                          "list one reading per photo",
                                          where));
+    // Three DEM fillings can read a spread well below the heaps' own (0.53° against 1.35° over
+    // eleven fillings of 300 pellets); the photos of the condition are more fillings of it.
+    // Older fit.json files lack the single views' spread: the seed spread of the 4-view mean
+    // stands in (smaller, so the test errs toward a discrepancy, never toward hiding one).
+    const double view_sd = dem.contains("view_angle_sd_deg")
+                               ? dem["view_angle_sd_deg"].get<double>()
+                               : number(dem, "angle_deg_sd", where);
+    const double view_u = dem.value("view_angle_u_deg", 0.0);
+    const int nu_views = std::max(1, dem.value("n_views", dem["n_seeds"].get<int>()) - 1);
+    double photos_mean = 0, photos_ss = 0, extra_mean = 0;
+    for (size_t k = 0; k < ids.size(); ++k) photos_mean += a[k].get<double>() / ids.size();
+    for (size_t k = 0; k < ids.size(); ++k) {
+      photos_ss += std::pow(a[k].get<double>() - photos_mean, 2);
+      extra_mean += std::max(0.0, std::pow(u[k].get<double>(), 2) - view_u * view_u) / ids.size();
+    }
+    const int nu_photos = static_cast<int>(ids.size()) - 1;
+    const double photos_var = nu_photos > 0 ? photos_ss / nu_photos : 0.0;
+    const double heap_var =
+        (nu_views * view_sd * view_sd + nu_photos * std::max(0.0, photos_var - extra_mean)) /
+        (nu_views + nu_photos);
     for (size_t k = 0; k < ids.size(); ++k) {
       HeapPhotoCheck c;
       c.photo = ids[k], c.condition = id, c.material = material, c.fitted = fitted;
@@ -684,16 +706,15 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
       c.dem_angle_deg = number(dem, "angle_deg_mean", where);
       c.dem_se_deg = number(dem, "angle_deg_se", where);
       c.dem_seeds = dem["n_seeds"];
-      // Older fit.json files lack the single views' spread: the seed spread of the 4-view mean
-      // stands in (smaller, so the test errs toward a discrepancy, never toward hiding one).
-      c.view_sd_deg = dem.contains("view_angle_sd_deg") ? dem["view_angle_sd_deg"].get<double>()
-                                                        : number(dem, "angle_deg_sd", where);
+      c.view_sd_deg = view_sd;
       // The views' spread already holds the operator's regression noise on rendered views
       // (view_angle_u_deg); the photo adds only what its own u exceeds it by.
-      c.view_u_deg = dem.value("view_angle_u_deg", 0.0);
+      c.view_u_deg = view_u;
+      c.photos_sd_deg = std::sqrt(photos_var);
+      c.heap_sd_deg = std::sqrt(heap_var);
       const double extra =
           std::max(0.0, c.angle_u_deg * c.angle_u_deg - c.view_u_deg * c.view_u_deg);
-      c.sigma_deg = std::sqrt(c.view_sd_deg * c.view_sd_deg + extra + c.dem_se_deg * c.dem_se_deg);
+      c.sigma_deg = std::sqrt(heap_var + extra + c.dem_se_deg * c.dem_se_deg);
       c.z = (c.angle_deg - c.dem_angle_deg) / c.sigma_deg;
       g.chi2 += c.z * c.z;
       g.photos.push_back(c);
