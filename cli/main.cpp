@@ -546,6 +546,10 @@ int main(int argc, char** argv) {
   } catch (const InputError& e) {
     std::cerr << "burdencal: " << e.what() << "\n";
     return 2;
+  } catch (const burdencal::calib::EngineError& e) {
+    // LIGGGHTS failed where a command runs it (synth heap-session --engine liggghts).
+    std::cerr << "burdencal: " << e.what() << "\n";
+    return 4;
   } catch (const std::exception& e) {
     std::string msg = e.what();
     for (auto& ch : msg)

@@ -1,6 +1,7 @@
 // Discrepancy diagnosis (issue #12): the virtual lab hides one effect in a whole session (drops
 // at two heights, rolls on two slopes, tilts), and `diagnose` must name it from the media alone
 // (truth.json and .truth/ are deleted first) — and find nothing in control sessions.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <tuple>
@@ -807,6 +808,30 @@ TEST_CASE(
   CHECK(e.exit_code != 0);
   CHECK(e.err.find("--engine") != std::string::npos);
   CHECK_FALSE(fs::exists(dir / "benchmark.json"));
+}
+
+TEST_CASE("synth heap-session: LIGGGHTS failing exits 4 with its log, after our first heap",
+          "[liggghts]") {
+  // No liggghts on the PATH: the shell's "not found" is the log's last line.
+  const fs::path dir = test::ScratchDir("heap-session-no-liggghts");
+  const fs::path spec = dir / "spec.json";
+  io::WriteJsonAtomic(spec, {{"engine", "liggghts"}, {"np", 1}, {"repeats", 1}});
+  const std::string cmd = "PATH=/nonexistent " + std::string(BURDENCAL_CLI) +
+                          " synth heap-session --truth " + spec.string() + " --out " +
+                          (dir / "s").string() + " > " + (dir / "out.txt").string() + " 2> " +
+                          (dir / "err.txt").string();
+  const int status = std::system(cmd.c_str());
+  const std::string err = test::Slurp(dir / "err.txt");
+  INFO(err);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 4);
+  CHECK(err.find("LIGGGHTS failed on the hidden heap 0 (300 pellets, seed 100)") !=
+        std::string::npos);
+  CHECK(err.find("not found") != std::string::npos);
+  CHECK(err.find((dir / "s" / ".truth" / "liggghts-heap-0" / "log.liggghts").string()) !=
+        std::string::npos);
+  CHECK(std::count(err.begin(), err.end(), '\n') == 1);
+  CHECK_FALSE(fs::exists(dir / "s" / "manifest.json"));
 }
 
 TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction and measure it",
