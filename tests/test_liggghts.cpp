@@ -178,6 +178,55 @@ TEST_CASE("tilt: sliding onset agrees with LIGGGHTS within 0.1 deg, both at atan
   CHECK(std::abs(lig.onset_angle_deg - truth) < 0.5);
 }
 
+TEST_CASE("SJKR cohesion holds a tilted pellet past atan(mu_s) in both engines alike",
+          "[physics][liggghts]") {
+  // The glued pellet of the tilt test above on steel with an SJKR cohesion k = 2e5 J/m^3. The
+  // cohesion pulls the pellet in, so the Hertz force that holds it is F_h = m g cos(theta) +
+  // k A with A = 2 pi R delta and (4/3) Y* sqrt(R) delta^(3/2) = F_h; the Coulomb cap is
+  // mu_s F_h (LIGGGHTS's sjkr: tangential_reduce off by default, the tangential model sees
+  // F_h). It slips where m g sin(theta) = mu_s F_h: 51.6 deg here, not atan 0.5 = 26.6 deg. An
+  // engine whose cap took F_h - k A = m g cos(theta) would slip at 26.6 deg.
+  const double r = 0.007, k = 2e5, mu = 0.5;
+  nlohmann::json j = test::PelletSteelCard(0.5, mu, 0.0);
+  j["pairs"]["steel-pellet"]["cohesion_energy_density_jm3"] = k;
+  const MaterialCard card = MaterialCard::FromJson(j, "cohesion-card");
+  ScenarioOptions o;
+  o.surface = 1;
+  const double y_star = 1 / ((1 - 0.24 * 0.24) / 5e7 + (1 - 0.3 * 0.3) / 2e11);
+  const double mg = 3990 * 4.0 / 3 * M_PI * r * r * r * 9.80665;
+  // The Hertz force at the overlap where it balances m g cos(theta) + k A.
+  auto hertz = [&](double theta) {
+    double lo = 1e-9, hi = 1e-3;
+    for (int i = 0; i < 200; ++i) {
+      const double d = 0.5 * (lo + hi);
+      const double f = 4.0 / 3 * y_star * std::sqrt(r) * std::pow(d, 1.5);
+      (f - k * M_PI * 2 * r * d - mg * std::cos(theta) > 0 ? hi : lo) = d;
+    }
+    return 4.0 / 3 * y_star * std::sqrt(r) * std::pow(0.5 * (lo + hi), 1.5);
+  };
+  double lo = 0, hi = 1.2;
+  for (int i = 0; i < 100; ++i) {
+    const double t = 0.5 * (lo + hi);
+    (mg * std::sin(t) - mu * hertz(t) > 0 ? hi : lo) = t;
+  }
+  const double truth = 0.5 * (lo + hi) * 180 / M_PI, start = truth - 2, rate = 4;
+  const TiltResult ours = SimulateTilt(card, o, start, rate);
+  const auto dir = test::ScratchDir("liggghts-tilt-sjkr");
+  WriteLiggghtsTiltDeck(card, o, start, rate, ours.dt_s, ours.steps * ours.dt_s + 0.3,
+                        dir.string());
+  CHECK(test::Slurp(dir / "in.tilt").find("cohesion sjkr") != std::string::npos);
+  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.tilt > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  const TiltResult lig = ReadLiggghtsTilt(dir.string(), start, rate);
+  INFO("onset ours " << ours.onset_angle_deg << ", LIGGGHTS " << lig.onset_angle_deg << ", balance "
+                     << truth);
+  REQUIRE(lig.onset_angle_deg > 0);
+  CHECK(truth > std::atan(mu) * 180 / M_PI + 5);
+  CHECK(std::abs(ours.onset_angle_deg - lig.onset_angle_deg) < 0.1);
+  CHECK(std::abs(lig.onset_angle_deg - truth) < 0.5);
+  CHECK(std::abs(ours.onset_angle_deg - truth) < 0.5);
+}
+
 TEST_CASE("clump heap deck runs in LIGGGHTS: the same bodies and mass, a heap on the table",
           "[physics][liggghts]") {
   // LIGGGHTS fills the hopper itself (fix insert/pack of the multisphere template): the same

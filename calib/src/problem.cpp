@@ -556,9 +556,11 @@ json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
              {"px_per_particle", 12}};
   // Before 2026-12-16 our DEM read a card's cohesion and left it off; the keys of cohesive runs
   // carry the model, so no database can hand out such a run as a cohesive one (the others'
-  // keys are unchanged).
+  // keys are unchanged). Since 2026-12-24 the Coulomb and rolling caps of a cohesive contact
+  // take the Hertz force alone, as LIGGGHTS's sjkr does ("sjkr" runs had them lowered by the
+  // cohesion); cohesionless runs are bit for bit the same.
   for (const auto& [key, v] : in["card"]["pairs"].items())
-    if (v.value("cohesion_energy_density_jm3", 0.0) > 0) in["cohesion"] = "sjkr";
+    if (v.value("cohesion_energy_density_jm3", 0.0) > 0) in["cohesion"] = "sjkr, hertz caps";
   return in;
 }
 

@@ -530,11 +530,14 @@ void World::FindTouching(long begin, long end, std::vector<int>* touching) {
   s.damping = b->damping[m];
   double kt = 0, gt = 0;
   const double fn_hertz = NormalHertz::Calculate(c, s, &kt, &gt);
+  // The Coulomb and rolling caps see the Hertz force alone; the cohesion pulls but does not
+  // lower them (LIGGGHTS's `cohesion sjkr`, whose default tangential_reduce off keeps it out
+  // of the tangential and rolling models' normal force).
   const double fn = fn_hertz + on_c * CohesionSjkr::Calculate(c, s);
   // With μr = 0 the rolling torque and its history stay zero (the cap is zero).
-  const V3 ft = on_t * TangentialHistory::Calculate(c, s, fn, kt, gt, dt, h);
-  const V3 mr =
-      on_r * RollingEpsd2::Calculate(c, s, fn, kt, dt, h) + on_v * RollingViscous::Calculate(c, s);
+  const V3 ft = on_t * TangentialHistory::Calculate(c, s, fn_hertz, kt, gt, dt, h);
+  const V3 mr = on_r * RollingEpsd2::Calculate(c, s, fn_hertz, kt, dt, h) +
+                on_v * RollingViscous::Calculate(c, s);
   const V3 force = fn * s.n + ft;
   const V3 tq = Cross(-1.0 * s.n, ft);
   const V3 ti = cri * tq + mr, tj = crj * tq - mr;
@@ -693,14 +696,15 @@ bool World::WallContact(int k, int i, const PlaneWall& w) {
     s.damping = h.damping;
   }
   double kt = 0, gt = 0;
-  double fn = NormalHertz::Calculate(c, s, &kt, &gt);
-  if (use_cohesion_) fn += CohesionSjkr::Calculate(c, s);
+  // As between particles: the caps see the Hertz force alone (LIGGGHTS's sjkr default).
+  const double fn_hertz = NormalHertz::Calculate(c, s, &kt, &gt);
+  const double fn = use_cohesion_ ? fn_hertz + CohesionSjkr::Calculate(c, s) : fn_hertz;
   Vec3 ft = Vec3::Zero();
-  if (use_tangential_) ft = ToVec3(TangentialHistory::Calculate(c, s, fn, kt, gt, dt_, h));
+  if (use_tangential_) ft = ToVec3(TangentialHistory::Calculate(c, s, fn_hertz, kt, gt, dt_, h));
   load_[i].f += fn * n + ft;
   load_[i].t += cri * (-n.cross(ft));
   if (use_rolling_ && c.mu_r > 0)
-    load_[i].t += ToVec3(RollingEpsd2::Calculate(c, s, fn, kt, dt_, h));
+    load_[i].t += ToVec3(RollingEpsd2::Calculate(c, s, fn_hertz, kt, dt_, h));
   if (use_rolling_viscous_ && c.rolling_viscous > 0)
     load_[i].t += ToVec3(RollingViscous::Calculate(c, s));
   return true;

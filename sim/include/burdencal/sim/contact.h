@@ -12,7 +12,9 @@
 //   kₙ = (4/3)Y*√(R*δ), γₙ = −2√(5/6)β√(Sₙm*), kₜ = Sₜ, γₜ = −2√(5/6)β√(Sₜm*)
 //   Fₙ = kₙδ − γₙvₙ (vₙ < 0 approaching); tangential spring history truncated at μₛFₙ (Eq. 13);
 //   EPSD2 rolling: kᵣ = kₜR*², incremental torque, |Mᵣ| ≤ μᵣR*Fₙ, no damping torque (Eq. 9–12);
-//   SJKR cohesion (off by default): F = k_c·A, A = π(2R*δ) the contact area (LIGGGHTS sjkr).
+//   SJKR cohesion (off by default): F = k_c·A, A = π(2R*δ) the contact area (LIGGGHTS sjkr);
+//   the Coulomb and rolling caps take the Hertz Fₙ without it (LIGGGHTS's default
+//   tangential_reduce off), so a cohesive contact holds more tangential force, not less.
 //   Viscous rolling (off by default): M = −c m* R*² ω_r beside EPSD2 (issue #12's
 //   rolling_damping; a sphere rolling on a plane decelerates by an extra c v / (1 + I/mr²)).
 //   Velocity-dependent restitution (off by default; issue #12): at first touch a contact
