@@ -274,8 +274,11 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
       da.budget = a.budget;
       const HeapStage heaps = HeapFit(da);
       if (!heaps.stage) error = heaps.fit.value("error", std::string("the session has no heaps"));
-      d = DiagnoseAndWrite(da.session, da.out, da.threads, false, heaps.fit, heaps.candidates,
-                           {heaps.stage.get(), da.budget, da.seeds});
+      // A session of heaps alone whose heaps could not be tested is too thin to diagnose: its
+      // row says why, and the benchmark goes on.
+      if (error.empty())
+        d = DiagnoseAndWrite(da.session, da.out, da.threads, false, heaps.fit, heaps.candidates,
+                             {heaps.stage.get(), da.budget, da.seeds});
     } else {
       calib::DiagnoseOptions o;
       o.threads = a.threads;

@@ -16,6 +16,7 @@
 #include "burdencal/io/atomic_file.h"
 #include "burdencal/io/error.h"
 #include "burdencal/sim/card.h"
+#include "burdencal/sim/liggghts.h"
 #include "helpers.h"
 
 using namespace burdencal;
@@ -625,12 +626,13 @@ TEST_CASE(
     "[physics][calib]") {
   // Two photos (side views of our DEM's heaps, 500 pellets) of a session whose card is complete
   // (mu_r known: nothing to fit, the heaps validate it). Hidden: an SJKR cohesion energy density
-  // of 1 MJ/m^3 between pellets (LIGGGHTS's cohesion sjkr), which turns a 500-pellet heap of
-  // ~12 deg into a dome read at ~53-56 deg. The card knows nothing of it.
+  // of 5e5 J/m^3 between pellets (LIGGGHTS's cohesion sjkr, 1.8 k_W), which lifts a 500-pellet
+  // heap of ~12 deg to 32-36 deg (1 MJ/m^3, used before the caps took the Hertz force alone,
+  // now jams the funnel). The card knows nothing of it.
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   for (const bool cohesive : {true, false}) {
     const json hidden =
-        cohesive ? json{{"pellet-pellet", {{"cohesion_energy_density_jm3", 1e6}}}} : json();
+        cohesive ? json{{"pellet-pellet", {{"cohesion_energy_density_jm3", 5e5}}}} : json();
     const auto dir = test::MakeHeapSession(cohesive ? "diag-heap-coh" : "diag-heap-ctl", 0.2, 2,
                                            500, nullptr, false, hidden, known);
     const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
@@ -667,18 +669,18 @@ TEST_CASE(
 
 TEST_CASE("diagnose: heaps of two sizes name a hidden cohesion and measure it",
           "[physics][calib]") {
-  // Four photos of our DEM's heaps (two of 300 pellets, two of 600), the card complete (mu_r
-  // 0.2 known). Hidden: an SJKR cohesion of 7e5 J/m^3 between pellets (2.5 k_W, the Bond scale
-  // of a 14 mm pellet), which lifts both sizes far above the cohesionless heaps. Leave one size
+  // Six photos of our DEM's heaps (three of 300 pellets, three of 600), the card complete (mu_r
+  // 0.2 known). Hidden: an SJKR cohesion of 3.5e5 J/m^3 between pellets (1.25 k_W, the Bond
+  // scale of a 14 mm pellet), which lifts both sizes above the cohesionless heaps. Leave one size
   // out: the cohesion fitted on the other size must predict it (held-out gain), the value's
   // interval must exclude 0, and the DEM on both sizes at the value fitted on both must come
   // within the photos' noise. The control of the same design (nothing hidden, the extension
   // never tried) is the heap benchmark's session below.
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
-  const std::vector<int> sizes = {300, 300, 600, 600};
-  const json hidden = {{"pellet-pellet", {{"cohesion_energy_density_jm3", 7e5}}}};
+  const std::vector<int> sizes = {300, 300, 300, 600, 600, 600};
+  const json hidden = {{"pellet-pellet", {{"cohesion_energy_density_jm3", 3.5e5}}}};
   const auto dir =
-      test::MakeHeapSession("diag-coh2", 0.2, 4, 0, nullptr, false, hidden, known, sizes);
+      test::MakeHeapSession("diag-coh2", 0.2, 6, 0, nullptr, false, hidden, known, sizes);
   const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
                               " --threads 2 --budget 24 --heap-candidates cohesion");
   INFO(r.out << r.err);
@@ -692,21 +694,21 @@ TEST_CASE("diagnose: heaps of two sizes name a hidden cohesion and measure it",
   CHECK(d["verdict"] == "discrepancy");
   CHECK(d["cause"] == "cohesion");
   REQUIRE(coh["informed"] == true);
-  CHECK(coh["n_data"] == 4);
+  CHECK(coh["n_data"] == 6);
   CHECK(coh["gain"].get<double>() >= 0.3);
   CHECK(coh["excludes_off"] == true);
   const double k = coh["params"]["cohesion_energy_density_jm3"]["value"];
   const double u = coh["params"]["cohesion_energy_density_jm3"]["u"];
-  // The response has a threshold (a 300-pellet heap stays near 10 deg up to ~5e5 J/m^3 and
-  // reads ~42 deg at 1e6): the value must lie above the threshold and within 30 % of the
-  // truth, its 95 % bound included.
-  CHECK(std::abs(k - 7e5) + 1.96 * u <= 2.1e5);
+  // The response is steep (a 300-pellet heap reads ~13 deg at 2.1e5 J/m^3, ~28 at 4.2e5, and
+  // the funnel jams at 7e5): the value must lie within 30 % of the truth, its 95 % bound
+  // included.
+  CHECK(std::abs(k - 3.5e5) + 1.96 * u <= 1.05e5);
   // Step 4: the DEM at the fitted value against every photo.
   const json& v = d["verification"];
   REQUIRE(v["cause"] == "cohesion");
-  CHECK(v["n"] == 4);
+  CHECK(v["n"] == 6);
   CHECK(v["chi2_base"].get<double>() > 100);
-  CHECK(v["chi2_extended"].get<double>() < 4 + 3 * std::sqrt(8.0));
+  CHECK(v["chi2_extended"].get<double>() < 6 + 3 * std::sqrt(12.0));
   const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
   CHECK(card["pairs"]["pellet-pellet"]["cohesion_energy_density_jm3"] == k);
   CHECK(card["provenance"]["pairs.pellet-pellet.cohesion_energy_density_jm3"]["source"] ==
@@ -834,25 +836,46 @@ TEST_CASE("synth heap-session: LIGGGHTS failing exits 4 with its log, after our 
   CHECK_FALSE(fs::exists(dir / "s" / "manifest.json"));
 }
 
-TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction and measure it",
-          "[physics][calib]") {
-  // Four photos of our DEM's heaps (two of 300 pellets, two of 600), the card complete (mu_r
-  // 0.2 and the pellets' mu_s 0.4 on steel known). Hidden: the table is more slippery than the
-  // card says, mu_s 0.25 between pellet and steel, which flattens a 300-pellet heap from 10.2 to
-  // 6.7 deg and a 600-pellet one from 14.7 to 8.4 (seed 500). The table friction fitted on one
-  // size must predict the other, its interval exclude the card's 0.4 and the truth lie within
-  // 0.08 of it, the 95 % bound included. (Cohesion, which can only lift a heap, is left out to
-  // keep CI short: tried beside it once, it was not significant.)
-  const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
-  const json hidden = {{"steel-pellet", {{"static_friction", 0.25}}}};
-  const std::vector<int> sizes = {300, 300, 600, 600};
-  const auto dir =
-      test::MakeHeapSession("diag-wall", 0.2, 4, 0, nullptr, false, hidden, known, sizes);
-  const auto r = test::RunCli("diagnose " + dir.string() + " --out " + (dir / "out").string() +
-                              " --threads 2 --budget 24 --heap-candidates wall_friction");
+TEST_CASE(
+    "diagnose: LIGGGHTS heaps of two sizes on a slippery table name wall_friction and measure it",
+    "[physics][calib][liggghts]") {
+  // The virtual heap session of seed 1 built by LIGGGHTS (`synth heap-session` with engine
+  // liggghts: each of the six fillings, three of 300 pellets and three of 600, run by LIGGGHTS
+  // on 2 MPI ranks from our deck), the card complete (mu_r 0.2 and the pellets' mu_s 0.4 on
+  // steel known). Hidden: the table is more slippery than the card says, mu_s 0.25 between
+  // pellet and steel, which LIGGGHTS's heaps show as 4.9-7.1 deg at 300 pellets and 7.5-9.1 at
+  // 600 against our DEM's 8.2 and 13.5 at the card. The diagnosis runs only our DEM. The table
+  // friction fitted on one size must predict the other, its interval exclude the card's 0.4
+  // and the truth lie within 0.08 of it, the 95 % bound included. Measured: mu_s 0.247 +-
+  // 0.011, gain 91 % at 4.6 sigma. (Cohesion, which can only lift a heap, is left out to keep
+  // CI short; tried beside it on the same photos it lost, -9.2 sigma. Our DEM's own photos of
+  // the same effect are the heap benchmark's wall-friction sessions, docs/cli.md.)
+  const fs::path dir = test::ScratchDir("diag-wall-liggghts");
+  const fs::path spec = dir / "spec.json";
+  std::ofstream(spec) << R"({"seed": 1, "hidden": "wall_friction", "engine": "liggghts"})";
+  const auto s = test::RunCli("synth heap-session --truth " + spec.string() + " --out " +
+                              (dir / "s").string());
+  INFO(s.out << s.err);
+  REQUIRE(s.exit_code == 0);
+  const json truth = io::ReadJsonFile(dir / "s" / "truth.json");
+  CHECK(truth["engine"] == "liggghts");
+  CHECK(truth["np"] == 2);
+  CHECK(truth["hidden_pairs"]["steel-pellet"]["static_friction"] == 0.25);
+  REQUIRE(truth["heaps"].size() == 6);
+  for (const auto& h : truth["heaps"]) CHECK(h["n_photographed"] == h["n_particles"]);
+  // LIGGGHTS ran (its log's loop time), its decks kept apart from what a lab hands over.
+  const fs::path lig = dir / "s" / ".truth" / "liggghts-heap-5";
+  CHECK(sim::LiggghtsLoopTime((lig / "log.liggghts").string()) > 0);
+  // The hidden table friction is in LIGGGHTS's pair matrix (pellet-pellet 0.4, pellet-steel 0.25).
+  CHECK(test::Slurp(lig / "in.heap").find("coefficientFriction peratomtypepair 2 0.4 0.25 0.25") !=
+        std::string::npos);
+  const fs::path session = dir / "s";
+  const auto r =
+      test::RunCli("diagnose " + session.string() + " --out " + (session / "out").string() +
+                   " --threads 2 --budget 24 --heap-candidates wall_friction");
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
-  const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
+  const json d = json::parse(test::Slurp(session / "out" / "diagnosis.json"));
   INFO(d.dump(1));
   json wall;
   for (const auto& c : d["candidates"])
@@ -861,7 +884,7 @@ TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction a
   CHECK(d["verdict"] == "discrepancy");
   CHECK(d["cause"] == "wall_friction");
   REQUIRE(wall["informed"] == true);
-  CHECK(wall["n_data"] == 4);
+  CHECK(wall["n_data"] == 6);
   CHECK(wall["gain"].get<double>() >= 0.3);
   CHECK(wall["excludes_off"] == true);
   CHECK(wall["params"]["static_friction"]["off"] == 0.4);
@@ -871,17 +894,17 @@ TEST_CASE("diagnose: heaps of two sizes on a slippery table name wall_friction a
   // Step 4: the DEM at the fitted value against every photo.
   const json& v = d["verification"];
   REQUIRE(v["cause"] == "wall_friction");
-  CHECK(v["n"] == 4);
-  CHECK(v["chi2_extended"].get<double>() < 4 + 3 * std::sqrt(8.0));
+  CHECK(v["n"] == 6);
+  CHECK(v["chi2_extended"].get<double>() < 6 + 3 * std::sqrt(12.0));
   CHECK(v["chi2_base"].get<double>() > 3 * v["chi2_extended"].get<double>());
-  const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
+  const json card = json::parse(test::Slurp(session / "out" / "card.json"));
   const std::string pair = wall["params"]["pair"];
   CHECK(card["pairs"][pair]["static_friction"] == mu);
   // The fitted card extended: complete, so sim and export take it as it is.
   CHECK(card["pairs"]["pellet-pellet"]["rolling_friction"] == 0.2);
   CHECK_NOTHROW(sim::MaterialCard::FromJson(card, "diagnosis card"));
   CHECK(card["provenance"]["pairs." + pair + ".static_friction"]["source"] == "diagnosed");
-  CHECK(fs::exists(dir / "out" / "fit" / ("runs-wall_friction-" + pair + ".h5")));
+  CHECK(fs::exists(session / "out" / "fit" / ("runs-wall_friction-" + pair + ".h5")));
 }
 
 TEST_CASE(

@@ -61,7 +61,7 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   // What the photos carry and the manifest does not.
   json hidden_pairs = json::object();
   if (hidden == "cohesion")
-    hidden_pairs["pellet-pellet"]["cohesion_energy_density_jm3"] = 7e5 * strength;
+    hidden_pairs["pellet-pellet"]["cohesion_energy_density_jm3"] = 3.5e5 * strength;
   if (hidden == "wall_friction")
     hidden_pairs["steel-pellet"]["static_friction"] = kMuS - 0.15 * strength;
   for (const auto& [p, v] : hidden_pairs.items()) card["pairs"][p].update(v);

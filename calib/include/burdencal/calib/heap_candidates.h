@@ -12,8 +12,9 @@
 // then it is fitted on every size, and the DEM at that value is step 4's verification. The
 // bounds are [0, max_bond · k_W], k_W the energy density at which the SJKR force of two
 // particles at their weight's Hertz overlap equals the weight (Bond number 1; 2.8e5 J/m³ for a
-// 14 mm pellet of 3990 kg/m³ at 5e7 Pa): a 300-pellet heap's angle starts to rise at about 2.5
-// k_W (measured, docs/cli.md).
+// 14 mm pellet of 3990 kg/m³ at 5e7 Pa). With the caps on the Hertz force (LIGGGHTS's sjkr), a
+// 300-pellet heap's angle rises from ~9° to ~13° at 0.75 k_W and ~28° at 1.5 k_W, and the
+// default funnel jams at 2.5 k_W (measured, docs/cli.md): hence 2 k_W.
 //
 // `wall_friction` (the particle's sliding friction on the table apart from its friction on other
 // particles) is tried on the same heaps, under the same rule, once per table surface: the
@@ -47,7 +48,7 @@ namespace burdencal::calib {
 struct HeapCandidateOptions {
   FitOptions
       fit;  // threads, verification seeds, scratch, progress; budget per heap condition fitted
-  double max_bond = 4;       // upper bound of the cohesion, in units of k_W
+  double max_bond = 2;       // upper bound of the cohesion, in units of k_W
   double adequacy_p = 1e-3;  // the heap test (CheckHeaps) that must fail first
   // Which heap-side candidates are fitted (each costs DEM heap runs): cohesion, shape,
   // wall_friction.

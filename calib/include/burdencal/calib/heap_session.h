@@ -7,8 +7,9 @@
 // sphere spans 12 px), every pair's restitution 0.42, static friction 0.4 and rolling friction 0.2,
 // all of them `known` in the manifest: a complete card, so the heaps validate it and the
 // diagnosis's heap candidates are what is left to explain a miss. Hidden, picked by `hidden`:
-//   cohesion       an SJKR cohesion energy density of 7e5 × strength J/m³ between pellets
-//                  (LIGGGHTS's cohesion sjkr; 2.5 k_W, which lifts a 300-pellet heap from ~10°);
+//   cohesion       an SJKR cohesion energy density of 3.5e5 × strength J/m³ between pellets
+//                  (LIGGGHTS's cohesion sjkr; 1.25 k_W, which lifts a 300-pellet heap from ~9°
+//                  to 12–16°; 7e5 jams the default funnel);
 //   wall_friction  the pellets' static friction on the table 0.4 − 0.15 × strength (0.25 at
 //                  strength 1 flattens a 300-pellet heap from 10.2° to 6.7°, a 600 from 14.7° to
 //                  8.4°; docs/cli.md, "Wall friction from heaps of two sizes");
