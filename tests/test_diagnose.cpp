@@ -743,6 +743,7 @@ TEST_CASE(
   REQUIRE(r.exit_code == 0);
   const json b = io::ReadJsonFile(dir / "benchmark.json");
   CHECK(b["sessions_kind"] == "heaps");
+  CHECK(b["engine"] == "ours");
   REQUIRE(b["sessions"].size() == 1);
   CHECK(b["sessions"][0]["hidden"] == "none");
   CHECK(b["sessions"][0]["verdict"] == "adequate");
