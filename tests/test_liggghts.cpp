@@ -156,6 +156,25 @@ TEST_CASE("rolling acceleration (EPSD2) agrees with LIGGGHTS within 1%", "[physi
   CHECK(std::abs(lig.accel_mps2 - want) < 0.03 * want);
 }
 
+namespace {
+// A tilt run by ours, then by LIGGGHTS from our deck (in.tilt in the scratch folder `name`) for
+// as long as ours ran plus 0.3 s.
+struct TiltInBoth {
+  TiltResult ours, lig;
+  std::filesystem::path dir;
+};
+TiltInBoth TiltInBothEngines(const MaterialCard& card, const ScenarioOptions& o, double start,
+                             double rate, const std::string& name) {
+  TiltResult ours = SimulateTilt(card, o, start, rate);
+  const auto dir = test::ScratchDir(name);
+  WriteLiggghtsTiltDeck(card, o, start, rate, ours.dt_s, ours.steps * ours.dt_s + 0.3,
+                        dir.string());
+  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.tilt > log.txt 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  return {ours, ReadLiggghtsTilt(dir.string(), start, rate), dir};
+}
+}  // namespace
+
 TEST_CASE("tilt: sliding onset agrees with LIGGGHTS within 0.1 deg, both at atan(mu_s)",
           "[physics][liggghts]") {
   // A glued pellet on steel, μs 0.5: onset at atan 0.5 = 26.57°. Our plane turns; in the
@@ -164,13 +183,7 @@ TEST_CASE("tilt: sliding onset agrees with LIGGGHTS within 0.1 deg, both at atan
   ScenarioOptions o;
   o.surface = 1;
   const double truth = std::atan(0.5) * 180 / M_PI, start = truth - 2, rate = 4;
-  const TiltResult ours = SimulateTilt(card, o, start, rate);
-  const auto dir = test::ScratchDir("liggghts-tilt");
-  WriteLiggghtsTiltDeck(card, o, start, rate, ours.dt_s, ours.steps * ours.dt_s + 0.3,
-                        dir.string());
-  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.tilt > log.txt 2>&1";
-  REQUIRE(std::system(cmd.c_str()) == 0);
-  const TiltResult lig = ReadLiggghtsTilt(dir.string(), start, rate);
+  const auto [ours, lig, dir] = TiltInBothEngines(card, o, start, rate, "liggghts-tilt");
   INFO("onset ours " << ours.onset_angle_deg << ", LIGGGHTS " << lig.onset_angle_deg << ", truth "
                      << truth);
   REQUIRE(lig.onset_angle_deg > 0);
@@ -210,14 +223,8 @@ TEST_CASE("SJKR cohesion holds a tilted pellet past atan(mu_s) in both engines a
     (mg * std::sin(t) - mu * hertz(t) > 0 ? hi : lo) = t;
   }
   const double truth = 0.5 * (lo + hi) * 180 / M_PI, start = truth - 2, rate = 4;
-  const TiltResult ours = SimulateTilt(card, o, start, rate);
-  const auto dir = test::ScratchDir("liggghts-tilt-sjkr");
-  WriteLiggghtsTiltDeck(card, o, start, rate, ours.dt_s, ours.steps * ours.dt_s + 0.3,
-                        dir.string());
+  const auto [ours, lig, dir] = TiltInBothEngines(card, o, start, rate, "liggghts-tilt-sjkr");
   CHECK(test::Slurp(dir / "in.tilt").find("cohesion sjkr") != std::string::npos);
-  const std::string cmd = "cd " + dir.string() + " && liggghts -in in.tilt > log.txt 2>&1";
-  REQUIRE(std::system(cmd.c_str()) == 0);
-  const TiltResult lig = ReadLiggghtsTilt(dir.string(), start, rate);
   INFO("onset ours " << ours.onset_angle_deg << ", LIGGGHTS " << lig.onset_angle_deg << ", balance "
                      << truth);
   REQUIRE(lig.onset_angle_deg > 0);
