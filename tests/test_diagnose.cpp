@@ -496,15 +496,17 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   CHECK_THAT(c.reason, Catch::Contains("p-1") && Catch::Contains("no held-out DEM heaps"));
 }
 
-TEST_CASE("diagnose: a heap candidate's held-out reductions are weighted by their noise",
+TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-weighted mean",
           "[unit]") {
   // A cohesion entry as FitHeapCandidates writes it: four photos, two per size (p-0, p-1 and
   // p-2, p-3), each size held out in turn. At the card z_b = 4, 5, 3, 6 (sigma 1); at the
-  // cohesion fitted on the other size z_x = +-0.5 (sigma 2; no DEM se). Each reduction
-  // d = z_b^2 - z_x^2 = 15.75, 24.75, 8.75, 35.75 has the noise-model variance
-  // (2 z_b/1 - 2 z_x/2)^2 * max(1, 4) = 225, 441, 121, 625; weighted by 1/var their mean is
-  // 15.4216 with standard error sqrt(sum w (d - mean)^2 / (3 sum w)) = 4.9669: 3.105 sigma
-  // (unweighted, the paired mean over its se would read 3.64).
+  // cohesion fitted on the other size z_x = +-0.5 (sigma 2; no DEM se). Each photo's held-out
+  // distance falls by d = |z_b| - |z_x| = 3.5, 4.5, 2.5, 5.5, with the noise-model variance
+  // (sign z_b/1 - sign z_x/2)^2 * max(1, 4) = 1, 9, 1, 9 (where z_x has the other sign, the
+  // photo's own noise moves the two distances apart). Weighted by 1/var their mean is 3.2 with
+  // standard error sqrt(sum w (d - mean)^2 / (3 sum w)) = 0.45092: 7.097 sigma. On the chi2
+  // reductions z_b^2 - z_x^2 (15.75, 24.75, 8.75, 35.75, noise sd ~ 2|z_b|) the same weighting
+  // read 3.105 sigma: the farther a photo is off, the noisier its chi2 reduction.
   auto photo = [](const std::string& id, const std::string& size, double z, double sigma) {
     return json{
         {"photo", id}, {"condition", size}, {"z", z}, {"sigma_deg", sigma}, {"dem_se_deg", 0}};
@@ -534,25 +536,38 @@ TEST_CASE("diagnose: a heap candidate's held-out reductions are weighted by thei
   REQUIRE(c.informed);
   CHECK(c.base_heldout_error == Approx(86).epsilon(1e-12));
   CHECK(c.heldout_error == Approx(1).epsilon(1e-12));
-  CHECK(c.gain_sigma == Approx(15.42163860530067 / 4.966929840123599).epsilon(1e-9));
+  CHECK(c.gain_sigma == Approx(3.2 / 0.4509249752822894).epsilon(1e-9));
   CHECK(c.criterion == Approx(1 + std::log(4.0) - 86).epsilon(1e-12));
   CHECK(c.excludes_off);
+  CHECK(c.explains_heldout);  // held-out chi2 1 <= 4 + 3 sqrt(8)
   CHECK(c.significant);
   // The variance's other terms: photo p-0 noisier at the card (sigma 3, so its own noise 9 is
   // the larger of the two models') and the 600-pellet DEM mean uncertain under the extension
-  // (se 0.5, own noise 4 - 0.25 = 3.75 against the card's 1): var = 42.25, 441, 113.5, 586
-  // (113.5 = (2*3 - 0.5)^2 * 3.75 + (2*0.5/2 * 0.5)^2), weighted mean 15.5542, se 3.4433.
+  // (se 0.5, own noise 4 - 0.25 = 3.75 against the card's 1): var = 0.25, 9, 1, 8.5
+  // (0.25 = (1/3 - 1/2)^2 * 9; 1 = (1 - 1/2)^2 * 3.75 + (0.5/2)^2), weighted mean 3.375,
+  // se 0.30923.
   json noisy = entry({0.5, -0.5, 0.5, -0.5});
   noisy["base"][0]["sigma_deg"] = 3;
   for (auto& ph : noisy["folds"][1]["photos"]) ph["dem_se_deg"] = 0.5;
   CHECK(calib::JudgeHeapCandidate(noisy, o).gain_sigma ==
-        Approx(15.55423833864064 / 3.4432788294630723).epsilon(1e-9));
+        Approx(3.375 / 0.3092329219213246).epsilon(1e-9));
   // The value fitted on the 300-pellet heaps meets them but misses the 600-pellet heaps (z_x
-  // 3.5 and -6.5, reductions -3.25 and -6.25): the held-out chi2 still falls 36 %, but the
-  // weighted mean of the reductions is -0.18, -0.04 of its se: not significant, not suggestive.
+  // 3.5 and -6.5, distances down by -0.5 and -0.5): the held-out chi2 still falls 36 %, but the
+  // weighted mean of the falls is 1.55, 1.30 of its se 1.18989: not significant, not suggestive.
   c = calib::JudgeHeapCandidate(entry({0.5, -0.5, 3.5, -6.5}), o);
   CHECK(c.gain == Approx((86 - 55.0) / 86).epsilon(1e-12));
-  CHECK(c.gain_sigma == Approx(-0.17796134402145053 / 4.5457731214897).epsilon(1e-9));
+  CHECK(c.gain_sigma == Approx(1.55 / 1.1898879499067687).epsilon(1e-9));
+  CHECK_FALSE(c.significant);
+  CHECK_FALSE(c.suggestive);
+  // A value that brings every photo to z_x = 2.5 passes the gain rules (chi2 86 -> 25, 71 %;
+  // falls 1.5, 2.5, 0.5, 3.5 at var 1: mean 2 over se sqrt(5 / 12), 3.098 sigma) but leaves the
+  // held-out photos failing the test the base fails (25 > 4 + 3 sqrt(8) = 12.49): it does not
+  // explain them, so it is neither significant nor suggestive.
+  c = calib::JudgeHeapCandidate(entry({2.5, 2.5, 2.5, 2.5}), o);
+  CHECK(c.gain == Approx((86 - 25.0) / 86).epsilon(1e-12));
+  CHECK(c.gain_sigma == Approx(2 / std::sqrt(5.0 / 12)).epsilon(1e-9));
+  CHECK(c.base_fails);
+  CHECK_FALSE(c.explains_heldout);
   CHECK_FALSE(c.significant);
   CHECK_FALSE(c.suggestive);
 }
@@ -913,10 +928,11 @@ TEST_CASE(
     "[physics][calib]") {
   // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
   // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
-  // size does not predict the other within 3 sigma of its held-out gain, so the diagnosis must
-  // not name it (measured with --budget 16: gain 92 %, but the reductions weighted by their
-  // noise average -0.3 sigma: the 300-pellet photos gain, the 600-pellet ones lose; verdict
-  // `discrepancy`, cause `unexplained`. Unweighted, as before: 1.6 sigma, `not_identifiable`).
+  // size does not predict the other, so the diagnosis must not name it (measured with --budget
+  // 16: held-out chi2 142 -> 37 on 4 photos, 74 %, its distances down at 3.5 sigma, but the
+  // 300-pellet photos stay 3.5-4.3 sigma off: it does not explain them, so it is neither
+  // significant nor suggestive. The chi2 reductions weighted by their noise, before the
+  // distances, read 0.04 sigma; unweighted, before f4ef495, 1.6 sigma).
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   const std::vector<int> sizes = {300, 300, 600, 600};
   const auto dir =
@@ -936,9 +952,11 @@ TEST_CASE(
     if (c["name"] == "wall_friction") wall = c;
   }
   REQUIRE(coh["informed"] == true);
+  CHECK(coh["explains_heldout"] == false);
   CHECK(coh["significant"] == false);
-  // A rougher table lifts the heaps too (measured: gain 93 % at 0.2 sigma weighted, 1.7
-  // unweighted; mu_s 0.71 +- 0.35), but one size does not predict the other either.
+  // A rougher table lifts the heaps too (measured: gain 93 % at 3.6 sigma, held-out chi2 9.8 on
+  // 4, so suggestive; but mu_s 0.71 +- 0.35 does not exclude the card's 0.4): the verdict is
+  // not_identifiable, never wall_friction.
   REQUIRE(wall["informed"] == true);
   CHECK(wall["significant"] == false);
 }

@@ -124,23 +124,36 @@ std::string HeapCausesNeed() {
 // exceed its expectation n by min_sigma of its spread √(2n). `n_terms`, when given, is the
 // number of χ² terms when each entry sums a fold's (a held-out heap's angle and beakers).
 //
-// `term_var`, when given, is each term's reduction's variance under the noise model
-// (ReductionVariance): the reductions are then averaged with weights 1/var, so a datum whose
-// reduction its own noise makes wide counts less, and gain_sigma is that weighted mean over its
-// standard error Σ w (d − d̄)² / ((n − 1) Σ w) (the scale of the spread still from the data).
+// `distance_var`, when given (heap candidates), switches gain_sigma to the terms' square roots:
+// each datum's reduction is the fall of its held-out distance √χ²_b − √χ²_x, in noise units.
+// The χ² reduction χ²_b − χ²_x has a noise sd of about 2|z_b|, so it grows with the misfit: on
+// six photos at z_b 2–9 the few farthest photos set the spread, and a discrepancy read as
+// insignificant because it is large (cohesion, seeds 9, 10 and 12 of the heap benchmark:
+// 2.1–2.7 σ, with the photos 1.6–9.2 σ off at the card and 0.1–2.1 σ under the extension). The
+// square root is the χ²'s variance-stabilising transform: |z| has a noise sd of about 1 whatever
+// the misfit. The reductions are averaged with weights 1/distance_var (DistanceReductionVariance,
+// the noise model's variance of each), and gain_sigma is that weighted mean over its standard error
+// Σ w (d − d̄)² / ((n − 1) Σ w) (the scale of the spread still from the data). `gain` stays the
+// relative fall of the summed χ².
 void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ext,
                   const DiagnoseOptions& opt, Candidate* c, int n_terms = 0,
-                  const std::vector<double>* term_var = nullptr) {
+                  const std::vector<double>* distance_var = nullptr) {
   const double n = static_cast<double>(base.size());
   const double terms = n_terms > 0 ? n_terms : n;
-  std::vector<double> w(base.size(), 1.0);
-  if (term_var)
-    for (size_t i = 0; i < w.size(); ++i) w[i] = 1 / std::max((*term_var)[i], 1e-12);
+  std::vector<double> w(base.size(), 1.0), d(base.size());
+  for (size_t i = 0; i < w.size(); ++i) {
+    if (distance_var) {
+      w[i] = 1 / std::max((*distance_var)[i], 1e-12);
+      d[i] = std::sqrt(std::max(0.0, base[i])) - std::sqrt(std::max(0.0, ext[i]));
+    } else {
+      d[i] = base[i] - ext[i];
+    }
+  }
   double sb = 0, sc = 0, sw = 0, mean = 0, var = 0;
   for (size_t i = 0; i < base.size(); ++i)
-    sb += base[i], sc += ext[i], sw += w[i], mean += w[i] * (base[i] - ext[i]);
+    sb += base[i], sc += ext[i], sw += w[i], mean += w[i] * d[i];
   mean /= sw;
-  for (size_t i = 0; i < base.size(); ++i) var += w[i] * std::pow(base[i] - ext[i] - mean, 2);
+  for (size_t i = 0; i < base.size(); ++i) var += w[i] * std::pow(d[i] - mean, 2);
   c->base_heldout_error = sb;
   c->heldout_error = sc;
   c->base_heldout_terms = base;
@@ -148,34 +161,59 @@ void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ex
   c->gain = sb > 0 ? (sb - sc) / sb : 0;
   const double se = std::sqrt(var / (std::max(1.0, n - 1) * sw));
   c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
-  c->base_fails = sb > terms + opt.min_sigma * std::sqrt(2 * terms);
-  c->significant = c->base_fails && c->gain >= opt.min_gain && c->gain_sigma >= opt.min_sigma &&
-                   -c->criterion >= opt.min_bic && c->excludes_off;
-  c->suggestive = !c->significant && c->base_fails && c->gain >= opt.min_gain &&
+  const double fails_above = terms + opt.min_sigma * std::sqrt(2 * terms);
+  c->base_fails = sb > fails_above;
+  c->explains_heldout = sc <= fails_above;
+  // A heap candidate must also explain what it is tried on: its held-out χ² passes the test the
+  // base fails. Else a candidate that only halves a far-off size's misfit (its fitted value
+  // moving those heaps a little, and its noisier DEM heaps widening their σ) would be named: a
+  // wrong card's μr on heaps of two sizes, where cohesion fitted on one size leaves the other
+  // 3.5–4.3 σ off (held-out χ² 142 → 37 on 4), read 3.5 σ. The clip candidates, whose many
+  // data a partial extension can fall short on by a little, keep the gain rules alone.
+  const bool explains = !distance_var || c->explains_heldout;
+  c->significant = c->base_fails && explains && c->gain >= opt.min_gain &&
+                   c->gain_sigma >= opt.min_sigma && -c->criterion >= opt.min_bic &&
+                   c->excludes_off;
+  c->suggestive = !c->significant && c->base_fails && explains && c->gain >= opt.min_gain &&
                   c->gain_sigma >= 0.5 * opt.min_sigma;
 }
 
-// The variance, under the noise model, of one datum's held-out reduction z_b² − z_x². Each z is
-// (y − DEM) / σ with σ² = the datum's own noise v ⊕ the DEM mean's se² (HeapPhotoCheck,
-// HeapPorosityCheck); to first order in y and in the two DEM means,
-// var = (2 z_b/σ_b − 2 z_x/σ_x)² v + (2 z_b/σ_b)² se_b² + (2 z_x/σ_x)² se_x², with v the larger
-// of the two models' own noise σ² − se²: the datum is taken as noisy as the noisier model says.
-double ReductionVariance(const json& b, const json& x) {
+// One held-out datum of the base model and the extension (a photo's angle or a beaker's
+// porosity): z = (y − DEM) / σ, with σ² = the datum's own noise v ⊕ the DEM mean's se²
+// (HeapPhotoCheck, HeapPorosityCheck).
+struct HeldOutPair {
+  double zb, sb, eb, zx, sx, ex;
+};
+
+HeldOutPair PairOf(const json& b, const json& x) {
   const bool photo = b.contains("sigma_deg");
   const char* sk = photo ? "sigma_deg" : "sigma";
   const char* ek = photo ? "dem_se_deg" : "dem_se";
-  const double zb = b.at("z"), zx = x.at("z");
-  const double sb = std::max(1e-12, b.at(sk).get<double>()), eb = b.at(ek);
-  const double sx = std::max(1e-12, x.at(sk).get<double>()), ex = x.at(ek);
-  const double v = std::max(sb * sb - eb * eb, sx * sx - ex * ex);
-  return std::pow(2 * zb / sb - 2 * zx / sx, 2) * v + std::pow(2 * zb / sb * eb, 2) +
-         std::pow(2 * zx / sx * ex, 2);
+  return {b.at("z"), std::max(1e-12, b.at(sk).get<double>()), b.at(ek),
+          x.at("z"), std::max(1e-12, x.at(sk).get<double>()), x.at(ek)};
 }
 
-// The noise-model variance of a fold's reduction: its photos' and beakers' (ReductionVariance),
-// each matched to the same datum of the other model's fold; -1 when one has no match.
-double FoldVariance(const json& base_fold, const json& fold) {
-  double v = 0;
+// The variance, under the noise model, of a fold's distance reduction √S_b − √S_x, S = Σ z²
+// over its data (one photo: |z_b| − |z_x|). To first order in each y and in the DEM means,
+// ∂√S/∂y = z / (σ √S), so var = Σ (z_b/(σ_b√S_b) − z_x/(σ_x√S_x))² v + (z_b e_b/(σ_b√S_b))² +
+// (z_x e_x/(σ_x√S_x))², with v the larger of the two models' own noise σ² − e²: the datum is
+// taken as noisy as the noisier model says. A distance of 0 has no slope; it is floored at 1e-9.
+double DistanceReductionVariance(const std::vector<HeldOutPair>& fold) {
+  double s_b = 0, s_x = 0;
+  for (const auto& p : fold) s_b += p.zb * p.zb, s_x += p.zx * p.zx;
+  const double rb = std::max(1e-9, std::sqrt(s_b)), rx = std::max(1e-9, std::sqrt(s_x));
+  double var = 0;
+  for (const auto& p : fold) {
+    const double v = std::max(p.sb * p.sb - p.eb * p.eb, p.sx * p.sx - p.ex * p.ex);
+    const double gb = p.zb / (p.sb * rb), gx = p.zx / (p.sx * rx);
+    var += std::pow(gb - gx, 2) * v + std::pow(gb * p.eb, 2) + std::pow(gx * p.ex, 2);
+  }
+  return var;
+}
+
+// A fold's data matched to the same datum of the other model's fold (its photos by id, its
+// beakers by condition and box); false when one has no match.
+bool MatchFold(const json& base_fold, const json& fold, std::vector<HeldOutPair>* pairs) {
   for (const char* k : {"photos", "porosities"}) {
     auto key = [&](const json& t) {
       return std::string(k) == "photos" ? t.value("photo", "")
@@ -184,11 +222,11 @@ double FoldVariance(const json& base_fold, const json& fold) {
     std::map<std::string, json> x;
     for (const auto& t : fold.value(k, json::array())) x[key(t)] = t;
     for (const auto& t : base_fold.value(k, json::array())) {
-      if (!x.count(key(t))) return -1;
-      v += ReductionVariance(t, x[key(t)]);
+      if (!x.count(key(t))) return false;
+      pairs->push_back(PairOf(t, x[key(t)]));
     }
   }
-  return v;
+  return true;
 }
 
 // A heap-side candidate from its DEM fits (FitHeapCandidates' entry): the base's held-out error
@@ -220,15 +258,17 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
   for (size_t i = 0; i < bf.size() && i < xf.size(); ++i) {
     int nb = 0, nx = 0;
     const double sb = Chi2Of(bf[i], &nb), sx = Chi2Of(xf[i], &nx);
-    const double v = FoldVariance(bf[i], xf[i]);
-    if (nb == 0 || nb != nx || v < 0) {
+    std::vector<HeldOutPair> pairs;
+    const bool matched = MatchFold(bf[i], xf[i], &pairs);
+    if (nb == 0 || nb != nx || !matched) {
       c.reason += fmt::format(
           "; fold {} has no held-out DEM heaps of both models (fewer than 2 "
           "seeds finished)",
           bf[i].value("held_out", json::array()).dump());
       return c;
     }
-    base.push_back(sb), held.push_back(sx), var.push_back(v), n_terms += nb;
+    base.push_back(sb), held.push_back(sx), n_terms += nb;
+    var.push_back(DistanceReductionVariance(pairs));
   }
   const json &all = e.at("all"), &base_all = e.at("base_all");
   if (base.empty() || !all.contains("value") || !all["u"].is_number()) {
@@ -279,7 +319,7 @@ Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
     const json& x = held_out[photo];
     base.push_back(std::pow(b.at("z").get<double>(), 2));
     held.push_back(std::pow(x.at("z").get<double>(), 2));
-    var.push_back(ReductionVariance(b, x));
+    var.push_back(DistanceReductionVariance({PairOf(b, x)}));
   }
   const json& all = e.at("all");
   if (base.empty() || !all.contains("value") || !all["u"].is_number()) {
@@ -782,6 +822,7 @@ json Candidate::ToJson() const {
     j["n_data"] = n_data;
     j["excludes_off"] = excludes_off;
     j["base_fails"] = base_fails;
+    j["explains_heldout"] = explains_heldout;
   } else {
     j["heldout_error"] = nullptr;
     j["gain"] = nullptr;
@@ -823,8 +864,12 @@ std::string Diagnosis::BriefReport() const {
     // has a gain of minus thousands of per cent; its factor reads better.
     const std::string gain = k.gain >= -9.99 ? fmt::format("{:+6.1f} %", 100 * k.gain)
                                              : fmt::format("held-out error × {:.3g}", 1 - k.gain);
+    const std::string tail = k.significant ? "  significant"
+                             : k.base_fails && !k.explains_heldout
+                                 ? fmt::format("  held-out χ² {:.1f} still fails", k.heldout_error)
+                                 : "";
     s += fmt::format("  {:32s} gain {} ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, gain, k.gain_sigma,
-                     k.criterion, k.significant ? "  significant" : "");
+                     k.criterion, tail);
     // What a significant extension measured: its parameters with their u.
     if (k.significant) {
       // A shape names its material and clump kind, the others their pair.
@@ -1547,8 +1592,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   }
   d.evidence["rule"] = fmt::format(
       "significant: held-out chi2 down by >= {:.0f} %, that reduction >= {:g} standard errors of "
-      "its per-datum spread (heap candidates: each datum weighted by its reduction's inverse "
-      "noise-model variance), BIC down by >= {:g}, and the extension's 95 % interval excludes its "
+      "its per-datum spread (heap candidates: the fall of each datum's held-out distance "
+      "sqrt(chi2), weighted by its inverse noise-model variance, and the extension's held-out "
+      "chi2 no longer fails), BIC down by >= {:g}, and the "
+      "extension's 95 % interval excludes its "
       "off value; folds are whole conditions (a drop height, a roll slope, a tilt repeat)",
       100 * opt.min_gain, opt.min_sigma, opt.min_bic);
   return d;

@@ -73,12 +73,15 @@ struct Candidate {
   double base_heldout_error = 0, heldout_error = 0, gain = 0, gain_sigma = 0;
   // The held-out χ² terms the two errors sum (per datum, or per fold where a fold is judged
   // whole), in the same order: gain_sigma is their paired differences' mean over its se
-  // (for heap candidates, the mean weighted by each difference's inverse noise-model variance).
+  // (for heap candidates, the differences of their square roots, the held-out distances, each
+  // weighted by its inverse noise-model variance: see JudgeHeldOut).
   std::vector<double> base_heldout_terms, heldout_terms;
   double criterion = 0;  // ΔBIC (extension − base) on all data of its quantities
   int n_data = 0;
   bool significant = false, suggestive = false, excludes_off = false;
   bool base_fails = false;  // the base's held-out χ² exceeds n + min_sigma √(2n)
+  // The extension's held-out χ² does not (required of heap candidates; see JudgeHeldOut).
+  bool explains_heldout = false;
   nlohmann::json ToJson() const;
 };
 
