@@ -511,14 +511,14 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
     return json{
         {"photo", id}, {"condition", size}, {"z", z}, {"sigma_deg", sigma}, {"dem_se_deg", 0}};
   };
-  auto entry = [&](std::vector<double> zx) {
+  auto entry = [&](std::vector<double> zx, double z_all = 0.5) {
     json base = json::array(), near = json::array(), far = json::array(), all = json::array();
     const std::vector<double> zb = {4, 5, 3, 6};
     for (int k = 0; k < 4; ++k) {
       const std::string id = "heap/p-" + std::to_string(k), size = k < 2 ? "heap/p-0" : "heap/p-2";
       base.push_back(photo(id, size, zb[k], 1));
       (k < 2 ? near : far).push_back(photo(id, size, zx[k], 2));
-      all.push_back(photo(id, size, 0.5, 2));
+      all.push_back(photo(id, size, z_all, 2));
     }
     return json{{"name", "cohesion"},
                 {"material", "pellet"},
@@ -539,7 +539,7 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
   CHECK(c.gain_sigma == Approx(3.2 / 0.4509249752822894).epsilon(1e-9));
   CHECK(c.criterion == Approx(1 + std::log(4.0) - 86).epsilon(1e-12));
   CHECK(c.excludes_off);
-  CHECK(c.explains_heldout);  // held-out chi2 1 <= 4 + 3 sqrt(8)
+  CHECK(c.explains_data == true);  // at the fit on both sizes chi2 1 on 4, p 0.91
   CHECK(c.significant);
   // The variance's other terms: photo p-0 noisier at the card (sigma 3, so its own noise 9 is
   // the larger of the two models') and the 600-pellet DEM mean uncertain under the extension
@@ -560,14 +560,14 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
   CHECK_FALSE(c.significant);
   CHECK_FALSE(c.suggestive);
   // A value that brings every photo to z_x = 2.5 passes the gain rules (chi2 86 -> 25, 71 %;
-  // falls 1.5, 2.5, 0.5, 3.5 at var 1: mean 2 over se sqrt(5 / 12), 3.098 sigma) but leaves the
-  // held-out photos failing the test the base fails (25 > 4 + 3 sqrt(8) = 12.49): it does not
-  // explain them, so it is neither significant nor suggestive.
-  c = calib::JudgeHeapCandidate(entry({2.5, 2.5, 2.5, 2.5}), o);
+  // falls 1.5, 2.5, 0.5, 3.5 at var 1: mean 2 over se sqrt(5 / 12), 3.098 sigma), but fitted on
+  // both sizes it leaves them failing the heap test (z 2.5 each: chi2 25 on 4, p 5e-5 < 1e-3):
+  // it does not explain them, so it is neither significant nor suggestive.
+  c = calib::JudgeHeapCandidate(entry({2.5, 2.5, 2.5, 2.5}, 2.5), o);
   CHECK(c.gain == Approx((86 - 25.0) / 86).epsilon(1e-12));
   CHECK(c.gain_sigma == Approx(2 / std::sqrt(5.0 / 12)).epsilon(1e-9));
   CHECK(c.base_fails);
-  CHECK_FALSE(c.explains_heldout);
+  CHECK(c.explains_data == false);
   CHECK_FALSE(c.significant);
   CHECK_FALSE(c.suggestive);
 }
@@ -929,10 +929,10 @@ TEST_CASE(
   // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
   // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
   // size does not predict the other, so the diagnosis must not name it (measured with --budget
-  // 16: held-out chi2 142 -> 37 on 4 photos, 74 %, its distances down at 3.5 sigma, but the
-  // 300-pellet photos stay 3.5-4.3 sigma off: it does not explain them, so it is neither
-  // significant nor suggestive. The chi2 reductions weighted by their noise, before the
-  // distances, read 0.04 sigma; unweighted, before f4ef495, 1.6 sigma).
+  // 16: held-out chi2 142 -> 37 on 4 photos, 74 %, its distances down at 3.5 sigma, but the DEM
+  // at the cohesion fitted on both sizes still fails the heaps, chi2 18.9 on 4, p 8e-4: it does
+  // not explain them, so it is neither significant nor suggestive. The chi2 reductions weighted by
+  // their noise, before the distances, read 0.04 sigma; unweighted, before f4ef495, 1.6 sigma).
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   const std::vector<int> sizes = {300, 300, 600, 600};
   const auto dir =
@@ -952,11 +952,11 @@ TEST_CASE(
     if (c["name"] == "wall_friction") wall = c;
   }
   REQUIRE(coh["informed"] == true);
-  CHECK(coh["explains_heldout"] == false);
+  CHECK(coh["explains_data"] == false);
   CHECK(coh["significant"] == false);
   // A rougher table lifts the heaps too (measured: gain 93 % at 3.6 sigma, held-out chi2 9.8 on
-  // 4, so suggestive; but mu_s 0.71 +- 0.35 does not exclude the card's 0.4): the verdict is
-  // not_identifiable, never wall_friction.
+  // 4; but its fit on both sizes, mu_s 0.71 +- 0.35, gave no DEM heaps to test, so it does not
+  // explain them either): the verdict is discrepancy, cause unexplained.
   REQUIRE(wall["informed"] == true);
   CHECK(wall["significant"] == false);
 }

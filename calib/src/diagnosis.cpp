@@ -161,16 +161,9 @@ void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ex
   c->gain = sb > 0 ? (sb - sc) / sb : 0;
   const double se = std::sqrt(var / (std::max(1.0, n - 1) * sw));
   c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
-  const double fails_above = terms + opt.min_sigma * std::sqrt(2 * terms);
-  c->base_fails = sb > fails_above;
-  c->explains_heldout = sc <= fails_above;
-  // A heap candidate must also explain what it is tried on: its held-out χ² passes the test the
-  // base fails. Else a candidate that only halves a far-off size's misfit (its fitted value
-  // moving those heaps a little, and its noisier DEM heaps widening their σ) would be named: a
-  // wrong card's μr on heaps of two sizes, where cohesion fitted on one size leaves the other
-  // 3.5–4.3 σ off (held-out χ² 142 → 37 on 4), read 3.5 σ. The clip candidates, whose many
-  // data a partial extension can fall short on by a little, keep the gain rules alone.
-  const bool explains = !distance_var || c->explains_heldout;
+  c->base_fails = sb > terms + opt.min_sigma * std::sqrt(2 * terms);
+  // A heap candidate must also explain what it is tried on (explains_data, set by the caller).
+  const bool explains = !distance_var || c->explains_data.value_or(false);
   c->significant = c->base_fails && explains && c->gain >= opt.min_gain &&
                    c->gain_sigma >= opt.min_sigma && -c->criterion >= opt.min_bic &&
                    c->excludes_off;
@@ -246,6 +239,19 @@ double Chi2Of(const json& fold, int* terms) {
   return x;
 }
 
+// Whether the DEM at the extension fitted on every fold passes the test that made the heaps a
+// discrepancy (χ² of the photos and beakers at p ≥ adequacy_p). Else a candidate that only
+// narrows a far-off size's misfit would be named: on a wrong card's μr at two sizes, the
+// cohesion fitted on both leaves the 300-pellet photos off (χ² 142 → 18.9 on 4, p 8e-4) while
+// its held-out distances fall at 3.5 σ (the cohesion fitted on the 600-pellet heaps lifts the
+// 300-pellet ones by 0.5°, each photo's distance known to 0.05°). The held-out folds are not
+// the test here: each predicts from a value fitted on one size, whose own uncertainty their σ
+// leaves out, so a right extension can miss them by 2–3 σ (a wall friction: held-out χ² 45.9
+// on 6, while the DEM at the μs fitted on both sizes reads 3.7).
+bool ExplainsData(double chi2, int n, const DiagnoseOptions& opt) {
+  return n > 0 && Chi2UpperTail(chi2, n) >= opt.adequacy_p;
+}
+
 Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
   Candidate c;
   c.name = "shape";
@@ -286,6 +292,7 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
     return s == "converged" || s == "ambiguous" || s == "validated";
   };
   c.excludes_off = verified(all) && !verified(base_all);
+  c.explains_data = ExplainsData(chi2_all, n_all, opt);
   c.params = {{"aspect", {{"value", value}, {"u", u}, {"off", "sphere"}}},
               {"status", all.value("status", "")},
               {"base_status", base_all.value("status", "")},
@@ -333,6 +340,7 @@ Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
   for (double x : base) chi2_base += x;
   for (const auto& ph : all.at("photos")) chi2_all += std::pow(ph.at("z").get<double>(), 2);
   c.criterion = (chi2_all + std::log(n)) - chi2_base;  // one parameter more than the card's none
+  c.explains_data = ExplainsData(chi2_all, static_cast<int>(all.at("photos").size()), opt);
   const double value = all["value"], u = all["u"];
   // The off value is the card's (no cohesion: 0; a table friction: the card's). Where it is a
   // bound the test is one-sided, as the value cannot pass it.
@@ -822,7 +830,7 @@ json Candidate::ToJson() const {
     j["n_data"] = n_data;
     j["excludes_off"] = excludes_off;
     j["base_fails"] = base_fails;
-    j["explains_heldout"] = explains_heldout;
+    if (explains_data) j["explains_data"] = *explains_data;
   } else {
     j["heldout_error"] = nullptr;
     j["gain"] = nullptr;
@@ -865,8 +873,8 @@ std::string Diagnosis::BriefReport() const {
     const std::string gain = k.gain >= -9.99 ? fmt::format("{:+6.1f} %", 100 * k.gain)
                                              : fmt::format("held-out error × {:.3g}", 1 - k.gain);
     const std::string tail = k.significant ? "  significant"
-                             : k.base_fails && !k.explains_heldout
-                                 ? fmt::format("  held-out χ² {:.1f} still fails", k.heldout_error)
+                             : k.base_fails && k.explains_data == false
+                                 ? "  the DEM at its fit still fails the heaps"
                                  : "";
     s += fmt::format("  {:32s} gain {} ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, gain, k.gain_sigma,
                      k.criterion, tail);
@@ -1593,8 +1601,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   d.evidence["rule"] = fmt::format(
       "significant: held-out chi2 down by >= {:.0f} %, that reduction >= {:g} standard errors of "
       "its per-datum spread (heap candidates: the fall of each datum's held-out distance "
-      "sqrt(chi2), weighted by its inverse noise-model variance, and the extension's held-out "
-      "chi2 no longer fails), BIC down by >= {:g}, and the "
+      "sqrt(chi2), weighted by its inverse noise-model variance, and the DEM at the extension "
+      "fitted on every fold passes the heap test, p >= adequacy_p), BIC down by >= {:g}, and the "
       "extension's 95 % interval excludes its "
       "off value; folds are whole conditions (a drop height, a roll slope, a tilt repeat)",
       100 * opt.min_gain, opt.min_sigma, opt.min_bic);

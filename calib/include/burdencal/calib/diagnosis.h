@@ -31,6 +31,7 @@
 
 #include <functional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -80,8 +81,9 @@ struct Candidate {
   int n_data = 0;
   bool significant = false, suggestive = false, excludes_off = false;
   bool base_fails = false;  // the base's held-out χ² exceeds n + min_sigma √(2n)
-  // The extension's held-out χ² does not (required of heap candidates; see JudgeHeldOut).
-  bool explains_heldout = false;
+  // Heap candidates: the DEM at the extension fitted on every fold passes the heap test
+  // (p ≥ adequacy_p), required to be significant or suggestive (ExplainsData in the .cpp).
+  std::optional<bool> explains_data;
   nlohmann::json ToJson() const;
 };
 
