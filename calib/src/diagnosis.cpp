@@ -162,8 +162,9 @@ void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ex
   const double se = std::sqrt(var / (std::max(1.0, n - 1) * sw));
   c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
   c->base_fails = sb > terms + opt.min_sigma * std::sqrt(2 * terms);
-  // A heap candidate must also explain what it is tried on (explains_data, set by the caller).
-  const bool explains = !distance_var || c->explains_data.value_or(false);
+  // A candidate whose caller set explains_data (the heap candidates, ExplainsData) must also
+  // explain what it is tried on; the clip candidates have no such test.
+  const bool explains = c->explains_data.value_or(true);
   c->significant = c->base_fails && explains && c->gain >= opt.min_gain &&
                    c->gain_sigma >= opt.min_sigma && -c->criterion >= opt.min_bic &&
                    c->excludes_off;
