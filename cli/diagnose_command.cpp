@@ -41,7 +41,7 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
                   "heap-side candidates fitted with DEM heaps (comma-separated; none: no "
                   "DEM runs beyond the fit)")
       ->delimiter(',')
-      ->check(CLI::IsMember({"cohesion", "shape", "wall_friction", "none"}))
+      ->check(CLI::IsMember({"cohesion", "shape", "size_distribution", "wall_friction", "none"}))
       ->capture_default_str();
   cmd->add_option("--shape-kinds", a.shape_kinds,
                   "clump kinds the shape candidate tries (comma-separated)")
@@ -336,7 +336,8 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
       a.heaps ? calib::HeapSessionEffects() : datasets::SessionEffects();
   // A heap session can be named any heap candidate, the shape among them.
   std::vector<std::string> cols =
-      a.heaps ? std::vector<std::string>{"cohesion", "wall_friction", "shape"} : effects;
+      a.heaps ? std::vector<std::string>{"cohesion", "wall_friction", "shape", "size_distribution"}
+              : effects;
   cols.insert(cols.end(), {"adequate", "not_identifiable", "unexplained"});
   // Column labels short enough for a terminal; the legend names them.
   const std::map<std::string, std::string> label = {{"velocity_dependent_restitution", "VDR"},
@@ -346,6 +347,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                                                     {"cohesion", "coh"},
                                                     {"wall_friction", "wall"},
                                                     {"shape", "shape"},
+                                                    {"size_distribution", "size"},
                                                     {"adequate", "adeq"},
                                                     {"not_identifiable", "n_id"},
                                                     {"unexplained", "unexp"}};
@@ -362,7 +364,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     }
     std::cout << "\n";
   }
-  std::cout << (a.heaps ? "(coh cohesion, wall wall_friction, "
+  std::cout << (a.heaps ? "(coh cohesion, wall wall_friction, size size_distribution, "
                         : "(VDR velocity_dependent_restitution, drag air_drag, mu_k "
                           "kinetic_friction, roll rolling_damping, ")
             << "adeq adequate, n_id not_identifiable, unexp unexplained)\n";

@@ -21,7 +21,8 @@ struct DiagnoseArgs {
   std::string db;  // the fit's run database (default DIR/fit/runs.h5)
   int budget = 40, seeds = 3;
   // The heap-side candidates fitted (DEM heap runs) and the clump kinds the shape tries.
-  std::vector<std::string> heap_candidates = {"cohesion", "shape", "wall_friction"};
+  std::vector<std::string> heap_candidates = {"cohesion", "shape", "size_distribution",
+                                              "wall_friction"};
   std::vector<std::string> shape_kinds = {"cone", "cylinder"};
 };
 CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a);

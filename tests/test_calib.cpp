@@ -819,6 +819,57 @@ TEST_CASE("heap porosity in the manifest: read per photo, averaged over a condit
   CHECK_FALSE(calib::LoadProblem(dir.string(), json::object()).heaps[0].has_porosity);
 }
 
+TEST_CASE("a free size width spreads the spheres' diameters by it; a weighed sample keeps its mass",
+          "[calib]") {
+  // Three classes d (1 -+ sqrt(3) w) and d at mass fractions 1/6, 2/3, 1/6: mass-mean d and
+  // relative sd w by mass (a normal distribution's three-point Gauss-Hermite rule).
+  const json dist = calib::SizeDistributionOfWidth(0.014, 0.25);
+  REQUIRE(dist.size() == 3);
+  double mean = 0, var = 0, sum = 0;
+  for (const auto& c : dist) {
+    const double d = c["diameter_m"], f = c["mass_fraction"];
+    sum += f, mean += f * d;
+  }
+  for (const auto& c : dist)
+    var += c["mass_fraction"].get<double>() * std::pow(c["diameter_m"].get<double>() - mean, 2);
+  CHECK(sum == Approx(1).epsilon(1e-12));
+  CHECK(mean == Approx(0.014).epsilon(1e-12));
+  CHECK(std::sqrt(var) / mean == Approx(0.25).epsilon(1e-12));
+  CHECK(dist[0]["diameter_m"].get<double>() == Approx(0.014 * (1 - 0.25 * std::sqrt(3.0))));
+  CHECK(calib::SizeDistributionOfWidth(0.014, 0).is_null());
+  // A session weighed rather than counted: 2.867 kg is 500 pellets of 14 mm at 3990 kg/m^3.
+  const auto dir = test::MakeHeapSession("fit-size-width", 0.3, 1, 300, nullptr);
+  json m = json::parse(test::Slurp(dir / "manifest.json"));
+  const double pellet_kg = 3990 * M_PI / 6 * std::pow(0.014, 3);
+  m["experiments"][0].erase("n_particles");
+  m["experiments"][0]["mass_kg"] = 500 * pellet_kg;
+  m["fit"] = {
+      {"free", {"pellet.shape.size_width", "pellet-pellet.rolling_friction"}},
+      {"bounds",
+       {{"pellet.shape.size_width", {0, 0.3}}, {"pellet-pellet.rolling_friction", {0, 0.8}}}}};
+  std::ofstream(dir / "manifest.json") << m.dump();
+  calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
+  REQUIRE(p.free.size() == 2);
+  CHECK(p.free[0].size_width);
+  CHECK(p.heaps[0].fitted);
+  CHECK(p.heaps[0].n_particles == 500);
+  // At w 0.25 the card holds the three classes; the count is the mass over the mean pellet's:
+  // by number the classes are f/d^3 (0.915, 0.667, 0.057 of d0^-3 per unit mass), so the mean
+  // pellet is 0.6106 of a 14 mm one, and 500 pellets' mass holds 819 of them.
+  const Eigen::Vector2d at(0.25, 0.3);
+  const json card = p.CardAt(at);
+  CHECK(card["materials"]["pellet"]["shape"]["size_distribution"] == dist);
+  CHECK(calib::HeapRunInputs(p, p.heaps[0], at, 1)["experiment"]["n_particles"] == 819);
+  const json mono = p.CardAt(Eigen::Vector2d(0, 0.3));
+  CHECK_FALSE(mono["materials"]["pellet"]["shape"].contains("size_distribution"));
+  CHECK(calib::HeapRunInputs(p, p.heaps[0], Eigen::Vector2d(0, 0.3),
+                             1)["experiment"]["n_particles"] == 500);
+  // The width is a free value: the runs' database key does not hold it.
+  calib::CalibrationProblem q = p;
+  q.card = card;
+  CHECK(q.Fingerprint() == p.Fingerprint());
+}
+
 TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2", "[cli]") {
   const auto dir = test::MakeHeapSession("fit-bad", 0.3, 1, 300, nullptr);
   const json good = json::parse(test::Slurp(dir / "manifest.json"));
@@ -850,6 +901,19 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
                      {"bounds", {{"pellet.shape.aspect", {0, 1}}}}};
        },
        "an aspect needs a cylinder or cone"},
+      // A size width: of spheres of one size, within [0, 0.5].
+      {[](json& m) {
+         m["fit"] = {{"free", {"pellet.shape.size_width"}},
+                     {"bounds", {{"pellet.shape.size_width", {0, 0.6}}}}};
+       },
+       "fit.bounds.pellet.shape.size_width = [0, 0.6] is outside physics (0 <= lo < hi <= 0.5"},
+      {[](json& m) {
+         m["materials"]["pellet"]["shape"] = {
+             {"kind", "cone"}, {"diameter_m", 0.014}, {"height_m", 0.01}};
+         m["fit"] = {{"free", {"pellet.shape.size_width"}},
+                     {"bounds", {{"pellet.shape.size_width", {0, 0.3}}}}};
+       },
+       "a size width needs materials.pellet of spheres of one size"},
       {[](json& m) { m["experiments"][0].erase("n_particles"); }, "'n_particles' (or 'mass_kg')"},
       {[](json& m) { m.erase("materials"); }, "field 'materials' is missing"},
       {[](json& m) { m["known"].erase("pellet-steel"); }, "known.pellet-steel"},

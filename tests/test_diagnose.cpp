@@ -392,6 +392,25 @@ TEST_CASE("diagnose: a heap's beaker porosity joins its group's chi2", "[unit]")
                         Catch::Contains("'u'"));
 }
 
+namespace {
+// A packing candidate's fold as FitHeapCandidates writes it: one held-out repeat `id`, its
+// photo's angle and its beakers (box 0) at the given z (σ 1° and 0.01, the DEM means exact).
+json PackingFold(const std::string& id, double z_angle, double z_beakers) {
+  return json{
+      {"held_out", {id}},
+      {"photos",
+       {{{"photo", id}, {"condition", id}, {"z", z_angle}, {"sigma_deg", 1}, {"dem_se_deg", 0}}}},
+      {"porosities",
+       {{{"condition", id}, {"box", "0"}, {"z", z_beakers}, {"sigma", 0.01}, {"dem_se", 0}}}}};
+}
+// Its fit on every fold: both photos and the beakers of p-0, and the fit's status.
+json PackingAll(double za, double zb, double zp, const std::string& status) {
+  return json{{"status", status},
+              {"photos", {{{"photo", "p-0"}, {"z", za}}, {{"photo", "p-1"}, {"z", zb}}}},
+              {"porosities", {{{"condition", "p-0"}, {"z", zp}}}}};
+}
+}  // namespace
+
 TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and beakers", "[unit]") {
   // A shape entry as FitHeapCandidates writes it: two repeats, each held out in turn. The
   // spheres fitted on one repeat meet the other's angle (z 0.5) but miss its beakers (z 12,
@@ -400,18 +419,9 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   // its per-fold spread; BIC on both repeats 1.2 + ln 3 - 289: significant, as the DEM
   // verified the cone fitted on both (ambiguous: its mu_r undecided) and not the spheres.
   auto fold = [](const std::string& id, double z_angle, double z_beakers) {
-    return json{
-        {"held_out", {id}},
-        {"photos",
-         {{{"photo", id}, {"condition", id}, {"z", z_angle}, {"sigma_deg", 1}, {"dem_se_deg", 0}}}},
-        {"porosities",
-         {{{"condition", id}, {"box", "mean"}, {"z", z_beakers}, {"sigma", 0.01}, {"dem_se", 0}}}}};
+    return PackingFold(id, z_angle, z_beakers);
   };
-  auto all = [](double za, double zb, double zp, const std::string& status) {
-    return json{{"status", status},
-                {"photos", {{{"photo", "p-0"}, {"z", za}}, {{"photo", "p-1"}, {"z", zb}}}},
-                {"porosities", {{{"condition", "p-0"}, {"z", zp}}}}};
-  };
+  const auto all = PackingAll;
   json e = {{"name", "shape"},
             {"material", "pellet"},
             {"kind", "cone"},
@@ -494,6 +504,65 @@ TEST_CASE("diagnose: the shape candidate is judged fold by fold on angles and be
   c = calib::JudgeHeapCandidate(thin, o);
   CHECK_FALSE(c.informed);
   CHECK_THAT(c.reason, Catch::Contains("p-1") && Catch::Contains("no held-out DEM heaps"));
+}
+
+TEST_CASE("diagnose: the size_distribution candidate is judged on the shape's folds, one-sided",
+          "[unit]") {
+  // A size_distribution entry as FitHeapCandidates writes it (the shape's folds and sphere
+  // fits, no kind): the spheres fitted on one repeat meet the other's angle but read its
+  // beakers looser than they are (z -12, -13); spheres spread in size meet both. The off value,
+  // one size, is the width's bound 0: the width excludes it when w - 1.645 u > 0 and the DEM
+  // verified the spread sizes fitted on every fold.
+  auto fold = [](const std::string& id, double z_angle, double z_beakers) {
+    return PackingFold(id, z_angle, z_beakers);
+  };
+  const auto all = PackingAll;
+  json e = {{"name", "size_distribution"},
+            {"material", "pellet"},
+            {"pair", "pellet-pellet"},
+            {"diameter_m", 0.014},
+            {"informed", true},
+            {"lo", 0.0},
+            {"hi", 0.3},
+            {"off", 0.0},
+            {"one_sided", true},
+            {"base_folds", {fold("p-0", 0.5, -12), fold("p-1", 0.5, -13)}},
+            {"folds", {fold("p-0", 0.7, 0.8), fold("p-1", -0.4, -0.5)}},
+            {"base_all", all(0.3, -0.3, -17, "mismatch")},
+            {"all", all(0.6, -0.6, 0.7, "converged")}};
+  e["all"].update(
+      {{"value", 0.22},
+       {"u", 0.05},
+       {"params", {{"pellet-pellet.rolling_friction", {{"value", 0.31}, {"u", 0.02}}}}}});
+  calib::DiagnoseOptions o;
+  calib::Candidate c = calib::JudgeHeapCandidate(e, o);
+  CHECK(c.name == "size_distribution");
+  CHECK(c.informed);
+  CHECK(c.n_data == 4);
+  CHECK(c.base_heldout_error == Approx(144.25 + 169.25).epsilon(1e-12));
+  CHECK(c.heldout_error == Approx(0.49 + 0.64 + 0.16 + 0.25).epsilon(1e-12));
+  CHECK(c.excludes_off);
+  CHECK(c.explains_data == true);
+  CHECK(c.significant);
+  CHECK(c.params["size_width"]["value"] == 0.22);
+  CHECK(c.params["size_width"]["off"] == 0.0);
+  CHECK_FALSE(c.params.contains("kind"));
+  CHECK(c.params["fitted"]["pellet-pellet.rolling_friction"]["value"] == 0.31);
+  // A width within 1.645 u of 0 (0.22 at u 0.14: 0.22 < 0.230), or spread sizes the DEM did
+  // not verify, leave one size standing.
+  json wide = e;
+  wide["all"]["u"] = 0.14;
+  c = calib::JudgeHeapCandidate(wide, o);
+  CHECK_FALSE(c.excludes_off);
+  CHECK_FALSE(c.significant);
+  json unverified = e;
+  unverified["all"]["status"] = "budget_spent";
+  CHECK_FALSE(calib::JudgeHeapCandidate(unverified, o).significant);
+  // The spheres' failure does not matter here (unlike the shape's): one size is a point of the
+  // width's range, which the interval test decides.
+  json spheres_ok = e;
+  spheres_ok["base_all"]["status"] = "converged";
+  CHECK(calib::JudgeHeapCandidate(spheres_ok, o).excludes_off);
 }
 
 TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-weighted mean",

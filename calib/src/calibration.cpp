@@ -832,6 +832,8 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                         "(burdencal fit)"}};
     if (f.aspect)
       s.card["provenance"][fmt::format("materials.{}.shape.height_m", f.material)] = prov;
+    else if (f.size_width)
+      s.card["provenance"][fmt::format("materials.{}.shape.size_distribution", f.material)] = prov;
     else {
       std::string k = f.card_path.substr(1);  // "/pairs/A-B/field" -> "pairs.A-B.field"
       std::replace(k.begin(), k.end(), '/', '.');

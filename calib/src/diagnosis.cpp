@@ -15,6 +15,7 @@
 #include <set>
 #include <thread>
 
+#include "burdencal/calib/problem.h"
 #include "burdencal/constants.h"
 #include "burdencal/imaging/drop.h"
 #include "burdencal/imaging/roll.h"
@@ -255,7 +256,7 @@ bool ExplainsData(double chi2, int n, const DiagnoseOptions& opt) {
 
 Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
   Candidate c;
-  c.name = "shape";
+  c.name = e.value("name", "shape");
   c.quantities = {"heap_angle", "heap_porosity"};
   c.reason = e.value("reason", "");
   if (!e.value("informed", false)) return c;
@@ -278,8 +279,10 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
     var.push_back(DistanceReductionVariance(pairs));
   }
   const json &all = e.at("all"), &base_all = e.at("base_all");
+  const bool size = c.name == "size_distribution";
   if (base.empty() || !all.contains("value") || !all["u"].is_number()) {
-    c.reason += "; the clump fit on every fold gave no aspect";
+    c.reason += size ? "; the fit on every fold gave no size width"
+                     : "; the clump fit on every fold gave no aspect";
     return c;
   }
   c.informed = true;
@@ -292,22 +295,31 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
     const std::string s = fit.value("status", "");
     return s == "converged" || s == "ambiguous" || s == "validated";
   };
-  c.excludes_off = verified(all) && !verified(base_all);
   c.explains_data = ExplainsData(chi2_all, n_all, opt);
-  c.params = {{"aspect", {{"value", value}, {"u", u}, {"off", "sphere"}}},
-              {"status", all.value("status", "")},
+  c.params = {{"status", all.value("status", "")},
               {"base_status", base_all.value("status", "")},
-              {"kind", e.at("kind")},
               {"diameter_m", e.value("diameter_m", 0.0)},
               {"material", e.at("material")},
               {"pair", e.at("pair")},
               {"fitted", all.value("params", json::object())}};
+  if (size) {
+    // One size is the bound w = 0 of the width: the interval test is one-sided, and the DEM
+    // must have verified the spread sizes at their optimum.
+    c.excludes_off = verified(all) && value > 1.645 * u;
+    c.params["size_width"] = {{"value", value}, {"u", u}, {"off", 0.0}};
+  } else {
+    c.excludes_off = verified(all) && !verified(base_all);
+    c.params["aspect"] = {{"value", value}, {"u", u}, {"off", "sphere"}};
+    c.params["kind"] = e.at("kind");
+  }
   JudgeHeldOut(base, held, opt, &c, n_terms, &var);
   return c;
 }
 
 Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
-  if (e.contains("base_folds") || e.value("name", "") == "shape") return ShapeCandidateOf(e, opt);
+  if (e.contains("base_folds") || e.value("name", "") == "shape" ||
+      e.value("name", "") == "size_distribution")
+    return ShapeCandidateOf(e, opt);
   Candidate c;
   c.name = e.at("name");
   c.quantities = {"heap_angle"};
@@ -1155,16 +1167,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
   for (const std::string& heap_cause : HeapCauses()) {
     Candidate c;
     c.name = heap_cause;
-    const bool built =
-        heap_cause == "cohesion" || heap_cause == "shape" || heap_cause == "wall_friction";
-    c.reason = built ? fmt::format(
-                           "needs {}; not tried: no heap the base model fails on informs "
-                           "it, or diagnose --heap-candidates left it out",
-                           Cause(heap_cause).needs)
-                     : fmt::format(
-                           "needs {}; its heap-side candidate (DEM heaps with the "
-                           "extension) is not built yet",
-                           Cause(heap_cause).needs);
+    c.reason = fmt::format(
+        "needs {}; not tried: no heap the base model fails on informs it, or diagnose "
+        "--heap-candidates left it out",
+        Cause(heap_cause).needs);
     // Beakers the DEM misses are the evidence the packing causes need: say so, with the miss.
     const std::string packing = heap_cause == "shape" ? "a cone or cylinder clump's aspect"
                                 : heap_cause == "size_distribution"
@@ -1176,10 +1182,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
           if (g.fails && std::abs(pc.z) > 3)
             c.reason = fmt::format(
                 "{}: beakers {:.4f}, DEM {:.4f} (z {:+.1f}); its extension ({} fitted to angle "
-                "and porosity) {}",
-                pc.condition, pc.value, pc.dem_mean, pc.z, packing,
-                built ? "was not tried (diagnose --heap-candidates left it out)"
-                      : "is not built yet");
+                "and porosity) was not tried (diagnose --heap-candidates left it out)",
+                pc.condition, pc.value, pc.dem_mean, pc.z, packing);
     std::vector<Candidate> tried_all;
     if (opt.heap_candidates.is_array())
       for (const auto& e : opt.heap_candidates) {
@@ -1279,6 +1283,26 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
           {"source", "diagnosed"}, {"u", u}, {"cause", chosen->name}, {"law", law}};
     };
     const json& p = chosen->params;
+    // A packing cause's pair values fitted beside its own parameter (a μr that was free).
+    auto put_fitted_beside = [&](const std::string& beside) {
+      const json fitted = p.value("fitted", json::object());
+      for (const auto& [name, v] : fitted.items()) {
+        const auto dot = name.find('.');
+        if (name.find(".shape.") != std::string::npos || dot == std::string::npos) continue;
+        std::string key = name.substr(0, dot);
+        const std::string field = name.substr(dot + 1);
+        const auto dash = key.find('-');
+        const std::string flipped = key.substr(dash + 1) + "-" + key.substr(0, dash);
+        if (!d.card["pairs"].contains(key) && d.card["pairs"].contains(flipped)) key = flipped;
+        if (!v.contains("value")) continue;
+        d.card["pairs"][key][field] = v["value"];
+        d.card["provenance"][fmt::format("pairs.{}.{}", key, field)] = {
+            {"source", "diagnosed"},
+            {"u", v.value("u", json())},
+            {"cause", chosen->name},
+            {"law", fmt::format("fitted beside {} (the sphere's proxy value replaced)", beside)}};
+      }
+    };
     if (chosen->name == "velocity_dependent_restitution") {
       const double le = p["log_restitution"]["value"], leu = p["log_restitution"]["u"];
       put("restitution", std::exp(le), std::exp(le) * leu, "e(v) = e0 (v / 1 m/s)^-p: e0");
@@ -1315,22 +1339,22 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
           {"cause", chosen->name},
           {"law", fmt::format("{} clump: height = aspect x diameter, aspect {:.3f}",
                               p["kind"].get<std::string>(), a)}};
-      for (const auto& [name, v] : p["fitted"].items()) {
-        const auto dot = name.find('.');
-        if (name.find(".shape.") != std::string::npos || dot == std::string::npos) continue;
-        std::string key = name.substr(0, dot);
-        const std::string field = name.substr(dot + 1);
-        const auto dash = key.find('-');
-        const std::string flipped = key.substr(dash + 1) + "-" + key.substr(0, dash);
-        if (!d.card["pairs"].contains(key) && d.card["pairs"].contains(flipped)) key = flipped;
-        if (!v.contains("value")) continue;
-        d.card["pairs"][key][field] = v["value"];
-        d.card["provenance"][fmt::format("pairs.{}.{}", key, field)] = {
-            {"source", "diagnosed"},
-            {"u", v.value("u", json())},
-            {"cause", chosen->name},
-            {"law", "fitted beside the clump's aspect (the sphere's proxy value replaced)"}};
-      }
+      put_fitted_beside("the clump's aspect");
+    } else if (chosen->name == "size_distribution") {
+      // The spheres spread in size; the values fitted beside the width replace one size's.
+      const std::string mat = p["material"];
+      const double dia = p["diameter_m"];
+      const double w = p["size_width"]["value"], wu = p["size_width"]["u"];
+      d.card["materials"][mat]["shape"]["size_distribution"] = SizeDistributionOfWidth(dia, w);
+      d.card["provenance"][fmt::format("materials.{}.shape.size_distribution", mat)] = {
+          {"source", "diagnosed"},
+          {"u", wu},
+          {"cause", chosen->name},
+          {"law", fmt::format("diameters d (1 - sqrt(3) w), d, d (1 + sqrt(3) w) of mass "
+                              "fractions 1/6, 2/3, 1/6 (d = {:g} m, width w = {:.3f} +- {:.3f}, "
+                              "the relative sd of the diameter by mass)",
+                              dia, w, wu)}};
+      put_fitted_beside("the size distribution's width");
     } else if (chosen->name == "wall_friction") {
       put("static_friction", p["static_friction"]["value"], p["static_friction"]["u"],
           "Coulomb: |F_t| <= mu_s F_n between the particle and the table, apart from the "
@@ -1563,13 +1587,14 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
         }
         heap_verification(e, chosen->name + " fit on every size");
       }
-    } else if (chosen->name == "shape") {
-      // The DEM heaps of the spheres and of the clump, each fitted on every fold (their fits'
-      // verification runs), each photo and beaker against both.
+    } else if (chosen->name == "shape" || chosen->name == "size_distribution") {
+      // The DEM heaps of the spheres and of the extension (the clump, the spread sizes), each
+      // fitted on every fold (their fits' verification runs), each photo and beaker against
+      // both.
       for (const auto& e : opt.heap_candidates) {
-        if (e.value("name", "") != "shape" ||
+        if (e.value("name", "") != chosen->name ||
             e.value("material", "") != chosen->params["material"] ||
-            e.value("kind", "") != chosen->params["kind"])
+            e.value("kind", "") != chosen->params.value("kind", ""))
           continue;
         for (const char* k : {"photos", "porosities"}) {
           std::map<std::string, json> ext;
@@ -1592,7 +1617,8 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
                             {"sigma_extended", photo ? x["sigma_deg"] : x["sigma"]}});
           }
         }
-        heap_verification(e, "clump fit on every fold");
+        heap_verification(e, chosen->name == "shape" ? "clump fit on every fold"
+                                                     : "size distribution fit on every fold");
       }
     } else {
       d.verification["skipped"] =

@@ -26,9 +26,10 @@ bool HeapCandidateOptions::IsValid(std::string* error) const {
     return *error = "max_bond must be a positive number", false;
   if (!(adequacy_p > 0 && adequacy_p < 1)) return *error = "adequacy_p must be in (0, 1)", false;
   for (const auto& c : causes)
-    if (c != "cohesion" && c != "shape" && c != "wall_friction")
-      return *error =
-                 fmt::format("unknown heap candidate '{}' (cohesion, shape, wall_friction)", c),
+    if (c != "cohesion" && c != "shape" && c != "size_distribution" && c != "wall_friction")
+      return *error = fmt::format(
+                 "unknown heap candidate '{}' (cohesion, shape, size_distribution, wall_friction)",
+                 c),
              false;
   for (const auto& k : shape_kinds)
     if (k != "cone" && k != "cylinder")
@@ -40,6 +41,8 @@ bool HeapCandidateOptions::IsValid(std::string* error) const {
   if (!(wall_friction_lo >= 0 && wall_friction_lo < wall_friction_hi) ||
       !std::isfinite(wall_friction_hi))
     return *error = "the wall friction bounds must be 0 <= lo < hi", false;
+  if (!(size_width_hi > 0 && size_width_hi <= 0.5))
+    return *error = "the size width's upper bound must be in (0, 0.5]", false;
   return true;
 }
 
@@ -107,10 +110,11 @@ bool Has(const std::vector<std::string>& v, const std::string& x) {
   return std::find(v.begin(), v.end(), x) != v.end();
 }
 
-// The shape candidates (heap_candidates.h): one entry per sphere material whose failing heaps
-// miss their beakers, and per clump kind.
-void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupCheck>& groups,
-                     const std::string& db_prefix, const HeapCandidateOptions& o, json* out) {
+// The packing candidates (heap_candidates.h): per sphere material whose failing heaps miss
+// their beakers, one shape entry per clump kind and one size_distribution entry; both are
+// judged against the same sphere fits, made once.
+void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupCheck>& groups,
+                       const std::string& db_prefix, const HeapCandidateOptions& o, json* out) {
   // The materials, with the worst beaker miss each (the reason names it).
   std::map<std::string, const HeapPorosityCheck*> missed;
   for (const auto& g : groups)
@@ -120,20 +124,42 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
         missed[pc.material] = &pc;
   for (const auto& [m, miss] : missed) {
     const std::string pair = m + "-" + m;
-    const std::string kind0 = p.card["materials"][m]["shape"].value("kind", "sphere");
+    const json& shape0 = p.card["materials"][m]["shape"];
+    const std::string kind0 = shape0.value("kind", "sphere");
     const std::string saw = fmt::format("{}: beakers {:.4f}, DEM {:.4f} (z {:+.1f})",
                                         miss->condition, miss->value, miss->dem_mean, miss->z);
-    auto skip = [&](const std::string& why) {
-      out->push_back({{"name", "shape"},
+    auto skip = [&](const std::string& cause, const std::string& why) {
+      out->push_back({{"name", cause},
                       {"material", m},
                       {"pair", pair},
                       {"informed", false},
                       {"reason", fmt::format("{}; {}", saw, why)}});
     };
-    if (kind0 != "sphere") {
-      skip(fmt::format("{} is already a {} clump (its aspect is the fit's to free)", m, kind0));
-      continue;
+    // Which of the two this material can be tried for.
+    std::vector<std::string> causes;
+    if (Has(o.causes, "shape")) {
+      if (kind0 != "sphere")
+        skip("shape",
+             fmt::format("{} is already a {} clump (its aspect is the fit's to free)", m, kind0));
+      else
+        causes.push_back("shape");
     }
+    if (Has(o.causes, "size_distribution")) {
+      if (kind0 != "sphere")
+        skip("size_distribution",
+             fmt::format("{} is a {} clump (a size distribution is of spheres)", m, kind0));
+      else if (shape0.contains("size_distribution"))
+        skip("size_distribution", fmt::format("{} has a size distribution in the card already", m));
+      else if (miss->z > 0)
+        skip("size_distribution",
+             "the beakers read looser than the DEM; a spread of sizes packs closer, not looser");
+      else
+        causes.push_back("size_distribution");
+    }
+    if (causes.empty()) continue;
+    auto skip_all = [&](const std::string& why) {
+      for (const auto& c : causes) skip(c, why);
+    };
     // The base problem: this material's heaps, the free values that act on them.
     CalibrationProblem base = p;
     base.heaps.clear();
@@ -142,7 +168,7 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
     base.free.clear();
     for (const auto& f : p.free)
       for (const auto& h : base.heaps) {
-        if (!f.aspect && f.ActsOn(h)) {
+        if (!f.OfMaterial() && f.ActsOn(h)) {
           base.free.push_back(f);
           break;
         }
@@ -157,22 +183,22 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
         fold_heaps.push_back(RepeatOf(base.heaps[0], k));
       units = "repeats";
     } else {
-      skip(
+      skip_all(
           fmt::format("needs heaps of {} at two conditions or two repeats (a fold to hold out); "
                       "the session has one photo",
                       m));
       continue;
     }
-    std::vector<std::string> free_names;
-    for (const auto& f : base.free) free_names.push_back(f.name);
+    std::vector<std::string> base_names;
+    for (const auto& f : base.free) base_names.push_back(f.name);
     const std::string base_free =
-        free_names.empty() ? "nothing" : fmt::format("{}", fmt::join(free_names, ", "));
-    const std::string param = m + ".shape.aspect";
-    free_names.push_back(param);
+        base_names.empty() ? "nothing" : fmt::format("{}", fmt::join(base_names, ", "));
     int new_runs = 0, reused = 0;
-    // Fits `q` leaving `held_out` out (fold_heaps), or on every condition (held_out empty).
+    // Fits `q` leaving `held_out` out (fold_heaps), or on every condition (held_out empty); the
+    // value and u of `param` (the extension's) when it is free.
     auto fit_on = [&](const CalibrationProblem& q, RunDatabase& db,
-                      const std::set<std::string>& held_out, const std::string& label) {
+                      const std::set<std::string>& held_out, const std::string& label,
+                      const std::string& param) {
       CalibrationProblem v = q;
       v.heaps = held_out.empty() ? base.heaps : fold_heaps;
       for (auto& h : v.heaps) h.fitted = !v.free.empty() && !held_out.count(h.id);
@@ -198,18 +224,18 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
       return r;
     };
     auto folds_of = [&](const CalibrationProblem& q, RunDatabase& db, const std::string& label,
-                        json* folds, json* all) {
+                        const std::string& param, json* folds, json* all) {
       *folds = json::array();
       for (const auto& h : fold_heaps) {
         json fitted_on = json::array();
         for (const auto& x : fold_heaps)
           if (x.id != h.id) fitted_on.push_back(x.id);
-        json r = fit_on(q, db, {h.id}, label);
+        json r = fit_on(q, db, {h.id}, label, param);
         r["held_out"] = {h.id};
         r["fitted_on"] = fitted_on;
         folds->push_back(r);
       }
-      *all = fit_on(q, db, {}, label);
+      *all = fit_on(q, db, {}, label, param);
     };
     json base_folds, base_all;
     const std::string base_db = fmt::format("{}-shape-{}-sphere.h5", db_prefix, m);
@@ -217,47 +243,74 @@ void ShapeCandidates(const CalibrationProblem& p, const std::vector<HeapGroupChe
     base_key.heaps = fold_heaps;
     try {
       RunDatabase db(base_db, base_key.Fingerprint());
-      folds_of(base, db, "shape (spheres)", &base_folds, &base_all);
+      folds_of(base, db, "packing (spheres)", "", &base_folds, &base_all);
     } catch (const InputError& x) {
-      skip(fmt::format("the sphere fits that hold out a fold could not run: {}", x.what()));
+      skip_all(fmt::format("the sphere fits that hold out a fold could not run: {}", x.what()));
       continue;
     }
-    const double d = p.card["materials"][m]["shape"].value("diameter_m", 0.0);
+    const double d = shape0.value("diameter_m", 0.0);
     const int base_new = new_runs, base_reused = reused;
-    for (const auto& kind : o.shape_kinds) {
+    // One extension: `ext` (its parameter `f` last in free) fitted fold by fold into `e`.
+    auto extend = [&](CalibrationProblem ext, const FreeParameter& f, json e,
+                      const std::string& db_path, const std::string& label,
+                      const std::string& what) {
       new_runs = base_new, reused = base_reused;  // each entry counts the spheres' and its own
-      CalibrationProblem ext = base;
-      ext.card["materials"][m]["shape"] = {
-          {"kind", kind}, {"diameter_m", d}, {"height_m", 0.5 * (o.aspect_lo + o.aspect_hi) * d}};
-      FreeParameter f;
-      f.name = param, f.aspect = true, f.material = m, f.lo = o.aspect_lo, f.hi = o.aspect_hi;
+      std::vector<std::string> free_names = base_names;
+      free_names.push_back(f.name);
       ext.free.push_back(f);
       CalibrationProblem ext_key = ext;
       ext_key.heaps = fold_heaps;
-      const std::string db_path = fmt::format("{}-shape-{}-{}.h5", db_prefix, m, kind);
-      json e = {{"name", "shape"},      {"material", m},  {"kind", kind},
-                {"diameter_m", d},      {"pair", pair},   {"informed", false},
-                {"param", param},       {"lo", f.lo},     {"hi", f.hi},
-                {"free", free_names},   {"units", units}, {"base_folds", base_folds},
-                {"base_all", base_all}, {"db", db_path},  {"base_db", base_db}};
+      e.update({{"material", m},
+                {"diameter_m", d},
+                {"pair", pair},
+                {"informed", false},
+                {"param", f.name},
+                {"lo", f.lo},
+                {"hi", f.hi},
+                {"free", free_names},
+                {"units", units},
+                {"base_folds", base_folds},
+                {"base_all", base_all},
+                {"db", db_path},
+                {"base_db", base_db}});
       try {
         RunDatabase db(db_path, ext_key.Fingerprint());
         json folds, all;
-        folds_of(ext, db, "shape (" + kind + ")", &folds, &all);
+        folds_of(ext, db, label, f.name, &folds, &all);
         e["folds"] = folds, e["all"] = all;
       } catch (const InputError& x) {
-        e["reason"] = fmt::format("{}; the {} fits could not run: {}", saw, kind, x.what());
+        e["reason"] = fmt::format("{}; the {} fits could not run: {}", saw, what, x.what());
         out->push_back(e);
-        continue;
+        return;
       }
       e["informed"] = true;
       e["n_dem_runs"] = new_runs;
       e["n_dem_runs_reused"] = reused;
       e["reason"] = fmt::format(
-          "{}; spheres vs {} clumps of aspect in [{:g}, {:g}] (free beside {}), each of {} {} "
+          "{}; spheres vs {} in [{:g}, {:g}] (free beside {}), each of {} {} "
           "held out in turn",
-          saw, kind, f.lo, f.hi, base_free, fold_heaps.size(), units);
+          saw, what, f.lo, f.hi, base_free, fold_heaps.size(), units);
       out->push_back(e);
+    };
+    if (Has(causes, "shape"))
+      for (const auto& kind : o.shape_kinds) {
+        CalibrationProblem ext = base;
+        ext.card["materials"][m]["shape"] = {
+            {"kind", kind}, {"diameter_m", d}, {"height_m", 0.5 * (o.aspect_lo + o.aspect_hi) * d}};
+        FreeParameter f;
+        f.name = m + ".shape.aspect", f.aspect = true, f.material = m;
+        f.lo = o.aspect_lo, f.hi = o.aspect_hi;
+        extend(ext, f, {{"name", "shape"}, {"kind", kind}},
+               fmt::format("{}-shape-{}-{}.h5", db_prefix, m, kind), "shape (" + kind + ")",
+               kind + " clumps of aspect");
+      }
+    if (Has(causes, "size_distribution")) {
+      FreeParameter f;
+      f.name = m + ".shape.size_width", f.size_width = true, f.material = m;
+      f.lo = 0, f.hi = o.size_width_hi;
+      extend(base, f, {{"name", "size_distribution"}, {"off", 0.0}, {"one_sided", true}},
+             fmt::format("{}-size_distribution-{}.h5", db_prefix, m), "size distribution",
+             "spheres spread in size (relative sd by mass)");
     }
   }
 }
@@ -456,7 +509,8 @@ json FitHeapCandidates(const CalibrationProblem& p, const json& fit, const std::
       }
     }
   }
-  if (Has(o.causes, "shape")) ShapeCandidates(p, groups, db_prefix, o, &out);
+  if (Has(o.causes, "shape") || Has(o.causes, "size_distribution"))
+    PackingCandidates(p, groups, db_prefix, o, &out);
   return out;
 }
 

@@ -6,7 +6,10 @@
 
 #include <cmath>
 #include <filesystem>
+#include <random>
 
+#include "burdencal/calib/heap_observables.h"
+#include "burdencal/calib/problem.h"
 #include "burdencal/calib/validate.h"
 #include "burdencal/datasets/lab.h"
 #include "burdencal/datasets/side_view.h"
@@ -32,6 +35,10 @@ namespace {
 // The photographs' scale: a 14 mm pellet spans 12 px, as in the heap fit's own side views.
 constexpr double kMmPerPx = 14.0 / 12;
 constexpr double kMuS = 0.4, kMuR = 0.2, kCor = 0.42;
+constexpr double kDiameter = 0.014, kDensity = 3990;
+// The hidden size distribution's width at strength 1 (relative sd of the diameter by mass; the
+// thesis's Table 3 pellets span 10-16 mm), and the beakers' drainage error.
+constexpr double kSizeWidth = 0.25, kBeakerU = 0.005;
 
 }  // namespace
 
@@ -43,9 +50,37 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   const int repeats = static_cast<int>(io::JsonNumber(spec, "repeats", 3, 1, 5, file));
   const std::string engine = io::JsonChoice(spec, "engine", {"ours", "liggghts"}, "ours", file);
   const int np = static_cast<int>(io::JsonNumber(spec, "np", 2, 1, 64, file));
-  // The seed's pick is a stream apart from the clip sessions'.
-  const std::string hidden = datasets::HiddenEffect(spec.value("hidden", std::string("none")), seed,
-                                                    29, HeapSessionEffects(), file);
+  // The seed's pick is a stream apart from the clip sessions'. A size distribution is hidden
+  // only when named: it needs heaps of its own (weighed, deep enough for beakers), and joining
+  // the pick would change what every earlier seed hides.
+  const std::string asked = spec.value("hidden", std::string("none"));
+  const std::string hidden =
+      asked == "size_distribution"
+          ? asked
+          : datasets::HiddenEffect(asked, seed, 29, HeapSessionEffects(), file);
+  const bool spread = hidden == "size_distribution";
+  const bool beakers = spec.value("beakers", spread);
+  const bool weighed = spec.value("weighed", spread);
+  if (spec.contains("beakers") && !spec["beakers"].is_boolean())
+    throw InputError(file, "field 'beakers' must be true or false");
+  if (spec.contains("weighed") && !spec["weighed"].is_boolean())
+    throw InputError(file, "field 'weighed' must be true or false");
+  if (spread && !beakers)
+    throw InputError(file,
+                     "field 'beakers': a hidden size distribution shows in the heaps' "
+                     "porosity; it needs beakers (true)");
+  std::vector<int> counts = spread ? std::vector<int>{3000} : std::vector<int>{300, 600};
+  if (spec.contains("sizes")) {
+    const json& z = spec["sizes"];
+    if (!z.is_array() || z.empty() || z.size() > 4)
+      throw InputError(file, "field 'sizes' must be a list of 1 to 4 particle counts");
+    counts.clear();
+    for (const auto& c : z) {
+      if (!c.is_number_integer() || c.get<int>() < 50 || c.get<int>() > 20000)
+        throw InputError(file, "field 'sizes': each count must be a whole number in [50, 20000]");
+      counts.push_back(c.get<int>());
+    }
+  }
 
   const json pair = {{"restitution", kCor}, {"static_friction", kMuS}, {"rolling_friction", kMuR}};
   json card = {
@@ -65,13 +100,22 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   if (hidden == "wall_friction")
     hidden_pairs["steel-pellet"]["static_friction"] = kMuS - 0.15 * strength;
   for (const auto& [p, v] : hidden_pairs.items()) card["pairs"][p].update(v);
-  const sim::MaterialCard hidden_card = sim::MaterialCard::FromJson(card, "hidden card");
+  json hidden_card_json = card;
+  const double width = spread ? kSizeWidth * strength : 0.0;
+  if (spread)
+    hidden_card_json["materials"]["pellet"]["shape"]["size_distribution"] =
+        SizeDistributionOfWidth(kDiameter, width);
+  const sim::MaterialCard hidden_card =
+      sim::MaterialCard::FromJson(hidden_card_json, "hidden card");
+  // A weighed sample is the mass of `count` pellets of the card's size (what the manifest says);
+  // the hidden heap holds as many of its own pellets as that mass makes.
+  const double pellet_kg = kDensity * M_PI / 6 * std::pow(kDiameter, 3);
 
   const fs::path dir(out_dir);
   fs::create_directories(dir);
   json experiments = json::array(), heaps = json::array();
-  std::vector<int> sizes(repeats, 300);
-  sizes.resize(2 * repeats, 600);
+  std::vector<int> sizes;
+  for (int c : counts) sizes.insert(sizes.end(), repeats, c);
   sim::ScenarioOptions o;
   o.material = hidden_card.MaterialIndex("pellet", "hidden card");
   o.surface = hidden_card.MaterialIndex("steel", "hidden card");
@@ -80,7 +124,8 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   vo.mm_per_px = kMmPerPx;
   for (size_t k = 0; k < sizes.size(); ++k) {
     sim::HeapOptions h;
-    h.n_particles = sizes[k];
+    const double mass_kg = sizes[k] * pellet_kg;
+    h.n_particles = weighed ? ParticlesOfMass(hidden_card, o.material, mass_kg) : sizes[k];
     h.seed = 100 * seed + k;
     h.threads = threads;
     const sim::HeapResult hr = sim::SimulateHeap(hidden_card, o, h);
@@ -106,17 +151,33 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
       if (photographed.x[i].z() < hr.orifice_height_m)
         x.push_back(photographed.x[i]), r.push_back(photographed.radius[i]);
     datasets::RenderHeapSideView(x, r, vo, (dir / media).string());
-    experiments.push_back({{"id", fmt::format("heap/p-{}", k)},
-                           {"type", "heap"},
-                           {"media", media},
-                           {"mm_per_px", kMmPerPx},
-                           {"material", "pellet"},
-                           {"surface", "steel"},
-                           {"n_particles", sizes[k]}});
-    heaps.push_back({{"media", media},
-                     {"n_particles", sizes[k]},
-                     {"seed", h.seed},
-                     {"n_photographed", x.size()}});
+    json e = {{"id", fmt::format("heap/p-{}", k)},
+              {"type", "heap"},
+              {"media", media},
+              {"mm_per_px", kMmPerPx},
+              {"material", "pellet"},
+              {"surface", "steel"}};
+    if (weighed)
+      e["mass_kg"] = mass_kg;
+    else
+      e["n_particles"] = sizes[k];
+    json truth_heap = {{"media", media},
+                       {"n_particles", h.n_particles},
+                       {"seed", h.seed},
+                       {"n_photographed", x.size()}};
+    if (beakers) {
+      // Beakers buried along the axis (thesis §4.1.2, Eq. 14 by drainage): the bottom box at
+      // the axis of the photographed heap (Eq. 15), read with a drainage error of sd
+      // kBeakerU, seeded per photo.
+      const double porosity = HeapBulkJson(photographed, kDiameter)["bpd"][0];
+      std::mt19937_64 rng(7100 + 100 * seed + k);
+      const double read = porosity + kBeakerU * std::normal_distribution<double>(0, 1)(rng);
+      e["porosity"] = {{"value", read}, {"u", kBeakerU}, {"box", 0}};
+      truth_heap["porosity_box0"] = porosity;
+    }
+    if (weighed) truth_heap["mass_kg"] = mass_kg;
+    experiments.push_back(e);
+    heaps.push_back(truth_heap);
   }
   const json known_pair = {
       {"static_friction", kMuS}, {"rolling_friction", kMuR}, {"restitution", kCor}};
@@ -136,6 +197,10 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
                 {"hidden", hidden},
                 {"hidden_pairs", hidden_pairs},
                 {"heaps", heaps}});
+  if (spread) truth["size_width"] = width;
+  if (spec.contains("sizes") || spread) truth["sizes"] = counts;
+  if (spec.contains("beakers") || beakers) truth["beakers"] = beakers;
+  if (spec.contains("weighed") || weighed) truth["weighed"] = weighed;
   if (engine == "liggghts") truth["np"] = np;
   io::WriteJsonAtomic(dir / "truth.json", truth);
   return truth;

@@ -25,6 +25,7 @@ namespace burdencal::calib {
 namespace {
 constexpr double kPi = 3.14159265358979323846;
 const std::set<std::string> kPairFields = {"static_friction", "rolling_friction", "restitution"};
+constexpr double kMaxSizeWidth = 0.5;
 
 double Positive(const json& o, const char* key, const std::string& mf, const std::string& at) {
   if (!o.contains(key) || !o[key].is_number())
@@ -65,6 +66,13 @@ json CalibrationProblem::CardAt(const Eigen::VectorXd& values) const {
     if (free[i].aspect) {
       auto& shape = c["materials"][free[i].material]["shape"];
       shape["height_m"] = values[i] * shape["diameter_m"].get<double>();
+    } else if (free[i].size_width) {
+      auto& shape = c["materials"][free[i].material]["shape"];
+      const json dist = SizeDistributionOfWidth(shape["diameter_m"].get<double>(), values[i]);
+      if (dist.is_null())
+        shape.erase("size_distribution");
+      else
+        shape["size_distribution"] = dist;
     } else {
       c[json::json_pointer(free[i].card_path)] = values[i];
     }
@@ -83,6 +91,8 @@ std::string CalibrationProblem::Fingerprint() const {
   for (const auto& f : free) {
     if (f.aspect)
       c["materials"][f.material]["shape"].erase("height_m");
+    else if (f.size_width)
+      c["materials"][f.material]["shape"].erase("size_distribution");
     else
       c[json::json_pointer(f.card_path)] = nullptr;
   }
@@ -96,7 +106,30 @@ std::string CalibrationProblem::Fingerprint() const {
 
 bool FreeParameter::ActsOn(const HeapExperiment& h) const {
   auto of_heap = [&](const std::string& m) { return m == h.material || m == h.surface; };
-  return aspect ? material == h.material : of_heap(pair_a) && of_heap(pair_b);
+  return OfMaterial() ? material == h.material : of_heap(pair_a) && of_heap(pair_b);
+}
+
+int ParticlesOfMass(const sim::MaterialCard& materials, int mi, double mass_kg) {
+  const sim::Material& mat = materials.material(mi);
+  double vp = kPi / 6 * std::pow(mat.diameter_m, 3);
+  if (mat.shape != "sphere") {
+    vp = sim::TemplateFor(materials, mi).union_props.volume;
+  } else if (!mat.size_classes.empty()) {
+    // The mean particle's volume: the classes' volumes weighted by their number fractions.
+    const std::vector<double> n = mat.SizeClassNumberFractions();
+    vp = 0;
+    for (size_t k = 0; k < n.size(); ++k)
+      vp += n[k] * kPi / 6 * std::pow(mat.size_classes[k].first, 3);
+  }
+  return static_cast<int>(std::lround(mass_kg / (mat.density_kgm3 * vp)));
+}
+
+json SizeDistributionOfWidth(double d, double w) {
+  if (!(w > 0)) return nullptr;
+  const double s = std::sqrt(3.0) * w;
+  return json::array({{{"diameter_m", d * (1 - s)}, {"mass_fraction", 1.0 / 6}},
+                      {{"diameter_m", d}, {"mass_fraction", 2.0 / 3}},
+                      {{"diameter_m", d * (1 + s)}, {"mass_fraction", 1.0 / 6}}});
 }
 
 void CalibrationProblem::MarkFitted() {
@@ -154,10 +187,8 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
       throw InputError(mf, at + ".n_particles must be a whole number in [10, 200000]");
     h.n_particles = static_cast<int>(n);
   } else if (e.contains("mass_kg")) {
-    double vp = kPi / 6 * std::pow(mat.diameter_m, 3);
-    if (mat.shape != "sphere") vp = sim::TemplateFor(materials, mi).union_props.volume;
-    h.n_particles =
-        static_cast<int>(std::lround(Positive(e, "mass_kg", mf, at) / (mat.density_kgm3 * vp)));
+    h.mass_kg = Positive(e, "mass_kg", mf, at);
+    h.n_particles = ParticlesOfMass(materials, mi, h.mass_kg);
     if (h.n_particles < 10 || h.n_particles > 200000)
       throw InputError(mf, fmt::format("{}.mass_kg gives {} particles (10 to 200000 can be "
                                        "simulated)",
@@ -403,10 +434,9 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
     f.name = name;
     const auto dot = name.find('.');
     if (dot == std::string::npos)
-      throw InputError(
-          mf, fmt::format(
-                  "fit.free: '{}' is not PAIR.field, MATERIAL.shape.aspect or MATERIAL.shape.kind",
-                  name));
+      throw InputError(mf, fmt::format("fit.free: '{}' is not PAIR.field, MATERIAL.shape.aspect, "
+                                       "MATERIAL.shape.size_width or MATERIAL.shape.kind",
+                                       name));
     const std::string head = name.substr(0, dot), field = name.substr(dot + 1);
     if (field == "shape.aspect") {
       materials.MaterialIndex(head, "fit.free '" + name + "'");
@@ -416,6 +446,15 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
                                          "needs a cylinder or cone",
                                          name, head, kind));
       f.aspect = true, f.material = head;
+    } else if (field == "shape.size_width") {
+      materials.MaterialIndex(head, "fit.free '" + name + "'");
+      const json& shape = m["materials"][head]["shape"];
+      if (shape.value("kind", "sphere") != "sphere" || kind_free.count(head) ||
+          shape.contains("size_distribution"))
+        throw InputError(mf, fmt::format("fit.free '{}': a size width needs materials.{} of "
+                                         "spheres of one size (kind sphere, no size_distribution)",
+                                         name, head));
+      f.size_width = true, f.material = head;
     } else if (field == "shape.kind") {
       materials.MaterialIndex(head, "fit.free '" + name + "'");
       if (p.kind_choice)
@@ -473,7 +512,7 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
     } else {
       throw InputError(mf, fmt::format("fit.free '{}': unknown parameter '{}' (static_friction, "
                                        "rolling_friction, restitution, shape.aspect, "
-                                       "shape.kind)",
+                                       "shape.size_width, shape.kind)",
                                        name, field));
     }
     if (bounds.contains(name)) {
@@ -490,12 +529,15 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
     }
     const bool restitution = field == "restitution";
     if (!(f.lo < f.hi) || !std::isfinite(f.lo) || !std::isfinite(f.hi) ||
-        (f.aspect ? f.lo <= 0 : f.lo < 0) || (restitution && (f.lo <= 0 || f.hi > 1)))
+        (f.aspect ? f.lo <= 0 : f.lo < 0) || (restitution && (f.lo <= 0 || f.hi > 1)) ||
+        (f.size_width && f.hi > kMaxSizeWidth))
       throw InputError(
           mf, fmt::format("fit.bounds.{} = [{}, {}] is outside physics ({})", name, f.lo, f.hi,
-                          f.aspect      ? "0 < lo < hi"
-                          : restitution ? "0 < lo < hi <= 1"
-                                        : "0 <= lo < hi"));
+                          f.aspect       ? "0 < lo < hi"
+                          : restitution  ? "0 < lo < hi <= 1"
+                          : f.size_width ? "0 <= lo < hi <= 0.5: the smallest class d (1 - "
+                                           "sqrt(3) hi) stays above 0.13 d"
+                                         : "0 <= lo < hi"));
     p.free.push_back(f);
   }
   p.MarkFitted();
@@ -547,8 +589,20 @@ double HeapRunRayleighFraction(const json& run_card, const std::string& material
 json HeapRunInputs(const CalibrationProblem& p, const HeapExperiment& h,
                    const Eigen::VectorXd& values, uint64_t seed) {
   const json card = HeapRunCard(p.CardAt(values), h.material, h.surface);
+  json experiment = h.ExperimentJson();
+  // A weighed sample: its count at this point's particles (the same as the manifest's unless a
+  // free value changes the particles' mean mass).
+  if (h.mass_kg > 0) {
+    const sim::MaterialCard m = sim::MaterialCard::FromJson(card, "run card");
+    const int n = ParticlesOfMass(m, m.MaterialIndex(h.material, "experiment.material"), h.mass_kg);
+    if (n < 10 || n > 200000)
+      throw InputError(p.manifest, fmt::format("experiment '{}': mass_kg gives {} particles at "
+                                               "{} (10 to 200000 can be simulated)",
+                                               h.id, n, p.ParamsJson(values).dump()));
+    experiment["n_particles"] = n;
+  }
   json in = {{"card", card},
-             {"experiment", h.ExperimentJson()},
+             {"experiment", experiment},
              {"params", h.fitted ? p.ParamsJson(values) : json::object()},
              {"seed", seed},
              {"rayleigh_fraction", HeapRunRayleighFraction(card, h.material)},

@@ -33,6 +33,14 @@
 // condition (a photo with its beakers). Base and extension are each fitted leaving one fold out
 // and compared on it (angle and beakers), then fitted on everything; the extension's fit on
 // everything is the verification.
+//
+// `size_distribution` (a sample of several sizes fitted as one: the thesis's Table 3 sieves
+// pellets 10–16 mm) shares the shape's folds and its sphere fits, and is tried where the beakers
+// read denser than the DEM by more than 3 σ: smaller spheres fill the larger ones' voids, so a
+// spread of sizes packs closer than one size (a shape's clumps pack looser). Its extension: the
+// spheres spread in size about the material's diameter (SizeDistributionOfWidth, width w free in
+// [0, size_width_hi] beside the base model's free values); a weighed sample (`mass_kg`) keeps its
+// mass, so the count follows w. Its off value, 0, is a bound: the interval test is one-sided.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -51,13 +59,16 @@ struct HeapCandidateOptions {
   double max_bond = 2;       // upper bound of the cohesion, in units of k_W
   double adequacy_p = 1e-3;  // the heap test (CheckHeaps) that must fail first
   // Which heap-side candidates are fitted (each costs DEM heap runs): cohesion, shape,
-  // wall_friction.
-  std::vector<std::string> causes = {"cohesion", "shape", "wall_friction"};
+  // size_distribution, wall_friction.
+  std::vector<std::string> causes = {"cohesion", "shape", "size_distribution", "wall_friction"};
   std::vector<std::string> shape_kinds = {"cone", "cylinder"};  // clump kinds the shape tries
   double aspect_lo = 0.45, aspect_hi = 1.0;  // the aspect's bounds (the thesis's 10/14 inside)
   // The table friction's bounds: from a polished plate to a rough one (Coulomb μ of burden on
   // steel or rubber lies within; thesis Table 4's sinter–steel 0.52).
   double wall_friction_lo = 0.05, wall_friction_hi = 1.0;
+  // The size width's upper bound (relative sd of the diameter by mass): the smallest class is
+  // then 0.48 d, and the time step (set by it) 0.48 of one size's.
+  double size_width_hi = 0.3;
   bool IsValid(std::string* error) const;
 };
 
@@ -83,6 +94,9 @@ double CohesionBondScale(const sim::Material& material, double diameter_m);
 //    (base: the spheres; folds: the clump), base_all / all: {status, params, value, u, photos,
 //    porosities} (fitted on every fold; a base with nothing free is `validated` or
 //    `validation_failed` by the heap test), n_dem_runs, n_dem_runs_reused, db, base_db}
+// A `size_distribution` entry (one per material) has the shape's fields without `kind` (param
+// "M.shape.size_width", off 0, one_sided true), its runs in DB_PREFIX-size_distribution-M.h5.
+// The spheres' fits of both are in DB_PREFIX-shape-M-sphere.h5.
 // `fit` is the session's fit.json (its validation runs are the base); each material's runs go to
 // the run database DB_PREFIX-cohesion-MATERIAL.h5 (created; a second call reuses its runs).
 // InputError for bad options or a budget below a fit's start design.

@@ -13,9 +13,14 @@
 //   wall_friction  the pellets' static friction on the table 0.4 − 0.15 × strength (0.25 at
 //                  strength 1 flattens a 300-pellet heap from 10.2° to 6.7°, a 600 from 14.7° to
 //                  8.4°; docs/cli.md, "Wall friction from heaps of two sizes");
+//   size_distribution  pellets spread in size about 14 mm (SizeDistributionOfWidth, width
+//                  0.25 × strength), in weighed samples: its own defaults are `sizes` [3000],
+//                  `beakers` and `weighed` true (a 300-pellet heap is lower than the bottom
+//                  box, whose porosity then reads the heap's height, not its packing);
 //   none           the card's own physics (a control).
-// `random` lets the seed pick one of the two effects or none, uniformly. The fillings' seeds are
-// 100 × seed + k (k the photo), so a seed repeats bit for bit at a fixed thread count.
+// `random` lets the seed pick cohesion, wall_friction or none, uniformly (a size distribution
+// only when named). The fillings' seeds are 100 × seed + k (k the photo), so a seed repeats bit
+// for bit at a fixed thread count.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -32,7 +37,10 @@ const std::vector<std::string>& HeapSessionEffects();
 // benchmark names fewer cohesions, docs/cli.md), engine ("ours" | "liggghts": each filling, time
 // step and step count of our heap run again by LIGGGHTS from our deck, whose heap is the one
 // photographed; LIGGGHTS failing is an EngineError), np (2, LIGGGHTS's MPI ranks; 1 runs it
-// serially). Writes OUT/manifest.json,
+// serially), sizes ([300, 600]: the particle counts, `repeats` photos each), beakers (false:
+// each photo's experiment gives its heap's bottom porosity at the axis, box 0, read with a
+// drainage error of sd 0.005), weighed (false: each experiment gives `mass_kg`, the mass of its
+// count of 14 mm pellets, instead of `n_particles`). Writes OUT/manifest.json,
 // OUT/heap-K/heap.png and OUT/truth.json (the spec completed, the hidden effect and the hidden pair
 // values, each heap's count and filling seed); returns that truth. A bad field is an InputError
 // naming `spec_file` and the field.

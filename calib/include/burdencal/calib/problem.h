@@ -31,17 +31,30 @@ struct FreeParameter {
   std::string card_path;  // JSON pointer into the card: "/pairs/sinter-sinter/rolling_friction"
   double lo = 0, hi = 0;
   bool aspect = false;         // M.shape.aspect: the card's height_m = aspect × diameter_m
-  std::string material;        // for aspect
+  bool size_width = false;     // M.shape.size_width: a sphere's SizeDistributionOfWidth
+  std::string material;        // for aspect and size_width
   std::string pair_a, pair_b;  // for a pair value: its two materials
   // A free value the session also measured (a tilt's μs, say): the measurement is a Gaussian
   // prior of the fit (a residual (x − value)/u beside the heaps'), so that one angle does not
   // have to separate μs from μr alone.
   bool has_prior = false;
   double prior_value = 0, prior_u = 0;
-  // Whether the value acts in heap h: an aspect in its material's heaps, a pair value when both
-  // its materials are the heap's (particle or table).
+  // Whether the value acts in heap h: an aspect or size width in its material's heaps, a pair
+  // value when both its materials are the heap's (particle or table).
   bool ActsOn(const HeapExperiment& h) const;
+  bool OfMaterial() const { return aspect || size_width; }
 };
+
+// The size distribution of spheres of mass-mean diameter d whose diameters spread by w
+// (relative standard deviation by mass, 0 <= w < 1/√3): three classes d (1 − √3 w), d,
+// d (1 + √3 w) of mass fractions 1/6, 2/3, 1/6, the three-point Gauss–Hermite rule of a normal
+// distribution of the diameter (mean and the first five moments exact; Abramowitz & Stegun
+// 25.4.46), as the card's `shape.size_distribution`. Null for w = 0 (one size).
+nlohmann::json SizeDistributionOfWidth(double d, double w);
+
+// The number of particles of material `mi` in a sample of `mass_kg`: the mass over the mean
+// particle's (a clump's template volume; a size distribution's classes weighted by number).
+int ParticlesOfMass(const sim::MaterialCard& materials, int mi, double mass_kg);
 
 // A free shape kind (manifest `MATERIAL.shape.kind` in fit.free, its kinds in
 // `fit.choices.NAME`, default sphere, cylinder and cone): a discrete choice, which no surrogate
@@ -56,6 +69,9 @@ struct ShapeKindChoice {
 struct HeapExperiment {
   std::string id, media, material, surface;
   int n_particles = 0;
+  // The sample's mass when the manifest gives `mass_kg`: the count then follows the particles'
+  // mean mass at each point of the fit (HeapRunInputs), as a free size distribution changes it.
+  double mass_kg = 0;
   std::optional<sim::FunnelSpec> funnel;
   imaging::HeapOptions photo;  // mm_per_px, roi, polarity, flank (not part of a run's inputs)
   double diameter_m = 0;       // of the material's particles
