@@ -811,6 +811,9 @@ TEST_CASE("heap porosity in the manifest: read per photo, averaged over a condit
   CHECK(third.porosity_u == Approx(0.02).margin(1e-12));
   CHECK_FALSE(second.has_porosity);
   CHECK(second.porosity_repeats == 0);
+  // Its runs are the condition's: the same heaps, keyed by the condition's first id.
+  CHECK(third.id == h.repeat_ids[2]);
+  CHECK(third.ExperimentJson() == h.ExperimentJson());
   // Targets are not inputs of a run: the problem (and its database) is the one without them.
   json plain = m;
   for (auto& e : plain["experiments"]) e.erase("porosity");

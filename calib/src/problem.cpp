@@ -45,7 +45,10 @@ std::string PairKey(const json& card, const std::string& a, const std::string& b
 }  // namespace
 
 json HeapExperiment::ExperimentJson() const {
-  json j = {{"id", id}, {"material", material}, {"surface", surface}, {"n_particles", n_particles}};
+  json j = {{"id", run_id.empty() ? id : run_id},
+            {"material", material},
+            {"surface", surface},
+            {"n_particles", n_particles}};
   if (funnel)
     j["funnel"] = {{"outlet_radius_m", funnel->outlet_radius_m},
                    {"outlet_height_m", funnel->outlet_height_m},
@@ -236,6 +239,7 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
 HeapExperiment RepeatOf(const HeapExperiment& h, size_t k) {
   HeapExperiment r = h;
   r.id = h.repeat_ids.at(k);
+  r.run_id = h.run_id.empty() ? h.id : h.run_id;  // the same heaps as its condition's
   r.angle_deg = r.angle_left_deg = r.angle_right_deg = h.repeat_angle_deg.at(k);
   r.angle_u_deg = h.repeat_angle_u_deg.at(k);
   r.repeat_ids = {r.id};

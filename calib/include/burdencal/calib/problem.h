@@ -68,6 +68,9 @@ struct ShapeKindChoice {
 
 struct HeapExperiment {
   std::string id, media, material, surface;
+  // The id its DEM runs are keyed by (ExperimentJson), when not its own: a repeat held out as a
+  // condition of its own (RepeatOf) is the same experiment, so its runs are its condition's.
+  std::string run_id;
   int n_particles = 0;
   // The sample's mass when the manifest gives `mass_kg`: the count then follows the particles'
   // mean mass at each point of the fit (HeapRunInputs), as a free size distribution changes it.
@@ -133,6 +136,7 @@ struct CalibrationProblem {
 
 // Repeat k of a condition as a condition of its own (id, angle, beakers of that photo; the
 // profile and the left/right angles stay the condition's means, which are not kept per photo).
+// Its runs are the condition's (run_id): every fold shares one set of DEM heaps.
 HeapExperiment RepeatOf(const HeapExperiment& h, size_t k);
 
 // One heap experiment of a manifest (`e`), its geometry and count checked against the card's
