@@ -814,6 +814,16 @@ TEST_CASE("heap porosity in the manifest: read per photo, averaged over a condit
   // Its runs are the condition's: the same heaps, keyed by the condition's first id.
   CHECK(third.id == h.repeat_ids[2]);
   CHECK(third.ExperimentJson() == h.ExperimentJson());
+  // The rest of the condition, the fold's fitted side: the other two photos' mean angle, the
+  // first one's beakers (the second gave none), the same runs.
+  const calib::HeapExperiment rest = calib::RepeatsBut(h, 2);
+  CHECK(rest.id == h.repeat_ids[0]);
+  CHECK(rest.repeat_ids == std::vector<std::string>{h.repeat_ids[0], h.repeat_ids[1]});
+  CHECK(rest.angle_deg ==
+        Approx((h.repeat_angle_deg[0] + h.repeat_angle_deg[1]) / 2).epsilon(1e-12));
+  CHECK(rest.porosity_repeats == 1);
+  CHECK(rest.porosity == Approx(0.40).margin(1e-12));
+  CHECK(rest.ExperimentJson() == h.ExperimentJson());
   // Targets are not inputs of a run: the problem (and its database) is the one without them.
   json plain = m;
   for (auto& e : plain["experiments"]) e.erase("porosity");

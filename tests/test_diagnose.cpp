@@ -555,6 +555,17 @@ TEST_CASE("diagnose: the size_distribution candidate is judged on the shape's fo
   c = calib::JudgeHeapCandidate(wide, o);
   CHECK_FALSE(c.excludes_off);
   CHECK_FALSE(c.significant);
+  // With the misfit's Δχ² = 1 interval, the side toward 0 decides, whatever u: [0.17, 0.30]
+  // puts 0 at 0.22 / 0.05 = 4.4 of its σ (u 0.43, a misfit flat up to the upper bound), and
+  // [0.08, 0.30] at 1.57 (below 1.645).
+  json interval = wide;
+  interval["all"]["u"] = 0.43;
+  interval["all"]["interval"] = {0.17, 0.30};
+  c = calib::JudgeHeapCandidate(interval, o);
+  CHECK(c.excludes_off);
+  CHECK(c.params["size_width"]["interval"] == json{0.17, 0.30});
+  interval["all"]["interval"] = {0.08, 0.30};
+  CHECK_FALSE(calib::JudgeHeapCandidate(interval, o).excludes_off);
   json unverified = e;
   unverified["all"]["status"] = "budget_spent";
   CHECK_FALSE(calib::JudgeHeapCandidate(unverified, o).significant);
@@ -748,6 +759,72 @@ TEST_CASE(
       CHECK(d["cause"].is_null());
     }
     CHECK(fs::exists(dir / "out" / "fit" / "fit.json"));
+  }
+}
+
+TEST_CASE(
+    "diagnose: weighed heaps whose beakers read denser than one size name a size distribution "
+    "and measure its width; one size is adequate",
+    "[physics][slow]") {
+  // Two virtual heap sessions (`synth heap-session`, seed 1): three weighed samples of 17.2 kg
+  // (3000 pellets of 14 mm) each, photographed, with beakers at the axis (box 0, read with a
+  // drainage error of sd 0.005), the card complete (mu_r 0.2 known). Hidden in the first: the
+  // pellets spread in size, width 0.25 (7.9, 14 and 20.1 mm, 4913 pellets), which packs the
+  // bottom closer than one size does. Its size_distribution candidate (the only one fitted:
+  // the shape's clump heaps of this mass take hours) must be significant, explain the heaps,
+  // and measure |w - 0.25| + 1.645 u <= 0.12; the card must spread the sizes. The second
+  // session is one size (nothing hidden): adequate, the candidate not tried.
+  for (const bool spread : {true, false}) {
+    const fs::path dir = test::ScratchDir(spread ? "diag-size-dist" : "diag-size-ctl");
+    std::ofstream(dir / "spec.json")
+        << (spread ? R"({"seed": 1, "hidden": "size_distribution"})"
+                   : R"({"seed": 1, "hidden": "none", "sizes": [3000], "beakers": true,
+                        "weighed": true})");
+    const auto s = test::RunCli("synth heap-session --truth " + (dir / "spec.json").string() +
+                                " --out " + (dir / "s").string());
+    INFO(s.out << s.err);
+    REQUIRE(s.exit_code == 0);
+    const json truth = io::ReadJsonFile(dir / "s" / "truth.json");
+    REQUIRE(truth["heaps"].size() == 3);
+    CHECK(truth["heaps"][0]["n_particles"] == (spread ? 4913 : 3000));
+    const fs::path session = dir / "s";
+    const auto r =
+        test::RunCli("diagnose " + session.string() + " --out " + (session / "out").string() +
+                     " --threads 2 --budget 24 --heap-candidates size_distribution");
+    INFO(r.out << r.err);
+    REQUIRE(r.exit_code == 0);
+    const json d = json::parse(test::Slurp(session / "out" / "diagnosis.json"));
+    INFO(d.dump(1));
+    json size;
+    for (const auto& c : d["candidates"])
+      if (c["name"] == "size_distribution") size = c;
+    REQUIRE(size.is_object());
+    if (!spread) {
+      CHECK(d["verdict"] == "adequate");
+      CHECK(size["informed"] == false);
+      CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs-size_distribution-pellet.h5"));
+      continue;
+    }
+    for (const auto& q : d["evidence"]["heap_porosities"]) CHECK(q["z"].get<double>() < -3);
+    CHECK(d["verdict"] == "discrepancy");
+    CHECK(d["cause"] == "size_distribution");
+    REQUIRE(size["informed"] == true);
+    CHECK(size["significant"] == true);
+    CHECK(size["explains_data"] == true);
+    const double w = size["params"]["size_width"]["value"];
+    const double u = size["params"]["size_width"]["u"];
+    UNSCOPED_INFO("size width " << w << " +- " << u << " (truth 0.25), gain " << size["gain"]
+                                << " at " << size["gain_sigma"] << " sigma");
+    CHECK(std::abs(w - 0.25) + 1.645 * u <= 0.12);
+    const json card = json::parse(test::Slurp(session / "out" / "card.json"));
+    CHECK(card["materials"]["pellet"]["shape"]["size_distribution"] ==
+          calib::SizeDistributionOfWidth(0.014, w));
+    CHECK(card["provenance"]["materials.pellet.shape.size_distribution"]["source"] == "diagnosed");
+    CHECK_NOTHROW(sim::MaterialCard::FromJson(card, "diagnosis card"));
+    // Step 4: the DEM at the width fitted on every repeat against every photo and beaker.
+    const json& v = d["verification"];
+    REQUIRE(v["cause"] == "size_distribution");
+    CHECK(v["chi2_base"].get<double>() > 3 * v["chi2_extended"].get<double>());
   }
 }
 

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <map>
+#include <set>
 
 #include "burdencal/calib/campaign.h"
 #include "burdencal/calib/design.h"
@@ -112,7 +113,8 @@ class Runner {
   const std::vector<RunRecord>& sequence() const { return sequence_; }
   void AddCampaignRuns() {
     for (const auto& r : db_.runs())
-      if (r.inputs.value("origin", "") == "campaign") sequence_.push_back(r), ++campaign_;
+      if (r.inputs.value("origin", "") == "campaign")
+        in_sequence_.insert(r.key), sequence_.push_back(r), ++campaign_;
   }
   int campaign_runs() const { return campaign_; }
   int remaining() const { return o_.budget - requested_; }
@@ -125,12 +127,15 @@ class Runner {
     ++requested_;
     if (const RunRecord* r = db_.Find(key)) {
       ++s_->n_dem_runs_reused;
-      sequence_.push_back(*r);
+      // Once in the surrogate's data however often asked for: two heaps of one run id (a
+      // condition and a repeat held out of it) ask for the same runs.
+      if (in_sequence_.insert(key).second) sequence_.push_back(*r);
       Report(stage, h, *r, true);
       return *r;
     }
     const RunRecord rec = ExecuteRun(in, o_.threads, o_.scratch);
     db_.Add(rec);
+    in_sequence_.insert(key);
     sequence_.push_back(rec);
     ++s_->n_dem_runs;
     new_wall_ += rec.wall_s;
@@ -165,6 +170,7 @@ class Runner {
   int requested_ = 0;
   double new_wall_ = 0;
   std::vector<RunRecord> sequence_;
+  std::set<std::string> in_sequence_;
   int campaign_ = 0;
 };
 
@@ -186,7 +192,7 @@ HeapData DataOf(const CalibrationProblem& p, const std::vector<RunRecord>& runs,
   std::vector<Eigen::VectorXd> xs;
   std::vector<double> ys;
   for (const auto& r : runs) {
-    if (!r.ok() || r.inputs["experiment"]["id"] != h.id) continue;
+    if (!r.ok() || r.inputs["experiment"]["id"] != h.RunId()) continue;
     const double y = RunValue(r, h, q);
     if (std::isfinite(y)) xs.push_back(UnitOf(p, r.inputs["params"])), ys.push_back(y);
   }
@@ -203,9 +209,9 @@ double SeedVariance(const std::vector<RunRecord>& runs,
   std::map<std::string, std::vector<double>> groups;
   for (const auto& r : runs)
     for (const auto* h : heaps)
-      if (r.ok() && r.inputs["experiment"]["id"] == h->id) {
+      if (r.ok() && r.inputs["experiment"]["id"] == h->RunId()) {
         const double y = RunValue(r, *h, q);
-        if (std::isfinite(y)) groups[h->id + r.inputs["params"].dump()].push_back(y);
+        if (std::isfinite(y)) groups[h->RunId() + r.inputs["params"].dump()].push_back(y);
       }
   double ss = 0;
   *dof = 0;
@@ -567,7 +573,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     std::vector<Eigen::VectorXd> ran_ok, ran_failed;
     for (const auto& r : runner.sequence())
       for (const auto* h : fitted)
-        if (r.inputs["experiment"]["id"] == h->id)
+        if (r.inputs["experiment"]["id"] == h->RunId())
           (r.ok() ? ran_ok : ran_failed).push_back(UnitOf(p, r.inputs["params"]));
     // 4. Fit on the surrogate: DIRECT-L, BOBYQA, then Ceres.
     // The misfit adds -2 ln P(a run finishes) (0 without failures): the surrogate misfit

@@ -303,10 +303,18 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
               {"pair", e.at("pair")},
               {"fitted", all.value("params", json::object())}};
   if (size) {
-    // One size is the bound w = 0 of the width: the interval test is one-sided, and the DEM
-    // must have verified the spread sizes at their optimum.
-    c.excludes_off = verified(all) && value > 1.645 * u;
+    // One size is the bound w = 0 of the width: the test is one-sided, on the side toward it.
+    // That side's σ is the distance to the lower end of the misfit's Δχ² = 1 interval (the
+    // profile's 1σ; u, when the fit gave no interval), not u: u is the larger of the local
+    // curvature's and half the interval, and a misfit flat up to the upper bound (spread sizes
+    // beyond the truth pack little closer) made it 0.43 where the lower side reads 0.08 and
+    // the spheres lie 3.9σ off on the beakers. The DEM must have verified the spread sizes.
+    const bool has_interval = all.contains("interval") && all["interval"].is_array() &&
+                              all["interval"].size() == 2 && all["interval"][0].is_number();
+    const double lower = has_interval ? value - all["interval"][0].get<double>() : u;
+    c.excludes_off = verified(all) && value > 1.645 * lower;
     c.params["size_width"] = {{"value", value}, {"u", u}, {"off", 0.0}};
+    if (has_interval) c.params["size_width"]["interval"] = all["interval"];
   } else {
     c.excludes_off = verified(all) && !verified(base_all);
     c.params["aspect"] = {{"value", value}, {"u", u}, {"off", "sphere"}};

@@ -173,15 +173,32 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
           break;
         }
       }
-    // Folds: whole conditions, else the repeats of the one condition.
-    std::vector<HeapExperiment> fold_heaps;
+    // Folds: whole conditions, else the repeats of the one condition. A fold of repeats is the
+    // condition without repeat k, fitted, beside repeat k, validated: one experiment, so both
+    // share one run key and the held-out repeat's heaps are those of the fit's verification.
+    struct Fold {
+      std::string held_out;
+      std::vector<HeapExperiment> heaps;
+      json fitted_on = json::array();
+    };
+    std::vector<Fold> folds;
     std::string units;
     if (base.heaps.size() >= 2) {
-      fold_heaps = base.heaps, units = "conditions";
+      units = "conditions";
+      for (const auto& h : base.heaps) {
+        Fold f{h.id, base.heaps};
+        for (const auto& x : base.heaps)
+          if (x.id != h.id) f.fitted_on.push_back(x.id);
+        folds.push_back(f);
+      }
     } else if (base.heaps.size() == 1 && base.heaps[0].repeat_ids.size() >= 2) {
-      for (size_t k = 0; k < base.heaps[0].repeat_ids.size(); ++k)
-        fold_heaps.push_back(RepeatOf(base.heaps[0], k));
       units = "repeats";
+      const HeapExperiment& c = base.heaps[0];
+      for (size_t k = 0; k < c.repeat_ids.size(); ++k) {
+        Fold f{c.repeat_ids[k], {RepeatsBut(c, k), RepeatOf(c, k)}};
+        for (const auto& id : f.heaps[0].repeat_ids) f.fitted_on.push_back(id);
+        folds.push_back(f);
+      }
     } else {
       skip_all(
           fmt::format("needs heaps of {} at two conditions or two repeats (a fold to hold out); "
@@ -194,13 +211,14 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
     const std::string base_free =
         base_names.empty() ? "nothing" : fmt::format("{}", fmt::join(base_names, ", "));
     int new_runs = 0, reused = 0;
-    // Fits `q` leaving `held_out` out (fold_heaps), or on every condition (held_out empty); the
-    // value and u of `param` (the extension's) when it is free.
-    auto fit_on = [&](const CalibrationProblem& q, RunDatabase& db,
-                      const std::set<std::string>& held_out, const std::string& label,
-                      const std::string& param) {
+    // Fits `q` on fold `fold` (its held-out condition validated), or on every condition (null);
+    // the value and u of `param` (the extension's) when it is free.
+    auto fit_on = [&](const CalibrationProblem& q, RunDatabase& db, const Fold* fold,
+                      const std::string& label, const std::string& param) {
       CalibrationProblem v = q;
-      v.heaps = held_out.empty() ? base.heaps : fold_heaps;
+      v.heaps = fold ? fold->heaps : base.heaps;
+      const std::set<std::string> held_out =
+          fold ? std::set<std::string>{fold->held_out} : std::set<std::string>{};
       for (auto& h : v.heaps) h.fitted = !v.free.empty() && !held_out.count(h.id);
       const FitSummary s = CalibrateVariant(v, db, o.fit, label, &new_runs, &reused);
       const auto checks = CheckHeaps(s.ToJson(), o.adequacy_p, "candidate fit");
@@ -220,29 +238,27 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
       if (s.params.contains(param)) {
         r["value"] = s.params[param]["value"];
         r["u"] = s.params[param]["u"];
+        // The misfit's Δχ² = 1 interval along the parameter: a one-sided test of a bound
+        // reads the side toward it.
+        r["interval"] = {s.params[param]["lo"], s.params[param]["hi"]};
       }
       return r;
     };
     auto folds_of = [&](const CalibrationProblem& q, RunDatabase& db, const std::string& label,
-                        const std::string& param, json* folds, json* all) {
-      *folds = json::array();
-      for (const auto& h : fold_heaps) {
-        json fitted_on = json::array();
-        for (const auto& x : fold_heaps)
-          if (x.id != h.id) fitted_on.push_back(x.id);
-        json r = fit_on(q, db, {h.id}, label, param);
-        r["held_out"] = {h.id};
-        r["fitted_on"] = fitted_on;
-        folds->push_back(r);
+                        const std::string& param, json* out_folds, json* all) {
+      *out_folds = json::array();
+      for (const auto& f : folds) {
+        json r = fit_on(q, db, &f, label, param);
+        r["held_out"] = {f.held_out};
+        r["fitted_on"] = f.fitted_on;
+        out_folds->push_back(r);
       }
-      *all = fit_on(q, db, {}, label, param);
+      *all = fit_on(q, db, nullptr, label, param);
     };
     json base_folds, base_all;
     const std::string base_db = fmt::format("{}-shape-{}-sphere.h5", db_prefix, m);
-    CalibrationProblem base_key = base;
-    base_key.heaps = fold_heaps;
     try {
-      RunDatabase db(base_db, base_key.Fingerprint());
+      RunDatabase db(base_db, base.Fingerprint());
       folds_of(base, db, "packing (spheres)", "", &base_folds, &base_all);
     } catch (const InputError& x) {
       skip_all(fmt::format("the sphere fits that hold out a fold could not run: {}", x.what()));
@@ -258,8 +274,7 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
       std::vector<std::string> free_names = base_names;
       free_names.push_back(f.name);
       ext.free.push_back(f);
-      CalibrationProblem ext_key = ext;
-      ext_key.heaps = fold_heaps;
+
       e.update({{"material", m},
                 {"diameter_m", d},
                 {"pair", pair},
@@ -274,10 +289,10 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
                 {"db", db_path},
                 {"base_db", base_db}});
       try {
-        RunDatabase db(db_path, ext_key.Fingerprint());
-        json folds, all;
-        folds_of(ext, db, label, f.name, &folds, &all);
-        e["folds"] = folds, e["all"] = all;
+        RunDatabase db(db_path, ext.Fingerprint());
+        json ext_folds, all;
+        folds_of(ext, db, label, f.name, &ext_folds, &all);
+        e["folds"] = ext_folds, e["all"] = all;
       } catch (const InputError& x) {
         e["reason"] = fmt::format("{}; the {} fits could not run: {}", saw, what, x.what());
         out->push_back(e);
@@ -289,7 +304,7 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
       e["reason"] = fmt::format(
           "{}; spheres vs {} in [{:g}, {:g}] (free beside {}), each of {} {} "
           "held out in turn",
-          saw, what, f.lo, f.hi, base_free, fold_heaps.size(), units);
+          saw, what, f.lo, f.hi, base_free, folds.size(), units);
       out->push_back(e);
     };
     if (Has(causes, "shape"))

@@ -45,10 +45,8 @@ std::string PairKey(const json& card, const std::string& a, const std::string& b
 }  // namespace
 
 json HeapExperiment::ExperimentJson() const {
-  json j = {{"id", run_id.empty() ? id : run_id},
-            {"material", material},
-            {"surface", surface},
-            {"n_particles", n_particles}};
+  json j = {
+      {"id", RunId()}, {"material", material}, {"surface", surface}, {"n_particles", n_particles}};
   if (funnel)
     j["funnel"] = {{"outlet_radius_m", funnel->outlet_radius_m},
                    {"outlet_height_m", funnel->outlet_height_m},
@@ -239,7 +237,7 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
 HeapExperiment RepeatOf(const HeapExperiment& h, size_t k) {
   HeapExperiment r = h;
   r.id = h.repeat_ids.at(k);
-  r.run_id = h.run_id.empty() ? h.id : h.run_id;  // the same heaps as its condition's
+  r.run_id = h.RunId();  // the same heaps as its condition's
   r.angle_deg = r.angle_left_deg = r.angle_right_deg = h.repeat_angle_deg.at(k);
   r.angle_u_deg = h.repeat_angle_u_deg.at(k);
   r.repeat_ids = {r.id};
@@ -247,6 +245,30 @@ HeapExperiment RepeatOf(const HeapExperiment& h, size_t k) {
   const double v = k < h.repeat_porosity.size() ? h.repeat_porosity[k] : NAN;
   const double u = k < h.repeat_porosity_u.size() ? h.repeat_porosity_u[k] : NAN;
   r.repeat_porosity = {v}, r.repeat_porosity_u = {u};
+  r.PoolPorosity();
+  return r;
+}
+
+HeapExperiment RepeatsBut(const HeapExperiment& h, size_t k) {
+  const size_t n = h.repeat_ids.size();
+  if (n < 2 || k >= n) throw std::logic_error("RepeatsBut needs two or more repeats");
+  HeapExperiment r = h;
+  r.run_id = h.RunId();
+  r.repeat_ids.clear(), r.repeat_angle_deg.clear(), r.repeat_angle_u_deg.clear();
+  r.repeat_porosity.clear(), r.repeat_porosity_u.clear();
+  double sum = 0, u2 = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (i == k) continue;
+    r.repeat_ids.push_back(h.repeat_ids[i]);
+    r.repeat_angle_deg.push_back(h.repeat_angle_deg[i]);
+    r.repeat_angle_u_deg.push_back(h.repeat_angle_u_deg[i]);
+    r.repeat_porosity.push_back(i < h.repeat_porosity.size() ? h.repeat_porosity[i] : NAN);
+    r.repeat_porosity_u.push_back(i < h.repeat_porosity_u.size() ? h.repeat_porosity_u[i] : NAN);
+    sum += h.repeat_angle_deg[i], u2 += h.repeat_angle_u_deg[i] * h.repeat_angle_u_deg[i];
+  }
+  r.id = r.repeat_ids.front();
+  r.angle_deg = sum / (n - 1);
+  r.angle_u_deg = std::sqrt(u2 / (n - 1));
   r.PoolPorosity();
   return r;
 }

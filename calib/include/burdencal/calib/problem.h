@@ -71,6 +71,7 @@ struct HeapExperiment {
   // The id its DEM runs are keyed by (ExperimentJson), when not its own: a repeat held out as a
   // condition of its own (RepeatOf) is the same experiment, so its runs are its condition's.
   std::string run_id;
+  std::string RunId() const { return run_id.empty() ? id : run_id; }
   int n_particles = 0;
   // The sample's mass when the manifest gives `mass_kg`: the count then follows the particles'
   // mean mass at each point of the fit (HeapRunInputs), as a free size distribution changes it.
@@ -138,6 +139,10 @@ struct CalibrationProblem {
 // profile and the left/right angles stay the condition's means, which are not kept per photo).
 // Its runs are the condition's (run_id): every fold shares one set of DEM heaps.
 HeapExperiment RepeatOf(const HeapExperiment& h, size_t k);
+// The condition without its repeat k (h has two or more): the others' ids, angles and beakers
+// (their mean the target), its id the first of them, its runs the condition's. Beside RepeatOf
+// it is the fold that holds out repeat k: fitted on the rest, validated on k, one set of runs.
+HeapExperiment RepeatsBut(const HeapExperiment& h, size_t k);
 
 // One heap experiment of a manifest (`e`), its geometry and count checked against the card's
 // materials (not measured): for `burdencal sim heap --session S --experiment ID`.
