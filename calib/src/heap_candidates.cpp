@@ -274,7 +274,6 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
       std::vector<std::string> free_names = base_names;
       free_names.push_back(f.name);
       ext.free.push_back(f);
-
       e.update({{"material", m},
                 {"diameter_m", d},
                 {"pair", pair},
