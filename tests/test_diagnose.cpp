@@ -185,7 +185,8 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
   // syntax), 2 for a bad combination (bad input).
   for (const auto& [args, what, code] : std::vector<std::tuple<std::string, std::string, int>>{
            {"--heap-candidates bogus",
-            "--heap-candidates: bogus not in {cohesion,shape,wall_friction,none}", 1},
+            "--heap-candidates: bogus not in {cohesion,shape,size_distribution,wall_friction,none}",
+            1},
            {"--shape-kinds sphere", "--shape-kinds: sphere not in {cone,cylinder}", 1},
            {"--heap-candidates none,shape", "'none' cannot be combined with a candidate", 2},
            {"--heap-candidates cohesion --budget 0", "--budget must be >= 1", 2}}) {
