@@ -969,6 +969,17 @@ TEST_CASE(
       calib::SynthHeapSession({{"engine", "liggghts"}, {"np", 0}}, (dir / "s").string(), "spec"),
       Catch::Contains("spec") && Catch::Contains("'np'"));
   CHECK_FALSE(fs::exists(dir / "s" / "manifest.json"));
+  // The lab's own fields: a size distribution is named (not picked), and needs beakers.
+  CHECK_THROWS_WITH(calib::SynthHeapSession({{"hidden", "drag"}}, (dir / "s").string(), "spec"),
+                    Catch::Contains("size_distribution"));
+  CHECK_THROWS_WITH(calib::SynthHeapSession({{"beakers", "yes"}}, (dir / "s").string(), "spec"),
+                    Catch::Contains("field 'beakers' must be true or false"));
+  CHECK_THROWS_WITH(calib::SynthHeapSession({{"hidden", "size_distribution"}, {"beakers", false}},
+                                            (dir / "s").string(), "spec"),
+                    Catch::Contains("it needs beakers"));
+  CHECK_THROWS_WITH(calib::SynthHeapSession({{"sizes", {10}}}, (dir / "s").string(), "spec"),
+                    Catch::Contains("field 'sizes'"));
+  CHECK_FALSE(fs::exists(dir / "s" / "manifest.json"));
   const auto e = test::RunCli("bench diagnose --heaps --engine lammps --out " + dir.string());
   CHECK(e.exit_code != 0);
   CHECK(e.err.find("--engine") != std::string::npos);

@@ -227,12 +227,13 @@ bool MatchFold(const json& base_fold, const json& fold, std::vector<HeldOutPair>
 // A heap-side candidate from its DEM fits (FitHeapCandidates' entry): the base's held-out error
 // is each photo's χ² against the DEM at the card (nothing was fitted to it), the extension's
 // each photo's χ² against the DEM at the value fitted on the other sizes.
-// The shape candidate (FitHeapCandidates' `shape` entry): per fold, the held-out heap's χ²
-// (its photos' angles and its beakers) under the spheres fitted without it and under the clump
-// fitted without it; BIC from the fits on every fold (one parameter more: the aspect). The
-// off value is the sphere, which is no point of the aspect's range, so "the interval excludes
-// the off value" reads: fitted on every fold, the real DEM verified the clump at its optimum
-// (status converged or ambiguous) and did not verify the spheres at theirs.
+// The packing candidates (FitHeapCandidates' `shape` and `size_distribution` entries): per
+// fold, the held-out heap's χ² (its photos' angles and its beakers) under the spheres fitted
+// without it and under the extension (a clump, spread sizes) fitted without it; BIC from the
+// fits on every fold (one parameter more). A shape's off value is the sphere, which is no point
+// of the aspect's range, so "the interval excludes the off value" reads: fitted on every fold,
+// the real DEM verified the clump at its optimum (status converged or ambiguous) and did not
+// verify the spheres at theirs. A size width's is its bound 0 (below, one-sided).
 double Chi2Of(const json& fold, int* terms) {
   double x = 0;
   for (const char* k : {"photos", "porosities"})
@@ -254,7 +255,7 @@ bool ExplainsData(double chi2, int n, const DiagnoseOptions& opt) {
   return n > 0 && Chi2UpperTail(chi2, n) >= opt.adequacy_p;
 }
 
-Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
+Candidate PackingCandidateOf(const json& e, const DiagnoseOptions& opt) {
   Candidate c;
   c.name = e.value("name", "shape");
   c.quantities = {"heap_angle", "heap_porosity"};
@@ -327,7 +328,7 @@ Candidate ShapeCandidateOf(const json& e, const DiagnoseOptions& opt) {
 Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
   if (e.contains("base_folds") || e.value("name", "") == "shape" ||
       e.value("name", "") == "size_distribution")
-    return ShapeCandidateOf(e, opt);
+    return PackingCandidateOf(e, opt);
   Candidate c;
   c.name = e.at("name");
   c.quantities = {"heap_angle"};

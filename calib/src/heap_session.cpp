@@ -54,17 +54,21 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   // only when named: it needs heaps of its own (weighed, deep enough for beakers), and joining
   // the pick would change what every earlier seed hides.
   const std::string asked = spec.value("hidden", std::string("none"));
+  std::vector<std::string> named = HeapSessionEffects();
+  named.push_back("size_distribution");
+  datasets::HiddenEffect(asked == "random" ? "none" : asked, seed, 29, named,
+                         file);  // a known name
   const std::string hidden =
       asked == "size_distribution"
           ? asked
           : datasets::HiddenEffect(asked, seed, 29, HeapSessionEffects(), file);
   const bool spread = hidden == "size_distribution";
+  // Checked before they are read: a string where a boolean belongs is a one-line error.
+  for (const char* key : {"beakers", "weighed"})
+    if (spec.contains(key) && !spec[key].is_boolean())
+      throw InputError(file, fmt::format("field '{}' must be true or false", key));
   const bool beakers = spec.value("beakers", spread);
   const bool weighed = spec.value("weighed", spread);
-  if (spec.contains("beakers") && !spec["beakers"].is_boolean())
-    throw InputError(file, "field 'beakers' must be true or false");
-  if (spec.contains("weighed") && !spec["weighed"].is_boolean())
-    throw InputError(file, "field 'weighed' must be true or false");
   if (spread && !beakers)
     throw InputError(file,
                      "field 'beakers': a hidden size distribution shows in the heaps' "
