@@ -143,11 +143,17 @@ CLI::App* AddRunsCommand(CLI::App& app, RunsArgs& a) {
   auto* cmd = app.add_subcommand("runs", "list the DEM runs of a run database (runs.h5)");
   cmd->add_option("DB", a.db, "run database")->required();
   cmd->add_flag("--json", a.json, "JSON instead of a table");
+  cmd->add_flag("--forget-failed", a.forget_failed,
+                "drop the failed runs from DB (rewritten atomically) so that the next fit runs "
+                "them again, then list what is left");
   return cmd;
 }
 
 void RunRuns(const RunsArgs& a) {
-  const calib::RunDatabase db = calib::RunDatabase::Open(a.db);
+  calib::RunDatabase db = calib::RunDatabase::Open(a.db);
+  if (a.forget_failed)
+    std::cerr << fmt::format("burdencal: runs: forgot {} failed run(s) of {}\n", db.ForgetFailed(),
+                             a.db);
   json list = json::array();
   for (const auto& r : db.runs()) {
     json obs = r.observables.is_object() ? r.observables : json::object();

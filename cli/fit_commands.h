@@ -38,6 +38,7 @@ int RunFit(const FitArgs& a);
 struct RunsArgs {
   std::string db;
   bool json = false;
+  bool forget_failed = false;
 };
 CLI::App* AddRunsCommand(CLI::App& app, RunsArgs& a);
 void RunRuns(const RunsArgs& a);

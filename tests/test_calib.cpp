@@ -245,6 +245,16 @@ TEST_CASE("run database: round trip through HDF5, failed runs kept, another prob
   CHECK(db.Find(db.runs()[1].key) != nullptr);
   CHECK_THROWS_WITH(calib::RunDatabase(path, "problem-b"),
                     Catch::Contains("runs.h5") && Catch::Contains("another calibration problem"));
+  // Forgetting the failed runs keeps the good one and the problem; the failed key runs again.
+  const auto forgot = test::RunCli("runs " + path + " --forget-failed --json");
+  REQUIRE(forgot.exit_code == 0);
+  CHECK_THAT(forgot.err, Catch::Contains("forgot 1 failed run(s)"));
+  CHECK(json::parse(forgot.out)["runs"].size() == 1);
+  const calib::RunDatabase kept(path, "problem-a");
+  REQUIRE(kept.runs().size() == 1);
+  CHECK(kept.runs()[0].ok());
+  CHECK(kept.Find(db.runs()[1].key) == nullptr);
+  CHECK(calib::RunDatabase::Open(path).ForgetFailed() == 0);
   std::ofstream(dir / "junk.h5") << "not hdf5";
   CHECK_THROWS_WITH(calib::RunDatabase((dir / "junk.h5").string(), "p"),
                     Catch::Contains("junk.h5: not an HDF5 file"));

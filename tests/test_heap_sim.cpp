@@ -37,6 +37,27 @@ TEST_CASE("box porosity counts whole and partial spheres (Eq. 15)", "[unit]") {
   CHECK(BoxPorosity(x, r, Vec3(2, 2, 2), Vec3(3, 3, 3)) == 1.0);
 }
 
+TEST_CASE("the hopper holds every particle however wide the filling's pitch", "[unit]") {
+  // The coarse class of a size distribution of width w fills at d (1 + sqrt(3) w) in a hopper
+  // sized by the mean diameter d (a seed-1 fit at w 0.27 with 4 900 spheres failed here).
+  const double d = 0.014;
+  for (int n : {500, 3000, 4900, 8000})
+    for (double w : {0.0, 0.1, 0.2, 0.27, 0.3, 0.4, 0.5}) {
+      const double fill_d = d * (1 + std::sqrt(3.0) * w);
+      const HeapGeometry g = HeapGeometryFor(n, d, M_PI / 6 * d * d * d, fill_d);
+      INFO("n " << n << ", w " << w);
+      CHECK(FillHopper(g, n, fill_d, 1, "card").size() == static_cast<size_t>(n));
+      // No taller than one layer beyond the volume estimate's 15 % margin and 4 layers.
+      const double pitch = 1.05 * fill_d, rr = g.r_hopper - 0.5 * fill_d;
+      CHECK(g.tube_height < 1.3 * n * std::pow(pitch, 3) / (M_PI * rr * rr) + 5 * fill_d);
+    }
+  FunnelSpec lab;
+  lab.outlet_radius_m = 0.03, lab.outlet_height_m = 0.2, lab.half_angle_deg = 30;
+  lab.top_radius_m = 0.08;
+  const HeapGeometry g = HeapGeometryFor(lab, 3000, 1.5 * d);
+  CHECK(FillHopper(g, 3000, 1.5 * d, 1, "card").size() == 3000u);
+}
+
 TEST_CASE("a heap repeats bit for bit for a fixed seed and thread count", "[physics]") {
   ScenarioOptions o = test::HeapScenario();
   HeapOptions h = test::HeapRun(300);

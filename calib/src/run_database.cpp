@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <hdf5.h>
 
+#include <algorithm>
 #include <filesystem>
 
 #include "burdencal/io/atomic_file.h"
@@ -130,6 +131,16 @@ void RunDatabase::Add(const RunRecord& run) {
     }
   runs_.push_back(run);
   Save();
+}
+
+int RunDatabase::ForgetFailed() {
+  const size_t before = runs_.size();
+  runs_.erase(
+      std::remove_if(runs_.begin(), runs_.end(), [](const RunRecord& r) { return !r.ok(); }),
+      runs_.end());
+  const int dropped = static_cast<int>(before - runs_.size());
+  if (dropped > 0) Save();
+  return dropped;
 }
 
 void RunDatabase::Save() const {

@@ -80,17 +80,48 @@ std::vector<double> BottomPorosity(const std::vector<Vec3>& x, const std::vector
 }
 
 namespace {
+// The filling's lattice (pitch 1.05 d with a jitter of ±0.02 d): one layer at height z holds
+// the sites of a square grid inside the radius at z, kept 0.6 d + 0.3 pitch off the wall.
+double FillPitch(double d) { return 1.05 * d; }
+double FillTop(const HeapGeometry& g, double d) {
+  return g.z_orifice + g.funnel_height + g.tube_height - 0.6 * d;
+}
+double FillLayerLimit(const HeapGeometry& g, double z, double d) {
+  const double rad =
+      z < g.z_orifice + g.funnel_height
+          ? g.r_orifice + (z - g.z_orifice) / g.funnel_height * (g.r_hopper - g.r_orifice)
+          : g.r_hopper;
+  return rad - 0.6 * d - FillPitch(d) * 0.3;
+}
+template <class Site>
+void ForEachFillSite(double lim, double d, Site&& site) {
+  const double pitch = FillPitch(d);
+  for (double y = -lim; y <= lim; y += pitch)
+    for (double x = -lim; x <= lim; x += pitch)
+      if (x * x + y * y <= lim * lim && !site(x, y)) return;
+}
+int FillSitesUpTo(const HeapGeometry& g, double d, int n) {
+  int count = 0;
+  for (double z = g.z_orifice + 0.6 * d; count < n && z < FillTop(g, d); z += FillPitch(d))
+    ForEachFillSite(FillLayerLimit(g, z, d), d, [&](double, double) { return ++count < n; });
+  return count;
+}
+
 void SizeTube(HeapGeometry& g, int n, double fill_d) {
   // Tube tall enough for the lattice of pitch 1.05 d_fill (packing ≈ 0.45 for spheres).
-  const double pitch = 1.05 * fill_d;
+  const double pitch = FillPitch(fill_d);
   const double v_needed = n * pitch * pitch * pitch * 1.15;
   const double v_funnel =
       kPi * g.funnel_height / 3 *
       (g.r_orifice * g.r_orifice + g.r_orifice * g.r_hopper + g.r_hopper * g.r_hopper);
   const double rr = g.r_hopper - 0.5 * fill_d;
   g.tube_height = std::max(4 * fill_d, (v_needed - 0.5 * v_funnel) / (kPi * rr * rr) + 4 * fill_d);
+  // The volume estimate falls short where the wall's margin is a large part of the tube's
+  // section (wide particles in a narrow hopper, e.g. the coarse class of a size distribution):
+  // add whole layers until the lattice holds every particle. Geometries the estimate already
+  // fits stay exactly as they were.
+  while (FillSitesUpTo(g, fill_d, n) < n) g.tube_height += pitch;
 }
-
 }  // namespace
 
 HeapGeometry HeapGeometryFor(int n, double d, double particle_volume, double fill_d) {
@@ -143,22 +174,13 @@ std::vector<Vec3> FillHopper(const HeapGeometry& g, int n, double d, uint64_t se
                              const std::string& file) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> jit(-0.02 * d, 0.02 * d);
-  const double pitch = 1.05 * d;
   std::vector<Vec3> out;
-  const double z_top = g.z_orifice + g.funnel_height + g.tube_height - 0.6 * d;
-  for (double z = g.z_orifice + 0.6 * d; static_cast<int>(out.size()) < n && z < z_top;
-       z += pitch) {
-    const double rad =
-        z < g.z_orifice + g.funnel_height
-            ? g.r_orifice + (z - g.z_orifice) / g.funnel_height * (g.r_hopper - g.r_orifice)
-            : g.r_hopper;
-    const double lim = rad - 0.6 * d - pitch * 0.3;
-    for (double y = -lim; y <= lim && static_cast<int>(out.size()) < n; y += pitch)
-      for (double x = -lim; x <= lim && static_cast<int>(out.size()) < n; x += pitch) {
-        if (x * x + y * y > lim * lim) continue;
-        out.emplace_back(x + jit(rng), y + jit(rng), z + jit(rng));
-      }
-  }
+  for (double z = g.z_orifice + 0.6 * d; static_cast<int>(out.size()) < n && z < FillTop(g, d);
+       z += FillPitch(d))
+    ForEachFillSite(FillLayerLimit(g, z, d), d, [&](double x, double y) {
+      out.emplace_back(x + jit(rng), y + jit(rng), z + jit(rng));
+      return static_cast<int>(out.size()) < n;
+    });
   if (static_cast<int>(out.size()) < n)
     throw InputError(file, "hopper too small for --n (internal sizing error)");
   return out;

@@ -51,6 +51,10 @@ class RunDatabase {
   const RunRecord* Find(const std::string& key) const;
   // Adds (or replaces, for the same key) a run and rewrites the file atomically.
   void Add(const RunRecord& run);
+  // Drops every failed run and rewrites the file atomically; returns how many it dropped. A
+  // failed run is reused as failed (it is not run twice); once its cause is mended (a newer
+  // burdencal, a larger outlet), forgetting it lets the next fit run it again.
+  int ForgetFailed();
   const std::string& path() const { return path_; }
   const std::string& problem() const { return problem_; }
 
