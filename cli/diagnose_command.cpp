@@ -48,6 +48,10 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
       ->delimiter(',')
       ->check(CLI::IsMember({"cone", "cylinder"}))
       ->capture_default_str();
+  cmd->add_option("--size-width-max", a.size_width_max,
+                  "size_distribution candidate: the width's upper bound (relative sd of the "
+                  "diameter by mass, at most 0.5)")
+      ->capture_default_str();
   return cmd;
 }
 
@@ -57,8 +61,15 @@ namespace {
 // InputError naming the option, raised before any DEM run.
 calib::HeapCandidateOptions CandidateOptions(const std::string& out,
                                              const std::vector<std::string>& causes,
-                                             const std::vector<std::string>& shape_kinds) {
+                                             const std::vector<std::string>& shape_kinds,
+                                             double size_width_max) {
   calib::HeapCandidateOptions o;
+  if (!(size_width_max > 0 && size_width_max <= 0.5))
+    throw InputError("--size-width-max",
+                     fmt::format("{} is not in (0, 0.5]: the smallest of the three classes, "
+                                 "d (1 - sqrt(3) w), must stay above 0.13 d",
+                                 size_width_max));
+  o.size_width_hi = size_width_max;
   o.causes.clear();
   for (const auto& c : causes)
     if (c != "none") o.causes.push_back(c);
@@ -75,8 +86,8 @@ calib::HeapCandidateOptions CandidateOptions(const std::string& out,
 
 json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget, int threads,
                          int seeds, bool progress, const std::vector<std::string>& causes,
-                         const std::vector<std::string>& shape_kinds) {
-  calib::HeapCandidateOptions o = CandidateOptions(out, causes, shape_kinds);
+                         const std::vector<std::string>& shape_kinds, double size_width_max) {
+  calib::HeapCandidateOptions o = CandidateOptions(out, causes, shape_kinds, size_width_max);
   o.fit.budget = budget, o.fit.threads = threads, o.fit.verify_seeds = seeds;
   if (progress)
     o.fit.progress = [](const std::string& line) { std::cerr << "burdencal: " << line << "\n"; };
@@ -154,7 +165,8 @@ struct HeapStage {
 HeapStage HeapFit(const DiagnoseArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
   // Bad options are refused here, not recorded as a heap fit that could not run.
-  CandidateOptions((fs::path(a.out) / "fit").string(), a.heap_candidates, a.shape_kinds);
+  CandidateOptions((fs::path(a.out) / "fit").string(), a.heap_candidates, a.shape_kinds,
+                   a.size_width_max);
   const json manifest = io::ReadJsonFile(fs::path(a.session) / "manifest.json");
   bool heaps = false;
   if (manifest.contains("experiments") && manifest["experiments"].is_array())
@@ -170,7 +182,7 @@ HeapStage HeapFit(const DiagnoseArgs& a) {
         FitStage(a.session, measured, out, a.db, a.budget, a.threads, a.seeds, !a.quiet));
     return {r->fit,
             HeapCandidatesStage(*r, out, a.budget, a.threads, a.seeds, !a.quiet, a.heap_candidates,
-                                a.shape_kinds),
+                                a.shape_kinds, a.size_width_max),
             r};
   } catch (const InputError& e) {
     if (!a.quiet) std::cerr << "burdencal: heap fit skipped: " << e.what() << "\n";

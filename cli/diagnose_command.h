@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "burdencal/calib/heap_candidates.h"
 #include "fit_commands.h"
 
 namespace burdencal::cli {
@@ -24,6 +25,8 @@ struct DiagnoseArgs {
   std::vector<std::string> heap_candidates = {"cohesion", "shape", "size_distribution",
                                               "wall_friction"};
   std::vector<std::string> shape_kinds = {"cone", "cylinder"};
+  // The size_distribution candidate's upper bound of the width (relative sd by mass).
+  double size_width_max = calib::HeapCandidateOptions().size_width_hi;
 };
 CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a);
 void RunDiagnose(const DiagnoseArgs& a);
@@ -47,11 +50,11 @@ nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& o
 // After the heap fit (`fit`, written to `out`): the heap-side candidates (calib's
 // FitHeapCandidates; DEM heaps only when a validating material's heaps fail the heap test), their
 // runs in databases beside the fit's. The array for DiagnoseOptions::heap_candidates.
-nlohmann::json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget,
-                                   int threads, int seeds, bool progress,
-                                   const std::vector<std::string>& causes = {"cohesion", "shape"},
-                                   const std::vector<std::string>& shape_kinds = {"cone",
-                                                                                  "cylinder"});
+nlohmann::json HeapCandidatesStage(
+    const FitStageResult& fit, const std::string& out, int budget, int threads, int seeds,
+    bool progress, const std::vector<std::string>& causes = {"cohesion", "shape"},
+    const std::vector<std::string>& shape_kinds = {"cone", "cylinder"},
+    double size_width_max = calib::HeapCandidateOptions().size_width_hi);
 
 // `burdencal bench diagnose`: virtual sessions with a hidden effect picked by each seed
 // (`hidden: random`), each diagnosed; writes OUT/benchmark.json (per seed, the confusion

@@ -189,7 +189,10 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
             1},
            {"--shape-kinds sphere", "--shape-kinds: sphere not in {cone,cylinder}", 1},
            {"--heap-candidates none,shape", "'none' cannot be combined with a candidate", 2},
-           {"--heap-candidates cohesion --budget 0", "--budget must be >= 1", 2}}) {
+           {"--heap-candidates cohesion --budget 0", "--budget must be >= 1", 2},
+           {"--size-width-max 0.6",
+            "--size-width-max: 0.6 is not in (0, 0.5]: the smallest of the three classes", 2},
+           {"--size-width-max 0", "--size-width-max: 0 is not in (0, 0.5]", 2}}) {
     r = test::RunCli(
         fmt::format("diagnose {} --out {} {}", thin.string(), (dir / "o1b").string(), args));
     INFO(args << ": " << r.err);

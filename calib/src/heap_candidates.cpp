@@ -322,8 +322,13 @@ void PackingCandidates(const CalibrationProblem& p, const std::vector<HeapGroupC
       FreeParameter f;
       f.name = m + ".shape.size_width", f.size_width = true, f.material = m;
       f.lo = 0, f.hi = o.size_width_hi;
+      // Another bound is another problem (its fingerprint holds the bounds): its runs go to a
+      // database of their own, so the default's database is never refused.
+      const std::string bound = o.size_width_hi == HeapCandidateOptions().size_width_hi
+                                    ? ""
+                                    : fmt::format("-w{:g}", o.size_width_hi);
       extend(base, f, {{"name", "size_distribution"}, {"off", 0.0}, {"one_sided", true}},
-             fmt::format("{}-size_distribution-{}.h5", db_prefix, m), "size distribution",
+             fmt::format("{}-size_distribution-{}{}.h5", db_prefix, m, bound), "size distribution",
              "spheres spread in size (relative sd by mass)");
     }
   }
