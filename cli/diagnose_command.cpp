@@ -2,7 +2,9 @@
 #include "diagnose_command.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <iostream>
@@ -242,11 +244,32 @@ CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a) {
   cmd->add_option("--budget", a.budget, "with --heaps: DEM heap runs per fit")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--hidden", a.hidden,
+                  "what every session hides: random (the seed picks), none, or an effect by "
+                  "name (with --heaps: cohesion, wall_friction, size_distribution)")
+      ->capture_default_str();
+  cmd->add_option("--heap-candidates", a.heap_candidates,
+                  "with --heaps: the heap-side candidates each diagnosis fits (as diagnose's)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"cohesion", "shape", "size_distribution", "wall_friction", "none"}))
+      ->capture_default_str();
   return cmd;
 }
 
 void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   const fs::path out(a.out);
+  // Bad options are refused before any session is built (a heap session costs DEM runs).
+  std::vector<std::string> hidden_names =
+      a.heaps ? calib::HeapSessionEffects() : datasets::SessionEffects();
+  if (a.heaps) hidden_names.push_back("size_distribution");
+  hidden_names.insert(hidden_names.begin(), {"random", "none"});
+  if (std::find(hidden_names.begin(), hidden_names.end(), a.hidden) == hidden_names.end())
+    throw InputError("--hidden",
+                     fmt::format("'{}' is not one of {}{}", a.hidden, fmt::join(hidden_names, ", "),
+                                 a.heaps ? "" : " (heap effects need --heaps)"));
+  if (a.heaps)
+    CandidateOptions((out / "candidates").string(), a.heap_candidates, DiagnoseArgs().shape_kinds,
+                     DiagnoseArgs().size_width_max);
   const std::string cache = a.cache.empty() ? (out / "cache").string() : a.cache;
   fs::create_directories(out / "truth");
   if (!a.heaps) fs::create_directories(cache);
@@ -258,7 +281,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     const int seed = a.first_seed + k;
     const fs::path dir = out / "sessions" / fmt::format("seed-{}", seed);
     fs::remove_all(dir);
-    json spec = {{"seed", seed}, {"hidden", "random"}, {"strength", a.strength}};
+    json spec = {{"seed", seed}, {"hidden", a.hidden}, {"strength", a.strength}};
     json truth;
     if (a.heaps) {
       spec["threads"] = a.threads;
@@ -284,6 +307,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
       da.threads = a.threads;
       da.quiet = true;
       da.budget = a.budget;
+      da.heap_candidates = a.heap_candidates;
       const HeapStage heaps = HeapFit(da);
       if (!heaps.stage) error = heaps.fit.value("error", std::string("the session has no heaps"));
       // A session of heaps alone whose heaps could not be tested is too thin to diagnose: its
@@ -333,6 +357,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                        {"first_seed", a.first_seed},
                        {"seeds", a.seeds},
                        {"strength", a.strength},
+                       {"hidden", a.hidden},
                        {"sessions", rows},
                        {"confusion", confusion},
                        {"correct", correct},
@@ -366,6 +391,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   for (const auto& c : cols) std::cout << fmt::format(" {:>6}", label.at(c));
   std::cout << "\n";
   std::vector<std::string> rows_order = effects;
+  if (a.heaps) rows_order.push_back("size_distribution");  // hidden only when named
   rows_order.push_back("none");
   for (const auto& h : rows_order) {
     std::cout << fmt::format("{:<32}", h);

@@ -69,6 +69,10 @@ struct BenchDiagnoseArgs {
   bool heaps = false;
   int budget = 24, repeats = 3;
   std::string engine = "ours";  // --heaps: the engine that builds the photographed heaps
+  // What every session hides: random (the seed picks), none, or one effect by name.
+  std::string hidden = "random";
+  // --heaps: the heap-side candidates each session's diagnosis fits (as diagnose's option).
+  std::vector<std::string> heap_candidates = DiagnoseArgs().heap_candidates;
 };
 CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a);
 void RunBenchDiagnose(const BenchDiagnoseArgs& a);

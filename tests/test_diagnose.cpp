@@ -987,6 +987,22 @@ TEST_CASE(
   CHECK(e.exit_code != 0);
   CHECK(e.err.find("--engine") != std::string::npos);
   CHECK_FALSE(fs::exists(dir / "benchmark.json"));
+  // What every session hides, and which candidates they fit: refused before the first session.
+  for (const auto& [args, what] : std::vector<std::pair<std::string, std::string>>{
+           {"--heaps --hidden drag",
+            "--hidden: 'drag' is not one of random, none, cohesion, wall_friction, "
+            "size_distribution"},
+           {"--hidden cohesion", "(heap effects need --heaps)"},
+           {"--heaps --heap-candidates none,shape",
+            "--heap-candidates: 'none' cannot be combined with a candidate"}}) {
+    const fs::path b = dir / "b";
+    const auto h = test::RunCli("bench diagnose " + args + " --out " + b.string());
+    INFO(args << ": " << h.err);
+    CHECK(h.exit_code == 2);
+    CHECK(h.err.find(what) != std::string::npos);
+    CHECK(h.err.find('\n') == h.err.size() - 1);
+    CHECK_FALSE(fs::exists(b));
+  }
 }
 
 TEST_CASE("synth heap-session: LIGGGHTS failing exits 4 with its log, after our first heap",
