@@ -120,6 +120,8 @@ void SizeTube(HeapGeometry& g, int n, double fill_d) {
   // section (wide particles in a narrow hopper, e.g. the coarse class of a size distribution):
   // add whole layers until the lattice holds every particle. Geometries the estimate already
   // fits stay exactly as they were.
+  // (A tube too narrow for one site never fills: FillHopper refuses it.)
+  if (FillLayerLimit(g, g.z_orifice + g.funnel_height, fill_d) < 0) return;
   while (FillSitesUpTo(g, fill_d, n) < n) g.tube_height += pitch;
 }
 }  // namespace
