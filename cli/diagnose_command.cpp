@@ -253,6 +253,10 @@ CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a) {
       ->delimiter(',')
       ->check(CLI::IsMember({"cohesion", "shape", "size_distribution", "wall_friction", "none"}))
       ->capture_default_str();
+  cmd->add_option("--db", a.db,
+                  "with --heaps: one run database for every session's heap fit (the candidates' "
+                  "beside it), so sessions of one design share their DEM runs (default: each "
+                  "session's own)");
   return cmd;
 }
 
@@ -308,6 +312,9 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
       da.quiet = true;
       da.budget = a.budget;
       da.heap_candidates = a.heap_candidates;
+      // A DEM run depends on the card, the experiment and the seed, not on the photos: sessions
+      // of one design ask for many of the same runs (the base card's validation, the designs).
+      da.db = a.db;
       const HeapStage heaps = HeapFit(da);
       if (!heaps.stage) error = heaps.fit.value("error", std::string("the session has no heaps"));
       // A session of heaps alone whose heaps could not be tested is too thin to diagnose: its
@@ -358,6 +365,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                        {"seeds", a.seeds},
                        {"strength", a.strength},
                        {"hidden", a.hidden},
+                       {"db", a.db.empty() ? json(nullptr) : json(a.db)},
                        {"sessions", rows},
                        {"confusion", confusion},
                        {"correct", correct},

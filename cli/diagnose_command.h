@@ -73,6 +73,8 @@ struct BenchDiagnoseArgs {
   std::string hidden = "random";
   // --heaps: the heap-side candidates each session's diagnosis fits (as diagnose's option).
   std::vector<std::string> heap_candidates = DiagnoseArgs().heap_candidates;
+  // --heaps: one run database for every session (empty: each session's own, SESSION/out/fit).
+  std::string db;
 };
 CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a);
 void RunBenchDiagnose(const BenchDiagnoseArgs& a);

@@ -901,9 +901,12 @@ TEST_CASE(
   // 300 and 600 pellets made with the card the manifest states in full.
   // Diagnosed blind, with every heap candidate, it must be adequate: no photo beyond its noise,
   // so no candidate is fitted (no DEM run beyond the validation) and the matrix counts it right.
+  // Its runs go to the one database asked for (--db), where sessions of one design share them.
   const fs::path dir = test::ScratchDir("bench-heaps");
-  const auto r = test::RunCli("bench diagnose --heaps --out " + dir.string() +
-                              " --first-seed 4 --seeds 1 --threads 2 --repeats 2");
+  const fs::path db = dir / "shared" / "runs.h5";
+  const auto r =
+      test::RunCli("bench diagnose --heaps --out " + dir.string() +
+                   " --first-seed 4 --seeds 1 --threads 2 --repeats 2 --db " + db.string());
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json b = io::ReadJsonFile(dir / "benchmark.json");
@@ -938,7 +941,10 @@ TEST_CASE(
     CHECK(c["informed"] == false);
   }
   CHECK(tried == 3);
-  CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs-cohesion-pellet.h5"));
+  CHECK(b["db"] == db.string());
+  CHECK(calib::RunDatabase::Open(db.string()).runs().size() >= 4);
+  CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs.h5"));
+  CHECK_FALSE(fs::exists(dir / "shared" / "runs-cohesion-pellet.h5"));
   CHECK(r.out.find("correct 1/1") != std::string::npos);
 }
 
