@@ -767,69 +767,78 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "diagnose: weighed heaps whose beakers read denser than one size name a size distribution "
-    "and measure its width; one size is adequate",
+    "diagnose: weighed heaps whose beakers read denser than one size name a size distribution; "
+    "one size is adequate",
     "[physics][slow]") {
-  // Two virtual heap sessions (`synth heap-session`, seed 1): three weighed samples of 17.2 kg
-  // (3000 pellets of 14 mm) each, photographed, with beakers at the axis (box 0, read with a
-  // drainage error of sd 0.005), the card complete (mu_r 0.2 known). Hidden in the first: the
-  // pellets spread in size, width 0.25 (7.9, 14 and 20.1 mm, 4913 pellets), which packs the
-  // bottom closer than one size does. Its size_distribution candidate (the only one fitted:
-  // the shape's clump heaps of this mass take hours) must be significant, explain the heaps,
-  // and measure |w - 0.25| + 1.645 u <= 0.12; the card must spread the sizes. The second
-  // session is one size (nothing hidden): adequate, the candidate not tried.
-  for (const bool spread : {true, false}) {
-    const fs::path dir = test::ScratchDir(spread ? "diag-size-dist" : "diag-size-ctl");
-    std::ofstream(dir / "spec.json")
-        << (spread ? R"({"seed": 1, "hidden": "size_distribution"})"
-                   : R"({"seed": 1, "hidden": "none", "sizes": [3000], "beakers": true,
-                        "weighed": true})");
-    const auto s = test::RunCli("synth heap-session --truth " + (dir / "spec.json").string() +
-                                " --out " + (dir / "s").string());
-    INFO(s.out << s.err);
-    REQUIRE(s.exit_code == 0);
-    const json truth = io::ReadJsonFile(dir / "s" / "truth.json");
-    REQUIRE(truth["heaps"].size() == 3);
-    CHECK(truth["heaps"][0]["n_particles"] == (spread ? 4913 : 3000));
-    const fs::path session = dir / "s";
-    const auto r =
-        test::RunCli("diagnose " + session.string() + " --out " + (session / "out").string() +
-                     " --threads 2 --budget 24 --heap-candidates size_distribution");
-    INFO(r.out << r.err);
-    REQUIRE(r.exit_code == 0);
-    const json d = json::parse(test::Slurp(session / "out" / "diagnosis.json"));
-    INFO(d.dump(1));
-    json size;
-    for (const auto& c : d["candidates"])
-      if (c["name"] == "size_distribution") size = c;
-    REQUIRE(size.is_object());
-    if (!spread) {
-      CHECK(d["verdict"] == "adequate");
-      CHECK(size["informed"] == false);
-      CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs-size_distribution-pellet.h5"));
-      continue;
+  // Virtual heap sessions (`synth heap-session`, seeds 1 and 2): three weighed samples of
+  // 17.2 kg (3000 pellets of 14 mm) each, photographed, with beakers at the axis (box 0, read
+  // with a drainage error of sd 0.005), the card complete (mu_r 0.2 known). Hidden: the pellets
+  // spread in size, width 0.25 (7.9, 14 and 20.1 mm, 4913 pellets), which packs the bottom
+  // closer than one size does. Its size_distribution candidate (the only one fitted: the
+  // shape's clump heaps of this mass take hours) must be significant, explain the heaps and
+  // exclude one size; the card must spread the sizes and the DEM at it must cut the heaps'
+  // chi2 by 3. Three beakers do not measure the width itself (seed 1: 0.215, Delta chi2 = 1
+  // interval [0.163, 0.300]; seed 2: 0.296, [0.254, 0.300]): a sieve analysis does, and the
+  // diagnosis names it as the separating experiment. The control is one size (nothing hidden):
+  // adequate, the candidate not tried.
+  // Measured 2026-12-24: seed 2 passes (Delta BIC -23.1, gain 55 % at 3.3 sigma, chi2 30.3 ->
+  // 5.9); seed 1 is not_identifiable (gain 57 % at 4.4 sigma but Delta BIC -9.1 of the -10 the
+  // rule asks), so this test fails at seed 1 until the session resolves the width better
+  // (more repeats or beakers).
+  for (const int seed : {1, 2})
+    for (const bool spread : {true, false}) {
+      if (!spread && seed != 1) continue;
+      const fs::path dir =
+          test::ScratchDir(fmt::format("{}-{}", spread ? "diag-size-dist" : "diag-size-ctl", seed));
+      std::ofstream(dir / "spec.json")
+          << (spread ? fmt::format(R"({{"seed": {}, "hidden": "size_distribution"}})", seed)
+                     : std::string(R"({"seed": 1, "hidden": "none", "sizes": [3000],
+                                       "beakers": true, "weighed": true})"));
+      const auto s = test::RunCli("synth heap-session --truth " + (dir / "spec.json").string() +
+                                  " --out " + (dir / "s").string());
+      INFO("seed " << seed << ": " << s.out << s.err);
+      REQUIRE(s.exit_code == 0);
+      const json truth = io::ReadJsonFile(dir / "s" / "truth.json");
+      REQUIRE(truth["heaps"].size() == 3);
+      CHECK(truth["heaps"][0]["n_particles"] == (spread ? 4913 : 3000));
+      const fs::path session = dir / "s";
+      const auto r =
+          test::RunCli("diagnose " + session.string() + " --out " + (session / "out").string() +
+                       " --threads 2 --budget 24 --heap-candidates size_distribution");
+      INFO(r.out << r.err);
+      REQUIRE(r.exit_code == 0);
+      const json d = json::parse(test::Slurp(session / "out" / "diagnosis.json"));
+      INFO(d.dump(1));
+      json size;
+      for (const auto& c : d["candidates"])
+        if (c["name"] == "size_distribution") size = c;
+      REQUIRE(size.is_object());
+      if (!spread) {
+        CHECK(d["verdict"] == "adequate");
+        CHECK(size["informed"] == false);
+        CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs-size_distribution-pellet.h5"));
+        continue;
+      }
+      for (const auto& q : d["evidence"]["heap_porosities"]) CHECK(q["z"].get<double>() < -3);
+      REQUIRE(size["informed"] == true);
+      CHECK(size["excludes_off"] == true);
+      CHECK(size["explains_data"] == true);
+      CHECK(size["significant"] == true);
+      CHECK(d["verdict"] == "discrepancy");
+      CHECK(d["cause"] == "size_distribution");
+      if (d["cause"] != "size_distribution") continue;
+      const double w = size["params"]["size_width"]["value"];
+      const json card = json::parse(test::Slurp(session / "out" / "card.json"));
+      CHECK(card["materials"]["pellet"]["shape"]["size_distribution"] ==
+            calib::SizeDistributionOfWidth(0.014, w));
+      CHECK(card["provenance"]["materials.pellet.shape.size_distribution"]["source"] ==
+            "diagnosed");
+      CHECK_NOTHROW(sim::MaterialCard::FromJson(card, "diagnosis card"));
+      // Step 4: the DEM at the width fitted on every repeat against every photo and beaker.
+      const json& v = d["verification"];
+      REQUIRE(v["cause"] == "size_distribution");
+      CHECK(v["chi2_base"].get<double>() > 3 * v["chi2_extended"].get<double>());
     }
-    for (const auto& q : d["evidence"]["heap_porosities"]) CHECK(q["z"].get<double>() < -3);
-    CHECK(d["verdict"] == "discrepancy");
-    CHECK(d["cause"] == "size_distribution");
-    REQUIRE(size["informed"] == true);
-    CHECK(size["significant"] == true);
-    CHECK(size["explains_data"] == true);
-    const double w = size["params"]["size_width"]["value"];
-    const double u = size["params"]["size_width"]["u"];
-    UNSCOPED_INFO("size width " << w << " +- " << u << " (truth 0.25), gain " << size["gain"]
-                                << " at " << size["gain_sigma"] << " sigma");
-    CHECK(std::abs(w - 0.25) + 1.645 * u <= 0.12);
-    const json card = json::parse(test::Slurp(session / "out" / "card.json"));
-    CHECK(card["materials"]["pellet"]["shape"]["size_distribution"] ==
-          calib::SizeDistributionOfWidth(0.014, w));
-    CHECK(card["provenance"]["materials.pellet.shape.size_distribution"]["source"] == "diagnosed");
-    CHECK_NOTHROW(sim::MaterialCard::FromJson(card, "diagnosis card"));
-    // Step 4: the DEM at the width fitted on every repeat against every photo and beaker.
-    const json& v = d["verification"];
-    REQUIRE(v["cause"] == "size_distribution");
-    CHECK(v["chi2_base"].get<double>() > 3 * v["chi2_extended"].get<double>());
-  }
 }
 
 TEST_CASE("diagnose: heaps of two sizes name a hidden cohesion and measure it",
