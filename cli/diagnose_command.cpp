@@ -264,8 +264,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   const fs::path out(a.out);
   // Bad options are refused before any session is built (a heap session costs DEM runs).
   std::vector<std::string> hidden_names =
-      a.heaps ? calib::HeapSessionEffects() : datasets::SessionEffects();
-  if (a.heaps) hidden_names.push_back("size_distribution");
+      a.heaps ? calib::HeapSessionNamedEffects() : datasets::SessionEffects();
   hidden_names.insert(hidden_names.begin(), {"random", "none"});
   if (std::find(hidden_names.begin(), hidden_names.end(), a.hidden) == hidden_names.end())
     throw InputError("--hidden",
@@ -398,8 +397,8 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                                                     {"unexplained", "unexp"}};
   for (const auto& c : cols) std::cout << fmt::format(" {:>6}", label.at(c));
   std::cout << "\n";
-  std::vector<std::string> rows_order = effects;
-  if (a.heaps) rows_order.push_back("size_distribution");  // hidden only when named
+  std::vector<std::string> rows_order =
+      a.heaps ? calib::HeapSessionNamedEffects() : datasets::SessionEffects();
   rows_order.push_back("none");
   for (const auto& h : rows_order) {
     std::cout << fmt::format("{:<32}", h);

@@ -30,6 +30,15 @@ const std::vector<std::string>& HeapSessionEffects() {
   return effects;
 }
 
+const std::vector<std::string>& HeapSessionNamedEffects() {
+  static const std::vector<std::string> effects = [] {
+    std::vector<std::string> e = HeapSessionEffects();
+    e.push_back("size_distribution");
+    return e;
+  }();
+  return effects;
+}
+
 namespace {
 
 // The photographs' scale: a 14 mm pellet spans 12 px, as in the heap fit's own side views.
@@ -54,9 +63,7 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   // only when named: it needs heaps of its own (weighed, deep enough for beakers), and joining
   // the pick would change what every earlier seed hides.
   const std::string asked = spec.value("hidden", std::string("none"));
-  std::vector<std::string> named = HeapSessionEffects();
-  named.push_back("size_distribution");
-  datasets::HiddenEffect(asked == "random" ? "none" : asked, seed, 29, named,
+  datasets::HiddenEffect(asked == "random" ? "none" : asked, seed, 29, HeapSessionNamedEffects(),
                          file);  // a known name
   const std::string hidden =
       asked == "size_distribution"

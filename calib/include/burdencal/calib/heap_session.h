@@ -29,8 +29,12 @@
 
 namespace burdencal::calib {
 
-// The effects a virtual heap session can hide (the diagnosis's cause names).
+// The effects a virtual heap session can hide (the diagnosis's cause names) that `random`
+// picks among.
 const std::vector<std::string>& HeapSessionEffects();
+// Every effect a spec may name: HeapSessionEffects() and size_distribution, hidden only when
+// named (it needs heaps of its own).
+const std::vector<std::string>& HeapSessionNamedEffects();
 
 // Spec fields (each optional): seed (1), hidden ("none" | an effect | "random"), strength (1),
 // threads (2, the DEM heaps' threads), repeats (3, photos per size, 1–5; with 2 the heap
