@@ -62,6 +62,13 @@ const calib::Candidate& CandidateOf(const calib::Diagnosis& d, const std::string
   throw;
 }
 
+// The same in diagnosis.json (null when absent).
+json CandidateEntry(const json& diagnosis, const std::string& name) {
+  for (const auto& c : diagnosis["candidates"])
+    if (c["name"] == name) return c;
+  return nullptr;
+}
+
 // The cause's own parameter: value, u.
 std::pair<double, double> Param(const calib::Candidate& c, const std::string& key) {
   return {c.params.at(key).at("value").get<double>(), c.params.at(key).at("u").get<double>()};
@@ -809,9 +816,7 @@ TEST_CASE(
       REQUIRE(r.exit_code == 0);
       const json d = json::parse(test::Slurp(session / "out" / "diagnosis.json"));
       INFO(d.dump(1));
-      json size;
-      for (const auto& c : d["candidates"])
-        if (c["name"] == "size_distribution") size = c;
+      const json size = CandidateEntry(d, "size_distribution");
       REQUIRE(size.is_object());
       if (!spread) {
         CHECK(d["verdict"] == "adequate");
@@ -861,9 +866,7 @@ TEST_CASE("diagnose: heaps of two sizes name a hidden cohesion and measure it",
   REQUIRE(r.exit_code == 0);
   const json d = json::parse(test::Slurp(dir / "out" / "diagnosis.json"));
   INFO(d.dump(1));
-  json coh;
-  for (const auto& c : d["candidates"])
-    if (c["name"] == "cohesion") coh = c;
+  const json coh = CandidateEntry(d, "cohesion");
   REQUIRE(coh.is_object());
   CHECK(d["verdict"] == "discrepancy");
   CHECK(d["cause"] == "cohesion");
@@ -1085,9 +1088,7 @@ TEST_CASE(
   REQUIRE(r.exit_code == 0);
   const json d = json::parse(test::Slurp(session / "out" / "diagnosis.json"));
   INFO(d.dump(1));
-  json wall;
-  for (const auto& c : d["candidates"])
-    if (c["name"] == "wall_friction") wall = c;
+  const json wall = CandidateEntry(d, "wall_friction");
   REQUIRE(wall.is_object());
   CHECK(d["verdict"] == "discrepancy");
   CHECK(d["cause"] == "wall_friction");
@@ -1138,11 +1139,7 @@ TEST_CASE(
   CHECK(d["verdict"] != "adequate");
   CHECK(d["cause"] != "cohesion");
   CHECK(d["cause"] != "wall_friction");
-  json coh, wall;
-  for (const auto& c : d["candidates"]) {
-    if (c["name"] == "cohesion") coh = c;
-    if (c["name"] == "wall_friction") wall = c;
-  }
+  const json coh = CandidateEntry(d, "cohesion"), wall = CandidateEntry(d, "wall_friction");
   REQUIRE(coh["informed"] == true);
   CHECK(coh["explains_data"] == false);
   CHECK(coh["significant"] == false);
