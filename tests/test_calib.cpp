@@ -810,7 +810,8 @@ TEST_CASE("heap porosity in the manifest: read per photo, averaged over a condit
   CHECK(h.repeat_ids.size() == 3);
   CHECK(h.has_porosity);
   CHECK(h.porosity_repeats == 2);
-  CHECK(h.porosity_box == 0);
+  CHECK(h.porosity_boxes == std::vector<int>{0});
+  CHECK(h.PorosityBoxJson() == 0);
   CHECK(h.porosity == Approx(0.42).margin(1e-12));
   CHECK(h.porosity_u == Approx(std::sqrt((0.01 * 0.01 + 0.02 * 0.02) / 2)).margin(1e-12));
   // One repeat held out (the diagnosis's folds): its own beakers, or none.
@@ -840,6 +841,33 @@ TEST_CASE("heap porosity in the manifest: read per photo, averaged over a condit
   std::ofstream(dir / "manifest.json") << plain.dump();
   CHECK(calib::LoadProblem(dir.string(), json::object()).Fingerprint() == p.Fingerprint());
   CHECK_FALSE(calib::LoadProblem(dir.string(), json::object()).heaps[0].has_porosity);
+  // Beakers at several places of the bottom line, given as their mean: the run's value is the
+  // mean of those boxes; without a box, the mean of all five (porosity_mean). Which boxes is a
+  // target, not an input: the same problem and runs.
+  const json run = {{"bpd", {0.40, 0.44, 0.50, 0.70, 0.90}}, {"porosity_mean", 0.588}};
+  CHECK(h.PorosityOfRun(run) == Approx(0.40).margin(1e-12));
+  json two = m;
+  two["experiments"][0]["porosity"] = {{"value", 0.41}, {"u", 0.004}, {"box", {0, 1}}};
+  two["experiments"][2]["porosity"] = {{"value", 0.43}, {"u", 0.004}, {"box", {0, 1}}};
+  std::ofstream(dir / "manifest.json") << two.dump();
+  const calib::CalibrationProblem p2 = calib::LoadProblem(dir.string(), json::object());
+  const calib::HeapExperiment& h2 = p2.heaps[0];
+  CHECK(h2.porosity_boxes == std::vector<int>{0, 1});
+  CHECK(h2.PorosityBoxJson() == json({0, 1}));
+  CHECK(h2.PorosityOfRun(run) == Approx(0.42).margin(1e-12));
+  CHECK(h2.porosity == Approx(0.42).margin(1e-12));
+  CHECK(p2.Fingerprint() == p.Fingerprint());
+  CHECK(calib::RepeatOf(h2, 2).porosity_boxes == h2.porosity_boxes);
+  two["experiments"][0]["porosity"].erase("box");
+  two["experiments"][2]["porosity"].erase("box");
+  std::ofstream(dir / "manifest.json") << two.dump();
+  const calib::HeapExperiment h5 = calib::LoadProblem(dir.string(), json::object()).heaps[0];
+  CHECK(h5.porosity_boxes.empty());
+  CHECK(h5.PorosityBoxJson() == "mean");
+  CHECK(h5.PorosityOfRun(run) == Approx(0.588).margin(1e-12));
+  // A run without the boxes (a failed reading) has no value, never a partial mean.
+  CHECK(std::isnan(h2.PorosityOfRun({{"bpd", {0.40}}})));
+  CHECK(std::isnan(h5.PorosityOfRun({{"bpd", {0.40}}})));
 }
 
 TEST_CASE("a free size width spreads the spheres' diameters by it; a weighed sample keeps its mass",
@@ -967,6 +995,18 @@ TEST_CASE("fit CLI: bad manifests are one-line errors naming the field, exit 2",
          m["experiments"][0]["porosity"] = {{"value", 0.4}, {"u", 0.01}, {"box", 5}};
        },
        "porosity.box must be a whole number 0 to 4"},
+      {[](json& m) {
+         m["experiments"][0]["porosity"] = {{"value", 0.4}, {"u", 0.01}, {"box", {0, 5}}};
+       },
+       "porosity.box must be a whole number 0 to 4 (the bottom box, 0 at the axis) or a list"},
+      {[](json& m) {
+         m["experiments"][0]["porosity"] = {{"value", 0.4}, {"u", 0.01}, {"box", {1, 1}}};
+       },
+       "porosity.box lists box 1 twice"},
+      {[](json& m) {
+         m["experiments"][0]["porosity"] = {{"value", 0.4}, {"u", 0.01}, {"box", json::array()}};
+       },
+       "porosity.box must not be an empty list"},
       {[](json& m) {
          // A repeat of the same condition comparing another box.
          json twin = m["experiments"][0];

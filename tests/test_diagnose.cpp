@@ -1000,6 +1000,10 @@ TEST_CASE(
                     Catch::Contains("it needs beakers"));
   CHECK_THROWS_WITH(calib::SynthHeapSession({{"sizes", {10}}}, (dir / "s").string(), "spec"),
                     Catch::Contains("field 'sizes'"));
+  for (const json& boxes : {json::array(), json({0, 0}), json({5}), json(1)})
+    CHECK_THROWS_WITH(calib::SynthHeapSession({{"beakers", true}, {"beaker_boxes", boxes}},
+                                              (dir / "s").string(), "spec"),
+                      Catch::Contains("spec") && Catch::Contains("field 'beaker_boxes'"));
   CHECK_FALSE(fs::exists(dir / "s" / "manifest.json"));
   const auto e = test::RunCli("bench diagnose --heaps --engine lammps --out " + dir.string());
   CHECK(e.exit_code != 0);
@@ -1020,6 +1024,53 @@ TEST_CASE(
     CHECK(h.err.find(what) != std::string::npos);
     CHECK(h.err.find('\n') == h.err.size() - 1);
     CHECK_FALSE(fs::exists(b));
+  }
+}
+
+TEST_CASE(
+    "synth heap-session: beakers along the bottom line read the photographed heap's boxes, as "
+    "their mean",
+    "[physics]") {
+  // The beakers' truth is the photographed heap's own bottom boxes (Eq. 15, the generator's
+  // DEM particles); the manifest gives their mean read with a drainage error of sd 0.005 per
+  // beaker, so the read lies within 4 sd / sqrt(n) of the boxes' mean (a chance of 6e-5 of a
+  // false failure), with u = 0.005 / sqrt(n). A size distribution's session reads boxes 0 and 1
+  // unless told otherwise; other sessions box 0.
+  const fs::path dir = test::ScratchDir("synth-beakers");
+  for (const auto& [spec, boxes] : std::vector<std::pair<json, std::vector<int>>>{
+           {{{"seed", 3}, {"hidden", "none"}, {"sizes", {300}}, {"repeats", 1}, {"beakers", true}},
+            {0}},
+           {{{"seed", 3}, {"hidden", "size_distribution"}, {"sizes", {300}}, {"repeats", 1}},
+            {0, 1}},
+           {{{"seed", 4},
+             {"hidden", "none"},
+             {"sizes", {300}},
+             {"repeats", 1},
+             {"beakers", true},
+             {"beaker_boxes", {0, 1, 2}}},
+            {0, 1, 2}}}) {
+    INFO(spec.dump());
+    const fs::path out = dir / fmt::format("s{}", boxes.size());
+    const json truth = calib::SynthHeapSession(spec, out.string(), "spec");
+    const json manifest = io::ReadJsonFile(out / "manifest.json");
+    REQUIRE(manifest["experiments"].size() == 1);
+    const json& q = manifest["experiments"][0]["porosity"];
+    const json& t = truth["heaps"][0];
+    REQUIRE(t["porosity_boxes"].size() == boxes.size());
+    CHECK(truth["beaker_boxes"] == boxes);
+    CHECK(q["box"] == (boxes.size() == 1 ? json(boxes[0]) : json(boxes)));
+    const double n = static_cast<double>(boxes.size());
+    CHECK(q["u"].get<double>() == Approx(0.005 / std::sqrt(n)).epsilon(1e-12));
+    double mean = 0;
+    for (const auto& b : t["porosity_boxes"]) mean += b.get<double>() / n;
+    CHECK(t["porosity_box0"] == t["porosity_boxes"][0]);
+    CHECK(std::abs(q["value"].get<double>() - mean) <= 4 * 0.005 / std::sqrt(n));
+    // The boxes are the heap's: a 300-pellet heap is about 5 cm high at the axis, lower than the
+    // 7 cm box, so its boxes hold air and read looser than packed spheres' ~0.4.
+    for (const auto& b : t["porosity_boxes"]) CHECK(b.get<double>() > 0.45);
+    // The manifest reads as a session: the condition compares those boxes.
+    const calib::CalibrationProblem p = calib::LoadProblem(out.string(), json::object());
+    CHECK(p.heaps[0].porosity_boxes == boxes);
   }
 }
 

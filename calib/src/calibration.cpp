@@ -89,16 +89,14 @@ namespace {
 enum class Quantity { kAngle, kPorosity };
 
 // Run r's value of q for heap h, NaN when the run has none: its angle, or the porosity of the
-// box h's beakers stand for (the mean of the five bottom boxes when h.porosity_box is −1).
+// boxes h's beakers stand for (HeapExperiment::PorosityOfRun).
 double RunValue(const RunRecord& r, const HeapExperiment& h, Quantity q) {
   const json& o = r.observables;
-  auto number = [](const json& v) { return v.is_number() ? v.get<double>() : NAN; };
   if (!r.ok()) return NAN;
-  if (q == Quantity::kAngle) return o.contains("angle_deg") ? number(o["angle_deg"]) : NAN;
-  if (h.porosity_box < 0) return o.contains("porosity_mean") ? number(o["porosity_mean"]) : NAN;
-  const auto box = static_cast<size_t>(h.porosity_box);
-  return o.contains("bpd") && o["bpd"].is_array() && o["bpd"].size() > box ? number(o["bpd"][box])
-                                                                           : NAN;
+  if (q == Quantity::kAngle)
+    return o.contains("angle_deg") && o["angle_deg"].is_number() ? o["angle_deg"].get<double>()
+                                                                 : NAN;
+  return h.PorosityOfRun(o);
 }
 
 // Requests DEM runs through the database and keeps the counts and the progress line.
@@ -315,11 +313,10 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
                         {"photos_angle_u_deg", h->repeat_angle_u_deg},
                         {"experiment", h->ExperimentJson()}};
   for (const auto* h : porous)
-    s.targets[h->id]["porosity"] = {
-        {"value", h->porosity},
-        {"u", h->porosity_u},
-        {"box", h->porosity_box < 0 ? json("mean") : json(h->porosity_box)},
-        {"n_heaps", h->porosity_repeats}};
+    s.targets[h->id]["porosity"] = {{"value", h->porosity},
+                                    {"u", h->porosity_u},
+                                    {"box", h->PorosityBoxJson()},
+                                    {"n_heaps", h->porosity_repeats}};
   auto finish = [&](const Eigen::VectorXd& values) {
     s.card = p.CardAt(values);
     s.card["provenance"] = p.provenance;
@@ -404,11 +401,10 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       v["photos_angle_deg"] = h->repeat_angle_deg;
       v["photos_angle_u_deg"] = h->repeat_angle_u_deg;
       if (h->has_porosity)
-        v["porosity_measured"] = {
-            {"value", h->porosity},
-            {"u", h->porosity_u},
-            {"box", h->porosity_box < 0 ? json("mean") : json(h->porosity_box)},
-            {"n_heaps", h->porosity_repeats}};
+        v["porosity_measured"] = {{"value", h->porosity},
+                                  {"u", h->porosity_u},
+                                  {"box", h->PorosityBoxJson()},
+                                  {"n_heaps", h->porosity_repeats}};
       s.validation[h->id] = v;
     }
   };

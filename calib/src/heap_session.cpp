@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <random>
@@ -80,6 +81,24 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
     throw InputError(file,
                      "field 'beakers': a hidden size distribution shows in the heaps' "
                      "porosity; it needs beakers (true)");
+  // The beakers' boxes: two along the line where a 3000-pellet heap holds its bulk (boxes 0
+  // and 1, 0-10 cm from the axis; box 2 reads the flank's height) for a size distribution,
+  // whose porosity shift (about 0.035 at w 0.3) is four fillings' scatter in one box (0.008) and
+  // five in two boxes' mean (0.0065: their fillings correlate at 0.16); one otherwise.
+  std::vector<int> beaker_boxes = spread ? std::vector<int>{0, 1} : std::vector<int>{0};
+  if (spec.contains("beaker_boxes")) {
+    const json& b = spec["beaker_boxes"];
+    if (!b.is_array() || b.empty() || b.size() > 5)
+      throw InputError(file, "field 'beaker_boxes' must be a list of 1 to 5 bottom boxes (0-4)");
+    beaker_boxes.clear();
+    for (const auto& k : b) {
+      if (!k.is_number_integer() || k.get<int>() < 0 || k.get<int>() > 4 ||
+          std::find(beaker_boxes.begin(), beaker_boxes.end(), k.get<int>()) != beaker_boxes.end())
+        throw InputError(file,
+                         "field 'beaker_boxes': each box must be a whole number 0 to 4, once");
+      beaker_boxes.push_back(k.get<int>());
+    }
+  }
   std::vector<int> counts = spread ? std::vector<int>{3000} : std::vector<int>{300, 600};
   if (spec.contains("sizes")) {
     const json& z = spec["sizes"];
@@ -177,14 +196,27 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
                        {"seed", h.seed},
                        {"n_photographed", x.size()}};
     if (beakers) {
-      // Beakers buried along the axis (thesis §4.1.2, Eq. 14 by drainage): the bottom box at
-      // the axis of the photographed heap (Eq. 15), read with a drainage error of sd
-      // kBeakerU, seeded per photo.
-      const double porosity = HeapBulkJson(photographed, kDiameter)["bpd"][0];
+      // Beakers buried along the bottom line (thesis §4.1.2, Eq. 14 by drainage): the bottom
+      // boxes of the photographed heap (Eq. 15), each read with its own drainage error of sd
+      // kBeakerU, seeded per photo (box 0's draw first, as before there were several), and
+      // given as their mean with u kBeakerU / √n.
+      const json bpd = HeapBulkJson(photographed, kDiameter)["bpd"];
       std::mt19937_64 rng(7100 + 100 * seed + k);
-      const double read = porosity + kBeakerU * std::normal_distribution<double>(0, 1)(rng);
-      e["porosity"] = {{"value", read}, {"u", kBeakerU}, {"box", 0}};
-      truth_heap["porosity_box0"] = porosity;
+      double read = 0;
+      json truth_boxes = json::array();
+      for (int b : beaker_boxes) {
+        const double porosity = bpd.at(b).get<double>();
+        read += (porosity + kBeakerU * std::normal_distribution<double>(0, 1)(rng)) /
+                static_cast<double>(beaker_boxes.size());
+        truth_boxes.push_back(porosity);
+      }
+      const double n_beakers = static_cast<double>(beaker_boxes.size());
+      e["porosity"] = {
+          {"value", read},
+          {"u", kBeakerU / std::sqrt(n_beakers)},
+          {"box", beaker_boxes.size() == 1 ? json(beaker_boxes[0]) : json(beaker_boxes)}};
+      truth_heap["porosity_box0"] = bpd.at(0).get<double>();
+      truth_heap["porosity_boxes"] = truth_boxes;
     }
     if (weighed) truth_heap["mass_kg"] = mass_kg;
     experiments.push_back(e);
@@ -211,6 +243,7 @@ json SynthHeapSession(const json& spec, const std::string& out_dir, const std::s
   if (spread) truth["size_width"] = width;
   if (spec.contains("sizes") || spread) truth["sizes"] = counts;
   if (spec.contains("beakers") || beakers) truth["beakers"] = beakers;
+  if (beakers) truth["beaker_boxes"] = beaker_boxes;
   if (spec.contains("weighed") || weighed) truth["weighed"] = weighed;
   if (engine == "liggghts") truth["np"] = np;
   io::WriteJsonAtomic(dir / "truth.json", truth);

@@ -215,17 +215,28 @@ HeapExperiment ParseHeapExperiment(const json& e, const sim::MaterialCard& mater
     const json& q = e["porosity"];
     const std::string pa = at + ".porosity";
     if (!q.is_object())
-      throw InputError(mf, pa + " must be an object {\"value\": P, \"u\": U[, \"box\": K]}");
+      throw InputError(
+          mf, pa + " must be an object {\"value\": P, \"u\": U[, \"box\": K or [K, ...]]}");
     h.porosity = Positive(q, "value", mf, pa);
     if (!(h.porosity < 1))
       throw InputError(mf, fmt::format("{}.value must be in (0, 1) (got {})", pa, h.porosity));
     h.porosity_u = Positive(q, "u", mf, pa);
     if (q.contains("box")) {
+      // One beaker's box, or several beakers along the line read as their mean.
       const json& b = q["box"];
-      if (!b.is_number_integer() || b.get<int>() < 0 || b.get<int>() > 4)
-        throw InputError(mf, pa + ".box must be a whole number 0 to 4 (the bottom box, 0 at the "
-                                  "axis)");
-      h.porosity_box = b.get<int>();
+      const json boxes = b.is_array() ? b : json::array({b});
+      if (boxes.empty())
+        throw InputError(mf, pa + ".box must not be an empty list (leave it out for the mean of "
+                                  "the five boxes)");
+      for (const json& k : boxes) {
+        if (!k.is_number_integer() || k.get<int>() < 0 || k.get<int>() > 4)
+          throw InputError(mf, pa + ".box must be a whole number 0 to 4 (the bottom box, 0 at "
+                                    "the axis) or a list of them");
+        if (std::find(h.porosity_boxes.begin(), h.porosity_boxes.end(), k.get<int>()) !=
+            h.porosity_boxes.end())
+          throw InputError(mf, fmt::format("{}.box lists box {} twice", pa, k.get<int>()));
+        h.porosity_boxes.push_back(k.get<int>());
+      }
     }
     h.has_porosity = true;
     h.porosity_repeats = 1;
@@ -283,6 +294,24 @@ void HeapExperiment::PoolPorosity() {
   porosity_repeats = n;
   porosity = n ? sum / n : 0;
   porosity_u = n ? std::sqrt(u2 / n) : 0;
+}
+
+json HeapExperiment::PorosityBoxJson() const {
+  if (porosity_boxes.empty()) return "mean";
+  if (porosity_boxes.size() == 1) return porosity_boxes[0];
+  return porosity_boxes;
+}
+
+double HeapExperiment::PorosityOfRun(const json& o) const {
+  auto number = [](const json& v) { return v.is_number() ? v.get<double>() : NAN; };
+  if (porosity_boxes.empty()) return o.contains("porosity_mean") ? number(o["porosity_mean"]) : NAN;
+  if (!o.contains("bpd") || !o["bpd"].is_array()) return NAN;
+  double sum = 0;
+  for (int k : porosity_boxes) {
+    const auto box = static_cast<size_t>(k);
+    sum += o["bpd"].size() > box ? number(o["bpd"][box]) : NAN;
+  }
+  return sum / static_cast<double>(porosity_boxes.size());
 }
 
 imaging::HeapSummary MeasureHeapPhoto(HeapExperiment* h) {
@@ -409,11 +438,11 @@ CalibrationProblem LoadProblem(const std::string& dir, const json& measured) {
           std::isfinite(hb) ? mix(same->profile.h_mm[b], hb) : same->profile.h_mm[b];
     }
     if (h.has_porosity) {
-      if (same->has_porosity && same->porosity_box != h.porosity_box)
+      if (same->has_porosity && same->porosity_boxes != h.porosity_boxes)
         throw InputError(mf, fmt::format("{}.porosity.box differs from that of its repeat '{}' "
-                                         "(one condition compares one box)",
+                                         "(one condition compares one set of boxes)",
                                          at, same->id));
-      same->porosity_box = h.porosity_box;
+      same->porosity_boxes = h.porosity_boxes;
     }
     same->repeat_ids.push_back(h.id);
     same->repeat_angle_deg.push_back(h.angle_deg);

@@ -16,7 +16,8 @@
 //   size_distribution  pellets spread in size about 14 mm (SizeDistributionOfWidth, width
 //                  0.25 × strength), in weighed samples: its own defaults are `sizes` [3000],
 //                  `beakers` and `weighed` true (a 300-pellet heap is lower than the bottom
-//                  box, whose porosity then reads the heap's height, not its packing);
+//                  box, whose porosity then reads the heap's height, not its packing) and
+//                  `beaker_boxes` [0, 1];
 //   none           the card's own physics (a control).
 // `random` lets the seed pick cohesion, wall_friction or none, uniformly (a size distribution
 // only when named). The fillings' seeds are 100 × seed + k (k the photo), so a seed repeats bit
@@ -42,12 +43,13 @@ const std::vector<std::string>& HeapSessionNamedEffects();
 // step and step count of our heap run again by LIGGGHTS from our deck, whose heap is the one
 // photographed; LIGGGHTS failing is an EngineError), np (2, LIGGGHTS's MPI ranks; 1 runs it
 // serially), sizes ([300, 600]: the particle counts, `repeats` photos each), beakers (false:
-// each photo's experiment gives its heap's bottom porosity at the axis, box 0, read with a
-// drainage error of sd 0.005), weighed (false: each experiment gives `mass_kg`, the mass of its
-// count of 14 mm pellets, instead of `n_particles`). Writes OUT/manifest.json,
-// OUT/heap-K/heap.png and OUT/truth.json (the spec completed, the hidden effect and the hidden pair
-// values, each heap's count and filling seed); returns that truth. A bad field is an InputError
-// naming `spec_file` and the field.
+// each photo's experiment gives its heap's bottom porosity, the mean of beakers at the boxes
+// `beaker_boxes` along the bottom line, each read with a drainage error of sd 0.005),
+// beaker_boxes ([0], the box at the axis; [0, 1] for a size distribution), weighed (false: each
+// experiment gives `mass_kg`, the mass of its count of 14 mm pellets, instead of `n_particles`).
+// Writes OUT/manifest.json, OUT/heap-K/heap.png and OUT/truth.json (the spec completed, the hidden
+// effect and the hidden pair values, each heap's count and filling seed); returns that truth. A bad
+// field is an InputError naming `spec_file` and the field.
 nlohmann::json SynthHeapSession(const nlohmann::json& spec, const std::string& out_dir,
                                 const std::string& spec_file = "truth");
 

@@ -94,13 +94,20 @@ struct HeapExperiment {
   // The heap's bottom porosity as the lab measured it (manifest `porosity`: {value, u, box};
   // thesis §4.1.2: beakers buried along a bottom line, Eq. 14 by drainage), a second target
   // beside the angle. It is compared with the simulated heap's five bottom boxes (Eq. 15): their
-  // mean `porosity_mean` (Fig. 30's average porosity) when `porosity_box` is −1, else box k
-  // (0 at the axis). Over repeats: the mean of those that give it, u their root mean square
-  // (PoolPorosity derives the four pooled fields from the repeats', so they cannot disagree).
+  // mean `porosity_mean` (Fig. 30's average porosity) when `porosity_boxes` is empty, else the
+  // mean of the boxes listed (0 at the axis; manifest `box`: K or [K, ...], beakers at several
+  // places of the line read as their mean). Over repeats: the mean of those that give it, u
+  // their root mean square (PoolPorosity derives the four pooled fields from the repeats', so
+  // they cannot disagree).
   bool has_porosity = false;
   double porosity = 0, porosity_u = 0;
-  int porosity_box = -1;
+  std::vector<int> porosity_boxes;
   int porosity_repeats = 0;
+  // The boxes as the JSON outputs name them: "mean", K, or [K, ...].
+  nlohmann::json PorosityBoxJson() const;
+  // What a heap run's observables (`bpd`, `porosity_mean`) say of the boxes the beakers stand
+  // for: the mean of those boxes, or `porosity_mean`; NaN where the run lacks one.
+  double PorosityOfRun(const nlohmann::json& observables) const;
   // Each photo's beakers (aligned with repeat_ids; NaN where a photo gave none): a diagnosis
   // that holds out one repeat needs the others' own values.
   std::vector<double> repeat_porosity, repeat_porosity_u;
