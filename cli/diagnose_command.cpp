@@ -39,6 +39,11 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
       ->capture_default_str();
   cmd->add_option("--seeds", a.seeds, "heap fit: seeds of the DEM verification")
       ->capture_default_str();
+  AddHeapCandidateOptions(cmd, a);
+  return cmd;
+}
+
+void AddHeapCandidateOptions(CLI::App* cmd, DiagnoseArgs& a) {
   cmd->add_option("--heap-candidates", a.heap_candidates,
                   "heap-side candidates fitted with DEM heaps (comma-separated; none: no "
                   "DEM runs beyond the fit)")
@@ -54,7 +59,6 @@ CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a) {
                   "size_distribution candidate: the width's upper bound (relative sd of the "
                   "diameter by mass, at most 0.5)")
       ->capture_default_str();
-  return cmd;
 }
 
 namespace {
@@ -85,6 +89,10 @@ calib::HeapCandidateOptions CandidateOptions(const std::string& out,
   return o;
 }
 }  // namespace
+
+void CheckHeapCandidateOptions(const DiagnoseArgs& a) {
+  CandidateOptions(a.out, a.heap_candidates, a.shape_kinds, a.size_width_max);
+}
 
 json HeapCandidatesStage(const FitStageResult& fit, const std::string& out, int budget, int threads,
                          int seeds, bool progress, const std::vector<std::string>& causes,
@@ -167,8 +175,7 @@ struct HeapStage {
 HeapStage HeapFit(const DiagnoseArgs& a) {
   if (a.budget < 1) throw InputError(a.session, "--budget must be >= 1");
   // Bad options are refused here, not recorded as a heap fit that could not run.
-  CandidateOptions((fs::path(a.out) / "fit").string(), a.heap_candidates, a.shape_kinds,
-                   a.size_width_max);
+  CheckHeapCandidateOptions(a);
   const json manifest = io::ReadJsonFile(fs::path(a.session) / "manifest.json");
   bool heaps = false;
   if (manifest.contains("experiments") && manifest["experiments"].is_array())

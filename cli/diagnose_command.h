@@ -29,6 +29,10 @@ struct DiagnoseArgs {
   double size_width_max = calib::HeapCandidateOptions().size_width_hi;
 };
 CLI::App* AddDiagnoseCommand(CLI::App& app, DiagnoseArgs& a);
+// --heap-candidates, --shape-kinds and --size-width-max into `a` (diagnose's, and run's).
+void AddHeapCandidateOptions(CLI::App* cmd, DiagnoseArgs& a);
+// Those three options' combination: an InputError naming the option, before any DEM run.
+void CheckHeapCandidateOptions(const DiagnoseArgs& a);
 void RunDiagnose(const DiagnoseArgs& a);
 
 // What the diagnosis's heap steps need of the fit stage (null stage: no heap calibration ran).
@@ -52,9 +56,9 @@ nlohmann::json RunDiagnoseStage(const std::string& session, const std::string& o
 // runs in databases beside the fit's. The array for DiagnoseOptions::heap_candidates.
 nlohmann::json HeapCandidatesStage(
     const FitStageResult& fit, const std::string& out, int budget, int threads, int seeds,
-    bool progress, const std::vector<std::string>& causes = {"cohesion", "shape"},
-    const std::vector<std::string>& shape_kinds = {"cone", "cylinder"},
-    double size_width_max = calib::HeapCandidateOptions().size_width_hi);
+    bool progress, const std::vector<std::string>& causes = DiagnoseArgs().heap_candidates,
+    const std::vector<std::string>& shape_kinds = DiagnoseArgs().shape_kinds,
+    double size_width_max = DiagnoseArgs().size_width_max);
 
 // `burdencal bench diagnose`: virtual sessions with a hidden effect picked by each seed
 // (`hidden: random`), each diagnosed; writes OUT/benchmark.json (per seed, the confusion

@@ -289,6 +289,9 @@ int main(int argc, char** argv) {
   run->add_option("--validate-seeds", run_validate_seeds,
                   "validate stage: fillings per heap in LIGGGHTS and our DEM (0: no validation)");
   run->add_option("--np", run_np, "validate stage: LIGGGHTS ranks (mpirun -np N)");
+  // The diagnosis stage's heap candidates, as `diagnose` takes them.
+  burdencal::cli::DiagnoseArgs run_candidates;
+  burdencal::cli::AddHeapCandidateOptions(run, run_candidates);
 
   burdencal::cli::SimArgs sim_args;
   auto* simcmd = burdencal::cli::AddSimCommand(app, sim_args);
@@ -454,6 +457,7 @@ int main(int argc, char** argv) {
     } else if (*simcmd) {
       burdencal::cli::RunSim(sim_args);
     } else if (*run) {
+      burdencal::cli::CheckHeapCandidateOptions(run_candidates);
       json results = im::RunSession(run_session);
       std::filesystem::create_directories(run_out);
       // The fit stage, when the manifest describes the materials a DEM heap needs: heaps of a
@@ -501,7 +505,9 @@ int main(int argc, char** argv) {
       // too thin for it is recorded (with what it would need), not an error of the run.
       try {
         const json candidates = fit ? burdencal::cli::HeapCandidatesStage(
-                                          *fit, run_out, run_budget, run_threads, run_seeds, true)
+                                          *fit, run_out, run_budget, run_threads, run_seeds, true,
+                                          run_candidates.heap_candidates,
+                                          run_candidates.shape_kinds, run_candidates.size_width_max)
                                     : json();
         results["diagnosis"] = burdencal::cli::RunDiagnoseStage(
             run_session, run_out, run_threads, fit ? fit->fit : json(), candidates,

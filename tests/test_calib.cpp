@@ -1249,6 +1249,15 @@ TEST_CASE(
     }
   }
   CHECK(std::filesystem::exists(out / "diagnosis" / "diagnosis.json"));
+  // The heap candidates are diagnose's defaults: each considered for the validating pellet heap
+  // (which agrees with the DEM, so none is fitted).
+  {
+    std::set<std::string> names;
+    for (const auto& c : json::parse(test::Slurp(out / "heap_candidates.json")))
+      names.insert(c["name"].get<std::string>());
+    CHECK(names.count("cohesion") == 1);
+    CHECK(names.count("wall_friction") == 1);
+  }
   // The extension on the heaps: mu_k acts in the pellet heap (our DEM, 3 new heaps beside the
   // fit's database), and sliding friction below sticking lowers it (by about 2.7 deg; the one
   // photo, made with mu_k = mu_s, cannot reject either card at its sigma of ~1.6 deg).

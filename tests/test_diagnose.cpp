@@ -189,7 +189,8 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
 
   // Bad heap-candidate options: one line naming the option and the value, before any clip is
   // measured or DEM heap run; exit 1 for a value the option does not take (command-line
-  // syntax), 2 for a bad combination (bad input).
+  // syntax), 2 for a bad combination (bad input). `run` takes the same three options for its
+  // diagnosis stage and refuses them the same way, before it measures anything.
   for (const auto& [args, what, code] : std::vector<std::tuple<std::string, std::string, int>>{
            {"--heap-candidates bogus",
             "--heap-candidates: bogus not in {cohesion,shape,size_distribution,wall_friction,none}",
@@ -208,6 +209,15 @@ TEST_CASE("diagnose CLI: verdict files, thin and bad sessions", "[cli]") {
     CHECK(r.err.rfind("burdencal: ", 0) == 0);
     CHECK(r.err.find('\n') == r.err.size() - 1);
     CHECK_FALSE(fs::exists(dir / "o1b" / "diagnosis.json"));
+    if (args.find("--budget") != std::string::npos) continue;  // the fit's option, not these
+    r = test::RunCli(
+        fmt::format("run {} --out {} {}", thin.string(), (dir / "o1r").string(), args));
+    INFO("run " << args << ": " << r.err);
+    CHECK(r.exit_code == code);
+    CHECK(r.err.find(what) != std::string::npos);
+    CHECK(r.err.rfind("burdencal: ", 0) == 0);
+    CHECK(r.err.find('\n') == r.err.size() - 1);
+    CHECK_FALSE(fs::exists(dir / "o1r" / "results.json"));
   }
 
   // A bad manifest names the field.
