@@ -351,7 +351,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
     }
     rows.push_back({{"seed", seed},
                     {"hidden", hidden},
-                    {"verdict", d.verdict},
+                    {"verdict", error.empty() ? json(d.verdict) : json(nullptr)},
                     {"cause", d.cause.empty() ? json(nullptr) : json(d.cause)},
                     {"confounded_with", d.confounded_with},
                     {"correct", ok}});

@@ -916,7 +916,7 @@ TEST_CASE("diagnose: heaps of two sizes name a hidden cohesion and measure it",
 
 TEST_CASE(
     "bench diagnose --heaps: a virtual heap session with nothing hidden is adequate and fits "
-    "no heap candidate",
+    "no heap candidate; a session whose heap fit cannot run is an error row",
     "[physics][calib]") {
   // The heap benchmark's session of seed 4, which its seed leaves without an effect: four photos
   // (two per size, a third fewer than the benchmark's default, for time) of our DEM's heaps of
@@ -968,6 +968,31 @@ TEST_CASE(
   CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs.h5"));
   CHECK_FALSE(fs::exists(dir / "shared" / "runs-cohesion-pellet.h5"));
   CHECK(r.out.find("correct 1/1") != std::string::npos);
+
+  // A session of another design (one photo per size) finds in the shared database the runs of
+  // another problem: its heap fit cannot run, so the session is counted under errors with the
+  // reason, never as a verdict, and the database is left as it was.
+  const auto db_size = fs::file_size(db);
+  const auto e =
+      test::RunCli("bench diagnose --heaps --out " + (dir / "other").string() +
+                   " --first-seed 4 --seeds 1 --threads 2 --repeats 1 --db " + db.string());
+  INFO(e.out << e.err);
+  REQUIRE(e.exit_code == 0);
+  const json be = io::ReadJsonFile(dir / "other" / "benchmark.json");
+  CHECK(be["errors"] == 1);
+  CHECK(be["correct"] == 0);
+  CHECK(be["controls"] == 0);
+  CHECK(be["false_discoveries"] == 0);
+  CHECK(be["confusion"]["none"]["error"] == 1);
+  REQUIRE(be["sessions"].size() == 1);
+  CHECK(be["sessions"][0]["correct"] == false);
+  CHECK(be["sessions"][0]["verdict"].is_null());
+  CHECK(be["sessions"][0]["error"].get<std::string>().find("another calibration problem") !=
+        std::string::npos);
+  CHECK(e.out.find("correct 0/1") != std::string::npos);
+  CHECK(e.out.find("1 sessions not tested") != std::string::npos);
+  CHECK(fs::file_size(db) == db_size);
+  CHECK_FALSE(fs::exists(dir / "other" / "sessions" / "seed-4" / "out" / "diagnosis.json"));
 }
 
 TEST_CASE(
