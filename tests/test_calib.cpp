@@ -305,7 +305,7 @@ json CandidateNamed(const json& diagnosis, const std::string& name) {
 std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect, int photos, int n,
                                           int box, ConeFit fit = ConeFit::kAspect,
                                           bool beaker_error = false,
-                                          const std::string& kind = "cone") {
+                                          const std::string& kind = "cone", int seed = 0) {
   const auto dir = test::ScratchDir(name);
   json card = test::PelletSteelCard(0.42, 0.3, 0.4);
   card["materials"]["pellet"]["shape"] =
@@ -318,7 +318,7 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
     o.surface = 1;
     o.sim.rayleigh_fraction = sim::HeapRayleighFraction(hidden, 0);
     sim::HeapOptions h = test::HeapRun(n);
-    h.seed = 500 + k;
+    h.seed = 500 + 10 * seed + k;  // seed 0: the fillings every earlier measurement used
     const sim::HeapResult& hr = test::SimulateHeapOnce(card, hidden, o, h);
     REQUIRE(hr.at_rest);
     const std::string media = test::PhotographHeap(hr, dir, k);
@@ -333,7 +333,7 @@ std::filesystem::path MakeConeHeapSession(const std::string& name, double aspect
       // With `beaker_error` the beakers read the box with a drainage error of sd u (seeded per
       // photo), as a lab's do; else exactly.
       const double porosity = calib::HeapBulkJson(hr, 0.014)["bpd"][box];
-      std::mt19937_64 rng(7100 + k);
+      std::mt19937_64 rng(7100 + 10 * seed + k);
       const double read =
           porosity + (beaker_error ? kBeakerU * std::normal_distribution<double>(0, 1)(rng) : 0.0);
       UNSCOPED_INFO("hidden heap " << k << ": box " << box << " porosity " << porosity
@@ -681,45 +681,53 @@ TEST_CASE(
   // 0.454 +- 0.132 (its interval 0.451-0.652; bound 0.364), mu_r 0.28 +- 0.34; the beakers
   // 0.8425 against spheres 0.756 (z 9.2) and cones 0.848 (z -0.9). (Before the fit's noise came
   // from six repeats and the GPs' own noise: aspect 0.557 +- 0.084, too sure; issue #11.)
-  const auto dir =
-      MakeConeHeapSession("diag-cone-shape", 0.6, 2, 500, 0, ConeFit::kSphereProxy, true);
-  const json d = DiagnoseSession(dir, "--threads 2 --budget 30 --shape-kinds cone");
-  const json shape = CandidateNamed(d, "shape");
-  INFO(shape.dump(1) << "\n" << d["verification"].dump(1));
-  REQUIRE(shape.is_object());
-  REQUIRE(shape["informed"] == true);
-  const double a = shape["params"]["aspect"]["value"], u = shape["params"]["aspect"]["u"];
-  UNSCOPED_INFO("shape: held-out chi2 "
-                << shape["base_heldout_error"] << " -> " << shape["heldout_error"] << ", gain "
-                << shape["gain"] << " (" << shape["gain_sigma"] << " sigma), aspect " << a << " +- "
-                << u);
-  CHECK(d["verdict"] == "discrepancy");
-  CHECK(d["cause"] == "shape");
-  CHECK(shape["significant"] == true);
-  CHECK(std::abs(a - 0.6) + 1.645 * u <= 0.4);
-  CHECK(u <= 0.15);
-  const json card = json::parse(test::Slurp(dir / "diag" / "card.json"));
-  CHECK(card["materials"]["pellet"]["shape"]["kind"] == "cone");
-  CHECK(card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
-        Approx(a * 0.014).epsilon(1e-9));
-  CHECK(card["provenance"]["materials.pellet.shape.height_m"]["source"] == "diagnosed");
-  const json& v = d["verification"];
-  REQUIRE(v.contains("runs"));
-  CHECK(v["chi2_extended"].get<double>() < v["chi2_base"].get<double>());
-  bool beakers = false;
-  for (const auto& run : v["runs"])
-    if (run["quantity"] == "heap_porosity") {
-      beakers = true;
-      const double zb = (run["measured"].get<double>() - run["dem_base"].get<double>()) /
-                        run["sigma_base"].get<double>();
-      const double zx = (run["measured"].get<double>() - run["dem_extended"].get<double>()) /
-                        run["sigma_extended"].get<double>();
-      UNSCOPED_INFO("beakers " << run["measured"] << ": spheres " << run["dem_base"] << " (z " << zb
-                               << "), cones " << run["dem_extended"] << " (z " << zx << ")");
-      CHECK(std::abs(zb) > 3);
-      CHECK(std::abs(zx) <= 3);
-    }
-  CHECK(beakers);
+  // Seed 1 is a second session of the same design (other fillings and beaker errors); each
+  // seed is a section (`-c "seed 1"` runs one).
+  auto diagnose_cones = [](int seed) {
+    const auto dir = MakeConeHeapSession(fmt::format("diag-cone-shape-{}", seed), 0.6, 2, 500, 0,
+                                         ConeFit::kSphereProxy, true, "cone", seed);
+    const json d = DiagnoseSession(dir, "--threads 2 --budget 30 --shape-kinds cone");
+    const json shape = CandidateNamed(d, "shape");
+    INFO(shape.dump(1) << "\n" << d["verification"].dump(1));
+    REQUIRE(shape.is_object());
+    REQUIRE(shape["informed"] == true);
+    const double a = shape["params"]["aspect"]["value"], u = shape["params"]["aspect"]["u"];
+    UNSCOPED_INFO("shape: held-out chi2 " << shape["base_heldout_error"] << " -> "
+                                          << shape["heldout_error"] << ", gain " << shape["gain"]
+                                          << " (" << shape["gain_sigma"] << " sigma), aspect " << a
+                                          << " +- " << u);
+    CHECK(d["verdict"] == "discrepancy");
+    CHECK(d["cause"] == "shape");
+    CHECK(shape["significant"] == true);
+    CHECK(std::abs(a - 0.6) + 1.645 * u <= 0.4);
+    CHECK(u <= 0.15);
+    const json card = json::parse(test::Slurp(dir / "diag" / "card.json"));
+    CHECK(card["materials"]["pellet"]["shape"]["kind"] == "cone");
+    CHECK(card["materials"]["pellet"]["shape"]["height_m"].get<double>() ==
+          Approx(a * 0.014).epsilon(1e-9));
+    CHECK(card["provenance"]["materials.pellet.shape.height_m"]["source"] == "diagnosed");
+    const json& v = d["verification"];
+    REQUIRE(v.contains("runs"));
+    CHECK(v["chi2_extended"].get<double>() < v["chi2_base"].get<double>());
+    bool beakers = false;
+    for (const auto& run : v["runs"])
+      if (run["quantity"] == "heap_porosity") {
+        beakers = true;
+        const double zb = (run["measured"].get<double>() - run["dem_base"].get<double>()) /
+                          run["sigma_base"].get<double>();
+        const double zx = (run["measured"].get<double>() - run["dem_extended"].get<double>()) /
+                          run["sigma_extended"].get<double>();
+        UNSCOPED_INFO("beakers " << run["measured"] << ": spheres " << run["dem_base"] << " (z "
+                                 << zb << "), cones " << run["dem_extended"] << " (z " << zx
+                                 << ")");
+        CHECK(std::abs(zb) > 3);
+        CHECK(std::abs(zx) <= 3);
+      }
+    CHECK(beakers);
+  };
+  for (const int seed : {0, 1}) {
+    DYNAMIC_SECTION("seed " << seed) { diagnose_cones(seed); }
+  }
 }
 
 TEST_CASE(
