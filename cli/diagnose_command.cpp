@@ -264,6 +264,10 @@ CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a) {
                   "with --heaps: one run database for every session's heap fit (the candidates' "
                   "beside it), so sessions of one design share their DEM runs (default: each "
                   "session's own)");
+  cmd->add_option("--verify-seeds", a.verify_seeds,
+                  "with --heaps: DEM fillings per condition that verify and validate each "
+                  "session's heaps (diagnose's --seeds; 2-20)")
+      ->capture_default_str();
   return cmd;
 }
 
@@ -280,6 +284,11 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
   if (a.heaps)
     CandidateOptions((out / "candidates").string(), a.heap_candidates, DiagnoseArgs().shape_kinds,
                      DiagnoseArgs().size_width_max);
+  if (a.verify_seeds < 2 || a.verify_seeds > 20)
+    throw InputError("--verify-seeds",
+                     fmt::format("{} is not in [2, 20]: the heap test needs two fillings of a "
+                                 "condition at least",
+                                 a.verify_seeds));
   const std::string cache = a.cache.empty() ? (out / "cache").string() : a.cache;
   fs::create_directories(out / "truth");
   if (!a.heaps) fs::create_directories(cache);
@@ -317,6 +326,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
       da.threads = a.threads;
       da.quiet = true;
       da.budget = a.budget;
+      da.seeds = a.verify_seeds;
       da.heap_candidates = a.heap_candidates;
       // A DEM run depends on the card, the experiment and the seed, not on the photos: sessions
       // of one design ask for many of the same runs (the base card's validation, the designs).
@@ -372,6 +382,7 @@ void RunBenchDiagnose(const BenchDiagnoseArgs& a) {
                        {"strength", a.strength},
                        {"hidden", a.hidden},
                        {"db", a.db.empty() ? json(nullptr) : json(a.db)},
+                       {"verify_seeds", a.heaps ? json(a.verify_seeds) : json(nullptr)},
                        {"sessions", rows},
                        {"confusion", confusion},
                        {"correct", correct},

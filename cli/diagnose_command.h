@@ -79,6 +79,10 @@ struct BenchDiagnoseArgs {
   std::vector<std::string> heap_candidates = DiagnoseArgs().heap_candidates;
   // --heaps: one run database for every session (empty: each session's own, SESSION/out/fit).
   std::string db;
+  // --heaps: DEM fillings per condition in each diagnosis's verification and validation heaps
+  // (diagnose's --seeds): the heap test's σ comes from them (docs/cli.md: three can read half
+  // the fillings' spread).
+  int verify_seeds = DiagnoseArgs().seeds;
 };
 CLI::App* AddBenchDiagnoseCommand(CLI::App& app, BenchDiagnoseArgs& a);
 void RunBenchDiagnose(const BenchDiagnoseArgs& a);

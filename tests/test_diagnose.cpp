@@ -926,9 +926,9 @@ TEST_CASE(
   // Its runs go to the one database asked for (--db), where sessions of one design share them.
   const fs::path dir = test::ScratchDir("bench-heaps");
   const fs::path db = dir / "shared" / "runs.h5";
-  const auto r =
-      test::RunCli("bench diagnose --heaps --out " + dir.string() +
-                   " --first-seed 4 --seeds 1 --threads 2 --repeats 2 --db " + db.string());
+  const auto r = test::RunCli(
+      "bench diagnose --heaps --out " + dir.string() +
+      " --first-seed 4 --seeds 1 --threads 2 --repeats 2 --verify-seeds 4 --db " + db.string());
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   const json b = io::ReadJsonFile(dir / "benchmark.json");
@@ -964,6 +964,11 @@ TEST_CASE(
   }
   CHECK(tried == 3);
   CHECK(b["db"] == db.string());
+  // Four fillings per condition validate the card (the heap test's sigma comes from them).
+  CHECK(b["verify_seeds"] == 4);
+  for (const auto& [id, v] :
+       io::ReadJsonFile(session / "out" / "fit" / "fit.json")["validation"].items())
+    CHECK(v["n_seeds"] == 4);
   CHECK(calib::RunDatabase::Open(db.string()).runs().size() >= 4);
   CHECK_FALSE(fs::exists(session / "out" / "fit" / "runs.h5"));
   CHECK_FALSE(fs::exists(dir / "shared" / "runs-cohesion-pellet.h5"));
@@ -1051,7 +1056,8 @@ TEST_CASE(
             "size_distribution"},
            {"--hidden cohesion", "(heap effects need --heaps)"},
            {"--heaps --heap-candidates none,shape",
-            "--heap-candidates: 'none' cannot be combined with a candidate"}}) {
+            "--heap-candidates: 'none' cannot be combined with a candidate"},
+           {"--heaps --verify-seeds 1", "--verify-seeds: 1 is not in [2, 20]"}}) {
     const fs::path b = dir / "b";
     const auto h = test::RunCli("bench diagnose " + args + " --out " + b.string());
     INFO(args << ": " << h.err);
