@@ -788,20 +788,19 @@ TEST_CASE(
     "one size is adequate",
     "[physics][slow]") {
   // Virtual heap sessions (`synth heap-session`, seeds 1 and 2): three weighed samples of
-  // 17.2 kg (3000 pellets of 14 mm) each, photographed, with beakers at the axis (box 0, read
-  // with a drainage error of sd 0.005), the card complete (mu_r 0.2 known). Hidden: the pellets
+  // 17.2 kg (3000 pellets of 14 mm) each, photographed, with beakers at boxes 0 and 1 of the
+  // bottom line (each read with a drainage error of sd 0.005, given as their mean), the card
+  // complete (mu_r 0.2 known). Hidden: the pellets
   // spread in size, width 0.25 (7.9, 14 and 20.1 mm, 4913 pellets), which packs the bottom
   // closer than one size does. Its size_distribution candidate (the only one fitted: the
   // shape's clump heaps of this mass take hours) must be significant, explain the heaps and
   // exclude one size; the card must spread the sizes and the DEM at it must cut the heaps'
-  // chi2 by 3. Three beakers do not measure the width itself (seed 1: 0.215, Delta chi2 = 1
-  // interval [0.163, 0.300]; seed 2: 0.296, [0.254, 0.300]): a sieve analysis does, and the
-  // diagnosis names it as the separating experiment. The control is one size (nothing hidden):
-  // adequate, the candidate not tried.
-  // Measured 2026-12-24: seed 2 passes (Delta BIC -23.1, gain 55 % at 3.3 sigma, chi2 30.3 ->
-  // 5.9); seed 1 is not_identifiable (gain 57 % at 4.4 sigma but Delta BIC -9.1 of the -10 the
-  // rule asks), so this test fails at seed 1 until the session resolves the width better
-  // (more repeats or beakers).
+  // chi2 by 3. The beakers do not measure the width itself (the box mean falls by about 0.035
+  // from one size to w 0.3, against a filling's scatter of 0.0065): a sieve analysis does.
+  // The control is one size (nothing hidden): adequate, the candidate not tried.
+  // Measured 2026-12-24 with one beaker (box 0): seed 2 passed, seed 1 was not_identifiable
+  // (Delta BIC -9.1 of the -10 the rule asks). With two (boxes 0, 1): seed 1 is named, Delta
+  // BIC -32.6, gain 91 % at 6.0 sigma, w 0.271 +- 0.073, chi2 44.6 -> 10.6.
   for (const int seed : {1, 2})
     for (const bool spread : {true, false}) {
       if (!spread && seed != 1) continue;
@@ -810,7 +809,8 @@ TEST_CASE(
       std::ofstream(dir / "spec.json")
           << (spread ? fmt::format(R"({{"seed": {}, "hidden": "size_distribution"}})", seed)
                      : std::string(R"({"seed": 1, "hidden": "none", "sizes": [3000],
-                                       "beakers": true, "weighed": true})"));
+                                       "beakers": true, "beaker_boxes": [0, 1],
+                                       "weighed": true})"));
       const auto s = test::RunCli("synth heap-session --truth " + (dir / "spec.json").string() +
                                   " --out " + (dir / "s").string());
       INFO("seed " << seed << ": " << s.out << s.err);
