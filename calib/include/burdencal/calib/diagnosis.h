@@ -129,7 +129,7 @@ struct HeapPhotoCheck {
 // beakers are the mean of `n_heaps` heaps, each with its measurement u and the filling's seed
 // spread, so σ² = (u² + dem_sd²) / n_heaps + dem_se².
 struct HeapPorosityCheck {
-  std::string condition, material, box;  // box: "mean" or the box index
+  std::string condition, material, box;  // box: "mean", the box index or the boxes ("[0,1]")
   bool fitted = false;
   double value = 0, u = 0;  // the beakers' mean and their u (root mean square over heaps)
   int n_heaps = 1;
