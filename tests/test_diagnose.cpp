@@ -800,7 +800,9 @@ TEST_CASE(
   // The control is one size (nothing hidden): adequate, the candidate not tried.
   // Measured 2026-12-24 with one beaker (box 0): seed 2 passed, seed 1 was not_identifiable
   // (Delta BIC -9.1 of the -10 the rule asks). With two (boxes 0, 1): seed 1 is named, Delta
-  // BIC -32.6, gain 91 % at 6.0 sigma, w 0.271 +- 0.073, chi2 44.6 -> 10.6.
+  // BIC -32.6, gain 91 % at 6.0 sigma, w 0.271 +- 0.073, chi2 44.6 -> 10.6; seed 2 is
+  // not_identifiable (gain 60 % at 2.5 sigma, w 0.127 +- 0.106); the control adequate. So this
+  // test fails at seed 2 until the design resolves the width (docs/cli.md).
   for (const int seed : {1, 2})
     for (const bool spread : {true, false}) {
       if (!spread && seed != 1) continue;
