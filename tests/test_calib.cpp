@@ -682,7 +682,10 @@ TEST_CASE(
   // 0.8425 against spheres 0.756 (z 9.2) and cones 0.848 (z -0.9). (Before the fit's noise came
   // from six repeats and the GPs' own noise: aspect 0.557 +- 0.084, too sure; issue #11.)
   // Seed 1 is a second session of the same design (other fillings and beaker errors); each
-  // seed is a section (`-c "seed 1"` runs one).
+  // seed is a section (`-c "seed 1"` runs one). Measured (2026-12-24, 765 s, 76 new DEM runs):
+  // held-out chi2 42.0 -> 2.9 (gain 93 %, 3.9 sigma), delta BIC -134.9; aspect 0.701 +- 0.042
+  // (bound 0.17; its interval 0.685-0.768 misses the truth: u too small there); the beakers
+  // 0.821 against spheres 0.755 (z 11.5) and cones 0.830 (z -2.3); DEM rerun chi2 141 -> 5.4.
   auto diagnose_cones = [](int seed) {
     const auto dir = MakeConeHeapSession(fmt::format("diag-cone-shape-{}", seed), 0.6, 2, 500, 0,
                                          ConeFit::kSphereProxy, true, "cone", seed);
