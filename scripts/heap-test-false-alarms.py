@@ -8,9 +8,11 @@ that view's own part (variance W). Nothing is hidden, so every rejection is a fa
 noise is computed as calib::CheckHeaps does: heap_var pools the views' variance with the photos'
 about their mean, sigma^2 = heap_var + se^2 (se: the DEM mean's, from its fillings' means), and
 the group's chi2 on 6 dof is compared with its 1e-3 and 1e-2 points. The views' variance weighs
-by n_views - 1 dof (as calib::CheckHeaps does) or by n_fillings - 1 (tried). Pure Python, fixed seed.
+by n_views - 1 dof (as calib::CheckHeaps does) or by n_fillings - 1 (tried). A photo's own
+regression u is taken equal to the views' (its extra term 0): the operator's share is inside W.
+Pure Python, fixed seed.
 
-usage: heap-test-false-alarms.py [TRIALS]   (default 100000; about 1 min per 10^5 per row)
+usage: heap-test-false-alarms.py [TRIALS]   (default 100000; about 1.5 min per row at 10^5)
 """
 import math
 import random
