@@ -436,7 +436,7 @@ TEST_CASE(
     "shape fit identity: a free kind chooses the cone over spheres and recovers its hidden "
     "aspect from the heaps' angle and bottom porosity",
     "[physics]") {
-  // Two photos and beaker porosities (the axis box) of 500-cone heaps at aspect 0.6, the
+  // Two photos and beaker porosities (the axis box) of 300-cone heaps at aspect 0.6, the
   // beakers read with a lab's error (sd 0.005), fitted by `burdencal fit` with the kind free
   // among sphere and cone and the aspect free in [0.45, 1] (mu_r known). Each kind is fitted
   // apart: the spheres have nothing free and are validated, the cone's fit is the aspect
@@ -444,11 +444,13 @@ TEST_CASE(
   // porosity does: the fit must take the aspect from the porosity. The claims: the cone chosen
   // by a BIC lead of 2 or more, the spheres rejected by their heap test; the aspect
   // |fit − 0.6| + 1.645 u <= 0.15, the verification's porosity within its tolerance, at most
-  // 30 DEM runs for the cone. Fitted on the angle alone the same photos gave 0.64 ± 0.43
-  // (docs/cli.md, "A shape from the porosity"). (Before the fit measured the porosity's seed
-  // noise on six repeats and took the GPs' own noise when larger, these beakers ended
-  // budget_spent at 0.469 ± 0.010: issue #11.)
-  const int n = 500;
+  // 30 DEM runs for the cone. Fitted on the angle alone, the 500-cone photos this test used
+  // before gave 0.64 ± 0.43 (docs/cli.md, "A shape from the porosity"). (Before the fit measured
+  // the porosity's seed noise on six repeats and took the GPs' own noise when larger, their
+  // beakers ended budget_spent at 0.469 ± 0.010: issue #11.) Measured at 300 cones: 0.633 ± 0.030
+  // in 18 cone runs (0.082 of the 0.15), spheres chi2 508 on 3, 199 s; at 500, before CI's time
+  // asked for less: 0.553 ± 0.035 in 17 runs (0.104), 360 s.
+  const int n = 300;
   const auto dir = MakeConeHeapSession("fit-cone-kind", 0.6, 2, n, 0, ConeFit::kKind, true);
   const calib::CalibrationProblem p = calib::LoadProblem(dir.string(), json::object());
   REQUIRE(p.heaps.size() == 1);
@@ -565,7 +567,7 @@ TEST_CASE(
   // mismatch); the spheres, validated, chi2 16.3 (beakers z +3.3, angles −1.5 and −1.8 σ),
   // delta BIC 15.0. The claims, with room: the cylinder chosen, not tied; the cone rejected;
   // the spheres 2 or more above in BIC. The aspect is not claimed: one axis box fixes a
-  // cylinder's aspect far less than a cone's (u 0.30 against the cone identity's 0.035).
+  // cylinder's aspect far less than a cone's (u 0.30 against the cone identity's 0.03).
   const auto dir =
       MakeConeHeapSession("fit-cyl-kind", 0.6, 2, 500, 0, ConeFit::kKindAll, true, "cylinder");
   const auto r = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
@@ -591,7 +593,8 @@ TEST_CASE(
     "the sphere proxy of a cone heap: the fit meets the angle, misses the beakers and says "
     "mismatch",
     "[physics]") {
-  // The photos and beakers of the aspect identity above, fitted as the thesis's proxy does:
+  // Two 500-cone heaps at aspect 0.6 with beakers (the aspect identity's session above at 500
+  // cones, the size it had before CI's time asked for 300), fitted as the thesis's proxy does:
   // spheres of the cone's diameter, mu_r free. A rolling friction can raise or lower a sphere
   // heap's angle but not its packing, so once the DEM has verified the best point the fit must
   // stop with `mismatch` (exit 5) rather than spend its budget, and its verification must show
