@@ -12,10 +12,11 @@ target_link_libraries(burdencal_sim PUBLIC burdencal_io Eigen3::Eigen PRIVATE Op
 #                      baseline) and machines with and without FMA give the same bits.
 target_compile_options(burdencal_sim PRIVATE -fno-math-errno -fno-trapping-math
                        -fvect-cost-model=dynamic -ffp-contract=off)
-# The DEM's own optimisation level when it must differ from the build type's: CI's sanitized build
-# compiles everything at -O0 (its compile is the longest stage) but the DEM at -O1, whose loops
-# run ten times slower at -O0 (the CLI's cone-heap test: 338 s against 27 s at -O1).
-set(BURDENCAL_SIM_OPT "" CACHE STRING "extra optimisation flag for burdencal_sim (e.g. -O1), empty for the build type's")
+# The DEM's own optimisation level when it must differ from the build type's: CI's sanitized
+# build compiles everything at -O0 (its compile is CI's second-longest stage) but the DEM at -O1,
+# whose loops run ten times slower at -O0 (the CLI's cone-heap test: 338 s against 27 s at -O1).
+set(BURDENCAL_SIM_OPT "" CACHE STRING
+    "extra optimisation flag for burdencal_sim (e.g. -O1), empty for the build type's")
 if(BURDENCAL_SIM_OPT)
   target_compile_options(burdencal_sim PRIVATE ${BURDENCAL_SIM_OPT})
 endif()

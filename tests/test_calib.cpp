@@ -567,7 +567,7 @@ TEST_CASE(
   // mismatch); the spheres, validated, chi2 16.3 (beakers z +3.3, angles −1.5 and −1.8 σ),
   // delta BIC 15.0. The claims, with room: the cylinder chosen, not tied; the cone rejected;
   // the spheres 2 or more above in BIC. The aspect is not claimed: one axis box fixes a
-  // cylinder's aspect far less than a cone's (u 0.30 against the cone identity's 0.03).
+  // cylinder's aspect far less than a cone's (u 0.30 against 0.035 for 500-cone heaps).
   const auto dir =
       MakeConeHeapSession("fit-cyl-kind", 0.6, 2, 500, 0, ConeFit::kKindAll, true, "cylinder");
   const auto r = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
