@@ -327,17 +327,25 @@ TEST_CASE("diagnose: heap photos against the DEM at the card, chi2 per group", "
   CHECK(s.chi2 == Approx(z1 * z1 + z2 * z2 + z3 * z3).epsilon(1e-12));
   CHECK_FALSE(s.fails);
   {
-    // Twelve DEM views (11 dof) weigh more than the photos' 2: (11 * 1.44 + 2 * 1.75) / 13.
+    // Twelve DEM views of three fillings weigh as the three fillings (2 dof), not as twelve
+    // views (11): the views of a filling share its heap. Heap sd^2 stays (2 * 1.44 + 2 * 1.75) /
+    // 4; weighed by views it would read (11 * 1.44 + 2 * 1.75) / 13 = 1.487.
     json more = fit;
     more["verified"]["heap/s-1"]["n_views"] = 12;
     const auto g = calib::CheckHeaps(more, 1e-3, "fit.json");
     const auto& f = g[0].group == "fitted" ? g[0] : g[1];
-    CHECK(f.photos[0].heap_sd_deg == Approx(std::sqrt((11 * 1.44 + 2 * 1.75) / 13)).epsilon(1e-12));
+    CHECK(f.photos[0].heap_sd_deg == Approx(std::sqrt(1.595)).epsilon(1e-12));
+    // Eight fillings (7 dof) weigh more than the photos' 2: (7 * 1.44 + 2 * 1.75) / 9.
+    more["verified"]["heap/s-1"]["n_seeds"] = 8;
+    more["verified"]["heap/s-1"]["n_views"] = 32;
+    const auto g8 = calib::CheckHeaps(more, 1e-3, "fit.json");
+    const auto& f8 = g8[0].group == "fitted" ? g8[0] : g8[1];
+    CHECK(f8.photos[0].heap_sd_deg == Approx(std::sqrt((7 * 1.44 + 2 * 1.75) / 9)).epsilon(1e-12));
     // Photos that spread less than their own u: their part is floored at 0, not negative.
     more["targets"]["heap/s-1"]["photos_angle_deg"] = {30.5, 30.6, 30.4};
     const auto g3 = calib::CheckHeaps(more, 1e-3, "fit.json");
     const auto& f3 = g3[0].group == "fitted" ? g3[0] : g3[1];
-    CHECK(f3.photos[0].heap_sd_deg == Approx(std::sqrt(11 * 1.44 / 13)).epsilon(1e-12));
+    CHECK(f3.photos[0].heap_sd_deg == Approx(std::sqrt(7 * 1.44 / 9)).epsilon(1e-12));
   }
   // The pellet heap: 9 deg above its DEM with sigma^2 = 1 + (1.44 - 0.25) + 0.16.
   REQUIRE(p.photos.size() == 1);
@@ -641,6 +649,10 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
   CHECK(c.criterion == Approx(1 + std::log(4.0) - 86).epsilon(1e-12));
   CHECK(c.excludes_off);
   CHECK(c.explains_data == true);  // at the fit on both sizes chi2 1 on 4, p 0.91
+  CHECK(c.explains_chi2 == Approx(1).epsilon(1e-12));
+  CHECK(c.explains_dof == 4);
+  CHECK(c.explains_p == Approx(std::exp(-0.5) * 1.5).epsilon(1e-9));
+  CHECK(c.ToJson()["explains"]["dof"] == 4);
   CHECK(c.significant);
   // The variance's other terms: photo p-0 noisier at the card (sigma 3, so its own noise 9 is
   // the larger of the two models') and the 600-pellet DEM mean uncertain under the extension
@@ -671,6 +683,27 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
   CHECK(c.explains_data == false);
   CHECK_FALSE(c.significant);
   CHECK_FALSE(c.suggestive);
+  // The explains check is stricter than the discrepancy: held-out folds as in the first entry,
+  // but the fit on both sizes leaves every photo at z 2 (chi2 16 on 4, p = e^-8 (1 + 8) = 0.0030,
+  // not a discrepancy at 1e-3). At the default explains_p 1e-2 it does not explain the heaps; at
+  // explains_p = adequacy_p it would, and be named.
+  const json near_miss = entry({0.5, -0.5, 0.5, -0.5}, 2.0);
+  c = calib::JudgeHeapCandidate(near_miss, o);
+  CHECK(o.explains_p == 1e-2);
+  CHECK(c.explains_p == Approx(9 * std::exp(-8.0)).epsilon(1e-9));
+  CHECK(c.explains_data == false);
+  CHECK_FALSE(c.significant);
+  calib::DiagnoseOptions lax = o;
+  lax.explains_p = lax.adequacy_p;
+  c = calib::JudgeHeapCandidate(near_miss, lax);
+  CHECK(c.explains_data == true);
+  CHECK(c.significant);
+  // explains_p below adequacy_p would call explained what the heap test calls a discrepancy.
+  std::string why;
+  lax.explains_p = 0.5 * lax.adequacy_p;
+  CHECK_FALSE(lax.IsValid(&why));
+  CHECK(why == "explains_p must be in [adequacy_p, 0.5)");
+  CHECK(o.IsValid(&why));
 }
 
 TEST_CASE("diagnose: the extended card is the fitted card with the diagnosed values in place",
@@ -1215,11 +1248,13 @@ TEST_CASE(
     "[physics][calib]") {
   // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
   // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
-  // size does not predict the other, so the diagnosis must not name it (measured with --budget
-  // 16: held-out chi2 142 -> 37 on 4 photos, 74 %, its distances down at 3.5 sigma, but the DEM
-  // at the cohesion fitted on both sizes still fails the heaps, chi2 18.9 on 4, p 8e-4: it does
-  // not explain them, so it is neither significant nor suggestive. The chi2 reductions weighted by
-  // their noise, before the distances, read 0.04 sigma; unweighted, before f4ef495, 1.6 sigma).
+  // size does not predict the other, so the diagnosis must not name it. Measured with --budget
+  // 16, the views weighed by fillings: held-out chi2 140 -> 45 on 4 photos, 68 %, its distances
+  // down at 4.1 sigma, but the DEM at the cohesion fitted on both sizes (1.2e5 +- 0.5e5 J/m3)
+  // leaves the heaps at chi2 14.4 on 4, p 0.006: short of a discrepancy (1e-3) but not inside
+  // the explains check's 1e-2, so it is neither significant nor suggestive. Weighed by views it
+  // read 18.9, p 8e-4. The chi2 reductions weighted by their noise, before the distances, read
+  // 0.04 sigma; unweighted, before f4ef495, 1.6 sigma.
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   const std::vector<int> sizes = {300, 300, 600, 600};
   const auto dir =
@@ -1236,9 +1271,10 @@ TEST_CASE(
   const json coh = CandidateEntry(d, "cohesion"), wall = CandidateEntry(d, "wall_friction");
   REQUIRE(coh["informed"] == true);
   CHECK(coh["explains_data"] == false);
+  CHECK(coh["explains"]["p"].get<double>() < 1e-2);
   CHECK(coh["significant"] == false);
-  // A rougher table lifts the heaps too (measured: gain 93 % at 3.6 sigma, held-out chi2 9.8 on
-  // 4; but its fit on both sizes, mu_s 0.71 +- 0.35, gave no DEM heaps to test, so it does not
+  // A rougher table lifts the heaps too (measured: gain 92 % at 4.1 sigma, held-out chi2 11.4
+  // on 4; but its fit on both sizes, mu_s 0.71 +- 0.35, gave no DEM heaps to test, so it does not
   // explain them either): the verdict is discrepancy, cause unexplained.
   REQUIRE(wall["informed"] == true);
   CHECK(wall["significant"] == false);

@@ -42,6 +42,8 @@ bool DiagnoseOptions::IsValid(std::string* error) const {
   if (!(min_sigma > 0)) return fail("min_sigma must be > 0");
   if (!(min_bic >= 0)) return fail("min_bic must be >= 0");
   if (!(adequacy_p > 0 && adequacy_p < 0.5)) return fail("adequacy_p must be in (0, 0.5)");
+  if (!(explains_p >= adequacy_p && explains_p < 0.5))
+    return fail("explains_p must be in [adequacy_p, 0.5)");
   return true;
 }
 
@@ -163,7 +165,7 @@ void JudgeHeldOut(const std::vector<double>& base, const std::vector<double>& ex
   const double se = std::sqrt(var / (std::max(1.0, n - 1) * sw));
   c->gain_sigma = se > 0 ? mean / se : (mean > 0 ? 1e9 : 0);
   c->base_fails = sb > terms + opt.min_sigma * std::sqrt(2 * terms);
-  // A candidate whose caller set explains_data (the heap candidates, ExplainsData) must also
+  // A candidate whose caller set explains_data (the heap candidates, SetExplainsData) must also
   // explain what it is tried on; the clip candidates have no such test.
   const bool explains = c->explains_data.value_or(true);
   c->significant = c->base_fails && explains && c->gain >= opt.min_gain &&
@@ -242,17 +244,19 @@ double Chi2Of(const json& fold, int* terms) {
   return x;
 }
 
-// Whether the DEM at the extension fitted on every fold passes the test that made the heaps a
-// discrepancy (χ² of the photos and beakers at p ≥ adequacy_p). Else a candidate that only
-// narrows a far-off size's misfit would be named: on a wrong card's μr at two sizes, the
+// Whether the DEM at the extension fitted on every fold passes the heap test that made the heaps
+// a discrepancy (χ² of the photos and beakers), at the stricter p ≥ explains_p. Else a candidate
+// that only narrows a far-off size's misfit would be named: on a wrong card's μr at two sizes, the
 // cohesion fitted on both leaves the 300-pellet photos off (χ² 142 → 18.9 on 4, p 8e-4) while
 // its held-out distances fall at 3.5 σ (the cohesion fitted on the 600-pellet heaps lifts the
 // 300-pellet ones by 0.5°, each photo's distance known to 0.05°). The held-out folds are not
 // the test here: each predicts from a value fitted on one size, whose own uncertainty their σ
 // leaves out, so a right extension can miss them by 2–3 σ (a wall friction: held-out χ² 45.9
 // on 6, while the DEM at the μs fitted on both sizes reads 3.7).
-bool ExplainsData(double chi2, int n, const DiagnoseOptions& opt) {
-  return n > 0 && Chi2UpperTail(chi2, n) >= opt.adequacy_p;
+void SetExplainsData(double chi2, int n, const DiagnoseOptions& opt, Candidate* c) {
+  c->explains_chi2 = chi2, c->explains_dof = n;
+  c->explains_p = n > 0 ? Chi2UpperTail(chi2, n) : 0.0;
+  c->explains_data = n > 0 && c->explains_p >= opt.explains_p;
 }
 
 Candidate PackingCandidateOf(const json& e, const DiagnoseOptions& opt) {
@@ -296,7 +300,7 @@ Candidate PackingCandidateOf(const json& e, const DiagnoseOptions& opt) {
     const std::string s = fit.value("status", "");
     return s == "converged" || s == "ambiguous" || s == "validated";
   };
-  c.explains_data = ExplainsData(chi2_all, n_all, opt);
+  SetExplainsData(chi2_all, n_all, opt, &c);
   c.params = {{"status", all.value("status", "")},
               {"base_status", base_all.value("status", "")},
               {"diameter_m", e.value("diameter_m", 0.0)},
@@ -362,7 +366,7 @@ Candidate HeapCandidateOf(const json& e, const DiagnoseOptions& opt) {
   for (double x : base) chi2_base += x;
   for (const auto& ph : all.at("photos")) chi2_all += std::pow(ph.at("z").get<double>(), 2);
   c.criterion = (chi2_all + std::log(n)) - chi2_base;  // one parameter more than the card's none
-  c.explains_data = ExplainsData(chi2_all, static_cast<int>(all.at("photos").size()), opt);
+  SetExplainsData(chi2_all, static_cast<int>(all.at("photos").size()), opt, &c);
   const double value = all["value"], u = all["u"];
   // The off value is the card's (no cohesion: 0; a table friction: the card's). Where it is a
   // bound the test is one-sided, as the value cannot pass it.
@@ -757,7 +761,12 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
                                ? dem["view_angle_sd_deg"].get<double>()
                                : number(dem, "angle_deg_sd", where);
     const double view_u = dem.value("view_angle_u_deg", 0.0);
-    const int nu_views = std::max(1, dem.value("n_views", dem["n_seeds"].get<int>()) - 1);
+    // The views' spread is weighed by the fillings, not the views: the four views of one filling
+    // share its heap (their between-filling part is one draw), so twelve views of three fillings
+    // know that part no better than three heaps do. Weighed by the views, three fillings outweigh
+    // two photos 11 to 1 and the test alarms at 0.9-15 % for a nominal 0.1 % (the model under
+    // "Why the controls fail the heap test", docs/cli.md); by fillings at 0.9-6.7 %.
+    const int nu_views = std::max(1, dem["n_seeds"].get<int>() - 1);
     double photos_mean = 0, photos_ss = 0, extra_mean = 0;
     for (size_t k = 0; k < ids.size(); ++k) photos_mean += a[k].get<double>() / ids.size();
     for (size_t k = 0; k < ids.size(); ++k) {
@@ -852,7 +861,10 @@ json Candidate::ToJson() const {
     j["n_data"] = n_data;
     j["excludes_off"] = excludes_off;
     j["base_fails"] = base_fails;
-    if (explains_data) j["explains_data"] = *explains_data;
+    if (explains_data) {
+      j["explains_data"] = *explains_data;
+      j["explains"] = {{"chi2", explains_chi2}, {"dof", explains_dof}, {"p", explains_p}};
+    }
   } else {
     j["heldout_error"] = nullptr;
     j["gain"] = nullptr;
@@ -1638,10 +1650,10 @@ Diagnosis Diagnose(const std::string& dir, const DiagnoseOptions& opt) {
       "significant: held-out chi2 down by >= {:.0f} %, that reduction >= {:g} standard errors of "
       "its per-datum spread (heap candidates: the fall of each datum's held-out distance "
       "sqrt(chi2), weighted by its inverse noise-model variance, and the DEM at the extension "
-      "fitted on every fold passes the heap test, p >= adequacy_p), BIC down by >= {:g}, and the "
+      "fitted on every fold passes the heap test at p >= {:g}), BIC down by >= {:g}, and the "
       "extension's 95 % interval excludes its "
       "off value; folds are whole conditions (a drop height, a roll slope, a tilt repeat)",
-      100 * opt.min_gain, opt.min_sigma, opt.min_bic);
+      100 * opt.min_gain, opt.min_sigma, opt.explains_p, opt.min_bic);
   return d;
 }
 

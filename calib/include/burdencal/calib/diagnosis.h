@@ -45,6 +45,12 @@ struct DiagnoseOptions {
   double min_sigma = 3;      // ... in standard errors of the per-datum reduction
   double min_bic = 10;       // ... and the BIC reduction on all data
   double adequacy_p = 1e-3;  // base χ² of a quantity below this p-value is a discrepancy
+  // A heap candidate explains the heaps when the DEM at its value fitted on every fold passes the
+  // heap test at this p-value (SetExplainsData in the .cpp). Stricter than adequacy_p: a
+  // discrepancy is claimed at 1e-3, while an extension must leave the heaps well inside their
+  // noise, not merely short of a discrepancy (a wrong card's cohesion read p 8e-4 to 6e-3; the
+  // hidden causes the tests name read 0.17 and 0.35). Must lie in [adequacy_p, 0.5).
+  double explains_p = 1e-2;
   std::function<void(const std::string&)> progress;  // one line per measured clip
   // The heap calibration of the session (fit.json: targets, verified, validation); null: the
   // heaps are not tested; {"error": why}: the fit could not run (recorded in the evidence).
@@ -81,9 +87,11 @@ struct Candidate {
   int n_data = 0;
   bool significant = false, suggestive = false, excludes_off = false;
   bool base_fails = false;  // the base's held-out χ² exceeds n + min_sigma √(2n)
-  // Heap candidates: the DEM at the extension fitted on every fold passes the heap test
-  // (p ≥ adequacy_p), required to be significant or suggestive (ExplainsData in the .cpp).
+  // Heap candidates: the DEM at the extension fitted on every fold passes the heap test at
+  // p ≥ explains_p, required to be significant or suggestive (SetExplainsData in the .cpp).
   std::optional<bool> explains_data;
+  double explains_chi2 = 0, explains_p = 0;  // that heap test: χ², its p-value on explains_dof
+  int explains_dof = 0;
   nlohmann::json ToJson() const;
 };
 
