@@ -693,6 +693,12 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
   CHECK(c.explains_p == Approx(9 * std::exp(-8.0)).epsilon(1e-9));
   CHECK(c.explains_data == false);
   CHECK_FALSE(c.significant);
+  // The report says why it is not named, with the test's figures.
+  calib::Diagnosis d;
+  d.verdict = "discrepancy", d.cause = "unexplained";
+  d.candidates = {c};
+  INFO(d.BriefReport());
+  CHECK(d.BriefReport().find("does not explain them (χ² 16.0 on 4, p 0.003)") != std::string::npos);
   calib::DiagnoseOptions lax = o;
   lax.explains_p = lax.adequacy_p;
   c = calib::JudgeHeapCandidate(near_miss, lax);

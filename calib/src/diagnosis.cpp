@@ -906,10 +906,16 @@ std::string Diagnosis::BriefReport() const {
     // has a gain of minus thousands of per cent; its factor reads better.
     const std::string gain = k.gain >= -9.99 ? fmt::format("{:+6.1f} %", 100 * k.gain)
                                              : fmt::format("held-out error × {:.3g}", 1 - k.gain);
-    const std::string tail = k.significant ? "  significant"
-                             : k.base_fails && k.explains_data == false
-                                 ? "  the DEM at its fit still fails the heaps"
-                                 : "";
+    // Why a heap candidate that gains is not named: the explains check (SetExplainsData).
+    const std::string tail =
+        k.significant ? "  significant"
+        : k.base_fails && k.explains_data == false
+            ? (k.explains_dof > 0
+                   ? fmt::format("  the DEM at its fit on all heaps does not explain them (χ² "
+                                 "{:.1f} on {}, p {:.2g})",
+                                 k.explains_chi2, k.explains_dof, k.explains_p)
+                   : std::string("  its fit on all heaps gave no DEM heaps to test"))
+            : "";
     s += fmt::format("  {:32s} gain {} ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, gain, k.gain_sigma,
                      k.criterion, tail);
     // What a significant extension measured: its parameters with their u.
