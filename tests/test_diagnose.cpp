@@ -315,9 +315,12 @@ TEST_CASE("diagnose: heap photos against the DEM at the card, chi2 per group", "
   // sigma^2 = heap_sd^2 + max(0, u^2 - view_u^2) + se^2. The single heap's spread pools the
   // DEM's views (1.44 on 3 - 1 dof: no n_views, so the seeds') with the photos about their mean
   // 30.667 (ss 4.667 on 2 dof = 2.333, less their mean extra u^2 (0 + 1.75 + 0) / 3 = 0.583):
-  // heap_sd^2 = (2 * 1.44 + 2 * 1.75) / 4 = 1.595; sigma^2 = 1.595 + {0, 1.75, 0} + 0.09.
-  const double z1 = 0.5 / std::sqrt(1.685), z2 = 1.5 / std::sqrt(3.435),
-               z3 = -1.5 / std::sqrt(1.685);
+  // heap_sd^2 = (2 * 1.44 + 2 * 1.75) / 4 = 1.595. The DEM's se 0.3 is below its floor
+  // sqrt(1.595 / 3 fillings), so se^2 = 1.595 / 3; sigma^2 = 1.595 + {0, 1.75, 0} + 1.595 / 3.
+  const double se2 = 1.595 / 3;
+  const double z1 = 0.5 / std::sqrt(1.595 + se2), z2 = 1.5 / std::sqrt(3.345 + se2),
+               z3 = -1.5 / std::sqrt(1.595 + se2);
+  CHECK(s.photos[0].dem_se_deg == Approx(std::sqrt(se2)).epsilon(1e-12));
   CHECK(s.photos[0].heap_sd_deg == Approx(std::sqrt(1.595)).epsilon(1e-12));
   CHECK(s.photos[0].photos_sd_deg == Approx(std::sqrt(7.0 / 3)).epsilon(1e-12));
   CHECK(s.photos[0].view_sd_deg == 1.2);
@@ -347,15 +350,17 @@ TEST_CASE("diagnose: heap photos against the DEM at the card, chi2 per group", "
     const auto& f3 = g3[0].group == "fitted" ? g3[0] : g3[1];
     CHECK(f3.photos[0].heap_sd_deg == Approx(std::sqrt(7 * 1.44 / 9)).epsilon(1e-12));
   }
-  // The pellet heap: 9 deg above its DEM with sigma^2 = 1 + (1.44 - 0.25) + 0.16.
+  // The pellet heap: 9 deg above its DEM with sigma^2 = 1 + (1.44 - 0.25) + 1 / 3 (its se 0.4
+  // floored at sqrt(1 / 3 fillings); one photo has no spread of its own).
+  const double pellet_var = 1 + 1.19 + 1.0 / 3;
   REQUIRE(p.photos.size() == 1);
   CHECK(p.group == "validation:pellet");
   CHECK(p.dof == 1);
-  CHECK(p.photos[0].z == Approx(9.0 / std::sqrt(2.35)).epsilon(1e-12));
+  CHECK(p.photos[0].z == Approx(9.0 / std::sqrt(pellet_var)).epsilon(1e-12));
   CHECK(p.p < 1e-6);
   CHECK(p.fails);
   // 1.5 sigma is no discrepancy; a DEM of one seed has no spread and is left out, named.
-  fit["validation"]["heap/p-1"]["photos_angle_deg"] = {24.0 + 1.5 * std::sqrt(2.35)};
+  fit["validation"]["heap/p-1"]["photos_angle_deg"] = {24.0 + 1.5 * std::sqrt(pellet_var)};
   fit["verified"]["heap/s-1"]["n_seeds"] = 1;
   skipped.clear();
   const auto g2 = calib::CheckHeaps(fit, 1e-3, "fit.json", &skipped);
@@ -369,6 +374,49 @@ TEST_CASE("diagnose: heap photos against the DEM at the card, chi2 per group", "
   fit["validation"]["heap/p-1"]["photos_angle_u_deg"] = json::array();
   CHECK_THROWS_WITH(calib::CheckHeaps(fit, 1e-3, "fit.json"),
                     Catch::Contains("fit.json") && Catch::Contains("photos_angle_u_deg"));
+}
+
+TEST_CASE(
+    "diagnose: the heap variance is pooled over a material's conditions, the DEM's se "
+    "floored by it",
+    "[unit]") {
+  // Two validating pellet conditions: one whose three fillings and three photos agree closely
+  // (views 0.3, photos 10.0, 10.1, 9.9 with u at the views'), one that spreads (views 1.5,
+  // photos 14, 16, 15). Per condition the first would read sigma^2 = (2 * 0.09 + 2 * 0.01) / 4
+  // = 0.05; pooled, both read (2 * 0.09 + 2 * 0.01 + 2 * 2.25 + 2 * 1) / 8 = 0.835.
+  json fit = {{"params", json::object()},
+              {"targets", json::object()},
+              {"verified", json::object()},
+              {"validation", json::object()}};
+  json small = DemHeap(9.0, 0.01, 0.3, 0.5, 3);
+  small.update(
+      Photos("pellet", {"heap/p-0", "heap/p-1", "heap/p-2"}, {10.0, 10.1, 9.9}, {0.5, 0.5, 0.5}));
+  json large = DemHeap(15.0, 2.0, 1.5, 0.5, 3);
+  large.update(
+      Photos("pellet", {"heap/p-3", "heap/p-4", "heap/p-5"}, {14.0, 16.0, 15.0}, {0.5, 0.5, 0.5}));
+  fit["validation"]["heap/p-0"] = small;
+  fit["validation"]["heap/p-3"] = large;
+  // A sinter heap in the same file is another material: pooled apart (its views alone, 2 dof).
+  json sinter = DemHeap(30.0, 0.1, 2.0, 0.5, 3);
+  sinter.update(Photos("sinter", {"heap/s-0"}, {31.0}, {0.5}));
+  fit["validation"]["heap/s-0"] = sinter;
+  const auto groups = calib::CheckHeaps(fit, 1e-3, "fit.json");
+  REQUIRE(groups.size() == 2);
+  const auto& p = groups[0].group == "validation:pellet" ? groups[0] : groups[1];
+  const auto& s = groups[0].group == "validation:pellet" ? groups[1] : groups[0];
+  REQUIRE(p.photos.size() == 6);
+  const double pooled = (2 * 0.09 + 2 * 0.01 + 2 * 2.25 + 2 * 1.0) / 8;
+  for (const auto& c : p.photos) CHECK(c.heap_sd_deg == Approx(std::sqrt(pooled)).epsilon(1e-12));
+  // The first condition's se 0.01 is floored at sqrt(pooled / 3); the second's 2.0 stands.
+  CHECK(p.photos[0].dem_se_deg == Approx(std::sqrt(pooled / 3)).epsilon(1e-12));
+  CHECK(p.photos[3].dem_se_deg == 2.0);
+  // The first photo, 1 deg above its DEM: z = 1 / sqrt(pooled + pooled / 3) = 0.948, where per
+  // condition with the claimed se it would read 1 / sqrt(0.05 + 1e-4) = 4.47.
+  CHECK(p.photos[0].z == Approx(1.0 / std::sqrt(pooled * 4 / 3)).epsilon(1e-12));
+  CHECK(p.photos[3].z == Approx(-1.0 / std::sqrt(pooled + 4.0)).epsilon(1e-12));
+  REQUIRE(s.photos.size() == 1);
+  CHECK(s.photos[0].heap_sd_deg == Approx(2.0).epsilon(1e-12));
+  CHECK(s.photos[0].z == Approx(1.0 / std::sqrt(4.0 + 4.0 / 3)).epsilon(1e-12));
 }
 
 TEST_CASE("diagnose: a heap's beaker porosity joins its group's chi2", "[unit]") {
@@ -1255,12 +1303,12 @@ TEST_CASE(
   // The card's mu_r 0.2 is wrong: the photos are heaps at mu_r 0.45 (no cohesion), which stand
   // 4-5 deg above the card's DEM at 300 pellets and 0.4-1.9 deg at 600. A cohesion fitted on one
   // size does not predict the other, so the diagnosis must not name it. Measured with --budget
-  // 16, the views weighed by fillings: held-out chi2 140 -> 45 on 4 photos, 68 %, its distances
-  // down at 4.1 sigma, but the DEM at the cohesion fitted on both sizes (1.2e5 +- 0.5e5 J/m3)
-  // leaves the heaps at chi2 14.4 on 4, p 0.006: short of a discrepancy (1e-3) but not inside
-  // the explains check's 1e-2, so it is neither significant nor suggestive. Weighed by views it
-  // read 18.9, p 8e-4. The chi2 reductions weighted by their noise, before the distances, read
-  // 0.04 sigma; unweighted, before f4ef495, 1.6 sigma.
+  // 16, the heap variance pooled over both sizes and the DEM's se floored by it (2026-12-25):
+  // base chi2 32.0 on 4; the cohesion fitted on one size raises the held-out chi2 (32.0 -> 37.1,
+  // gain -16 %), so the gain rule refuses it, though the DEM at the cohesion fitted on both sizes
+  // (1.2e5 +- 0.5e5 J/m3) leaves the heaps at chi2 9.7 on 4, p 0.047. With the variance per
+  // size it gained 68 % at 4.1 sigma (held-out chi2 140 -> 45) and was refused by the explains
+  // check alone (chi2 14.4 on 4, p 0.006); weighed by views it read 18.9, p 8e-4.
   const json known = {{"pellet-pellet", {{"rolling_friction", 0.2}}}};
   const std::vector<int> sizes = {300, 300, 600, 600};
   const auto dir =
@@ -1276,12 +1324,13 @@ TEST_CASE(
   CHECK(d["cause"] != "wall_friction");
   const json coh = CandidateEntry(d, "cohesion"), wall = CandidateEntry(d, "wall_friction");
   REQUIRE(coh["informed"] == true);
-  CHECK(coh["explains_data"] == false);
-  CHECK(coh["explains"]["p"].get<double>() < 1e-2);
+  // Refused by a rule of its own: the gain (>= 30 %) or the explains check (p >= 1e-2).
+  CHECK((coh["gain"].get<double>() < 0.3 || coh["explains_data"] == false));
   CHECK(coh["significant"] == false);
-  // A rougher table lifts the heaps too (measured: gain 92 % at 4.1 sigma, held-out chi2 11.4
+  CHECK(coh["suggestive"] == false);
+  // A rougher table lifts the heaps too (measured: gain 69 % at 4.2 sigma, held-out chi2 10.1
   // on 4; but its fit on both sizes, mu_s 0.71 +- 0.35, gave no DEM heaps to test, so it does not
-  // explain them either): the verdict is discrepancy, cause unexplained.
+  // explain them): the verdict is discrepancy, cause unexplained.
   REQUIRE(wall["informed"] == true);
   CHECK(wall["significant"] == false);
 }

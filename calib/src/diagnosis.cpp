@@ -735,6 +735,11 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     return j[key].get<double>();
   };
   std::map<std::string, HeapGroupCheck> groups;
+  struct HeapVariancePool {
+    double ss = 0;  // Σ dof × variance
+    int dof = 0;
+  };
+  std::map<std::string, HeapVariancePool> pools;  // by group and material
   auto add = [&](const std::string& id, const json& dem, const json& photos, bool fitted) {
     const std::string where = fmt::format("{}.{}", fitted ? "verified" : "validation", id);
     if (dem.value("n_seeds", 0) < 2) {
@@ -775,9 +780,15 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     }
     const int nu_photos = static_cast<int>(ids.size()) - 1;
     const double photos_var = nu_photos > 0 ? photos_ss / nu_photos : 0.0;
-    const double heap_var =
-        (nu_views * view_sd * view_sd + nu_photos * std::max(0.0, photos_var - extra_mean)) /
-        (nu_views + nu_photos);
+    // The single heap's variance is pooled over the material's conditions in this group (each
+    // by its degrees of freedom), not estimated per condition: three fillings and three photos
+    // give one condition 4 dof, and 46 controls of one card read a 300-pellet photo's σ at
+    // 0.38-1.98° (median 0.90°) where the photos scattered by 1.24° across sessions, failing
+    // the test on 5 of 46 at its nominal 1e-3 (docs/cli.md, "Controls at the current rules").
+    // The photos of both sizes scattered alike there (1.24° and 1.23°).
+    HeapVariancePool& pool = pools[g.group + "|" + material];
+    pool.ss += nu_views * view_sd * view_sd + nu_photos * std::max(0.0, photos_var - extra_mean);
+    pool.dof += nu_views + nu_photos;
     for (size_t k = 0; k < ids.size(); ++k) {
       HeapPhotoCheck c;
       c.photo = ids[k], c.condition = id, c.material = material, c.fitted = fitted;
@@ -790,13 +801,7 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
       // (view_angle_u_deg); the photo adds only what its own u exceeds it by.
       c.view_u_deg = view_u;
       c.photos_sd_deg = std::sqrt(photos_var);
-      c.heap_sd_deg = std::sqrt(heap_var);
-      const double extra =
-          std::max(0.0, c.angle_u_deg * c.angle_u_deg - c.view_u_deg * c.view_u_deg);
-      c.sigma_deg = std::sqrt(heap_var + extra + c.dem_se_deg * c.dem_se_deg);
-      c.z = (c.angle_deg - c.dem_angle_deg) / c.sigma_deg;
-      g.chi2 += c.z * c.z;
-      g.photos.push_back(c);
+      g.photos.push_back(c);  // heap_sd_deg, sigma_deg and z once every condition is pooled
     }
     // The beakers' porosity: a target of a fitted heap, a measurement beside a validating one.
     const char* pkey = fitted ? "porosity" : "porosity_measured";
@@ -832,6 +837,22 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
   for (const auto& [id, dem] : verified.items())
     if (targets.contains(id)) add(id, dem, targets[id], true);
   for (const auto& [id, dem] : validation.items()) add(id, dem, dem, false);
+  for (auto& [name, g] : groups)
+    for (auto& c : g.photos) {
+      const HeapVariancePool& pool = pools.at(g.group + "|" + c.material);
+      const double heap_var = pool.dof > 0 ? pool.ss / pool.dof : 0.0;
+      c.heap_sd_deg = std::sqrt(heap_var);
+      // The DEM's mean is no surer than its fillings' heaps: three fillings whose 4-view means
+      // agree by chance claimed a se of 0.046° while reading 0.9° below 138 photos of the same
+      // condition (docs/cli.md). Its se is floored at √(heap variance / fillings), the se of the
+      // mean of that many single views of independent fillings.
+      c.dem_se_deg = std::max(c.dem_se_deg, std::sqrt(heap_var / std::max(1, c.dem_seeds)));
+      const double extra =
+          std::max(0.0, c.angle_u_deg * c.angle_u_deg - c.view_u_deg * c.view_u_deg);
+      c.sigma_deg = std::sqrt(heap_var + extra + c.dem_se_deg * c.dem_se_deg);
+      c.z = (c.angle_deg - c.dem_angle_deg) / c.sigma_deg;
+      g.chi2 += c.z * c.z;
+    }
   std::vector<HeapGroupCheck> out;
   const int free = static_cast<int>(object("params").size());
   for (auto& [name, g] : groups) {

@@ -125,9 +125,10 @@ struct HeapPhotoCheck {
   double angle_deg = 0, angle_u_deg = 0;   // the photo's reading
   double dem_angle_deg = 0, dem_se_deg = 0, view_sd_deg = 0, view_u_deg = 0;
   int dem_seeds = 0;
-  // The single heap's spread: the DEM's single views pooled with the condition's photos about
-  // their own mean (each by its degrees of freedom; the photos' part net of their u beyond the
-  // views'). Under the model both are single views of independent fillings.
+  // The single heap's spread: the DEM's single views pooled with the photos about their own
+  // condition's mean, over every condition of the material in the group (each by its degrees of
+  // freedom; the photos' part net of their u beyond the views'). Under the model both are single
+  // views of independent fillings. dem_se_deg is floored at heap_sd / √dem_seeds.
   double photos_sd_deg = 0, heap_sd_deg = 0;
   double sigma_deg = 0, z = 0;  // z = (photo − DEM) / sigma
   nlohmann::json ToJson() const;
