@@ -14,6 +14,7 @@
 #include <random>
 #include <set>
 #include <thread>
+#include <utility>
 
 #include "burdencal/calib/problem.h"
 #include "burdencal/constants.h"
@@ -246,10 +247,10 @@ double Chi2Of(const json& fold, int* terms) {
 
 // Whether the DEM at the extension fitted on every fold passes the heap test that made the heaps
 // a discrepancy (χ² of the photos and beakers), at the stricter p ≥ explains_p. Else a candidate
-// that only narrows a far-off size's misfit would be named: on a wrong card's μr at two sizes, the
-// cohesion fitted on both leaves the 300-pellet photos off (χ² 142 → 18.9 on 4, p 8e-4) while
-// its held-out distances fall at 3.5 σ (the cohesion fitted on the 600-pellet heaps lifts the
-// 300-pellet ones by 0.5°, each photo's distance known to 0.05°). The held-out folds are not
+// that only narrows a far-off size's misfit would be named: on a wrong card's μr at two sizes,
+// with the heap variance per condition, the cohesion fitted on both left the 300-pellet photos
+// off (χ² 140 → 14.4 on 4, p 6e-3) while its held-out distances fell at 4.1 σ (the cohesion
+// fitted on the 600-pellet heaps lifts the 300-pellet ones by 0.5°). The held-out folds are not
 // the test here: each predicts from a value fitted on one size, whose own uncertainty their σ
 // leaves out, so a right extension can miss them by 2–3 σ (a wall friction: held-out χ² 45.9
 // on 6, while the DEM at the μs fitted on both sizes reads 3.7).
@@ -739,7 +740,9 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     double ss = 0;  // Σ dof × variance
     int dof = 0;
   };
-  std::map<std::string, HeapVariancePool> pools;  // by group and material
+  std::map<std::pair<std::string, std::string>, HeapVariancePool> pools;  // group, material
+  // What a reading's regression u adds beyond the DEM views' own (view_u): max(0, u² − view_u²).
+  auto extra_var = [](double u, double view_u) { return std::max(0.0, u * u - view_u * view_u); };
   auto add = [&](const std::string& id, const json& dem, const json& photos, bool fitted) {
     const std::string where = fmt::format("{}.{}", fitted ? "verified" : "validation", id);
     if (dem.value("n_seeds", 0) < 2) {
@@ -776,7 +779,7 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     for (size_t k = 0; k < ids.size(); ++k) photos_mean += a[k].get<double>() / ids.size();
     for (size_t k = 0; k < ids.size(); ++k) {
       photos_ss += std::pow(a[k].get<double>() - photos_mean, 2);
-      extra_mean += std::max(0.0, std::pow(u[k].get<double>(), 2) - view_u * view_u) / ids.size();
+      extra_mean += extra_var(u[k].get<double>(), view_u) / ids.size();
     }
     const int nu_photos = static_cast<int>(ids.size()) - 1;
     const double photos_var = nu_photos > 0 ? photos_ss / nu_photos : 0.0;
@@ -786,7 +789,7 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     // 0.38-1.98° (median 0.90°) where the photos scattered by 1.24° across sessions, failing
     // the test on 5 of 46 at its nominal 1e-3 (docs/cli.md, "Controls at the current rules").
     // The photos of both sizes scattered alike there (1.24° and 1.23°).
-    HeapVariancePool& pool = pools[g.group + "|" + material];
+    HeapVariancePool& pool = pools[{g.group, material}];
     pool.ss += nu_views * view_sd * view_sd + nu_photos * std::max(0.0, photos_var - extra_mean);
     pool.dof += nu_views + nu_photos;
     for (size_t k = 0; k < ids.size(); ++k) {
@@ -839,7 +842,7 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
   for (const auto& [id, dem] : validation.items()) add(id, dem, dem, false);
   for (auto& [name, g] : groups)
     for (auto& c : g.photos) {
-      const HeapVariancePool& pool = pools.at(g.group + "|" + c.material);
+      const HeapVariancePool& pool = pools.at({g.group, c.material});
       const double heap_var = pool.dof > 0 ? pool.ss / pool.dof : 0.0;
       c.heap_sd_deg = std::sqrt(heap_var);
       // The DEM's mean is no surer than its fillings' heaps: three fillings whose 4-view means
@@ -847,9 +850,8 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
       // condition (docs/cli.md). Its se is floored at √(heap variance / fillings), the se of the
       // mean of that many single views of independent fillings.
       c.dem_se_deg = std::max(c.dem_se_deg, std::sqrt(heap_var / std::max(1, c.dem_seeds)));
-      const double extra =
-          std::max(0.0, c.angle_u_deg * c.angle_u_deg - c.view_u_deg * c.view_u_deg);
-      c.sigma_deg = std::sqrt(heap_var + extra + c.dem_se_deg * c.dem_se_deg);
+      c.sigma_deg = std::sqrt(heap_var + extra_var(c.angle_u_deg, c.view_u_deg) +
+                              c.dem_se_deg * c.dem_se_deg);
       c.z = (c.angle_deg - c.dem_angle_deg) / c.sigma_deg;
       g.chi2 += c.z * c.z;
     }
@@ -928,15 +930,16 @@ std::string Diagnosis::BriefReport() const {
     const std::string gain = k.gain >= -9.99 ? fmt::format("{:+6.1f} %", 100 * k.gain)
                                              : fmt::format("held-out error × {:.3g}", 1 - k.gain);
     // Why a heap candidate that gains is not named: the explains check (SetExplainsData).
-    const std::string tail =
-        k.significant ? "  significant"
-        : k.base_fails && k.explains_data == false
-            ? (k.explains_dof > 0
-                   ? fmt::format("  the DEM at its fit on all heaps does not explain them (χ² "
-                                 "{:.1f} on {}, p {:.2g})",
-                                 k.explains_chi2, k.explains_dof, k.explains_p)
-                   : std::string("  its fit on all heaps gave no DEM heaps to test"))
-            : "";
+    std::string tail;
+    if (k.significant)
+      tail = "  significant";
+    else if (k.base_fails && k.explains_data == false && k.explains_dof > 0)
+      tail = fmt::format(
+          "  the DEM at its fit on all heaps does not explain them (χ² {:.1f} on {}, "
+          "p {:.2g})",
+          k.explains_chi2, k.explains_dof, k.explains_p);
+    else if (k.base_fails && k.explains_data == false)
+      tail = "  its fit on all heaps gave no DEM heaps to test";
     s += fmt::format("  {:32s} gain {} ({:.1f} σ), ΔBIC {:+.1f}{}\n", k.name, gain, k.gain_sigma,
                      k.criterion, tail);
     // What a significant extension measured: its parameters with their u.

@@ -48,8 +48,9 @@ struct DiagnoseOptions {
   // A heap candidate explains the heaps when the DEM at its value fitted on every fold passes the
   // heap test at this p-value (SetExplainsData in the .cpp). Stricter than adequacy_p: a
   // discrepancy is claimed at 1e-3, while an extension must leave the heaps well inside their
-  // noise, not merely short of a discrepancy (a wrong card's cohesion read p 8e-4 to 6e-3; the
-  // hidden causes the tests name read 0.17 and 0.35). Must lie in [adequacy_p, 0.5).
+  // noise, not merely short of a discrepancy (with the heap variance per condition a wrong
+  // card's cohesion read p 6e-3; pooled, the hidden causes the tests name read 0.51 and 0.61).
+  // Must lie in [adequacy_p, 0.5).
   double explains_p = 1e-2;
   std::function<void(const std::string&)> progress;  // one line per measured clip
   // The heap calibration of the session (fit.json: targets, verified, validation); null: the
@@ -115,10 +116,10 @@ struct Diagnosis {
 
 // One heap photo against our DEM's heaps of its experiment at the calibrated card: the mean of
 // the fit's verification runs (fitted heaps) or validation runs (the others). The photo is one
-// view of one filling, so its noise is the spread of single side views over seeds and azimuths
-// (view_sd, which holds the operator's own noise on a rendered view, view_u) ⊕ what the photo's
-// regression u exceeds view_u by ⊕ the standard error of the DEM's mean:
-// σ² = view_sd² + max(0, u² − view_u²) + se².
+// view of one filling, so its noise is the spread of one heap (heap_sd: the DEM's single side
+// views, which hold the operator's own noise on a rendered view, view_u, pooled with the photos)
+// ⊕ what the photo's regression u exceeds view_u by ⊕ the standard error of the DEM's mean:
+// σ² = heap_sd² + max(0, u² − view_u²) + se².
 struct HeapPhotoCheck {
   std::string photo, condition, material;  // condition: the fit's heap (one experiment)
   bool fitted = false;                     // a free parameter was fitted to it
