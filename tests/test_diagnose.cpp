@@ -419,6 +419,67 @@ TEST_CASE(
   CHECK(s.photos[0].z == Approx(1.0 / std::sqrt(4.0 + 4.0 / 3)).epsilon(1e-12));
 }
 
+TEST_CASE(
+    "diagnose: a beaker's DEM spread is pooled over the material's conditions and the fit's "
+    "repeated fillings",
+    "[unit]") {
+  // Two fitted cone conditions whose three verification fillings spread by 0.002 and 0.004,
+  // and the fit's seed repeats of the porosity target: sd 0.006 on 5 dof. Pooled, one filling
+  // reads (2 * 0.002^2 + 2 * 0.004^2 + 5 * 0.006^2) / 9 = 2.4444e-5 (sd 0.00494), where the
+  // first condition alone would claim 0.002.
+  auto heap = [](double sd, double dem) {
+    json d = DemHeap(20.0, 0.3, 1.0, 0.5, 3);
+    d.update({{"porosity_mean", dem},
+              {"porosity_sd", sd},
+              {"porosity_se", sd / std::sqrt(3.0)},
+              {"porosities", {dem - sd, dem, dem + sd}}});
+    return d;
+  };
+  json t1 = Photos("cone", {"heap/c-1"}, {20.0}, {1.0});
+  t1["porosity"] = {{"value", 0.42}, {"u", 0.005}, {"box", 0}, {"n_heaps", 2}};
+  json t2 = Photos("cone", {"heap/c-2"}, {20.0}, {1.0});
+  t2["porosity"] = {{"value", 0.44}, {"u", 0.005}, {"box", 0}, {"n_heaps", 2}};
+  json fit = {{"params", {{"cone.shape.aspect", {{"value", 0.8}}}}},
+              {"targets", {{"heap/c-1", t1}, {"heap/c-2", t2}}},
+              {"verified", {{"heap/c-1", heap(0.002, 0.43)}, {"heap/c-2", heap(0.004, 0.43)}}},
+              {"validation", json::object()},
+              {"seed_noise_porosity", 0.006},
+              {"seed_noise_porosity_dof", 5}};
+  auto groups = calib::CheckHeaps(fit, 1e-3, "fit.json");
+  REQUIRE(groups.size() == 1);
+  REQUIRE(groups[0].porosities.size() == 2);
+  const double pooled = (2 * 4e-6 + 2 * 16e-6 + 5 * 36e-6) / 9;
+  for (const auto& c : groups[0].porosities) {
+    CHECK(c.filling_sd == Approx(std::sqrt(pooled)).epsilon(1e-12));
+    // Both claimed se (0.00115, 0.00231) are below sqrt(pooled / 3) = 0.00285: floored.
+    CHECK(c.dem_se == Approx(std::sqrt(pooled / 3)).epsilon(1e-12));
+  }
+  // The raw spread is kept beside the pooled one.
+  CHECK(groups[0].porosities[0].dem_sd == 0.002);
+  // 0.01 below the DEM: z = -0.01 / sqrt((0.005^2 + pooled) / 2 + pooled / 3) = -1.97, where the
+  // first condition's own spread would give -0.01 / sqrt((25e-6 + 4e-6) / 2 + 4e-6 / 3) = -2.50.
+  const double sigma = std::sqrt((25e-6 + pooled) / 2 + pooled / 3);
+  CHECK(groups[0].porosities[0].z == Approx(-0.01 / sigma).epsilon(1e-12));
+  CHECK(groups[0].porosities[1].z == Approx(0.01 / sigma).epsilon(1e-12));
+  // The fit's repeats are of the fitted heaps: a validating heap of the same material pools
+  // only its own group's fillings.
+  json val = heap(0.003, 0.43);
+  val.update(Photos("cone", {"heap/v-1"}, {20.0}, {1.0}));
+  val["porosity_measured"] = {{"value", 0.43}, {"u", 0.005}, {"box", 0}};
+  fit["validation"]["heap/v-1"] = val;
+  groups = calib::CheckHeaps(fit, 1e-3, "fit.json");
+  REQUIRE(groups.size() == 2);
+  const auto& v = groups[0].group == "fitted" ? groups[1] : groups[0];
+  REQUIRE(v.porosities.size() == 1);
+  CHECK(v.porosities[0].filling_sd == Approx(0.003).epsilon(1e-12));
+  // Repeats of fitted heaps of two materials are not one material's: they are left out.
+  fit["validation"].erase("heap/v-1");
+  fit["targets"]["heap/c-2"]["experiment"]["material"] = "sinter";
+  groups = calib::CheckHeaps(fit, 1e-3, "fit.json");
+  REQUIRE(groups.size() == 1);
+  for (const auto& c : groups[0].porosities) CHECK(c.filling_sd == Approx(c.dem_sd).epsilon(1e-12));
+}
+
 TEST_CASE("diagnose: a heap's beaker porosity joins its group's chi2", "[unit]") {
   // A fitted cone heap whose angle the DEM meets (z = 0.5) but whose beakers read 0.40 against
   // a DEM porosity of 0.43: sigma^2 = (u^2 + sd^2) / n_heaps + se^2 with u 0.005, sd 0.006 over
@@ -731,14 +792,19 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
   CHECK(c.explains_data == false);
   CHECK_FALSE(c.significant);
   CHECK_FALSE(c.suggestive);
-  // The explains check is stricter than the discrepancy: held-out folds as in the first entry,
-  // but the fit on both sizes leaves every photo at z 2 (chi2 16 on 4, p = e^-8 (1 + 8) = 0.0030,
-  // not a discrepancy at 1e-3). At the default explains_p 1e-2 it does not explain the heaps; at
-  // explains_p = adequacy_p it would, and be named.
+  // The explains check at its default is the discrepancy's own test: held-out folds as in the
+  // first entry, but the fit on both sizes leaves every photo at z 2 (chi2 16 on 4, p = e^-8
+  // (1 + 8) = 0.0030, not a discrepancy at 1e-3). It explains the heaps and is named; at a
+  // stricter explains_p 1e-2 it would not be.
   const json near_miss = entry({0.5, -0.5, 0.5, -0.5}, 2.0);
   c = calib::JudgeHeapCandidate(near_miss, o);
-  CHECK(o.explains_p == 1e-2);
+  CHECK(o.explains_p == o.adequacy_p);
   CHECK(c.explains_p == Approx(9 * std::exp(-8.0)).epsilon(1e-9));
+  CHECK(c.explains_data == true);
+  CHECK(c.significant);
+  calib::DiagnoseOptions strict = o;
+  strict.explains_p = 1e-2;
+  c = calib::JudgeHeapCandidate(near_miss, strict);
   CHECK(c.explains_data == false);
   CHECK_FALSE(c.significant);
   // The report says why it is not named, with the test's figures.
@@ -748,10 +814,6 @@ TEST_CASE("diagnose: a heap candidate's held-out distances fall by their noise-w
   INFO(d.BriefReport());
   CHECK(d.BriefReport().find("does not explain them (χ² 16.0 on 4, p 0.003)") != std::string::npos);
   calib::DiagnoseOptions lax = o;
-  lax.explains_p = lax.adequacy_p;
-  c = calib::JudgeHeapCandidate(near_miss, lax);
-  CHECK(c.explains_data == true);
-  CHECK(c.significant);
   // explains_p below adequacy_p would call explained what the heap test calls a discrepancy.
   std::string why;
   lax.explains_p = 0.5 * lax.adequacy_p;

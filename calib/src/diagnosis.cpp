@@ -677,19 +677,13 @@ json HeapPhotoCheck::ToJson() const {
 }
 
 json HeapPorosityCheck::ToJson() const {
-  return {{"condition", condition},
-          {"material", material},
-          {"fitted", fitted},
-          {"box", box},
-          {"porosity", value},
-          {"porosity_u", u},
-          {"n_heaps", n_heaps},
-          {"dem_porosity", dem_mean},
-          {"dem_sd", dem_sd},
-          {"dem_se", dem_se},
-          {"dem_seeds", dem_seeds},
-          {"sigma", sigma},
-          {"z", z}};
+  return {{"condition", condition}, {"material", material},
+          {"fitted", fitted},       {"box", box},
+          {"porosity", value},      {"porosity_u", u},
+          {"n_heaps", n_heaps},     {"dem_porosity", dem_mean},
+          {"dem_sd", dem_sd},       {"dem_se", dem_se},
+          {"dem_seeds", dem_seeds}, {"filling_sd", filling_sd},
+          {"sigma", sigma},         {"z", z}};
 }
 
 namespace {
@@ -741,6 +735,8 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     int dof = 0;
   };
   std::map<std::pair<std::string, std::string>, HeapVariancePool> pools;  // group, material
+  std::map<std::pair<std::string, std::string>, HeapVariancePool> porosity_pools;
+  std::set<std::string> porous_fitted_materials;
   // What a reading's regression u adds beyond the DEM views' own (view_u): max(0, u² − view_u²).
   auto extra_var = [](double u, double view_u) { return std::max(0.0, u * u - view_u * view_u); };
   auto add = [&](const std::string& id, const json& dem, const json& photos, bool fitted) {
@@ -826,11 +822,14 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
     c.dem_sd = number(dem, "porosity_sd", where);
     c.dem_se = number(dem, "porosity_se", where);  // the fit writes all three together
     c.dem_seeds = static_cast<int>(dem.value("porosities", json::array()).size());
-    c.sigma =
-        std::sqrt((c.u * c.u + c.dem_sd * c.dem_sd) / std::max(1, c.n_heaps) + c.dem_se * c.dem_se);
-    c.z = (c.value - c.dem_mean) / c.sigma;
-    g.chi2 += c.z * c.z;
-    g.porosities.push_back(c);
+    // Pooled as the angles are: three fillings gave a 3000-pellet heap's two axis boxes an sd
+    // of 0.0039 where 58 fillings of the same card spread by 0.0065 (docs/cli.md,
+    // size_distribution).
+    HeapVariancePool& fillings = porosity_pools[{g.group, material}];
+    fillings.ss += std::max(0, c.dem_seeds - 1) * c.dem_sd * c.dem_sd;
+    fillings.dof += std::max(0, c.dem_seeds - 1);
+    if (fitted) porous_fitted_materials.insert(material);
+    g.porosities.push_back(c);  // sigma and z once every condition is pooled
   };
   auto object = [&](const char* key) {  // fit.json leaves an empty section null
     return fit.contains(key) && fit[key].is_object() ? fit[key] : json::object();
@@ -853,6 +852,31 @@ std::vector<HeapGroupCheck> CheckHeaps(const json& fit, double adequacy_p, const
       c.sigma_deg = std::sqrt(heap_var + extra_var(c.angle_u_deg, c.view_u_deg) +
                               c.dem_se_deg * c.dem_se_deg);
       c.z = (c.angle_deg - c.dem_angle_deg) / c.sigma_deg;
+      g.chi2 += c.z * c.z;
+    }
+  // The fit's repeated fillings (its seed noise of the porosity target, calibration.cpp) are
+  // more fillings of the fitted heaps' DEM: they join that pool when those heaps are of one
+  // material (the seed noise is pooled over the porous fitted heaps).
+  const double fit_por_sd = fit.value("seed_noise_porosity", json()).is_number()
+                                ? fit["seed_noise_porosity"].get<double>()
+                                : 0.0;
+  const int fit_por_dof = fit.value("seed_noise_porosity_dof", json()).is_number_integer()
+                              ? fit["seed_noise_porosity_dof"].get<int>()
+                              : 0;
+  if (fit_por_dof > 0 && porous_fitted_materials.size() == 1) {
+    HeapVariancePool& pool = porosity_pools[{"fitted", *porous_fitted_materials.begin()}];
+    pool.ss += fit_por_dof * fit_por_sd * fit_por_sd;
+    pool.dof += fit_por_dof;
+  }
+  for (auto& [name, g] : groups)
+    for (auto& c : g.porosities) {
+      const HeapVariancePool& pool = porosity_pools.at({g.group, c.material});
+      const double filling_var = pool.dof > 0 ? pool.ss / pool.dof : c.dem_sd * c.dem_sd;
+      c.filling_sd = std::sqrt(filling_var);
+      c.dem_se = std::max(c.dem_se, std::sqrt(filling_var / std::max(1, c.dem_seeds)));
+      // The lab's heaps scatter as the DEM's fillings do; each beaker adds its own u.
+      c.sigma = std::sqrt((c.u * c.u + filling_var) / std::max(1, c.n_heaps) + c.dem_se * c.dem_se);
+      c.z = (c.value - c.dem_mean) / c.sigma;
       g.chi2 += c.z * c.z;
     }
   std::vector<HeapGroupCheck> out;

@@ -46,12 +46,12 @@ struct DiagnoseOptions {
   double min_bic = 10;       // ... and the BIC reduction on all data
   double adequacy_p = 1e-3;  // base χ² of a quantity below this p-value is a discrepancy
   // A heap candidate explains the heaps when the DEM at its value fitted on every fold passes the
-  // heap test at this p-value (SetExplainsData in the .cpp). Stricter than adequacy_p: a
-  // discrepancy is claimed at 1e-3, while an extension must leave the heaps well inside their
-  // noise, not merely short of a discrepancy (with the heap variance per condition a wrong
-  // card's cohesion read p 6e-3; pooled, the hidden causes the tests name read 0.51 and 0.61).
-  // Must lie in [adequacy_p, 0.5).
-  double explains_p = 1e-2;
+  // heap test at this p-value (SetExplainsData in the .cpp): by default the test that made the
+  // heaps a discrepancy. It was 1e-2 while the heap variance was estimated per condition (a
+  // wrong card's cohesion then read p 6e-3); pooled, that cohesion reads 0.047 and its gain
+  // refuses it, and over 48 benchmark sessions the right causes read p 0.0078-0.99, the wrong
+  // ones below 3e-7 (docs/cli.md). Must lie in [adequacy_p, 0.5).
+  double explains_p = 1e-3;
   std::function<void(const std::string&)> progress;  // one line per measured clip
   // The heap calibration of the session (fit.json: targets, verified, validation); null: the
   // heaps are not tested; {"error": why}: the fit could not run (recorded in the evidence).
@@ -143,8 +143,11 @@ struct HeapPorosityCheck {
   bool fitted = false;
   double value = 0, u = 0;  // the beakers' mean and their u (root mean square over heaps)
   int n_heaps = 1;
-  double dem_mean = 0, dem_sd = 0, dem_se = 0;
+  double dem_mean = 0, dem_sd = 0, dem_se = 0;  // dem_se floored at filling_sd / √dem_seeds
   int dem_seeds = 0;
+  // One filling's porosity sd: the DEM sd pooled over the material's conditions in the group
+  // and, for the fitted heaps, the fit's repeated fillings (seed_noise_porosity).
+  double filling_sd = 0;
   double sigma = 0, z = 0;  // z = (beakers − DEM) / sigma
   nlohmann::json ToJson() const;
 };
