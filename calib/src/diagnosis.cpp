@@ -246,11 +246,10 @@ double Chi2Of(const json& fold, int* terms) {
 }
 
 // Whether the DEM at the extension fitted on every fold passes the heap test that made the heaps
-// a discrepancy (χ² of the photos and beakers), at the stricter p ≥ explains_p. Else a candidate
-// that only narrows a far-off size's misfit would be named: on a wrong card's μr at two sizes,
-// with the heap variance per condition, the cohesion fitted on both left the 300-pellet photos
-// off (χ² 140 → 14.4 on 4, p 6e-3) while its held-out distances fell at 4.1 σ (the cohesion
-// fitted on the 600-pellet heaps lifts the 300-pellet ones by 0.5°). The held-out folds are not
+// a discrepancy (χ² of the photos and beakers), at p ≥ explains_p (by default that test's own
+// threshold). Else a candidate that only narrows the misfit would be named: on the heap
+// benchmark's seed 47, a hidden cohesion, wall friction gains 43 % at 8.6 σ while the DEM at the
+// μs fitted on both sizes leaves the heaps at p 2e-8 (docs/cli.md). The held-out folds are not
 // the test here: each predicts from a value fitted on one size, whose own uncertainty their σ
 // leaves out, so a right extension can miss them by 2–3 σ (a wall friction: held-out χ² 45.9
 // on 6, while the DEM at the μs fitted on both sizes reads 3.7).
