@@ -187,7 +187,8 @@ TEST_CASE("fit options: defaults valid, each bad value named", "[unit]") {
   o.scratch = "/tmp/x";
   std::string err;
   CHECK(o.IsValid(&err));
-  CHECK(o.seed_repeats_porosity == 6);  // a porosity's seed noise needs more than three repeats
+  CHECK(o.seed_repeats_porosity == 6);      // a porosity's seed noise needs more than three repeats
+  CHECK(o.validation_seeds_porosity == 6);  // and so does a validating heap's beaker σ
   auto refused = [&](auto&& set, const std::string& what) {
     calib::FitOptions b = o;
     set(b);
@@ -197,6 +198,8 @@ TEST_CASE("fit options: defaults valid, each bad value named", "[unit]") {
   };
   refused([](calib::FitOptions& b) { b.seed_repeats_porosity = 2; }, "seed_repeats_porosity");
   refused([](calib::FitOptions& b) { b.seed_repeats = 1; }, "seed_repeats");
+  refused([](calib::FitOptions& b) { b.validation_seeds_porosity = 2; },
+          "validation_seeds_porosity");
   refused([](calib::FitOptions& b) { b.verify_seeds = 2; }, "--seeds");
   refused([](calib::FitOptions& b) { b.mismatch_p = 1; }, "mismatch_p");
   refused([](calib::FitOptions& b) { b.scratch.clear(); }, "scratch");
@@ -531,8 +534,8 @@ TEST_CASE("shape kind free on sphere heaps: the spheres chosen, the cone rejecte
   // The control of the kind fit above: the hidden heaps are of 14 mm spheres (two 500-sphere
   // photos, their axis-box beakers read with the lab's error), the kind free among sphere and
   // cone with nothing else free (mu_r known; the cone 14 mm by 10 mm). Each kind is then
-  // validated by three DEM heaps. Truth: spheres; the fit must say sphere, not ambiguous, and
-  // the cone's heap test must fail.
+  // validated by six DEM heaps (beside beakers). Truth: spheres; the fit must say sphere, not
+  // ambiguous, and the cone's heap test must fail.
   const auto dir = MakeConeHeapSession("fit-kind-ctl", 0.0, 2, 500, 0, ConeFit::kKindOnly, true);
   const auto r = test::RunCli("fit " + dir.string() + " --out " + (dir / "out").string() +
                               " --threads 2 --json");
@@ -549,7 +552,9 @@ TEST_CASE("shape kind free on sphere heaps: the spheres chosen, the cone rejecte
   CHECK(k["kinds"]["cone"]["rejected"] == true);
   CHECK(k["kinds"]["cone"]["delta_bic"].get<double>() >= 2);
   CHECK(f["status"] == "converged");
-  CHECK(f["validation"]["heap/cone-0"]["n_seeds"] == 3);
+  // Validated beside its beakers: validation_seeds_porosity fillings, not verify_seeds.
+  CHECK(f["validation"]["heap/cone-0"]["n_seeds"] == 6);
+  CHECK(f["validation"]["heap/cone-0"]["porosities"].size() == 6);
   const json card = json::parse(test::Slurp(dir / "out" / "card.json"));
   CHECK(card["materials"]["pellet"]["shape"]["kind"] == "sphere");
   CHECK_FALSE(card["materials"]["pellet"]["shape"].contains("height_m"));

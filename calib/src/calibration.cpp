@@ -27,6 +27,8 @@ bool FitOptions::IsValid(std::string* error) const {
   if (seed_repeats < 2) return *error = "seed_repeats must be >= 2", false;
   if (seed_repeats_porosity < seed_repeats)
     return *error = "seed_repeats_porosity must be >= seed_repeats", false;
+  if (validation_seeds_porosity < 3 || validation_seeds_porosity > 50)
+    return *error = "validation_seeds_porosity must be in [3, 50]", false;
   if (initial_points < 0) return *error = "initial_points must be >= 0", false;
   if (!(min_seed_sd_porosity > 0)) return *error = "min_seed_sd_porosity must be > 0", false;
   if (!(porosity_tolerance > 0)) return *error = "porosity_tolerance must be > 0", false;
@@ -322,12 +324,12 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     s.card["provenance"] = p.provenance;
     s.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   };
-  // Runs `verify_seeds` heaps of `h` at `values`; fills the verified entry.
+  // Runs `n_seeds` heaps of `h` at `values`; fills the verified entry.
   auto verify = [&](const HeapExperiment& h, const Eigen::VectorXd& values, uint64_t seed0,
-                    const char* stage) {
+                    const char* stage, int n_seeds) {
     std::vector<double> a, views, views_u, por;
     std::vector<std::vector<double>> prof;
-    for (int j = 0; j < o.verify_seeds; ++j) {
+    for (int j = 0; j < n_seeds; ++j) {
       const RunRecord r = runner.Run(h, values, seed0 + j, stage);
       if (!r.ok()) continue;
       a.push_back(r.observables["angle_deg"]);
@@ -394,7 +396,9 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   };
   auto validate = [&](const Eigen::VectorXd& values) {
     for (const auto* h : validating) {
-      json v = verify(*h, values, 5000, "validation");
+      json v = verify(
+          *h, values, 5000, "validation",
+          h->has_porosity ? std::max(o.verify_seeds, o.validation_seeds_porosity) : o.verify_seeds);
       v["angle_measured_deg"] = h->angle_deg;
       v["experiment"] = h->ExperimentJson();
       v["photos"] = h->repeat_ids;
@@ -778,7 +782,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
       bool all = true;
       for (size_t k = 0; k < fitted.size(); ++k) {
         const HeapExperiment* h = fitted[k];
-        const json vr = verify(*h, values, 2000 + 100 * it, "verify");
+        const json vr = verify(*h, values, 2000 + 100 * it, "verify", o.verify_seeds);
         s.verified[h->id] = vr;
         if (!vr.contains("angle_deg_mean")) {
           all = false;

@@ -43,6 +43,11 @@ struct FitOptions {
   // sd 0.0037 from three repeats where seven seeds give 0.0085), and the fit's uncertainty of
   // a shape stands on it.
   int seed_repeats_porosity = 6;
+  // Fillings of a validating heap (nothing of it fitted) whose beakers the lab measured, when
+  // more than verify_seeds: the beakers' σ takes one filling's porosity spread from them
+  // (CheckHeaps, diagnosis.h), and a validating heap has no fit's repeats to pool with. Three
+  // fillings of a 3000-pellet heap's two axis boxes spread by 0.0039 where 58 spread by 0.0065.
+  int validation_seeds_porosity = 6;
   int initial_points = 0;        // Latin-hypercube points; 0: 2d + 3
   double min_seed_sd_deg = 0.1;  // floor on the measured seed noise
   // The same floor for a heap's porosity (a 1000-cone heap's mean box porosity varied by 0.002

@@ -108,9 +108,9 @@ nlohmann::json FitHeapCandidates(const CalibrationProblem& problem, const nlohma
 // meets the clips but misses the heaps is no better card. The extension's values (those
 // `extended_card`, the diagnosis's card, marks `diagnosed` in its provenance) are applied to the
 // problem; the heaps they touch are rerun by the heap calibration (their free values refitted
-// where they act, else the card validated, `verify_seeds` DEM heaps each) into the run database
-// DB_PREFIX-extension-CAUSE.h5, and the heap test (CheckHeaps) compares them photo by photo and
-// beaker by beaker with the base's (`fit`, the session's fit.json):
+// where they act, else the card validated, `verify_seeds` DEM heaps each, six beside beakers)
+// into the run database DB_PREFIX-extension-CAUSE.h5, and the heap test (CheckHeaps) compares
+// them photo by photo and beaker by beaker with the base's (`fit`, the session's fit.json):
 //   {cause, changed: {"PAIR.field" | "MATERIAL.field": value}, conditions, free, status, params,
 //    photos: [{photo, condition, material, fitted, angle_deg, angle_u_deg, dem_base_deg, z_base,
 //              dem_extended_deg, dem_extended_se_deg, sigma_extended_deg, z_extended}],
