@@ -1192,6 +1192,21 @@ TEST_CASE(
   CHECK(fit["status"] == "converged");
   CHECK(fit["n_dem_runs"] == 0);  // every run is in the shipped database
   CHECK(fit["n_dem_runs_reused"].get<int>() >= 11);
+  // The progress lines count to the budget (40) plus the pellet heap's three validating
+  // fillings, which run outside it; so a fit that spends its budget never reads "run 43/40"
+  // with a negative ETA.
+  {
+    int n_validation = 0;
+    std::istringstream lines(r.err);
+    for (std::string line; std::getline(lines, line);) {
+      if (line.rfind("burdencal: fit: run ", 0) != 0) continue;
+      INFO(line);
+      CHECK(line.find("/43 (") != std::string::npos);
+      CHECK(line.find("ETA ≤ -") == std::string::npos);
+      n_validation += line.find("(validation) heap/pellet-01 seed 500") != std::string::npos;
+    }
+    CHECK(n_validation == 3);
+  }
   // The sinter photos are our DEM's heaps at mu_r = 0.38 (specs/dem). At mu_s 0.76 the angle
   // of spheres rises slowly with mu_r (thesis Fig. 27c), so three photos of 2000 spheres pin it
   // only coarsely: the claim is |fit − truth| + its one-sided 95 % bound (1.645 u) ≤ 0.2,

@@ -118,6 +118,9 @@ class Runner {
   }
   int campaign_runs() const { return campaign_; }
   int remaining() const { return o_.budget - requested_; }
+  // The runs the progress lines count to: the budget when something is fitted (0 when not),
+  // plus the validating heaps' fillings, which run outside the budget (`validate`).
+  void Plan(int fit_runs, int validation_runs) { planned_ = fit_runs + validation_runs; }
   std::string best = "none yet";
 
   RunRecord Run(const HeapExperiment& h, const Eigen::VectorXd& values, uint64_t seed,
@@ -158,9 +161,10 @@ class Runner {
                : "failed: " + r.reason;
     o_.progress(fmt::format(
         "fit: run {}/{} ({}) {} seed {}: {}{}; best so far {}; {:.0f} s elapsed, ETA ≤ {:.0f} s",
-        requested_, o_.budget, stage, h.id, r.seed, what,
+        requested_, planned_, stage, h.id, r.seed, what,
         reused ? " (reused)" : fmt::format(" ({:.1f} s)", r.wall_s), best,
-        std::chrono::duration<double>(Clock::now() - t0_).count(), per_run * remaining()));
+        std::chrono::duration<double>(Clock::now() - t0_).count(),
+        per_run * std::max(0, planned_ - requested_)));
   }
   const CalibrationProblem& p_;
   RunDatabase& db_;
@@ -168,6 +172,7 @@ class Runner {
   FitSummary* s_;
   Clock::time_point t0_;
   int requested_ = 0;
+  int planned_ = 0;
   double new_wall_ = 0;
   std::vector<RunRecord> sequence_;
   std::set<std::string> in_sequence_;
@@ -299,6 +304,13 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
     else if (h.measured && h.n_particles > 0)  // a heap without its count is not simulated
       validating.push_back(&h);
   }
+  // A validating heap beside beakers is filled validation_seeds_porosity times (FitOptions).
+  auto validation_seeds = [&](const HeapExperiment& h) {
+    return h.has_porosity ? std::max(o.verify_seeds, o.validation_seeds_porosity) : o.verify_seeds;
+  };
+  int validation_runs = 0;
+  for (const auto* h : validating) validation_runs += validation_seeds(*h);
+  runner.Plan(d > 0 && !fitted.empty() ? o.budget : 0, validation_runs);
   // The fitted heaps whose porosity the lab measured: each a second target.
   std::vector<const HeapExperiment*> porous;
   for (const auto* h : fitted)
@@ -396,9 +408,7 @@ FitSummary Calibrate(const CalibrationProblem& p, RunDatabase& db, const FitOpti
   };
   auto validate = [&](const Eigen::VectorXd& values) {
     for (const auto* h : validating) {
-      json v = verify(
-          *h, values, 5000, "validation",
-          h->has_porosity ? std::max(o.verify_seeds, o.validation_seeds_porosity) : o.verify_seeds);
+      json v = verify(*h, values, 5000, "validation", validation_seeds(*h));
       v["angle_measured_deg"] = h->angle_deg;
       v["experiment"] = h->ExperimentJson();
       v["photos"] = h->repeat_ids;
