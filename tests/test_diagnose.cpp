@@ -951,9 +951,10 @@ TEST_CASE(
   // (Delta BIC -9.1 of the -10 the rule asks). With two (boxes 0, 1): seed 1 is named, Delta
   // BIC -32.6, gain 91 % at 6.0 sigma, w 0.271 +- 0.073, chi2 44.6 -> 10.6; seed 2 is
   // not_identifiable (gain 60 % at 2.5 sigma, w 0.127 +- 0.106); the control adequate. So this
-  // test fails at seed 2 until the design resolves the width (docs/cli.md). Seed 3, named with
-  // the validating heap's three fillings, is adequate with six (beakers z -3.5, heap test p
-  // 0.0079), so the design sits at the heap test's edge.
+  // test fails at seed 2 until the design resolves the width (docs/cli.md). With six
+  // validating fillings (91ce380) both seeds are adequate (beakers z -4.0 and -2.1, heap test p
+  // 0.0012 and 0.013), and so is seed 3 (z -3.5, p 0.0079), named with three: the design sits
+  // at the heap test's edge.
   for (const int seed : {1, 2})
     for (const bool spread : {true, false}) {
       if (!spread && seed != 1) continue;
