@@ -1193,8 +1193,8 @@ TEST_CASE(
   CHECK(fit["n_dem_runs"] == 0);  // every run is in the shipped database
   CHECK(fit["n_dem_runs_reused"].get<int>() >= 11);
   // The progress lines count to the budget (40) plus the pellet heap's three validating
-  // fillings, which run outside it; so a fit that spends its budget never reads "run 43/40"
-  // with a negative ETA.
+  // fillings, which run outside it (the old count read "/40"). Every run here is reused, so the
+  // ETA reads 0 whatever its formula: the negative-ETA check guards the text, not the formula.
   {
     int n_validation = 0;
     std::istringstream lines(r.err);
